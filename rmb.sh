@@ -38,7 +38,8 @@ setup_venv() {
     local site; site="$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
     # Debian's petsc4py lives outside sys.path unless PETSC_DIR is set: a .pth file adds it.
     [ -f "$site/debian-petsc4py.pth" ] || echo "$PETSC_PY" > "$site/debian-petsc4py.pth"
-    if ! "$VENV/bin/python" -c 'import pyrmb' 2>/dev/null; then
+    # Checked from / so that the source tree itself does not answer the import.
+    if [ "$(cd / && "$VENV/bin/python" -c 'import pyrmb, os; print(os.path.dirname(os.path.dirname(pyrmb.__file__)))' 2>/dev/null)" != "$here" ]; then
         echo "rmb.sh: pip install -e ." >&2
         "$VENV/bin/pip" install -q --no-deps --no-build-isolation -e . >/dev/null
     fi

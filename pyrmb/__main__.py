@@ -1,0 +1,42 @@
+"""pyrmb command line.
+
+Usage:
+    python -m pyrmb COMMAND [PETSc and -rmb_* options]
+    mpirun -n 2 python -m pyrmb COMMAND ...
+
+Commands:
+    main      the README's main job (two-sphere validation, later a demo sedimentation run + plots)
+    solve     solve the mobility problem of one configuration (-rmb_config FILE) and print U
+    twospheres  two spheres settling in free space: U/U0 against r/R (CSV + PNG)
+    bench     benchmarks: bench solve | bench mobility | bench step | bench all
+    help      this text and the table of -rmb_* options (also: any command with -help)
+
+Options files compose as in PETSc: -options_file runs/x.opts -options_file solvers/y.opts.
+"""
+import sys
+
+PETSC_COMMANDS = ("main", "solve", "twospheres", "bench", "help", "run", "init", "tune")
+PLAIN_COMMANDS = ("analyze", "plot")
+
+
+def main(argv=None):
+    argv = list(sys.argv if argv is None else argv)
+    if len(argv) < 2 or argv[1] in ("-h", "--help", "-help"):
+        print(__doc__)
+        return 0 if len(argv) >= 2 else 2
+    command, rest = argv[1], argv[2:]
+    if command in PLAIN_COMMANDS:
+        from .commands import plain
+        return plain.main(command, rest)
+    if command not in PETSC_COMMANDS:
+        print(f"pyrmb: unknown command '{command}'; commands: {', '.join(PETSC_COMMANDS + PLAIN_COMMANDS)}",
+              file=sys.stderr)
+        return 2
+    import petsc4py
+    petsc4py.init([argv[0]] + rest)   # before the first 'from petsc4py import PETSc'
+    from .app import run_command
+    return run_command(command, rest, __doc__)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,290 @@
+"""Ensembles of runs (seeds) of one physical case, and the analysis of a case.
+
+A run folder holds ``trajectory.h5``.  Runs of one case share the root attribute ``case``
+(shapes, counts, phi and L); mixing cases in one ensemble is an error naming the attribute that
+differs.  :func:`group_by_case` sorts many folders into ensembles for phi sweeps, and
+:func:`analyze_ensemble` turns one ensemble into a :class:`CaseResult`.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+
+from pyrmb.errors import UserError
+from pyrmb.trajio import TRAJECTORY_NAME, Trajectory, read_trajectory
+from pyrmb.analysis import observables as obs
+
+__all__ = ["Ensemble", "CaseResult", "find_runs", "load_ensemble", "group_by_case",
+           "check_same_case", "analyze_ensemble", "analyze_folders", "sweep_table",
+           "COMPARED_ATTRS"]
+
+#: (attribute, relative tolerance or None for exact equality) compared between runs of a case.
+COMPARED_ATTRS = (("case", None), ("n_bodies", None), ("species_names", None), ("mobility", None),
+                  ("phi", 1e-6), ("L", 1e-6), ("eta", 1e-6), ("gravity", 1e-6), ("U0", 1e-2))
+
+
+def find_runs(paths) -> list[Path]:
+    """Trajectory files for the given paths: a trajectory file, a run folder with
+    ``trajectory.h5``, or a folder whose sub-folders are run folders (one level)."""
+    out = []
+    for p in map(Path, paths):
+        if p.is_file():
+            out.append(p)
+        elif (p / TRAJECTORY_NAME).is_file():
+            out.append(p / TRAJECTORY_NAME)
+        elif p.is_dir():
+            sub = sorted(d / TRAJECTORY_NAME for d in p.iterdir() if (d / TRAJECTORY_NAME).is_file())
+            if not sub:
+                raise UserError(f"{p}: no {TRAJECTORY_NAME} in it or in its sub-folders")
+            out.extend(sub)
+        else:
+            raise UserError(f"{p}: no such run folder or trajectory file")
+    if not out:
+        raise UserError("no run folders given")
+    return out
+
+
+def _species_counts(traj: Trajectory) -> tuple:
+    counts = np.bincount(traj.species, minlength=len(traj.shapes))
+    return tuple(zip(traj.species_names, counts.tolist()))
+
+
+def family_of(traj: Trajectory) -> str:
+    """Composition label without phi: ``sphere42`` or ``sphere42:75+cube125:75``."""
+    c = _species_counts(traj)
+    if len(c) == 1:
+        return c[0][0]
+    return "+".join(f"{n}:{k}" for n, k in c)
+
+
+def _same(a, b, rtol) -> bool:
+    if rtol is None:
+        if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+            return np.array_equal(np.asarray(a), np.asarray(b))
+        return a == b
+    return math.isclose(float(a), float(b), rel_tol=rtol, abs_tol=1e-300)
+
+
+def check_same_case(trajs) -> None:
+    """UserError naming the first attribute in which a run differs from the first run."""
+    ref = trajs[0]
+    for t in trajs[1:]:
+        for name, rtol in COMPARED_ATTRS:
+            a, b = ref.attrs.get(name), t.attrs.get(name)
+            if a is None or b is None or not _same(a, b, rtol):
+                raise UserError(f"runs of different cases in one ensemble: attribute {name!r} is "
+                                f"{a!r} in {ref.path} but {b!r} in {t.path}")
+        if not np.array_equal(np.bincount(ref.species), np.bincount(t.species)):
+            raise UserError(f"runs of different cases in one ensemble: species counts differ "
+                            f"between {ref.path} and {t.path}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Ensemble:
+    """Runs of one case."""
+    runs: tuple
+
+    @property
+    def first(self) -> Trajectory:
+        return self.runs[0]
+
+    @property
+    def case(self) -> str:
+        return str(self.first.attrs["case"])
+
+    @property
+    def family(self) -> str:
+        return family_of(self.first)
+
+    @property
+    def phi(self) -> float:
+        return float(self.first.attrs["phi"])
+
+    @property
+    def L(self) -> float:
+        return float(self.first.attrs["L"])
+
+    @property
+    def n_runs(self) -> int:
+        return len(self.runs)
+
+
+def load_ensemble(paths) -> Ensemble:
+    """Load runs (see :func:`find_runs`) that must all be the same case."""
+    trajs = [read_trajectory(p) for p in find_runs(paths)]
+    check_same_case(trajs)
+    return Ensemble(tuple(trajs))
+
+
+def group_by_case(paths) -> list[Ensemble]:
+    """Load runs of possibly several cases -> one Ensemble per case, sorted by family and phi."""
+    groups: dict[str, list] = {}
+    for p in find_runs(paths):
+        t = read_trajectory(p)
+        groups.setdefault(str(t.attrs["case"]), []).append(t)
+    ens = []
+    for trajs in groups.values():
+        check_same_case(trajs)
+        ens.append(Ensemble(tuple(trajs)))
+    return sorted(ens, key=lambda e: (e.family, e.phi, e.L))
+
+
+@dataclasses.dataclass
+class CaseResult:
+    """Everything computed for one case (ensemble), ready for tables and plots.
+
+    Arrays over groups have the group axis first (``groups[0] == "all"``).  ``*_se`` are
+    standard errors (over runs, or over time batches for a single run).  Times are in t_s.
+    """
+    case: str
+    family: str
+    phi: float
+    L: float
+    n_runs: int
+    n_bodies: int
+    groups: tuple
+    t0: float                    # end of the discarded transient, t_s
+    t0_source: str               # "detected" or "given"
+    t_end: float                 # end of the shortest run, t_s
+    t: np.ndarray                # (T,)
+    used_t: np.ndarray           # (T, G) ensemble mean U_sed(t)/U0
+    used_t_se: np.ndarray
+    stats: dict                  # name -> (G,) ensemble mean
+    stats_se: dict               # name -> (G,) standard error
+    pdf_edges: np.ndarray        # (B+1,) of U_z / U_sed
+    pdf: np.ndarray              # (G, B) probability density
+    pdf_se: np.ndarray
+    rdf: dict | None = None      # r_edges, g (G, Nr), g_se, gzr_r_edges, gzr_z_edges, gzr, gzr_se
+    ratio: tuple | None = None   # (names (a, b), mean U_a/U_b, se) for two species
+    run_paths: tuple = ()
+
+    @property
+    def tag(self) -> str:
+        """File-name-safe case label."""
+        return re.sub(r"[^A-Za-z0-9.+-]+", "_", self.case).strip("_") or "case"
+
+    def group_label(self, g: int) -> str:
+        return "whole suspension" if self.groups[g] == "all" else self.groups[g]
+
+
+def _rdf_frames(n_after: int, max_frames: int) -> np.ndarray:
+    if n_after <= max_frames:
+        return np.arange(n_after)
+    return np.unique(np.linspace(0, n_after - 1, max_frames).round().astype(np.int64))
+
+
+def analyze_ensemble(ens: Ensemble, transient: float | None = None, bins: int = 80,
+                     dr: float = 0.05, rdf_frames: int = 400, gzr_bins=(40, 80),
+                     pair: bool = True) -> CaseResult:
+    """All observables of one case.
+
+    ``transient`` (t_s) discards t < transient; None detects it (MSER on the ensemble-mean
+    U_sed(t) of the whole suspension).  ``bins``: PDF bins; ``dr``: g(r) bin width (units of R);
+    ``rdf_frames``: at most this many evenly spaced frames per run after the transient for the
+    pair statistics; ``pair=False`` skips them.
+    """
+    trajs = ens.runs
+    groups, mask = obs.group_masks(trajs[0].species, trajs[0].species_names)
+    moms = [obs.frame_moments(tr, groups, mask) for tr in trajs]
+    t_end = min(float(m.t[-1]) for m in moms)
+    t, used_t, used_t_se = obs.ensemble_series([m.t for m in moms], [m.used for m in moms])
+    if transient is not None:
+        if transient < 0:
+            raise UserError(f"--transient {transient}: must be >= 0")
+        if transient >= t_end:
+            short = min(trajs, key=lambda tr: tr.time[-1]).path
+            raise UserError(f"--transient {transient:g} t_s is not shorter than the run "
+                            f"({t_end:g} t_s in {short})")
+        t0, src = float(transient), "given"
+    else:
+        t0, src = obs.detect_transient(t, used_t[:, 0]), "detected"
+    idx0 = [obs.transient_index(m.t, t0) for m in moms]
+    for tr, m, i0 in zip(trajs, moms, idx0):
+        if m.t.shape[0] - i0 < 2:
+            raise UserError(f"{tr.path}: fewer than two frames after the transient t0 = {t0:g} t_s")
+
+    per_run, batch = [], []
+    for m, i0 in zip(moms, idx0):
+        v, b = obs.steady_statistics(m, i0)
+        per_run.append(v)
+        batch.append(b)
+    stats, stats_se = {}, {}
+    for k in obs.STAT_NAMES:
+        vals = np.stack([v[k] for v in per_run])
+        stats[k], stats_se[k] = obs.ensemble_mean(vals, obs.batch_error(batch[0][k]))
+
+    # PDF of U_z / U_sed with common edges (width from the largest sigma_par)
+    sig = np.nanmax(stats["sigma_par"]) if np.any(np.isfinite(stats["sigma_par"])) else 1.0
+    edges = obs.pdf_edges(sig, bins)
+    width = edges[1] - edges[0]
+    dens = []
+    for tr, m, i0, v in zip(trajs, moms, idx0, per_run):
+        counts, n = obs.velocity_histogram(tr, i0, mask, v["U_sed"] * m.U0, edges)
+        dens.append(counts / (n[:, None] * width))
+    pdf, pdf_se = obs.ensemble_mean(np.stack(dens))
+
+    rdf = None
+    if pair and ens.L > 0:
+        pg = [mask[:, g] for g in range(mask.shape[1])]
+        res = []
+        for tr, i0 in zip(trajs, idx0):
+            sel = _rdf_frames(tr.n_frames - i0, rdf_frames) + i0
+            q = tr.read_frames("q", sel)
+            if len(trajs) == 1:        # single run: halves for an error estimate
+                for part in np.array_split(np.arange(q.shape[0]), min(5, q.shape[0])):
+                    res.append(obs.pair_distribution(q[part], ens.L, dr=dr, gzr_bins=gzr_bins,
+                                                     pair_groups=pg))
+            else:
+                res.append(obs.pair_distribution(q, ens.L, dr=dr, gzr_bins=gzr_bins, pair_groups=pg))
+        g_mean, g_se = obs.ensemble_mean(np.stack([r["g"] for r in res]))
+        z_mean, z_se = obs.ensemble_mean(np.stack([r["gzr"] for r in res]))
+        rdf = {"r_edges": res[0]["r_edges"], "g": g_mean, "g_se": g_se,
+               "gzr_r_edges": res[0]["gzr_r_edges"], "gzr_z_edges": res[0]["gzr_z_edges"],
+               "gzr": z_mean, "gzr_se": z_se, "n_bodies": res[0]["n_bodies"],
+               "V": ens.L ** 3}
+
+    ratio = None
+    if len(groups) == 3:
+        r = np.array([v["U_sed"][1] / v["U_sed"][2] for v in per_run])
+        rb = batch[0]["U_sed"][:, 1] / batch[0]["U_sed"][:, 2]
+        rm, rse = obs.ensemble_mean(r[:, None], obs.batch_error(rb[:, None]))
+        ratio = ((groups[1], groups[2]), float(rm[0]), float(rse[0]))
+
+    return CaseResult(case=ens.case, family=ens.family, phi=ens.phi, L=ens.L, n_runs=ens.n_runs,
+                      n_bodies=trajs[0].n_bodies, groups=tuple(groups), t0=t0, t0_source=src,
+                      t_end=t_end, t=t, used_t=used_t, used_t_se=used_t_se, stats=stats,
+                      stats_se=stats_se, pdf_edges=edges, pdf=pdf, pdf_se=pdf_se, rdf=rdf,
+                      ratio=ratio, run_paths=tuple(str(tr.path) for tr in trajs))
+
+
+def analyze_folders(paths, **kw) -> list[CaseResult]:
+    """Group ``paths`` by case and analyse each case (keywords of :func:`analyze_ensemble`)."""
+    return [analyze_ensemble(e, **kw) for e in group_by_case(paths)]
+
+
+def sweep_table(results: list, group: str = "all") -> dict:
+    """phi sweep of one family -> {family: dict of arrays (phi, U_sed, U_sed_se, ..., n_RZ)}.
+
+    For each family with results of ``group`` the arrays are sorted by phi, and the
+    Richardson-Zaki exponent (fitted to U_sed/U0 vs phi) is included with its error.
+    """
+    fam: dict[str, list] = {}
+    for r in results:
+        if group in r.groups:
+            fam.setdefault(r.family, []).append(r)
+    out = {}
+    for f, rs in fam.items():
+        rs = sorted(rs, key=lambda r: r.phi)
+        gi = [r.groups.index(group) for r in rs]
+        d = {"phi": np.array([r.phi for r in rs]), "n_runs": np.array([r.n_runs for r in rs])}
+        for k in obs.STAT_NAMES:
+            d[k] = np.array([r.stats[k][g] for r, g in zip(rs, gi)])
+            d[k + "_se"] = np.array([r.stats_se[k][g] for r, g in zip(rs, gi)])
+        err = d["U_sed_se"] if np.all(np.isfinite(d["U_sed_se"]) & (d["U_sed_se"] > 0)) else None
+        d["n_RZ"], d["n_RZ_se"] = obs.fit_richardson_zaki(d["phi"], d["U_sed"], err)
+        out[f] = d
+    return out

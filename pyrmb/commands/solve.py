@@ -1,0 +1,36 @@
+"""python -m pyrmb solve -rmb_config FILE: body velocities of one configuration.
+
+Prints a table (or -rmb_format json: {"U": [[ux,uy,uz,wx,wy,wz], ...], "iterations": n, ...}).
+"""
+import json
+
+import numpy as np
+
+from ..configuration import read_configuration
+from ..system import box_side, external_loads, make_problem
+
+
+def main(app):
+    c = app.config
+    conf = read_configuration(c.config, c.blob_radius, c.eta, c.frame)
+    counts = np.bincount(conf.species, minlength=len(conf.shapes))
+    L = box_side(c, conf.shapes, counts)
+    problem = make_problem(app.comm, c, conf.shapes, conf.species, L)
+    lay = problem.layout
+    problem.update(lay.local(conf.q), lay.local(conf.theta))
+    U = problem.solve(lay.local(external_loads(c, conf.n_bodies)))
+    U = lay.allgather_bodies(U)
+    info = problem.last
+    if app.rank == 0:
+        if c.format == "json":
+            print(json.dumps({"U": U.tolist(), "iterations": int(info["iterations"]),
+                              "residual": float(info["residual"]), "mobility": c.mobility,
+                              "L": L, "n_bodies": conf.n_bodies, "n_ranks": app.size}))
+        else:
+            print(f"# {conf.n_bodies} bodies, mobility {c.mobility}" + (f", L = {L:.6g}" if L else "")
+                  + f", {info['iterations']} iterations, residual {info['residual']:.3e}, {app.size} ranks")
+            print(f"# {'body':>5s} {'shape':>10s} " + " ".join(f"{h:>14s}" for h in ("ux", "uy", "uz", "wx", "wy", "wz")))
+            for p, row in enumerate(U):
+                print(f"  {p:5d} {conf.shapes[conf.species[p]].name:>10s} " + " ".join(f"{v:14.7e}" for v in row))
+    problem.destroy()
+    return 0

@@ -1,0 +1,106 @@
+"""Two spheres settling in unbounded fluid (paper, section "Sedimentation of two spheres").
+
+U/U0 against r/R for horizontal and vertical lines of centres, next to the exact two-sphere values
+and Batchelor's far field (VALIDATION.md).  Writes twospheres.csv and twospheres.png.
+"""
+import dataclasses
+import os
+
+import numpy as np
+
+from ..options import OPTIONS
+from ..shapes import load_shape
+from ..system import isolated_velocity, make_problem
+
+#: Separations r/R (centre distance) at which the pair is solved.
+SEPARATIONS = (2.01, 2.1, 2.5, 3.0, 4.0, 6.0, 10.0)
+#: Exact U/U0 of rigid sphere pairs (VALIDATION.md: Stimson & Jeffery 1926; two-sphere multipoles).
+EXACT = {"vertical": {2.01: 1.548654, 2.1: 1.536334, 3.0: 1.432040, 6.0: 1.242666, 10.0: 1.148632},
+         "horizontal": {2.01: 1.403397, 2.1: 1.391738, 3.0: 1.266802, 6.0: 1.127291, 10.0: 1.075499}}
+DEFAULT_OUTPUT = "out/twospheres"
+
+
+def far_field(r, orientation):
+    """Batchelor (1972): vertical 1 + 3/(2r) - 1/r^3, horizontal 1 + 3/(4r) + 1/(2r^3)."""
+    if orientation == "vertical":
+        return 1 + 1.5 / r - 1 / r**3
+    return 1 + 0.75 / r + 0.5 / r**3
+
+
+def pair_velocities(comm, config, shape, r, orientation):
+    """(U_z mean of the pair, Omega_y of body 0, iterations) for centre distance r."""
+    axis = 2 if orientation == "vertical" else 0
+    q = np.zeros((2, 3))
+    q[0, axis], q[1, axis] = -0.5 * r, 0.5 * r
+    theta = np.tile([1.0, 0, 0, 0], (2, 1))
+    problem = make_problem(comm, config, [shape], np.zeros(2, int), 0.0)
+    lay = problem.layout
+    problem.update(lay.local(q), lay.local(theta))
+    F = np.zeros((2, 6))
+    F[:, 2] = -1.0
+    U = lay.allgather_bodies(problem.solve(lay.local(F)))
+    its = problem.last["iterations"]
+    problem.destroy()
+    return -U[:, 2].mean(), U[0, 4], its
+
+
+def compute(comm, config, separations=SEPARATIONS):
+    config = dataclasses.replace(config, mobility="free")
+    shape = load_shape("sphere42", eta=config.eta)
+    U0 = -isolated_velocity(config, shape, 0.0)[0][2]
+    rows = []
+    for orientation in ("horizontal", "vertical"):
+        for r in separations:
+            Uz, wy, its = pair_velocities(comm, config, shape, r, orientation)
+            rows.append((orientation, r, Uz / U0, far_field(r, orientation),
+                         EXACT[orientation].get(r, np.nan), wy / U0, its))
+    return U0, rows
+
+
+def main(app):
+    c = app.config
+    out = c.output if c.output != _default("output") else DEFAULT_OUTPUT
+    U0, rows = compute(app.comm, c)
+    app.say(f"# Two sphere42 bodies settling in free space (f = 1 each), U0 = {U0:.7f} (isolated sphere)")
+    app.say(f"# {'orientation':>11s} {'r/R':>6s} {'U/U0':>10s} {'far field':>10s} {'exact':>10s} "
+            f"{'Omega_y R/U0':>13s} {'its':>4s}")
+    for o, r, u, ff, ex, w, its in rows:
+        app.say(f"  {o:>11s} {r:6.2f} {u:10.6f} {ff:10.6f} {ex:10.6f} {w:13.6f} {its:4d}")
+    if app.rank == 0:
+        os.makedirs(out, exist_ok=True)
+        csv = os.path.join(out, "twospheres.csv")
+        with open(csv, "w") as fh:
+            fh.write("orientation,r_over_R,U_over_U0,batchelor_far_field,exact,Omega_y_R_over_U0,iterations\n")
+            for row in rows:
+                fh.write(",".join(str(v) for v in row) + "\n")
+        png = os.path.join(out, "twospheres.png")
+        if c.plots:
+            _plot(rows, png)
+        app.say(f"# wrote {csv}" + (f" and {png}" if c.plots else ""))
+    return 0
+
+
+def _default(name):
+    return next(o.default for o in OPTIONS if o.name == name)
+
+
+def _plot(rows, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    rr = np.linspace(2.0, 10.5, 200)
+    for o, mk, col in (("horizontal", "o", "C0"), ("vertical", "s", "C1")):
+        sel = [row for row in rows if row[0] == o]
+        ax.plot([s[1] for s in sel], [s[2] for s in sel], mk, color=col, label=f"pyrmb sphere42, {o}")
+        ax.plot(rr, far_field(rr, o), "--", color=col, lw=1, label=f"Batchelor far field, {o}")
+        ex = sorted(EXACT[o].items())
+        ax.plot([e[0] for e in ex], [e[1] for e in ex], "x", color="k", ms=7,
+                label="exact two-sphere" if o == "horizontal" else None)
+    ax.set_xlabel("r / R")
+    ax.set_ylabel("U_sed / U_0")
+    ax.set_title("Two spheres settling in unbounded fluid")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

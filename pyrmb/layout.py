@@ -1,0 +1,96 @@
+"""Ownership of bodies and blobs by MPI ranks.
+
+Bodies are owned in contiguous blocks, balanced by blob count; a body's blobs live on its owner.
+Global order: bodies 0..M-1; blobs in body order, each body's blobs in its r_ref order.
+"""
+import numpy as np
+
+from .errors import UserError
+
+__all__ = ["BodyLayout"]
+
+
+class BodyLayout:
+    """Which bodies and blobs this rank owns.
+
+    Parameters: comm (mpi4py communicator), shapes (list of Shape), species (M,) int indices.
+    Attributes: body_range (b0, b1) owned bodies; blob_range (i0, i1) owned blobs (global);
+    body_counts, blob_counts per rank; blob_body (n_local_blobs,) local body index of each
+    local blob; blob_ref (n_local_blobs, 3) body-frame offsets; blob_radius (n_local_blobs,).
+    """
+
+    def __init__(self, comm, shapes, species):
+        species = np.asarray(species, dtype=np.int64)
+        M = len(species)
+        if M == 0:
+            raise UserError("the configuration has zero bodies")
+        if comm.size > M:
+            raise UserError(f"{comm.size} MPI ranks for {M} bodies: every rank must own at "
+                            f"least one body (run with -n {M} or fewer)")
+        self.comm = comm
+        self.shapes = shapes
+        self.species = species
+        self.n_bodies = M
+        nb = np.array([shapes[s].n_blobs for s in species])
+        self.body_blob_offsets = np.concatenate([[0], np.cumsum(nb)])
+        self.n_blobs = int(self.body_blob_offsets[-1])
+        # split points: first body whose blob offset reaches r * N / P, at least one body each
+        cuts = [0]
+        for r in range(1, comm.size):
+            target = r * self.n_blobs / comm.size
+            b = int(np.searchsorted(self.body_blob_offsets, target))
+            b = min(max(b, cuts[-1] + 1), M - (comm.size - r))
+            cuts.append(b)
+        cuts.append(M)
+        self.body_starts = np.array(cuts)
+        self.body_counts = np.diff(self.body_starts)
+        self.blob_starts = self.body_blob_offsets[self.body_starts]
+        self.blob_counts = np.diff(self.blob_starts)
+        r = comm.rank
+        self.body_range = (int(cuts[r]), int(cuts[r + 1]))
+        self.blob_range = (int(self.blob_starts[r]), int(self.blob_starts[r + 1]))
+        self.n_local_bodies = self.body_range[1] - self.body_range[0]
+        self.n_local_blobs = self.blob_range[1] - self.blob_range[0]
+        local_species = species[self.body_range[0]:self.body_range[1]]
+        self.local_species = local_species
+        self.blob_body = np.repeat(np.arange(self.n_local_bodies), nb[self.body_range[0]:self.body_range[1]])
+        self.blob_ref = np.concatenate([shapes[s].r_ref for s in local_species])
+        self.blob_radius = np.concatenate([np.full(shapes[s].n_blobs, shapes[s].a) for s in local_species])
+        # per shape: local body indices and the slice of local blobs as a (B, n, 3) view order
+        self.groups = []
+        for s, shape in enumerate(shapes):
+            bodies = np.nonzero(local_species == s)[0]
+            if len(bodies) == 0:
+                continue
+            first = self.body_blob_offsets[self.body_range[0] + bodies] - self.blob_range[0]
+            blob_index = (first[:, None] + np.arange(shape.n_blobs)[None, :])  # (B, n)
+            self.groups.append((shape, bodies, blob_index))
+
+    def local(self, a):
+        """Rows of a global per-body array owned by this rank."""
+        return a[self.body_range[0]:self.body_range[1]]
+
+    def blob_positions(self, q, R):
+        """Lab-frame positions of local blobs: r_i = q_p + R_p r_i^ref; q (m,3), R (m,3,3) local."""
+        return q[self.blob_body] + np.einsum("nij,nj->ni", R[self.blob_body], self.blob_ref)
+
+    def allgather_bodies(self, a):
+        """Global per-body array from the local rows a (m, ...) on every rank."""
+        a = np.ascontiguousarray(a, dtype=float)
+        width = int(np.prod(a.shape[1:]))
+        out = np.empty((self.n_bodies,) + a.shape[1:])
+        self.comm.Allgatherv(a, [out, self.body_counts * width, self.body_starts[:-1] * width, MPI_DOUBLE()])
+        return out
+
+    def allgather_blobs(self, a):
+        """Global per-blob array from the local rows a (n, ...) on every rank."""
+        a = np.ascontiguousarray(a, dtype=float)
+        width = int(np.prod(a.shape[1:]))
+        out = np.empty((self.n_blobs,) + a.shape[1:])
+        self.comm.Allgatherv(a, [out, self.blob_counts * width, self.blob_starts[:-1] * width, MPI_DOUBLE()])
+        return out
+
+
+def MPI_DOUBLE():
+    from mpi4py import MPI
+    return MPI.DOUBLE

@@ -1,0 +1,333 @@
+"""Real-space part of the positively split Ewald (PSE) RPY mobility, for any pair of blob radii.
+
+Choice of kernel
+----------------
+The wave part of the split is, for blobs of radii a_i and a_j,
+
+    M_wave(k) = phi_ij(k) (I - kk/k^2) / k^2,  phi_ij(k) = sinc(k a_i) sinc(k a_j) Hs(k) / eta,
+
+with the Hasimoto screening Hs(k) = (1 + k^2/(4 xi^2)) exp(-k^2/(4 xi^2)).  Since the RPY tensor
+(Zuk, Wajnryb, Mizerski & Szymczak, J. Fluid Mech. 741 R5, 2014, overlaps included) is the
+inverse transform of sinc(k a_i) sinc(k a_j) (I - kk/k^2)/(eta k^2) for every r, the real part is
+
+    M_real(r) = RPY_ij(r) - W_ij(r),
+
+where W_ij is the free-space inverse transform of M_wave.  Averaging exp(i k.r) (I - kk) over the
+directions of k gives (j0 - j1/x)(I - rr) + (2 j1/x) rr (x = k r), so that
+
+    W_ij(r) = F_W(r) (I - rr) + G_W(r) rr,
+    F_W(r) = 1/(2 pi^2) int_0^inf phi_ij(k) (j0(kr) - j1(kr)/(kr)) dk,
+    G_W(r) = 1/(2 pi^2) int_0^inf phi_ij(k) 2 j1(kr)/(kr) dk.
+
+W is smooth and even in r (phi decays like a Gaussian), so it is computed once per radius pair by
+composite Gauss-Legendre quadrature (to below 1e-15 relative) and tabulated on a uniform grid in r;
+pair kernels use cubic Lagrange interpolation of the table (error ~ 1e-13 mu0) plus the closed-form
+RPY.  This route is used for equal radii as well (no closed form of Fiore et al. 2017 is coded);
+tests check the self value mu0 - F_W(0) against the closed form of DESIGN section 4 and the whole
+sum against an independent Beenakker-split Ewald sum.
+
+Pairs closer than r_c are found with cell lists (minimum image, when r_c <= L/3) or, in small
+boxes, by a direct loop over all pairs and all periodic images within r_c.  The neighbour list
+with the two scalar coefficients F and G - F of each pair is built in ``build()`` and reused by
+every ``apply()``.
+"""
+import math
+
+import numpy as np
+from numba import njit, prange
+
+__all__ = ["rpy_FG", "screened_FG", "RealSpaceTable", "real_kernel_FG", "cutoff_radius",
+           "NeighbourList"]
+
+_NTAB = 8192
+
+
+@njit(cache=True)
+def rpy_FG(r, ai, aj, eta):
+    """Free-space RPY coefficients (F on I - rr, G on rr) for radii ai, aj (Zuk et al. 2014)."""
+    if r > ai + aj:
+        c = 1.0 / (8.0 * math.pi * eta * r)
+        s = (ai * ai + aj * aj) / (r * r)
+        return c * (1.0 + s / 3.0), c * (2.0 - 2.0 * s / 3.0)
+    if r > abs(ai - aj):
+        c = 1.0 / (6.0 * math.pi * eta * ai * aj)
+        d2 = (ai - aj) ** 2
+        r3 = 32.0 * r * r * r
+        A = (16.0 * r * r * r * (ai + aj) - (d2 + 3.0 * r * r) ** 2) / r3
+        B = 3.0 * (d2 - r * r) ** 2 / r3
+        return c * A, c * (A + B)
+    m = 1.0 / (6.0 * math.pi * eta * max(ai, aj))
+    return m, m
+
+
+def _spherical_parts(x):
+    """j0(x) - j1(x)/x and 2 j1(x)/x, with series near x = 0 (no cancellation)."""
+    x = np.asarray(x, dtype=float)
+    fa = np.empty_like(x)
+    ga = np.empty_like(x)
+    small = x < 0.2
+    xs = x[small]
+    x2 = xs * xs
+    j0 = 1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0)))
+    j1x = (1.0 - x2 / 10.0 * (1.0 - x2 / 28.0 * (1.0 - x2 / 54.0 * (1.0 - x2 / 88.0)))) / 3.0
+    fa[small] = j0 - j1x
+    ga[small] = 2.0 * j1x
+    xl = x[~small]
+    s, c = np.sin(xl), np.cos(xl)
+    j0 = s / xl
+    j1x = (s / xl - c) / (xl * xl)
+    fa[~small] = j0 - j1x
+    ga[~small] = 2.0 * j1x
+    return fa, ga
+
+
+def screened_FG(r, ai, aj, xi, eta=1.0):
+    """F_W(r), G_W(r): free-space transform of the screened wave kernel (radial quadrature)."""
+    r = np.atleast_1d(np.asarray(r, dtype=float))
+    kmax = 2.0 * xi * math.sqrt(46.0)          # Hs(kmax) < 1e-18
+    freq = float(np.max(np.abs(r))) + ai + aj
+    npan = int(math.ceil(kmax * freq / math.pi)) * 2 + 32
+    xg, wg = np.polynomial.legendre.leggauss(16)
+    edges = np.linspace(0.0, kmax, npan + 1)
+    half = 0.5 * (edges[1:] - edges[:-1])
+    k = ((edges[:-1] + half)[:, None] + half[:, None] * xg[None, :]).ravel()
+    w = (half[:, None] * wg[None, :]).ravel()
+    q = k * k / (4.0 * xi * xi)
+    phi = np.sinc(k * ai / math.pi) * np.sinc(k * aj / math.pi) * (1.0 + q) * np.exp(-q) / eta
+    pw = phi * w / (2.0 * math.pi ** 2)
+    F = np.empty_like(r)
+    G = np.empty_like(r)
+    chunk = max(1, 4_000_000 // k.size)
+    for i0 in range(0, r.size, chunk):
+        rr = np.abs(r[i0:i0 + chunk])
+        fa, ga = _spherical_parts(rr[:, None] * k[None, :])
+        F[i0:i0 + chunk] = fa @ pw
+        G[i0:i0 + chunk] = ga @ pw
+    return F, G
+
+
+def real_kernel_FG(r, ai, aj, xi, eta=1.0):
+    """The real-space PSE coefficients F, G at distances r (reference quality, numpy)."""
+    FW, GW = screened_FG(r, ai, aj, xi, eta)
+    FR = np.empty_like(FW)
+    GR = np.empty_like(GW)
+    for n, rn in enumerate(np.atleast_1d(r)):
+        FR[n], GR[n] = rpy_FG(float(rn), ai, aj, eta)
+    return FR - FW, GR - GW
+
+
+def cutoff_radius(xi, radii, tol, eta=1.0):
+    """Smallest r beyond which |F|, |G| of the real kernel stay below 0.3 tol mu0 (all pairs).
+
+    mu0 is that of the largest blob (the smallest self-mobility), so the test is conservative.
+    """
+    amax = max(radii)
+    thr = 0.3 * tol / (6.0 * math.pi * eta * amax)
+    rmax = 2.0 * amax + 12.0 / xi
+    r = np.linspace(0.0, rmax, 1200)
+    rc = 0.0
+    for ai in radii:
+        for aj in radii:
+            F, G = real_kernel_FG(r, ai, aj, xi, eta)
+            big = np.nonzero(np.maximum(np.abs(F), np.abs(G)) > thr)[0]
+            if big.size:
+                rc = max(rc, r[min(big[-1] + 1, r.size - 1)])
+    return rc
+
+
+class RealSpaceTable:
+    """Tabulated W_ij(r) for every pair of radius species, on [0, r_max] (uniform, cubic)."""
+
+    def __init__(self, radii, xi, r_max, eta=1.0, n=_NTAB):
+        self.radii = np.asarray(radii, dtype=float)
+        ns = self.radii.size
+        self.dr = r_max / (n - 1)
+        self.inv_dr = 1.0 / self.dr
+        r = (np.arange(n + 3) - 1.0) * self.dr       # one node below 0, two beyond r_max
+        self.F = np.empty((ns, ns, n + 3))
+        self.G = np.empty((ns, ns, n + 3))
+        for i in range(ns):
+            for j in range(i, ns):
+                F, G = screened_FG(r, self.radii[i], self.radii[j], xi, eta)
+                self.F[i, j] = self.F[j, i] = F
+                self.G[i, j] = self.G[j, i] = G
+        self.self_value = np.array([1.0 / (6.0 * math.pi * eta * a) - self.F[s, s, 1]
+                                    for s, a in enumerate(self.radii)])
+
+
+@njit(cache=True)
+def _table_FG(Ftab, Gtab, inv_dr, r):
+    t = r * inv_dr
+    k = int(t)
+    x = t - k
+    l0 = -x * (x - 1.0) * (x - 2.0) / 6.0
+    l1 = (x + 1.0) * (x - 1.0) * (x - 2.0) / 2.0
+    l2 = -(x + 1.0) * x * (x - 2.0) / 2.0
+    l3 = (x + 1.0) * x * (x - 1.0) / 6.0
+    F = l0 * Ftab[k] + l1 * Ftab[k + 1] + l2 * Ftab[k + 2] + l3 * Ftab[k + 3]
+    G = l0 * Gtab[k] + l1 * Gtab[k + 1] + l2 * Gtab[k + 2] + l3 * Gtab[k + 3]
+    return F, G
+
+
+@njit(cache=True)
+def _pair_coef(r, si, sj, radii, Ftab, Gtab, inv_dr, eta):
+    FR, GR = rpy_FG(r, radii[si], radii[sj], eta)
+    FW, GW = _table_FG(Ftab[si, sj], Gtab[si, sj], inv_dr, r)
+    return FR - FW, (GR - GW) - (FR - FW)
+
+
+@njit(parallel=True, cache=True)
+def _build(xt, gt, st, xs, ss, L, rc, nc, cstart, corder, radii, Ftab, Gtab, inv_dr, eta,
+           start, nbr, shift, cF, cD, fill):
+    """Count (fill=False) or fill (fill=True) the neighbour list of the targets xt."""
+    nt = xt.shape[0]
+    rc2 = rc * rc
+    nimg = int(math.ceil(rc / L)) + 1
+    for t in prange(nt):
+        n = 0
+        pos = start[t]
+        x0, y0, z0 = xt[t, 0], xt[t, 1], xt[t, 2]
+        if nc >= 3:
+            cx = min(int(x0 / L * nc), nc - 1)
+            cy = min(int(y0 / L * nc), nc - 1)
+            cz = min(int(z0 / L * nc), nc - 1)
+            for dx in range(-1, 2):
+                for dy in range(-1, 2):
+                    for dz in range(-1, 2):
+                        c = (((cx + dx) % nc) * nc + (cy + dy) % nc) * nc + (cz + dz) % nc
+                        for e in range(cstart[c], cstart[c + 1]):
+                            j = corder[e]
+                            if j == gt[t]:
+                                continue
+                            rx = x0 - xs[j, 0]
+                            ry = y0 - xs[j, 1]
+                            rz = z0 - xs[j, 2]
+                            sx = -round(rx / L)
+                            sy = -round(ry / L)
+                            sz = -round(rz / L)
+                            rx += sx * L
+                            ry += sy * L
+                            rz += sz * L
+                            r2 = rx * rx + ry * ry + rz * rz
+                            if r2 < rc2:
+                                if fill:
+                                    nbr[pos + n] = j
+                                    shift[pos + n, 0] = sx
+                                    shift[pos + n, 1] = sy
+                                    shift[pos + n, 2] = sz
+                                    F, D = _pair_coef(math.sqrt(r2), st[t], ss[j], radii, Ftab,
+                                                      Gtab, inv_dr, eta)
+                                    cF[pos + n] = F
+                                    cD[pos + n] = D
+                                n += 1
+        else:
+            for j in range(xs.shape[0]):
+                for sx in range(-nimg, nimg + 1):
+                    for sy in range(-nimg, nimg + 1):
+                        for sz in range(-nimg, nimg + 1):
+                            if j == gt[t] and sx == 0 and sy == 0 and sz == 0:
+                                continue
+                            rx = x0 - xs[j, 0] + sx * L
+                            ry = y0 - xs[j, 1] + sy * L
+                            rz = z0 - xs[j, 2] + sz * L
+                            r2 = rx * rx + ry * ry + rz * rz
+                            if r2 < rc2:
+                                if fill:
+                                    nbr[pos + n] = j
+                                    shift[pos + n, 0] = sx
+                                    shift[pos + n, 1] = sy
+                                    shift[pos + n, 2] = sz
+                                    F, D = _pair_coef(math.sqrt(r2), st[t], ss[j], radii, Ftab,
+                                                      Gtab, inv_dr, eta)
+                                    cF[pos + n] = F
+                                    cD[pos + n] = D
+                                n += 1
+        if not fill:
+            start[t + 1] = n
+
+
+@njit(parallel=True, cache=True)
+def _apply(xt, st, selfv, xs, fs, L, start, nbr, shift, cF, cD, ft, u):
+    for t in prange(xt.shape[0]):
+        s = selfv[st[t]]
+        ux = s * ft[t, 0]
+        uy = s * ft[t, 1]
+        uz = s * ft[t, 2]
+        for e in range(start[t], start[t + 1]):
+            j = nbr[e]
+            rx = xt[t, 0] - xs[j, 0] + shift[e, 0] * L
+            ry = xt[t, 1] - xs[j, 1] + shift[e, 1] * L
+            rz = xt[t, 2] - xs[j, 2] + shift[e, 2] * L
+            r2 = rx * rx + ry * ry + rz * rz
+            fx, fy, fz = fs[j, 0], fs[j, 1], fs[j, 2]
+            F = cF[e]
+            if r2 > 0.0:
+                proj = cD[e] * (rx * fx + ry * fy + rz * fz) / r2
+                ux += F * fx + proj * rx
+                uy += F * fy + proj * ry
+                uz += F * fz + proj * rz
+            else:
+                ux += F * fx
+                uy += F * fy
+                uz += F * fz
+        u[t, 0] = ux
+        u[t, 1] = uy
+        u[t, 2] = uz
+
+
+class NeighbourList:
+    """Pairs within r_c between target blobs (the ones this rank owns) and all source blobs.
+
+    ``build(xt, gt, st, xs, ss)``: targets xt (n_t, 3) with their indices gt into the sources and
+    species st; sources xs (n_s, 3) with species ss; positions wrapped into [0, L).
+    ``apply(fs)``: velocities (n_t, 3) of the targets from the source forces fs (n_s, 3),
+    self term included.
+    """
+
+    def __init__(self, table, L, rc, eta=1.0):
+        self.table, self.L, self.rc, self.eta = table, float(L), float(rc), float(eta)
+        nc = int(L // rc) if rc > 0 else 3
+        self.nc = nc if nc >= 3 else 1
+        self.n_pairs = 0
+
+    def build(self, xt, gt, st, xs, ss):
+        tb, nc, L = self.table, self.nc, self.L
+        self.xt, self.st, self.xs = xt, st.astype(np.int64), xs
+        ss = ss.astype(np.int64)
+        if nc >= 3:
+            cell = np.minimum((xs / L * nc).astype(np.int64), nc - 1)
+            cid = (cell[:, 0] * nc + cell[:, 1]) * nc + cell[:, 2]
+            corder = np.argsort(cid, kind="stable").astype(np.int64)
+            cstart = np.zeros(nc ** 3 + 1, dtype=np.int64)
+            np.cumsum(np.bincount(cid, minlength=nc ** 3), out=cstart[1:])
+        else:
+            corder = np.arange(xs.shape[0], dtype=np.int64)
+            cstart = np.array([0, xs.shape[0]], dtype=np.int64)
+        nt = xt.shape[0]
+        start = np.zeros(nt + 1, dtype=np.int64)
+        dummy_i = np.zeros(1, dtype=np.int32)
+        dummy_s = np.zeros((1, 3), dtype=np.int8)
+        dummy_f = np.zeros(1)
+        args = (xt, gt.astype(np.int64), self.st, xs, ss, L, self.rc, nc, cstart, corder,
+                tb.radii, tb.F, tb.G, tb.inv_dr, self.eta)
+        _build(*args, start, dummy_i, dummy_s, dummy_f, dummy_f, False)
+        np.cumsum(start, out=start)
+        npairs = int(start[-1])
+        self.start = start
+        self.nbr = np.empty(npairs, dtype=np.int32)
+        self.shift = np.empty((npairs, 3), dtype=np.int8)
+        self.cF = np.empty(npairs)
+        self.cD = np.empty(npairs)
+        _build(*args, start, self.nbr, self.shift, self.cF, self.cD, True)
+        self.n_pairs = npairs
+
+    def apply(self, ft, fs):
+        """ft: forces of the targets (for the self term), fs: forces of all sources."""
+        u = np.empty_like(ft)
+        _apply(self.xt, self.st, self.table.self_value, self.xs, fs, self.L, self.start,
+               self.nbr, self.shift, self.cF, self.cD, ft, u)
+        return u
+
+    @property
+    def nbytes(self):
+        return self.n_pairs * (4 + 3 + 16)

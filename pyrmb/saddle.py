@@ -1,0 +1,228 @@
+"""The mobility problem of rigid multiblobs (paper, eq. linear_system; DESIGN section 3):
+
+    [ M   -K ] [lambda]   [ 0 ]
+    [-K^T  0 ] [  U   ] = [-F ]
+
+M: blob mobility (shell Mat around a backend), K: rigid kinematics (AIJ), solved by KSP FGMRES
+under the options prefix ``mob_``, preconditioned by default with the body-block PC.
+PETSc objects are created once per layout; update() refreshes their values.
+"""
+import numpy as np
+from petsc4py import PETSc
+
+from . import preconditioners
+from .kinematics import KinematicsCSR
+from .quaternion import rotation_matrix
+
+__all__ = ["MobilityProblem", "SolverError"]
+
+#: Defaults of the mobility KSP (overridden by -mob_* options).
+DEFAULT_RTOL = 1e-6
+DEFAULT_RESTART = 60
+DEFAULT_MAX_IT = 1000
+#: Defaults written into the options database when -mob_pc_type fieldsplit is chosen and the
+#: sub-solvers are not given: the exact block inverses the Schur preconditioner is meant to use.
+FIELDSPLIT_DEFAULTS = {
+    "pc_fieldsplit_type": "schur",
+    "fieldsplit_0_ksp_type": "preonly",
+    "fieldsplit_0_pc_type": "python",
+    "fieldsplit_0_pc_python_type": "pyrmb.preconditioners.BlockDiagonalMobilityPC",
+    "fieldsplit_1_ksp_type": "preonly",
+    "fieldsplit_1_pc_type": "pbjacobi",
+}
+
+
+class SolverError(RuntimeError):
+    """The mobility solve did not converge (reason, iterations and residual in the message)."""
+
+
+class BlobMobilityMat:
+    """MATPYTHON context: y = M x on the locally owned blobs through a backend."""
+
+    def __init__(self, problem, backend):
+        self.problem = problem
+        self.backend = backend
+        self.event = PETSc.Log.Event("rmb_mobility_product")
+        self.n_products = 0
+
+    def mult(self, mat, x, y):
+        self.event.begin()
+        y.getArray()[:] = self.backend.apply(x.getArray(readonly=True).reshape(-1, 3)).ravel()
+        self.n_products += 1
+        self.event.end()
+
+
+class MobilityProblem:
+    """Saddle-point mobility solver for bodies laid out by a BodyLayout.
+
+    update(q, theta): new configuration of the local bodies (q (m,3), theta (m,4)).
+    solve(F) -> U: F (m,6) force/torque per local body -> U (m,6) (u, omega) per local body.
+    """
+
+    def __init__(self, layout, backend, prefix="mob_"):
+        self.layout = layout
+        self.backend = backend
+        comm = PETSc.COMM_WORLD if layout.comm.size == PETSc.COMM_WORLD.size else PETSc.Comm(layout.comm)
+        self.comm = comm
+        n, N = 3 * layout.n_local_blobs, 3 * layout.n_blobs
+        m, Mg = 6 * layout.n_local_bodies, 6 * layout.n_bodies
+        self.csr = KinematicsCSR(layout)
+        self.mat_ctx = BlobMobilityMat(self, backend)
+        self.M = PETSc.Mat().createPython(((n, N), (n, N)), self.mat_ctx, comm=comm)
+        self.M.setUp()
+        zK, zKT = np.zeros(len(self.csr.K_indices)), np.zeros(len(self.csr.KT_indices))
+        self.negK = PETSc.Mat().createAIJ(((n, N), (m, Mg)), csr=(self.csr.K_indptr, self.csr.K_indices, zK), comm=comm)
+        self.negKT = PETSc.Mat().createAIJ(((m, Mg), (n, N)), csr=(self.csr.KT_indptr, self.csr.KT_indices, zKT), comm=comm)
+        b0 = layout.body_range[0]
+        rows = np.arange(layout.n_local_bodies)
+        self.sp_indptr = np.arange(0, 36 * layout.n_local_bodies + 1, 6, dtype=PETSc.IntType)
+        self.sp_indices = (6 * (b0 + np.repeat(rows, 6))[:, None] + np.arange(6)).ravel().astype(PETSc.IntType)
+        zero_ip = np.arange(m + 1, dtype=PETSc.IntType)
+        zero_ix = (6 * b0 + np.arange(m)).astype(PETSc.IntType)
+        self.Z = PETSc.Mat().createAIJ(((m, Mg), (m, Mg)), csr=(zero_ip, zero_ix, np.zeros(m)), comm=comm)
+        self.Sp = PETSc.Mat().createAIJ(((m, Mg), (m, Mg)), bsize=6,
+                                        csr=(self.sp_indptr, self.sp_indices, np.zeros(len(self.sp_indices))), comm=comm)
+        self.nest = PETSc.Mat().createNest([[self.M, self.negK], [self.negKT, self.Z]], comm=comm)
+        self.x = PETSc.Vec().createNest([self.M.createVecRight(), self.Z.createVecRight()], comm=comm)
+        self.b = self.x.duplicate()
+        self.ksp = self._create_ksp(prefix)
+        self.R = None
+        self.event_update = PETSc.Log.Event("rmb_configuration_update")
+        self.event_pc = PETSc.Log.Event("rmb_preconditioner")
+        self.last = {}
+
+    # ----------------------------------------------------------------- KSP set-up
+    def _create_ksp(self, prefix):
+        ksp = PETSc.KSP().create(comm=self.comm)
+        ksp.setOptionsPrefix(prefix)
+        ksp.setOperators(self.nest)
+        ksp.setType("fgmres")
+        ksp.setGMRESRestart(DEFAULT_RESTART)
+        ksp.setTolerances(rtol=DEFAULT_RTOL, max_it=DEFAULT_MAX_IT)
+        ksp.setInitialGuessNonzero(True)
+        pc = ksp.getPC()
+        pc.setType("python")
+        pc.setPythonContext(preconditioners.BodyBlockPC())
+        ksp.setFromOptions()
+        if pc.getType() == "fieldsplit":
+            self._configure_fieldsplit(pc, prefix)
+        return ksp
+
+    def _configure_fieldsplit(self, pc, prefix):
+        opts = PETSc.Options(prefix)
+        for key, value in FIELDSPLIT_DEFAULTS.items():
+            if not opts.hasName(key):
+                opts.setValue(key, value)
+        pc.setFromOptions()
+        is_lambda, is_U = self.nest.getNestISs()[0]
+        pc.setFieldSplitIS(("0", is_lambda), ("1", is_U))
+        if opts.getString("pc_fieldsplit_type") == "schur":
+            pc.setFieldSplitSchurPreType(PETSc.PC.SchurPreType.USER, self.Sp)
+
+    # ----------------------------------------------------------------- configuration
+    def update(self, q, theta):
+        """New configuration of the local bodies: q (m,3) centres, theta (m,4) unit quaternions."""
+        self.event_update.begin()
+        lay = self.layout
+        self.q = np.asarray(q, dtype=float).reshape(-1, 3)
+        self.R = rotation_matrix(np.asarray(theta, dtype=float).reshape(-1, 4))
+        d = np.einsum("nij,nj->ni", self.R[lay.blob_body], lay.blob_ref)
+        self.r = self.q[lay.blob_body] + d
+        self.backend.update(self.r, lay.blob_radius)
+        vK, vKT = self.csr.values(d)
+        self.negK.setValuesCSR(self.csr.K_indptr, self.csr.K_indices, vK)
+        self.negK.assemble()
+        self.negKT.setValuesCSR(self.csr.KT_indptr, self.csr.KT_indices, vKT)
+        self.negKT.assemble()
+        self.Sp.setValuesCSR(self.sp_indptr, self.sp_indices, self._schur_blocks().ravel())
+        self.Sp.assemble()
+        self.M.assemble()
+        self.nest.assemble()
+        self.ksp.setOperators(self.nest)
+        self.event_update.end()
+
+    def _rotations6(self, bodies):
+        Q = np.zeros((len(bodies), 6, 6))
+        Q[:, :3, :3] = self.R[bodies]
+        Q[:, 3:, 3:] = self.R[bodies]
+        return Q
+
+    def _schur_blocks(self):
+        """Sp_p = -K_p^T M_p^-1 K_p = -Q_p N_ref^-1 Q_p^T (m, 6, 6)."""
+        out = np.zeros((self.layout.n_local_bodies, 6, 6))
+        for shape, bodies, _ in self.layout.groups:
+            Q = self._rotations6(bodies)
+            out[bodies] = -np.einsum("bij,jk,blk->bil", Q, shape.factors["Ninv"], Q)
+        return out
+
+    def split(self, vec, readonly=False):
+        """(blob part (n,3), body part (m,6)) local arrays of a saddle-system Vec (nest or not)."""
+        if vec.getType() == "nest":
+            a, b = vec.getNestSubVecs()
+            a, b = a.getArray(readonly=readonly), b.getArray(readonly=readonly)
+        else:  # a monolithic Vec of the MATNEST layout: local blob rows, then local body rows
+            arr = vec.getArray(readonly=readonly)
+            n = 3 * self.layout.n_local_blobs
+            a, b = arr[:n], arr[n:]
+        return a.reshape(-1, 3), b.reshape(-1, 6)
+
+    # ----------------------------------------------------------------- block inverses
+    def body_block_inverse(self, s, g, lam_out, U_out):
+        """Exact inverse of the per-body free-space saddle blocks (BodyBlockPC)."""
+        self.event_pc.begin()
+        s = s.reshape(-1, 3)
+        g = g.reshape(-1, 6)
+        lam_out = lam_out.reshape(-1, 3)
+        U_out = U_out.reshape(-1, 6)
+        for shape, bodies, blob_index in self.layout.groups:
+            f = shape.factors
+            R = self.R[bodies]                                            # (B,3,3)
+            sb = np.einsum("bji,bnj->bni", R, s[blob_index]).reshape(len(bodies), -1)   # R^T s
+            gb = g[bodies].reshape(-1, 2, 3)
+            gb = np.einsum("bji,bkj->bki", R, gb).reshape(-1, 6)         # Q^T g
+            lt = sb @ f["Minv"]                                          # M_ref^-1 s'
+            Ub = -(gb + sb @ f["W"]) @ f["N"]                            # -N (g' + K^T M^-1 s')
+            lb = lt + Ub @ f["W"].T                                      # M^-1 (s' + K U')
+            lam_out[blob_index] = np.einsum("bij,bnj->bni", R, lb.reshape(len(bodies), -1, 3))
+            U_out[bodies] = np.einsum("bij,bkj->bki", R, Ub.reshape(-1, 2, 3)).reshape(-1, 6)
+        self.event_pc.end()
+
+    def mobility_block_inverse(self, s, lam_out):
+        """lambda_p = R_p M_ref^-1 R_p^T s_p (BlockDiagonalMobilityPC)."""
+        self.event_pc.begin()
+        s = s.reshape(-1, 3)
+        lam_out = lam_out.reshape(-1, 3)
+        for shape, bodies, blob_index in self.layout.groups:
+            R = self.R[bodies]
+            sb = np.einsum("bji,bnj->bni", R, s[blob_index]).reshape(len(bodies), -1)
+            lb = sb @ shape.factors["Minv"]
+            lam_out[blob_index] = np.einsum("bij,bnj->bni", R, lb.reshape(len(bodies), -1, 3))
+        self.event_pc.end()
+
+    # ----------------------------------------------------------------- solve
+    def solve(self, F, zero_guess=False):
+        """Body velocities U (m,6) for force/torque F (m,6) on the local bodies."""
+        lam_b, U_b = self.split(self.b)
+        lam_b[:] = 0.0
+        U_b[:] = -np.asarray(F, dtype=float).reshape(-1, 6)
+        if zero_guess:
+            self.x.set(0.0)
+        products = self.mat_ctx.n_products
+        self.ksp.solve(self.b, self.x)
+        reason = self.ksp.getConvergedReason()
+        its = self.ksp.getIterationNumber()
+        res = self.ksp.getResidualNorm()
+        self.last = {"iterations": its, "residual": res, "reason": reason,
+                     "products": self.mat_ctx.n_products - products}
+        if reason < 0:
+            names = {v: k for k, v in vars(PETSc.KSP.ConvergedReason).items() if isinstance(v, int)}
+            raise SolverError(f"mobility KSP diverged: reason {names.get(reason, reason)} after {its} "
+                              f"iterations, last residual norm {res:.3e} (see -mob_ksp_monitor; try "
+                              "-mob_ksp_max_it, -mob_ksp_gmres_restart or another solvers/*.opts preset)")
+        lam, U = self.split(self.x, readonly=True)
+        self.lam = lam.copy()
+        return U.copy()
+
+    def destroy(self):
+        for obj in (self.ksp, self.nest, self.M, self.negK, self.negKT, self.Z, self.Sp, self.x, self.b):
+            obj.destroy()

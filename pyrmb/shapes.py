@@ -1,0 +1,208 @@
+"""Body models: blob positions in the body frame and the per-shape factors of the preconditioner.
+
+Built-in shapes (DESIGN section 2; lengths in units of R, the volume-equivalent sphere radius):
+  sphere42   icosahedron refined once (42 vertices on a sphere of radius RG_SPHERE42), a = s/2
+  cube125    5x5x5 filled lattice, spacing 2a, a = A_CUBE125 (the paper's table 1)
+  cube125h5  5x5x5 filled lattice, spacing h/5, a = A_CUBE125 (the other reading of the paper)
+Any other name is a vertex file (first line ``N [s]``, then N lines ``x y z``; the RMB format).
+"""
+from dataclasses import dataclass, field
+from functools import cached_property
+import os
+
+import numpy as np
+import scipy.linalg
+
+from .errors import UserError
+from .rpy import rpy_matrix
+
+__all__ = ["Shape", "load_shape", "BUILTIN_SHAPES", "parse_species", "CUBE_SIDE"]
+
+#: Radius of the 42-blob sphere shell giving translational hydrodynamic radius 1 (RMB literature).
+RG_SPHERE42 = 0.8912656
+#: Blob radius of the 125-blob cube, the paper's table 1 (r_c).
+A_CUBE125 = 0.1746
+#: Side of the cube with the volume of the unit sphere, h = (4 pi/3)^(1/3).
+CUBE_SIDE = (4.0 * np.pi / 3.0) ** (1.0 / 3.0)
+#: Volume of the unit sphere: the volume of every built-in body (R = 1).
+UNIT_VOLUME = 4.0 * np.pi / 3.0
+
+
+def icosphere42(radius):
+    """42 points: icosahedron vertices plus its 30 edge midpoints, projected to the sphere."""
+    g = (1.0 + np.sqrt(5.0)) / 2.0
+    v = []
+    for s1 in (-1.0, 1.0):
+        for s2 in (-1.0, 1.0):
+            v += [(0.0, s1, s2 * g), (s1, s2 * g, 0.0), (s2 * g, 0.0, s1)]
+    v = np.array(v)
+    v /= np.linalg.norm(v, axis=1)[:, None]
+    d = np.linalg.norm(v[:, None] - v[None], axis=-1)
+    edge = d[d > 1e-12].min()
+    i, j = np.nonzero(np.triu(np.abs(d - edge) < 1e-9))
+    mid = 0.5 * (v[i] + v[j])
+    mid /= np.linalg.norm(mid, axis=1)[:, None]
+    return radius * np.vstack([v, mid])
+
+
+def cube_lattice(n, spacing):
+    """n^3 filled cubic lattice with the given spacing, centred at 0."""
+    x = (np.arange(n) - (n - 1) / 2.0) * spacing
+    X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
+    return np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
+
+
+def min_distance(r):
+    d = np.linalg.norm(r[:, None] - r[None], axis=-1)
+    return d[~np.eye(len(r), dtype=bool)].min()
+
+
+def body_kinematics(r):
+    """K of a body with blob offsets r (n,3): K U = u + omega x r per blob, shape (3n, 6)."""
+    n = len(r)
+    K = np.zeros((n, 3, 6))
+    K[:, :, :3] = np.eye(3)
+    # omega x r = -[r]_x omega
+    K[:, 0, 4], K[:, 0, 5] = r[:, 2], -r[:, 1]
+    K[:, 1, 3], K[:, 1, 5] = -r[:, 2], r[:, 0]
+    K[:, 2, 3], K[:, 2, 4] = r[:, 1], -r[:, 0]
+    return K.reshape(3 * n, 6)
+
+
+@dataclass(frozen=True, eq=False)
+class Shape:
+    """A rigid multiblob body model in its body frame (centroid at 0).
+
+    name: shape name; r_ref (n,3) blob offsets; a: blob radius; volume: body volume (MC, phi);
+    kind: 'sphere', 'cube' or 'generic' (hard-particle geometry used by the Monte Carlo);
+    size: radius (sphere), side (cube) or circumradius + a (generic); eta: viscosity.
+    """
+    name: str
+    r_ref: np.ndarray
+    a: float
+    volume: float
+    kind: str
+    size: float
+    eta: float = 1.0
+    source: str = "builtin"
+
+    @property
+    def n_blobs(self):
+        return len(self.r_ref)
+
+    @cached_property
+    def K_ref(self):
+        """(3n, 6) body-frame kinematic matrix."""
+        return body_kinematics(self.r_ref)
+
+    @cached_property
+    def factors(self):
+        """Body-frame factors of the free-space self-mobility (DESIGN section 2).
+
+        Minv = M_ref^-1 (3n,3n) from its Cholesky factor; W = Minv K_ref (3n,6);
+        N_ref = (K_ref^T Minv K_ref)^-1 (6,6), the free-space body mobility.
+        """
+        M = rpy_matrix(self.r_ref, self.a, self.eta)
+        chol = scipy.linalg.cho_factor(M)
+        Minv = scipy.linalg.cho_solve(chol, np.eye(len(M)))
+        Minv = 0.5 * (Minv + Minv.T)
+        W = Minv @ self.K_ref
+        Ninv = self.K_ref.T @ W
+        N = np.linalg.inv(0.5 * (Ninv + Ninv.T))
+        return {"Minv": Minv, "W": W, "N": 0.5 * (N + N.T), "Ninv": 0.5 * (Ninv + Ninv.T)}
+
+    @property
+    def body_mobility(self):
+        """(6,6) free-space mobility N_ref of the lone body (body frame)."""
+        return self.factors["N"]
+
+    @property
+    def translational_radius(self):
+        """R_h = 1 / (6 pi eta <N_tt>), <.> the mean of the diagonal."""
+        return 1.0 / (6.0 * np.pi * self.eta * np.trace(self.body_mobility[:3, :3]) / 3.0)
+
+    @property
+    def rotational_radius(self):
+        """R_r = (8 pi eta <N_rr>)^(-1/3)."""
+        return (8.0 * np.pi * self.eta * np.trace(self.body_mobility[3:, 3:]) / 3.0) ** (-1.0 / 3.0)
+
+    def describe(self):
+        return dict(name=self.name, n_blobs=self.n_blobs, a=self.a, volume=self.volume,
+                    kind=self.kind, source=self.source)
+
+
+def _sphere42(eta):
+    r = icosphere42(RG_SPHERE42)
+    return Shape("sphere42", r, 0.5 * min_distance(r), UNIT_VOLUME, "sphere", 1.0, eta)
+
+
+def _cube125(eta):
+    r = cube_lattice(5, 2.0 * A_CUBE125)
+    return Shape("cube125", r, A_CUBE125, UNIT_VOLUME, "cube", CUBE_SIDE, eta)
+
+
+def _cube125h5(eta):
+    r = cube_lattice(5, CUBE_SIDE / 5.0)
+    return Shape("cube125h5", r, A_CUBE125, UNIT_VOLUME, "cube", CUBE_SIDE, eta)
+
+
+BUILTIN_SHAPES = {"sphere42": _sphere42, "cube125": _cube125, "cube125h5": _cube125h5}
+
+
+def read_vertex_file(path, blob_radius=0.0, eta=1.0, volume=UNIT_VOLUME):
+    """Shape from a vertex file: line 1 ``N [s]``, then N lines ``x y z`` (body frame).
+
+    The blob radius is `blob_radius` if > 0, else s/2, else half the minimum blob distance.
+    The offsets are re-centred on their centroid.
+    """
+    if not os.path.isfile(path):
+        raise UserError(f"vertex file '{path}' does not exist (shapes are one of "
+                        f"{', '.join(BUILTIN_SHAPES)} or a vertex file)")
+    with open(path) as fh:
+        lines = [ln.split("#")[0].split() for ln in fh]
+    lines = [ln for ln in lines if ln]
+    try:
+        n = int(lines[0][0])
+        s = float(lines[0][1]) if len(lines[0]) > 1 else 0.0
+        r = np.array([[float(x) for x in ln[:3]] for ln in lines[1:1 + n]])
+    except (ValueError, IndexError) as exc:
+        raise UserError(f"vertex file '{path}': malformed ({exc}); expected 'N [s]' then N lines 'x y z'")
+    if n < 1 or r.shape != (n, 3):
+        raise UserError(f"vertex file '{path}': header says {n} blobs, found {len(r)} lines of 3 numbers")
+    r -= r.mean(axis=0)
+    a = blob_radius if blob_radius > 0 else (0.5 * s if s > 0 else (0.5 * min_distance(r) if n > 1 else 0.0))
+    if a <= 0:
+        raise UserError(f"vertex file '{path}': give the blob radius with -rmb_blob_radius "
+                        "(single blob and no spacing s in the header)")
+    circ = float(np.linalg.norm(r, axis=1).max()) + a
+    name = os.path.splitext(os.path.basename(path))[0]
+    return Shape(name, r, a, volume, "generic", circ, eta, source=os.path.abspath(path))
+
+
+def load_shape(name, blob_radius=0.0, eta=1.0, base_dir="."):
+    """A built-in shape by name, or a vertex file path (relative to base_dir)."""
+    if name in BUILTIN_SHAPES:
+        return BUILTIN_SHAPES[name](eta)
+    if not (name.endswith(".vertex") or os.sep in name or os.path.exists(os.path.join(base_dir, name))):
+        raise UserError(f"unknown shape '{name}': use one of {', '.join(BUILTIN_SHAPES)} "
+                        "or the path of a vertex file")
+    return read_vertex_file(os.path.join(base_dir, name), blob_radius, eta)
+
+
+def parse_species(spec, blob_radius=0.0, eta=1.0):
+    """'-rmb_shapes sphere42:75,cube125:75' -> ([Shape...], [count...])."""
+    shapes, counts = [], []
+    for item in spec.split(","):
+        item = item.strip()
+        name, sep, count = item.rpartition(":")
+        if not sep:
+            raise UserError(f"-rmb_shapes '{spec}': item '{item}' must be SHAPE:COUNT")
+        try:
+            c = int(count)
+        except ValueError:
+            raise UserError(f"-rmb_shapes '{spec}': count '{count}' is not an integer")
+        if c < 1:
+            raise UserError(f"-rmb_shapes '{spec}': count {c} must be >= 1")
+        shapes.append(load_shape(name, blob_radius, eta))
+        counts.append(c)
+    return shapes, counts
