@@ -10,11 +10,13 @@ cube of side L, minimum image.  A generic body is packed as the hard sphere of a
 
 How a state is reached:
 - dilute (phi <= LATTICE_PHI): random sequential insertion (random centre and orientation), then MC;
-- dense, or when insertion stalls: a simple cubic, bcc or fcc lattice filled to the count with the
-  species shuffled over randomly chosen sites; cubes get random orientations where they fit and
-  stay aligned elsewhere.  If the lattice does not fit in the target box, it is built in a larger
-  box and compressed: MC sweeps alternate with the largest uniform rescaling of the centres that
-  creates no overlap (found by bisection), until the box has side L;
+- dense, or when insertion stalls: a simple cubic, bcc or fcc lattice (the one needing the least
+  room) filled to the count, the species shuffled over randomly chosen sites; cubes get random
+  orientations where they fit and stay aligned elsewhere.  Above MELT_PHI (0.4 for spheres, 0.3
+  with cubes), or if the lattice does not fit, it is built in a larger box, melted by MELT_SWEEPS
+  sweeps and compressed: one MC sweep alternates with a uniform rescaling of the centres by 70 %
+  of the largest overlap-free step (the exact critical scale of every pair: for two cubes of fixed
+  orientation min over the 15 axes of r_n / |d.n|), until the box has side L;
 - then `sweeps` MC sweeps at the target density: translations (uniform in a cube of half-side
   `step`) and, for cubes, rotations (left-multiplication by a rotation about a uniform axis by an
   angle uniform in [-rot_step, rot_step]); both proposals are symmetric.  During the first half of
@@ -40,10 +42,15 @@ __all__ = ["HardShape", "Packing", "HardParticleMC", "equilibrium_configuration"
            "box_side", "CUBE_SIDE", "PHI_MAX", "MIN_IMAGE_FACTOR"]
 
 CUBE_SIDE = (4.0 * math.pi / 3.0) ** (1.0 / 3.0)
-#: Allowed volume fractions (0, PHI_MAX]; denser states may still fail with "beyond what MC reaches".
+#: Allowed volume fractions (0, PHI_MAX]; a denser state than MC reaches is also a UserError.
 PHI_MAX = 0.55
 #: Above this phi the MC starts from a lattice instead of random insertion.
 LATTICE_PHI = 0.3
+#: Denser states are reached from a lattice melted at this phi and compressed (an sc lattice of
+#: spheres at phi 0.5 stays caged for thousands of sweeps, and aligned cubes above phi 0.3 keep
+#: their common orientation); MELT_SWEEPS sweeps melt it before compressing.
+MELT_PHI = {"sphere": 0.4, "cube": 0.3}
+MELT_SWEEPS = 100
 TARGET_ACCEPTANCE = 0.4
 #: The minimum image is exact for overlaps only if L > MIN_IMAGE_FACTOR * (largest circumradius).
 MIN_IMAGE_FACTOR = 4.0
@@ -90,7 +97,7 @@ class HardShape:
         return self.size if self.kind == "sphere" else 0.5 * self.size
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Packing:
     """An equilibrated configuration.  q (M, 3) in [0, L)^3, theta (M, 4) unit (w, x, y, z)
     (uniformly random for spheres), species (M,) indices into `shapes`."""
@@ -101,9 +108,9 @@ class Packing:
     L: float
     phi: float
     seed: int
-    start: str                    # 'insertion', 'lattice' or 'lattice+compression'
+    start: str                    # 'insertion', 'sc lattice', 'fcc lattice at phi 0.3 + compression'
     sweeps: int                   # MC sweeps at the target density
-    compression_sweeps: int       # MC sweeps spent compressing (0 if none)
+    compression_sweeps: int       # MC sweeps spent melting and compressing (0 if none)
     acceptance: float             # translation acceptance, frozen-step part
     rotation_acceptance: float    # rotation acceptance (nan without cubes)
     step: float                   # final translation step (half-side of the proposal cube)
@@ -148,18 +155,17 @@ def _rot_from_quat(t, R):
 
 
 @numba.njit(cache=True)
-def _sat_separation(d, A, B, ea, eb):
-    """Separating-axis test of two cubes (half-sides ea, eb, rotation matrices A, B whose columns
-    are the body axes, centre offset d = c_B - c_A).  Returns the largest separation of the
-    projections over the 15 axes, normalised by the axis length: > 0 means disjoint (and is a lower
-    bound of the distance), <= 0 means overlapping."""
-    C = np.empty((3, 3))
-    Ca = np.empty((3, 3))
-    t = np.empty(3)
+def _sat_separation(d, R, ia, ib, ea, eb, C, Ca, t):
+    """Separating-axis test of two cubes (half-sides ea, eb, rotation matrices A = R[ia],
+    B = R[ib] whose columns are the body axes, centre offset d = c_B - c_A).  Returns the largest
+    separation of the projections over the 15 axes, normalised by the axis length: > 0 means
+    disjoint (and is a lower bound of the distance), <= 0 means overlapping.  C, Ca (3, 3) and
+    t (3) are work arrays."""
     for k in range(3):
-        t[k] = A[0, k] * d[0] + A[1, k] * d[1] + A[2, k] * d[2]
+        t[k] = R[ia, 0, k] * d[0] + R[ia, 1, k] * d[1] + R[ia, 2, k] * d[2]
         for m in range(3):
-            C[k, m] = A[0, k] * B[0, m] + A[1, k] * B[1, m] + A[2, k] * B[2, m]
+            C[k, m] = (R[ia, 0, k] * R[ib, 0, m] + R[ia, 1, k] * R[ib, 1, m]
+                       + R[ia, 2, k] * R[ib, 2, m])
             Ca[k, m] = abs(C[k, m]) + _EPS
     best = -1e300
     for k in range(3):                                       # faces of A
@@ -185,13 +191,13 @@ def _sat_separation(d, A, B, ea, eb):
 
 
 @numba.njit(cache=True)
-def _sphere_cube_gap(d, B, r, e):
-    """Distance from a sphere (radius r) to a cube (half-side e, axes B) minus r, where d is the
+def _sphere_cube_gap(d, R, ib, r, e):
+    """Distance from a sphere (radius r) to a cube (half-side e, axes R[ib]) minus r, where d is the
     sphere centre minus the cube centre (negative: overlap; inside the cube: -r - depth)."""
     dist2 = 0.0
     inside = 1e300
     for m in range(3):
-        x = B[0, m] * d[0] + B[1, m] * d[1] + B[2, m] * d[2]
+        x = R[ib, 0, m] * d[0] + R[ib, 1, m] * d[1] + R[ib, 2, m] * d[2]
         ax = abs(x)
         if ax > e:
             dist2 += (ax - e) ** 2
@@ -202,31 +208,41 @@ def _sphere_cube_gap(d, B, r, e):
 
 
 @numba.njit(cache=True)
-def _pair_gap(i, j, q, R, kind, half, circ, L, exact):
+def _work():
+    """Work arrays of _pair_gap: d (3), t (3), C (3, 3), Ca (3, 3)."""
+    return np.empty(3), np.empty(3), np.empty((3, 3)), np.empty((3, 3))
+
+
+@numba.njit(cache=True)
+def _pair_gap(i, j, q, R, kind, half, circ, L, exact, d, t, C, Ca):
     """Separation of particles i and j (minimum image): > 0 disjoint, <= 0 overlapping.  Pairs
-    farther apart than the sum of circumradii return the centre-distance bound unless `exact`."""
-    d = np.empty(3)
-    r2 = 0.0
-    for k in range(3):
-        x = q[j, k] - q[i, k]
-        x -= L * np.rint(x / L)
-        d[k] = x
-        r2 += x * x
+    farther apart than the sum of circumradii return the centre-distance bound unless `exact`.
+    d, t, C, Ca are work arrays (from _work)."""
+    dx = q[j, 0] - q[i, 0]
+    dy = q[j, 1] - q[i, 1]
+    dz = q[j, 2] - q[i, 2]
+    dx -= L * math.floor(dx / L + 0.5)
+    dy -= L * math.floor(dy / L + 0.5)
+    dz -= L * math.floor(dz / L + 0.5)
+    r2 = dx * dx + dy * dy + dz * dz
+    reach = circ[i] + circ[j]
+    if r2 >= reach * reach and not exact:
+        return 1.0
     rr = math.sqrt(r2)
-    far = rr - circ[i] - circ[j]
-    if far >= 0.0 and not exact:
-        return far
     ki = kind[i]
     kj = kind[j]
     if ki == _SPHERE and kj == _SPHERE:
         return rr - half[i] - half[j]
+    d[0] = dx
+    d[1] = dy
+    d[2] = dz
     if ki == _CUBE and kj == _CUBE:
-        return _sat_separation(d, R[i], R[j], half[i], half[j])
+        return _sat_separation(d, R, i, j, half[i], half[j], C, Ca, t)
     if ki == _SPHERE:                   # d = c_cube - c_sphere
         for k in range(3):
             d[k] = -d[k]
-        return _sphere_cube_gap(d, R[j], half[i], half[j])
-    return _sphere_cube_gap(d, R[i], half[j], half[i])
+        return _sphere_cube_gap(d, R, j, half[i], half[j])
+    return _sphere_cube_gap(d, R, i, half[j], half[i])
 
 
 @numba.njit(cache=True)
@@ -235,13 +251,101 @@ def _overlap_pairs_brute(q, R, kind, half, circ, L):
     n = q.shape[0]
     out = []
     gmin = 1e300
+    d, t, C, Ca = _work()
     for i in range(n):
         for j in range(i + 1, n):
-            g = _pair_gap(i, j, q, R, kind, half, circ, L, True)
+            g = _pair_gap(i, j, q, R, kind, half, circ, L, True, d, t, C, Ca)
             if g <= 0.0:
                 out.append((i, j))
             gmin = min(gmin, g)
     return out, gmin
+
+
+@numba.njit(cache=True)
+def _sphere_cube_critical(d, R, ib, r, e):
+    """Largest s with the sphere at s d (relative to the cube centre) overlapping the cube."""
+    lo = 0.0
+    nd = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
+    hi = (math.sqrt(3.0) * e + r) / nd
+    p = np.empty(3)
+    for _ in range(45):
+        mid = 0.5 * (lo + hi)
+        for k in range(3):
+            p[k] = mid * d[k]
+        if _sphere_cube_gap(p, R, ib, r, e) <= 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+@numba.njit(cache=True)
+def _cube_cube_critical(d, R, ia, ib, ea, eb, C, Ca, t):
+    """Largest s with cubes at centre offset s d overlapping, orientations fixed: along each of
+    the 15 axes n the projections separate iff s |d.n| > r_n, so it is min_n r_n / |d.n|."""
+    for k in range(3):
+        t[k] = R[ia, 0, k] * d[0] + R[ia, 1, k] * d[1] + R[ia, 2, k] * d[2]
+        for m in range(3):
+            C[k, m] = (R[ia, 0, k] * R[ib, 0, m] + R[ia, 1, k] * R[ib, 1, m]
+                       + R[ia, 2, k] * R[ib, 2, m])
+            Ca[k, m] = abs(C[k, m]) + _EPS
+    best = 1e300
+    for k in range(3):
+        p = abs(t[k])
+        if p > 0:
+            best = min(best, (ea + eb * (Ca[k, 0] + Ca[k, 1] + Ca[k, 2])) / p)
+    for m in range(3):
+        p = abs(t[0] * C[0, m] + t[1] * C[1, m] + t[2] * C[2, m])
+        if p > 0:
+            best = min(best, (ea * (Ca[0, m] + Ca[1, m] + Ca[2, m]) + eb) / p)
+    for i in range(3):
+        i1 = (i + 1) % 3
+        i2 = (i + 2) % 3
+        for j in range(3):
+            if 1.0 - C[i, j] * C[i, j] <= 1e-12:
+                continue
+            j1 = (j + 1) % 3
+            j2 = (j + 2) % 3
+            p = abs(t[i2] * C[i1, j] - t[i1] * C[i2, j])
+            if p > 0:
+                r = ea * (Ca[i2, j] + Ca[i1, j]) + eb * (Ca[i, j2] + Ca[i, j1])
+                best = min(best, r / p)
+    return best
+
+
+@numba.njit(cache=True)
+def _critical_scale(q, R, kind, half, circ, L, s_min):
+    """Largest factor s >= s_min at which rescaling all centres (and L) by s makes some pair
+    overlap (all pairs, orientations fixed); s_min if no pair overlaps down to s_min."""
+    n = q.shape[0]
+    d = np.empty(3)
+    t = np.empty(3)
+    C = np.empty((3, 3))
+    Ca = np.empty((3, 3))
+    worst = s_min
+    for i in range(n):
+        for j in range(i + 1, n):
+            r2 = 0.0
+            for k in range(3):
+                x = q[j, k] - q[i, k]
+                x -= L * np.rint(x / L)
+                d[k] = x
+                r2 += x * x
+            rr = math.sqrt(r2)
+            if rr * s_min >= circ[i] + circ[j]:
+                continue
+            if kind[i] == _SPHERE and kind[j] == _SPHERE:
+                sc = (half[i] + half[j]) / rr
+            elif kind[i] == _CUBE and kind[j] == _CUBE:
+                sc = _cube_cube_critical(d, R, i, j, half[i], half[j], C, Ca, t)
+            elif kind[i] == _SPHERE:
+                for k in range(3):
+                    d[k] = -d[k]
+                sc = _sphere_cube_critical(d, R, j, half[i], half[j])
+            else:
+                sc = _sphere_cube_critical(d, R, i, half[j], half[i])
+            worst = max(worst, sc)
+    return worst
 
 
 # ------------------------------------------------------------------ cell list and MC kernels
@@ -279,30 +383,30 @@ def _build_cells(q, L, nc, cap):
 
 
 @numba.njit(cache=True)
-def _offsets(nc):
-    if nc == 1:
-        return np.array([0])
-    if nc == 2:
-        return np.array([0, 1])
-    return np.array([-1, 0, 1])
-
-
-@numba.njit(cache=True)
-def _collides(i, q, R, kind, half, circ, L, nc, members, count):
-    """Does particle i (at its current q, R) overlap any other particle?"""
-    off = _offsets(nc)
-    cx = np.empty(3, dtype=np.int64)
+def _collides(i, q, R, kind, half, circ, L, nc, members, count, d, t, C, Ca):
+    """Does particle i (at its current q, R) overlap any other particle?  d..Ca: _work()."""
+    lo = -1 if nc >= 3 else 0
+    hi = 1 if nc >= 2 else 0
+    c0 = 0
+    c1 = 0
+    c2 = 0
     for k in range(3):
         y = q[i, k] - L * math.floor(q[i, k] / L)
-        c = int(y / L * nc)
-        cx[k] = min(c, nc - 1)
-    for a in off:
-        for b in off:
-            for g in off:
-                c = (((cx[0] + a) % nc) * nc + (cx[1] + b) % nc) * nc + (cx[2] + g) % nc
+        c = min(int(y / L * nc), nc - 1)
+        if k == 0:
+            c0 = c
+        elif k == 1:
+            c1 = c
+        else:
+            c2 = c
+    for a in range(lo, hi + 1):
+        for b in range(lo, hi + 1):
+            for g in range(lo, hi + 1):
+                c = (((c0 + a) % nc) * nc + (c1 + b) % nc) * nc + (c2 + g) % nc
                 for p in range(count[c]):
                     j = members[c, p]
-                    if j != i and _pair_gap(i, j, q, R, kind, half, circ, L, False) <= 0.0:
+                    if j != i and _pair_gap(i, j, q, R, kind, half, circ, L, False,
+                                            d, t, C, Ca) <= 0.0:
                         return True
     return False
 
@@ -312,8 +416,9 @@ def _any_overlap_cells(q, R, kind, half, circ, L, nc, cap):
     members, count, cell_of = _build_cells(q, L, nc, cap)
     if count[0] < 0:
         return True
+    d, t, C, Ca = _work()
     for i in range(q.shape[0]):
-        if _collides(i, q, R, kind, half, circ, L, nc, members, count):
+        if _collides(i, q, R, kind, half, circ, L, nc, members, count, d, t, C, Ca):
             return True
     return False
 
@@ -328,6 +433,7 @@ def _mc_moves(q, theta, R, disp, kind, half, circ, L, nc, members, count, cell_o
     old_t = np.empty(4)
     old_R = np.empty((3, 3))
     nt = np.empty(4)
+    d, t, C, Ca = _work()
     for s in range(pick.shape[0]):
         i = pick[s]
         rotate = kind[i] == _CUBE and u[s, 0] < 0.5
@@ -357,7 +463,7 @@ def _mc_moves(q, theta, R, disp, kind, half, circ, L, nc, members, count, cell_o
                 x = old_q[k] + step * (2.0 * u[s, 1 + k] - 1.0)
                 q[i, k] = x - L * math.floor(x / L)
             tally[0] += 1
-        if _collides(i, q, R, kind, half, circ, L, nc, members, count):
+        if _collides(i, q, R, kind, half, circ, L, nc, members, count, d, t, C, Ca):
             q[i] = old_q
             theta[i] = old_t
             R[i] = old_R
@@ -457,30 +563,30 @@ class HardParticleMC:
         nc, cap = _cell_grid(L, self.circ, self.half, self.n)
         return _any_overlap_cells(q, self.R, self.kind, self.half, self.circ, L, nc, cap)
 
-    def compress(self, L_target, max_cycles=4000, sweeps_per_cycle=1, bisections=10):
-        """Shrink the box to L_target by alternating MC sweeps with the largest overlap-free uniform
-        rescaling of the centres.  Returns the number of sweeps used; raises RuntimeError if the
-        box has not reached L_target after max_cycles."""
+    def compress(self, L_target, max_cycles=20000, margin=0.7, window=500, min_progress=1e-4):
+        """Shrink the box to L_target: each cycle rescales the centres uniformly by the largest
+        factor that keeps the fraction `margin` of the tightest pair's room (the exact critical
+        scale of every pair, `_critical_scale`), then runs one adapting MC sweep.  Returns the
+        number of sweeps used; RuntimeError if L_target is not reached after max_cycles or if L
+        shrank by less than the fraction min_progress over the last `window` cycles (jammed)."""
         used = 0
+        history = []
         for _ in range(max_cycles):
-            if self.L <= L_target:
-                return used
+            history.append(self.L)
+            if len(history) > window and history[-window - 1] - self.L < min_progress * self.L:
+                break
             s_t = L_target / self.L
-            if not self.any_overlap(self.q * s_t, L_target):
+            if s_t >= 1.0:
+                return used
+            s_c = _critical_scale(self.q, self.R, self.kind, self.half, self.circ, self.L, s_t)
+            if s_c < s_t:
                 self.set_box(self.q * s_t, L_target)
                 return used
-            lo, hi = s_t, 1.0
-            for _ in range(bisections):
-                mid = 0.5 * (lo + hi)
-                if self.any_overlap(self.q * mid, self.L * mid):
-                    lo = mid
-                else:
-                    hi = mid
-            s = 1.0 - 0.7 * (1.0 - hi)             # keep part of the gap so particles can move
+            s = 1.0 - margin * (1.0 - s_c)
             if s < 1.0:
                 self.set_box(self.q * s, self.L * s)
-            self.adapt(sweeps_per_cycle, block=sweeps_per_cycle)
-            used += sweeps_per_cycle
+            self.adapt(1, block=1)
+            used += 1
         raise RuntimeError(f"compression stalled at L = {self.L:.6g} (target {L_target:.6g})")
 
 
@@ -491,7 +597,7 @@ def _factor(acc, target):
 def _cell_grid(L, circ, half, n):
     """Cells per side (cell side >= the largest sum of circumradii) and a safe cell capacity."""
     reach = 2.0 * float(np.max(circ))
-    nc = max(1, int(L / reach))
+    nc = max(1, min(int(L / reach), int(round((4 * n + 27) ** (1.0 / 3.0)))))  # dilute: few cells
     c = L / nc
     rin = float(np.min(half))                 # inscribed-sphere radius (half-side for cubes)
     cap = int((c + 2 * rin) ** 3 / (4.0 / 3.0 * math.pi * rin ** 3)) + 4
@@ -547,7 +653,7 @@ def _lattice_state(shapes, species, L, rng):
             continue
         old = R[i].copy()
         R[i] = quaternion.rotation_matrix(trial[i])
-        if _collides(i, q, R, kind, half, circ, Lg, nc, members, count):
+        if _collides(i, q, R, kind, half, circ, Lg, nc, members, count, *_work()):
             R[i] = old
         else:
             theta[i] = trial[i]
@@ -604,9 +710,10 @@ def _insertion_state(shapes, species, L, rng, attempts=20000):
 
 @numba.njit(cache=True)
 def _first_free(i, cand, q, R, kind, half, circ, L, nc, members, count):
+    d, t, C, Ca = _work()
     for k in range(cand.shape[0]):
         q[i] = cand[k]
-        if not _collides(i, q, R, kind, half, circ, L, nc, members, count):
+        if not _collides(i, q, R, kind, half, circ, L, nc, members, count, d, t, C, Ca):
             return k
     return -1
 
@@ -618,11 +725,13 @@ def _describe(shapes, counts):
     return " + ".join(f"{c} {s.kind}s" for s, c in zip(shapes, counts) if c)
 
 
-def equilibrium_configuration(shapes, counts, L, seed, sweeps=300, phi_option="-rmb_phi"):
+def equilibrium_configuration(shapes, counts, L, seed, sweeps=300, max_compression_sweeps=20000,
+                              phi_option="-rmb_phi"):
     """Equilibrium configuration of counts[k] hard particles shapes[k] in a periodic box of side L.
 
     shapes: list of HardShape; counts: list of ints (same length); L: box side; seed: int;
-    sweeps: MC sweeps at the target density (half adapting the steps, half with frozen steps).
+    sweeps: MC sweeps at the target density (half adapting the steps, half with frozen steps);
+    max_compression_sweeps: budget of the compression of dense states (see HardParticleMC.compress).
     Returns a Packing.  Raises UserError (naming `phi_option`) if phi is outside (0, PHI_MAX], if
     the box is too small for the minimum image, or if the MC cannot reach the state.
     """
@@ -634,12 +743,12 @@ def equilibrium_configuration(shapes, counts, L, seed, sweeps=300, phi_option="-
     vol = sum(c * s.volume for s, c in zip(shapes, counts))
     phi = vol / L ** 3 if L > 0 else math.inf
     what = _describe(shapes, counts)
-    if not (0.0 < phi <= PHI_MAX):
+    if not (0.0 < phi <= PHI_MAX * (1 + 1e-9)):
         raise UserError(f"{phi_option} {phi:.4g}: volume fraction of {what} outside the allowed "
                         f"range (0, {PHI_MAX}]")
     circ_max = max(s.circumradius for s, c in zip(shapes, counts) if c)
     M = sum(counts)
-    if M > 1 and L <= MIN_IMAGE_FACTOR * circ_max:
+    if L <= MIN_IMAGE_FACTOR * circ_max:
         raise UserError(f"{phi_option} {phi:.4g}: box side L = {L:.4g} for {what} is too small "
                         f"(the minimum image needs L > {MIN_IMAGE_FACTOR:g} x circumradius = "
                         f"{MIN_IMAGE_FACTOR * circ_max:.4g}); use more bodies or a lower phi")
@@ -649,22 +758,26 @@ def equilibrium_configuration(shapes, counts, L, seed, sweeps=300, phi_option="-
 
     state = None
     start = "insertion"
-    if phi <= LATTICE_PHI:
+    if phi <= LATTICE_PHI * (1 + 1e-9):
         state = _insertion_state(shapes, species, L, rng)
-    grow = 1.0
+    L0 = L
     if state is None:
-        q0, theta0, grow, lattice = _lattice_state(shapes, species, L, rng)
-        start = f"{lattice} lattice" + ("+compression" if grow > 1.0 else "")
+        phi0 = min([phi] + [MELT_PHI[s.kind] for s, c in zip(shapes, counts) if c])
+        L_melt = L * (phi / phi0) ** (1.0 / 3.0) if phi0 < phi * (1 - 1e-9) else L
+        q0, theta0, grow, lattice = _lattice_state(shapes, species, L_melt, rng)
+        L0 = L_melt * grow
+        start = f"{lattice} lattice" + (f" at phi {vol / L0 ** 3:.3g} + compression"
+                                        if L0 > L else "")
     else:
         q0, theta0 = state
-    mc = HardParticleMC(shapes, species, q0, theta0, L * grow, rng)
+    mc = HardParticleMC(shapes, species, q0, theta0, L0, rng)
     mc.step = 0.2 * min(s.inradius for s in shapes)
     compression = 0
-    if grow > 1.0:
-        mc.adapt(20)
-        compression = 20
+    if L0 > L:
+        mc.adapt(MELT_SWEEPS)
+        compression = MELT_SWEEPS
         try:
-            compression += mc.compress(L)
+            compression += mc.compress(L, max_cycles=max_compression_sweeps)
         except RuntimeError:
             phi_got = vol / mc.L ** 3
             raise UserError(f"{phi_option} {phi:.4g}: beyond what MC reaches for {what} "

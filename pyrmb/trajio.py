@@ -22,6 +22,7 @@ import dataclasses
 import functools
 import json
 import logging
+import math
 import os
 import warnings
 import zlib
@@ -172,7 +173,10 @@ class TrajectoryWriter:
             for k, v in attrs.items():
                 if k in ("format", "format_version"):
                     continue
-                f.attrs[k] = _attr_value(v)
+                try:
+                    f.attrs[k] = _attr_value(v)
+                except (TypeError, ValueError) as e:
+                    raise ValueError(f"TrajectoryWriter: attribute {k!r} = {v!r} cannot be stored ({e})") from None
             f.attrs["n_bodies"] = m
             f.attrs["species_names"] = _attr_value([str(s["name"]) for s in shapes])
             g = f.create_group("shapes")
@@ -243,25 +247,29 @@ class TrajectoryWriter:
 
     def append(self, step, time, q, theta, u, omega, iterations, residual) -> None:
         """Append one frame (arrays of all M bodies in global body order)."""
+        self.extend(np.asarray(step)[None], np.asarray(time)[None], np.asarray(q)[None],
+                    np.asarray(theta)[None], np.asarray(u)[None], np.asarray(omega)[None],
+                    np.asarray(iterations)[None], np.asarray(residual)[None])
+
+    def extend(self, step, time, q, theta, u, omega, iterations, residual) -> None:
+        """Append k frames at once (every argument has a leading axis of length k)."""
         if self._f is None:
             raise RuntimeError("TrajectoryWriter is closed")
         m = self.n_bodies
-        values = {
-            "step": np.int64(step), "time": np.float64(time),
-            "q": np.asarray(q, dtype=np.float64), "theta": np.asarray(theta, dtype=np.float64),
-            "u": np.asarray(u, dtype=np.float64), "omega": np.asarray(omega, dtype=np.float64),
-            "iterations": np.int32(iterations), "residual": np.float64(residual),
-        }
+        given = dict(step=step, time=time, q=q, theta=theta, u=u, omega=omega,
+                     iterations=iterations, residual=residual)
+        values = {name: np.asarray(given[name], dtype=dtype) for name, (_, dtype) in _FRAME_FIELDS.items()}
+        k = values["step"].shape[0] if values["step"].ndim == 1 else -1
         for name, (tail, _) in _FRAME_FIELDS.items():
-            if values[name].shape != tail(m):
-                raise ValueError(f"append: {name} has shape {values[name].shape}, expected {tail(m)}")
+            if values[name].shape != (k,) + tail(m):
+                raise ValueError(f"append: {name} has shape {values[name].shape[1:]}, expected {tail(m)}")
         n = self.n_frames
         fr = self._f["frames"]
         for name in _FRAME_FIELDS:
             d = fr[name]
-            d.resize(n + 1, axis=0)
-            d[n] = values[name]
-        self.n_frames = n + 1
+            d.resize(n + k, axis=0)
+            d[n:n + k] = values[name]
+        self.n_frames = n + k
 
     def flush(self) -> None:
         """Flush the HDF5 file to disk and refresh the XDMF companion."""
@@ -298,7 +306,7 @@ def write_xdmf(h5path, _file: h5py.File | None = None, max_frames: int = XDMF_MA
     frames are listed (evenly strided); the file is replaced atomically.
     """
     h5path = Path(h5path)
-    f = _file if _file is not None else h5py.File(h5path, "r")
+    f = _file if _file is not None else _open_read(h5path)
     try:
         m = int(f.attrs["n_bodies"])
         t = int(f["frames/step"].shape[0])
@@ -352,11 +360,20 @@ def write_xdmf(h5path, _file: h5py.File | None = None, max_frames: int = XDMF_MA
 # Trajectory reading
 # ----------------------------------------------------------------------------------------------
 
+def _open_read(path) -> h5py.File:
+    """Open read-only without the HDF5 file lock, so a trajectory that a running simulation holds
+    open can be analysed (it shows the frames up to the writer's last flush)."""
+    try:
+        return h5py.File(path, "r", locking=False)
+    except TypeError:  # h5py without the locking keyword
+        return h5py.File(path, "r")
+
+
 def _check_trajectory_file(path: Path) -> None:
     if not path.is_file():
         raise UserError(f"{path}: no such trajectory file")
     try:
-        with h5py.File(path, "r") as f:
+        with _open_read(path) as f:
             fmt = _decode(f.attrs.get("format", None))
     except OSError as e:
         raise UserError(f"{path} is not a pyrmb trajectory (not a readable HDF5 file: {e})") from None
@@ -365,7 +382,7 @@ def _check_trajectory_file(path: Path) -> None:
         raise UserError(f"{path} is not a pyrmb trajectory ({got}, expected {TRAJECTORY_FORMAT!r})")
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class Shape:
     """One species as stored in ``/shapes/<name>``."""
     name: str
@@ -377,7 +394,7 @@ class Shape:
     r_ref: np.ndarray
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Trajectory:
     """Read-only view of ``trajectory.h5``.
 
@@ -394,6 +411,10 @@ class Trajectory:
     time: np.ndarray
     iterations: np.ndarray
     residual: np.ndarray
+
+    def __repr__(self) -> str:
+        return (f"Trajectory({str(self.path)!r}, case={self.attrs.get('case')!r}, "
+                f"M={self.n_bodies}, T={self.n_frames})")
 
     @property
     def n_frames(self) -> int:
@@ -424,7 +445,7 @@ class Trajectory:
         if name not in _FRAME_FIELDS:
             raise KeyError(f"no frame dataset {name!r}; have {', '.join(_FRAME_FIELDS)}")
         stop = self.n_frames if stop is None else min(int(stop), self.n_frames)
-        with h5py.File(self.path, "r") as f:
+        with _open_read(self.path) as f:
             d = f["frames"][name]
             if step == 1:
                 return d[start:stop]
@@ -434,7 +455,7 @@ class Trajectory:
     def read_frames(self, name: str, indices) -> np.ndarray:
         """The frames with the given (increasing) indices of ``/frames/<name>``."""
         indices = np.asarray(indices, dtype=np.int64)
-        with h5py.File(self.path, "r") as f:
+        with _open_read(self.path) as f:
             return f["frames"][name][indices] if indices.size else f["frames"][name][0:0]
 
     @functools.cached_property
@@ -464,7 +485,7 @@ def read_trajectory(path) -> Trajectory:
     if path.is_dir():
         path = path / TRAJECTORY_NAME
     _check_trajectory_file(path)
-    with h5py.File(path, "r") as f:
+    with _open_read(path) as f:
         attrs = {k: _decode(v) for k, v in f.attrs.items()}
         version = attrs.get("format_version")
         if version is None or int(version) > FORMAT_VERSION:
@@ -589,14 +610,29 @@ def _load_one(path: Path) -> dict:
     return out
 
 
-def load_checkpoint(folder) -> dict:
+def load_checkpoint(folder, expect: dict | None = None) -> dict:
     """The newest loadable checkpoint of ``folder`` as a dict (the keys of ``write_checkpoint``).
 
     ``rng_state`` is returned parsed (a dict for ``bit_generator.state``), ``path`` says which
     file was loaded.  If ``checkpoint.h5`` is missing, truncated or corrupt, ``checkpoint.prev.h5``
     is used with a warning; if neither loads: UserError.
+
+    ``expect`` (e.g. ``{"case": ..., "n_bodies": ..., "L": ...}``) lists values the checkpoint
+    must have: a checkpoint of a different run is a UserError naming the attribute (no fallback,
+    since the folder then belongs to another run).
     """
-    folder = Path(folder)
+    ck = _load_newest(Path(folder))
+    for k, v in (expect or {}).items():
+        have = ck.get(k)
+        same = (math.isclose(float(have), float(v), rel_tol=1e-12, abs_tol=0.0)
+                if isinstance(v, (float, np.floating)) else have == v)
+        if not same:
+            raise UserError(f"-rmb_restart: the checkpoint {ck['path']} is from a different run: "
+                            f"{k} = {have!r} there, {v!r} now")
+    return ck
+
+
+def _load_newest(folder: Path) -> dict:
     errors = []
     for i, name in enumerate((CHECKPOINT_NAME, CHECKPOINT_PREV_NAME)):
         p = folder / name
@@ -612,6 +648,6 @@ def load_checkpoint(folder) -> dict:
             msg = (f"newest checkpoint not loadable ({errors[0]}); "
                    f"falling back to the previous one {p} (step {ck['step']})")
             log.warning(msg)
-            warnings.warn(msg, RuntimeWarning, stacklevel=2)
+            warnings.warn(msg, RuntimeWarning, stacklevel=3)
         return ck
     raise UserError(f"-rmb_restart: no loadable checkpoint in {folder} ({'; '.join(errors)})")

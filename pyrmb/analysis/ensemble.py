@@ -29,7 +29,7 @@ COMPARED_ATTRS = (("case", None), ("n_bodies", None), ("species_names", None), (
 
 def find_runs(paths) -> list[Path]:
     """Trajectory files for the given paths: a trajectory file, a run folder with
-    ``trajectory.h5``, or a folder whose sub-folders are run folders (one level)."""
+    ``trajectory.h5``, or a folder with run folders anywhere below it."""
     out = []
     for p in map(Path, paths):
         if p.is_file():
@@ -37,9 +37,9 @@ def find_runs(paths) -> list[Path]:
         elif (p / TRAJECTORY_NAME).is_file():
             out.append(p / TRAJECTORY_NAME)
         elif p.is_dir():
-            sub = sorted(d / TRAJECTORY_NAME for d in p.iterdir() if (d / TRAJECTORY_NAME).is_file())
+            sub = sorted(p.rglob(TRAJECTORY_NAME))
             if not sub:
-                raise UserError(f"{p}: no {TRAJECTORY_NAME} in it or in its sub-folders")
+                raise UserError(f"{p}: no {TRAJECTORY_NAME} in it or below it")
             out.extend(sub)
         else:
             raise UserError(f"{p}: no such run folder or trajectory file")
@@ -54,11 +54,9 @@ def _species_counts(traj: Trajectory) -> tuple:
 
 
 def family_of(traj: Trajectory) -> str:
-    """Composition label without phi: ``sphere42`` or ``sphere42:75+cube125:75``."""
-    c = _species_counts(traj)
-    if len(c) == 1:
-        return c[0][0]
-    return "+".join(f"{n}:{k}" for n, k in c)
+    """Composition label without phi: ``sphere42:125`` or ``sphere42:75+cube125:75``
+    (a phi sweep is a family; the domain-size study compares families)."""
+    return "+".join(f"{n}:{k}" for n, k in _species_counts(traj) if k > 0)
 
 
 def _same(a, b, rtol) -> bool:
@@ -161,6 +159,8 @@ class CaseResult:
     rdf: dict | None = None      # r_edges, g (G, Nr), g_se, gzr_r_edges, gzr_z_edges, gzr, gzr_se
     ratio: tuple | None = None   # (names (a, b), mean U_a/U_b, se) for two species
     run_paths: tuple = ()
+    species: tuple = ()          # names of the species present
+    pairs: tuple = ()            # two bodies in free space: per run dict(r, cos, U, U_se, run)
 
     @property
     def tag(self) -> str:
@@ -208,8 +208,12 @@ def analyze_ensemble(ens: Ensemble, transient: float | None = None, bins: int = 
             raise UserError(f"{tr.path}: fewer than two frames after the transient t0 = {t0:g} t_s")
 
     per_run, batch = [], []
-    for m, i0 in zip(moms, idx0):
+    for tr, m, i0 in zip(trajs, moms, idx0):
         v, b = obs.steady_statistics(m, i0)
+        bad = [groups[g] for g in range(len(groups)) if not v["U_sed"][g] > 0]
+        if bad:
+            raise UserError(f"{tr.path}: mean settling speed <= 0 for {', '.join(bad)} after t0 = "
+                            f"{t0:g} t_s; U_sed-normalised statistics are undefined")
         per_run.append(v)
         batch.append(b)
     stats, stats_se = {}, {}
@@ -223,9 +227,17 @@ def analyze_ensemble(ens: Ensemble, transient: float | None = None, bins: int = 
     width = edges[1] - edges[0]
     dens = []
     for tr, m, i0, v in zip(trajs, moms, idx0, per_run):
-        counts, n = obs.velocity_histogram(tr, i0, mask, v["U_sed"] * m.U0, edges)
-        dens.append(counts / (n[:, None] * width))
-    pdf, pdf_se = obs.ensemble_mean(np.stack(dens))
+        if len(trajs) == 1:        # single run: time batches give the error bar
+            cuts = np.linspace(i0, tr.n_frames, min(5, tr.n_frames - i0) + 1).round().astype(int)
+            parts = [obs.velocity_histogram(tr, a, mask, v["U_sed"] * m.U0, edges, i1=b)
+                     for a, b in zip(cuts[:-1], cuts[1:])]
+            counts, n = sum(p[0] for p in parts), sum(p[1] for p in parts)
+            dens.append(counts / (n[:, None] * width))
+            batch_dens = np.stack([c / (k[:, None] * width) for c, k in parts])
+        else:
+            counts, n = obs.velocity_histogram(tr, i0, mask, v["U_sed"] * m.U0, edges)
+            dens.append(counts / (n[:, None] * width))
+    pdf, pdf_se = obs.ensemble_mean(np.stack(dens), obs.batch_error(batch_dens) if len(trajs) == 1 else None)
 
     rdf = None
     if pair and ens.L > 0:
@@ -234,7 +246,7 @@ def analyze_ensemble(ens: Ensemble, transient: float | None = None, bins: int = 
         for tr, i0 in zip(trajs, idx0):
             sel = _rdf_frames(tr.n_frames - i0, rdf_frames) + i0
             q = tr.read_frames("q", sel)
-            if len(trajs) == 1:        # single run: halves for an error estimate
+            if len(trajs) == 1:        # single run: time batches for an error estimate
                 for part in np.array_split(np.arange(q.shape[0]), min(5, q.shape[0])):
                     res.append(obs.pair_distribution(q[part], ens.L, dr=dr, gzr_bins=gzr_bins,
                                                      pair_groups=pg))
@@ -254,11 +266,25 @@ def analyze_ensemble(ens: Ensemble, transient: float | None = None, bins: int = 
         rm, rse = obs.ensemble_mean(r[:, None], obs.batch_error(rb[:, None]))
         ratio = ((groups[1], groups[2]), float(rm[0]), float(rse[0]))
 
+    pairs = []
+    if trajs[0].n_bodies == 2 and not ens.L > 0:
+        for tr, m in zip(trajs, moms):
+            d = tr.read("q", 0, 1)[0]
+            d = d[1] - d[0]
+            r = float(np.linalg.norm(d))
+            u = m.used[:, 0]
+            pairs.append({"r": r, "cos": abs(float(d[2])) / r if r > 0 else float("nan"),
+                          "U": float(u.mean()), "U_se": float(obs.batch_error(
+                              np.array([c.mean() for c in np.array_split(u, min(10, u.size))])[:, None])[0]),
+                          "run": str(tr.path)})
+
     return CaseResult(case=ens.case, family=ens.family, phi=ens.phi, L=ens.L, n_runs=ens.n_runs,
                       n_bodies=trajs[0].n_bodies, groups=tuple(groups), t0=t0, t0_source=src,
                       t_end=t_end, t=t, used_t=used_t, used_t_se=used_t_se, stats=stats,
                       stats_se=stats_se, pdf_edges=edges, pdf=pdf, pdf_se=pdf_se, rdf=rdf,
-                      ratio=ratio, run_paths=tuple(str(tr.path) for tr in trajs))
+                      ratio=ratio, run_paths=tuple(str(tr.path) for tr in trajs),
+                      species=tuple(trajs[0].species_names[i] for i in np.unique(trajs[0].species)),
+                      pairs=tuple(pairs))
 
 
 def analyze_folders(paths, **kw) -> list[CaseResult]:
@@ -267,14 +293,14 @@ def analyze_folders(paths, **kw) -> list[CaseResult]:
 
 
 def sweep_table(results: list, group: str = "all") -> dict:
-    """phi sweep of one family -> {family: dict of arrays (phi, U_sed, U_sed_se, ..., n_RZ)}.
+    """phi sweeps -> {family: dict of arrays (phi, U_sed, U_sed_se, ..., n_RZ)}.
 
-    For each family with results of ``group`` the arrays are sorted by phi, and the
+    For each family (periodic runs only) with results of ``group`` the arrays are sorted by phi, and the
     Richardson-Zaki exponent (fitted to U_sed/U0 vs phi) is included with its error.
     """
     fam: dict[str, list] = {}
     for r in results:
-        if group in r.groups:
+        if group in r.groups and r.L > 0:          # free-space runs are not part of a sweep
             fam.setdefault(r.family, []).append(r)
     out = {}
     for f, rs in fam.items():
@@ -285,6 +311,9 @@ def sweep_table(results: list, group: str = "all") -> dict:
             d[k] = np.array([r.stats[k][g] for r, g in zip(rs, gi)])
             d[k + "_se"] = np.array([r.stats_se[k][g] for r, g in zip(rs, gi)])
         err = d["U_sed_se"] if np.all(np.isfinite(d["U_sed_se"]) & (d["U_sed_se"] > 0)) else None
-        d["n_RZ"], d["n_RZ_se"] = obs.fit_richardson_zaki(d["phi"], d["U_sed"], err)
+        if np.any((d["phi"] > 0) & (d["phi"] < 1) & (d["U_sed"] > 0)):
+            d["n_RZ"], d["n_RZ_se"] = obs.fit_richardson_zaki(d["phi"], d["U_sed"], err)
+        else:                       # free space (phi = 0) or no settling: nothing to fit
+            d["n_RZ"], d["n_RZ_se"] = float("nan"), float("nan")
         out[f] = d
     return out

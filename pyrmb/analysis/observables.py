@@ -43,19 +43,18 @@ N_BATCHES = 10
 
 def group_masks(species, species_names) -> tuple[list[str], np.ndarray]:
     """Group names and the (M, G) boolean membership matrix: ``"all"`` first, then each species
-    (only when there is more than one)."""
+    that has bodies (only when more than one species has bodies)."""
     species = np.asarray(species)
+    if species.size == 0:
+        raise UserError("no bodies")
     names = ["all"]
     cols = [np.ones(species.shape[0], dtype=bool)]
-    if len(species_names) > 1:
-        for i, n in enumerate(species_names):
-            names.append(str(n))
+    present = [i for i in range(len(species_names)) if np.any(species == i)]
+    if len(present) > 1:
+        for i in present:
+            names.append(str(species_names[i]))
             cols.append(species == i)
-    mask = np.stack(cols, axis=1)
-    if np.any(mask.sum(axis=0) == 0):
-        empty = [n for n, c in zip(names, mask.sum(axis=0)) if c == 0]
-        raise UserError(f"species without bodies: {', '.join(empty)}")
-    return names, mask
+    return names, np.stack(cols, axis=1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -243,8 +242,8 @@ def pdf_edges(sigma_par: float, bins: int, width_sigmas: float = 8.0) -> np.ndar
     return np.linspace(1.0 - half, 1.0 + half, int(bins) + 1)
 
 
-def velocity_histogram(traj, i0: int, mask, u_sed, edges, block=BLOCK_FRAMES):
-    """Counts of w / U_sed_g (w = -u_z) for frames i0: and every group -> (counts (G, B), n (G,)).
+def velocity_histogram(traj, i0: int, mask, u_sed, edges, block=BLOCK_FRAMES, i1=None):
+    """Counts of w / U_sed_g (w = -u_z) for frames i0:i1 and every group -> (counts (G, B), n (G,)).
 
     ``u_sed`` (G,) are the dimensional mean settling speeds of the groups in this run.  Values
     outside the edges are counted in n but not in counts.
@@ -255,8 +254,9 @@ def velocity_histogram(traj, i0: int, mask, u_sed, edges, block=BLOCK_FRAMES):
     n = np.zeros(G)
     lo, hi = edges[0], edges[-1]
     width = (hi - lo) / B
-    for a in range(i0, traj.n_frames, block):
-        b = min(traj.n_frames, a + block)
+    i1 = traj.n_frames if i1 is None else min(int(i1), traj.n_frames)
+    for a in range(i0, i1, block):
+        b = min(i1, a + block)
         w = -traj.read("u", a, b)[..., 2]
         for g in range(G):
             z = (w[:, mask[:, g]] / u_sed[g]).ravel()

@@ -40,6 +40,7 @@ __all__ = ["rpy_FG", "screened_FG", "RealSpaceTable", "real_kernel_FG", "cutoff_
            "NeighbourList"]
 
 _NTAB = 8192
+RC_FACTOR = 0.02        # |F|, |G| < RC_FACTOR tol mu0 beyond r_c
 
 
 @njit(cache=True)
@@ -117,12 +118,12 @@ def real_kernel_FG(r, ai, aj, xi, eta=1.0):
 
 
 def cutoff_radius(xi, radii, tol, eta=1.0):
-    """Smallest r beyond which |F|, |G| of the real kernel stay below 0.3 tol mu0 (all pairs).
+    """Smallest r beyond which |F|, |G| of the real kernel stay below RC_FACTOR tol mu0 (all pairs).
 
     mu0 is that of the largest blob (the smallest self-mobility), so the test is conservative.
     """
     amax = max(radii)
-    thr = 0.3 * tol / (6.0 * math.pi * eta * amax)
+    thr = RC_FACTOR * tol / (6.0 * math.pi * eta * amax)
     rmax = 2.0 * amax + 12.0 / xi
     r = np.linspace(0.0, rmax, 1200)
     rc = 0.0

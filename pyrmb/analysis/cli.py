@@ -1,0 +1,208 @@
+"""``python -m pyrmb analyze`` and ``python -m pyrmb plot`` (argparse; not PETSc commands).
+
+    python -m pyrmb analyze RUN_DIR... [-o OUT] [--transient T] [--bins N] [--dr DR]
+                                       [--rdf-frames F] [--no-pair]
+    python -m pyrmb plot    RUN_DIR... [-o OUT] [--figure NAME|all] (same analysis options)
+
+RUN_DIR is a run folder (with trajectory.h5), a trajectory file, or a folder of run folders.
+Runs are grouped by their ``case`` attribute: runs of one case form an ensemble (seeds), several
+cases form phi sweeps.  ``analyze`` prints a table and writes CSV files into OUT (default
+``analysis``); ``plot`` draws the figures into OUT (default ``figures``).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from pyrmb.errors import UserError
+
+__all__ = ["main_analyze", "main_plot", "write_tables", "format_table"]
+
+
+def _parser(prog, out_default):
+    p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders, trajectory files, "
+                   "or folders of run folders")
+    p.add_argument("-o", "--output", default=out_default, metavar="OUT",
+                   help=f"output folder (default {out_default})")
+    p.add_argument("--transient", type=float, default=None, metavar="T",
+                   help="discard t < T (units of t_s = R/U0); default: detected (MSER)")
+    p.add_argument("--bins", type=int, default=80, metavar="N", help="bins of the PDF of U_z/U_sed")
+    p.add_argument("--dr", type=float, default=0.05, metavar="DR", help="g(r) bin width in R")
+    p.add_argument("--rdf-frames", type=int, default=400, metavar="F",
+                   help="at most F evenly spaced frames per run for g(r), g(z,r)")
+    p.add_argument("--no-pair", action="store_true", help="skip g(r) and g(z,r)")
+    return p
+
+
+def _run_analysis(a):
+    from pyrmb.analysis.ensemble import analyze_folders
+    if a.bins < 2:
+        raise UserError(f"--bins {a.bins}: need at least 2")
+    if not a.dr > 0:
+        raise UserError(f"--dr {a.dr}: must be positive")
+    if a.rdf_frames < 1:
+        raise UserError(f"--rdf-frames {a.rdf_frames}: must be at least 1")
+    return analyze_folders(a.runs, transient=a.transient, bins=a.bins, dr=a.dr,
+                           rdf_frames=a.rdf_frames, pair=not a.no_pair)
+
+
+def _pm(v, e, digits=4):
+    if not np.isfinite(v):
+        return "-"
+    if not np.isfinite(e):
+        return f"{v:.{digits}g}"
+    return f"{v:.{digits}g}±{e:.2g}"
+
+
+def format_table(results) -> str:
+    """The per-case, per-group table that ``analyze`` prints."""
+    from pyrmb.analysis.ensemble import sweep_table
+    head = ("case", "runs", "t0/t_s", "t_end/t_s", "group", "U_sed/U0", "sigma_par", "sigma_perp",
+            "Gamma", "N_Uz %")
+    lines = []
+    for r in results:
+        for g, name in enumerate(r.groups):
+            s, e = r.stats, r.stats_se
+            lines.append((r.case if g == 0 else "", str(r.n_runs) if g == 0 else "",
+                          f"{r.t0:.4g} {r.t0_source[0]}" if g == 0 else "",
+                          f"{r.t_end:.4g}" if g == 0 else "", name,
+                          _pm(s["U_sed"][g], e["U_sed"][g]), _pm(s["sigma_par"][g], e["sigma_par"][g]),
+                          _pm(s["sigma_perp"][g], e["sigma_perp"][g]), _pm(s["Gamma"][g], e["Gamma"][g]),
+                          _pm(s["N_Uz"][g], e["N_Uz"][g], 3)))
+        if r.ratio is not None:
+            (a, b), m, se = r.ratio
+            lines.append(("", "", "", "", f"U_{a}/U_{b}", _pm(m, se), "", "", "", ""))
+    width = [max(len(h), *(len(l[i]) for l in lines)) for i, h in enumerate(head)]
+    fmt = "  ".join(f"{{:<{w}}}" for w in width)
+    out = [fmt.format(*head), fmt.format(*("-" * w for w in width))]
+    out += [fmt.format(*l) for l in lines]
+    out.append("(t0: d = detected by MSER, g = given with --transient; ± one standard error over "
+               "runs, or over time batches for a single run)")
+    groups = sorted({g for r in results for g in r.groups}, key=lambda g: (g != "all", g))
+    for g in groups:
+        for fam, d in sweep_table(results, g).items():
+            if d["phi"].size >= 2:
+                out.append(f"Richardson-Zaki fit {fam} [{g}]: n = {_pm(d['n_RZ'], d['n_RZ_se'])} "
+                           f"over {d['phi'].size} volume fractions")
+    return "\n".join(out)
+
+
+def _write_csv(path, header, rows):
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for r in rows:
+            w.writerow([f"{x:.8g}" if isinstance(x, (float, np.floating)) else x for x in r])
+    return path
+
+
+def write_tables(results, out_dir) -> list[Path]:
+    """summary.csv, sweep.csv and per case <tag>_used_t.csv, _pdf.csv, _rdf.csv, _gzr.csv."""
+    from pyrmb.analysis.ensemble import sweep_table
+    from pyrmb.analysis.observables import STAT_NAMES
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    head = ["case", "family", "phi", "L", "n_runs", "n_bodies", "group", "t0/t_s", "t0_source",
+            "t_end/t_s"] + [x for k in STAT_NAMES for x in (k, k + "_stderr")]
+    rows = []
+    for r in results:
+        for g, name in enumerate(r.groups):
+            rows.append([r.case, r.family, r.phi, r.L, r.n_runs, r.n_bodies, name, r.t0, r.t0_source,
+                         r.t_end] + [x for k in STAT_NAMES for x in (r.stats[k][g], r.stats_se[k][g])])
+        if r.ratio is not None:
+            (a, b), m, se = r.ratio
+            rows.append([r.case, r.family, r.phi, r.L, r.n_runs, r.n_bodies, f"U_{a}/U_{b}", r.t0,
+                         r.t0_source, r.t_end, m, se] + [""] * (2 * len(STAT_NAMES) - 2))
+    paths.append(_write_csv(out / "summary.csv", head, rows))
+    rows = []
+    for g in sorted({g for r in results for g in r.groups}):
+        for fam, d in sweep_table(results, g).items():
+            for i in range(d["phi"].size):
+                rows.append([fam, g, d["phi"][i], int(d["n_runs"][i])]
+                            + [x for k in STAT_NAMES for x in (d[k][i], d[k + "_se"][i])]
+                            + [d["n_RZ"], d["n_RZ_se"]])
+    paths.append(_write_csv(out / "sweep.csv", ["family", "group", "phi", "n_runs"]
+                            + [x for k in STAT_NAMES for x in (k, k + "_stderr")] + ["n_RZ", "n_RZ_stderr"], rows))
+    for r in results:
+        rows = [[t] + [x for g in range(len(r.groups)) for x in (r.used_t[i, g], r.used_t_se[i, g])]
+                for i, t in enumerate(r.t)]
+        paths.append(_write_csv(out / f"{r.tag}_used_t.csv", ["t/t_s"] + [
+            x for g in r.groups for x in (f"U_sed/U0[{g}]", f"stderr[{g}]")], rows))
+        c = 0.5 * (r.pdf_edges[1:] + r.pdf_edges[:-1])
+        rows = [[x] + [v for g in range(len(r.groups)) for v in (r.pdf[g, i], r.pdf_se[g, i])]
+                for i, x in enumerate(c)]
+        paths.append(_write_csv(out / f"{r.tag}_pdf.csv", ["U_z/U_sed"] + [
+            x for g in r.groups for x in (f"pdf[{g}]", f"stderr[{g}]")], rows))
+        if r.rdf is not None:
+            e = r.rdf["r_edges"]
+            rows = [[0.5 * (e[i] + e[i + 1])] + [v for g in range(len(r.groups))
+                                                 for v in (r.rdf["g"][g, i], r.rdf["g_se"][g, i])]
+                    for i in range(e.size - 1)]
+            paths.append(_write_csv(out / f"{r.tag}_rdf.csv", ["r/R"] + [
+                x for g in r.groups for x in (f"g[{g}]", f"stderr[{g}]")], rows))
+            re_, ze = r.rdf["gzr_r_edges"], r.rdf["gzr_z_edges"]
+            rows = [[0.5 * (ze[a] + ze[a + 1]), 0.5 * (re_[b] + re_[b + 1]), r.rdf["gzr"][a, b],
+                     r.rdf["gzr_se"][a, b]] for a in range(ze.size - 1) for b in range(re_.size - 1)]
+            paths.append(_write_csv(out / f"{r.tag}_gzr.csv", ["z/R", "r/R", "g", "stderr"], rows))
+    return paths
+
+
+def _fail(prog, e):
+    print(f"{prog}: error: {e}", file=sys.stderr)
+    return 2
+
+
+def main_analyze(argv=None) -> int:
+    """``python -m pyrmb analyze``; returns the exit status (0, or 2 on a user error)."""
+    prog = "python -m pyrmb analyze"
+    a = _parser(prog, "analysis").parse_args(argv)
+    try:
+        results = _run_analysis(a)
+        paths = write_tables(results, a.output)
+    except UserError as e:
+        return _fail(prog, e)
+    print(format_table(results))
+    print(f"wrote {len(paths)} tables to {a.output}/ (summary.csv, sweep.csv, per case "
+          "_used_t, _pdf, _rdf, _gzr)")
+    return 0
+
+
+def main_plot(argv=None) -> int:
+    """``python -m pyrmb plot``; returns the exit status (0, or 2 on a user error)."""
+    from pyrmb.analysis.plots import FIGURES, NotApplicable
+    prog = "python -m pyrmb plot"
+    p = _parser(prog, "figures")
+    p.add_argument("--figure", action="append", default=None, metavar="NAME",
+                   help=f"figure to draw: {', '.join(FIGURES)} or all (default all; repeatable)")
+    a = p.parse_args(argv)
+    names = a.figure or ["all"]
+    if "all" in names:
+        names = list(FIGURES)
+    bad = [n for n in names if n not in FIGURES]
+    if bad:
+        return _fail(prog, f"unknown figure {', '.join(bad)}; choose from {', '.join(FIGURES)}, all")
+    explicit = a.figure is not None and "all" not in a.figure
+    try:
+        results = _run_analysis(a)
+        written = []
+        for n in names:
+            try:
+                paths = FIGURES[n](results, a.output)
+            except NotApplicable as e:
+                if explicit:
+                    raise
+                print(f"{n:<11} skipped: {e}")
+                continue
+            written += paths
+            print(f"{n:<11} " + ", ".join(str(x) for x in paths if x.suffix == ".png"))
+    except UserError as e:
+        return _fail(prog, e)
+    print(f"wrote {len(written)} files to {a.output}/ (PNG, PDF and CSV per figure)")
+    return 0
+

@@ -1,0 +1,469 @@
+"""One function per figure of the paper's results section (matplotlib Agg, PNG + PDF + CSV).
+
+Every function takes a list of :class:`pyrmb.analysis.ensemble.CaseResult` and an output folder,
+writes ``<stem>.png``, ``<stem>.pdf`` and ``<stem>.csv`` (the plotted numbers) and returns the
+paths.  A figure that has nothing to show for the given runs (no periodic box for g(r), no
+mixture for the bidisperse figures) raises :class:`NotApplicable`.
+
+=============  ==============================================================================
+name           figure
+=============  ==============================================================================
+``pairs``      two bodies in free space: U/U0 vs r/R, vertical and horizontal (paper fig. 2b)
+``domainsize`` U_sed/U0 vs M at fixed phi, extrapolated in M^(-1/3) (fig. 3)
+``usedt``      U_sed(t)/U0 per case, per species for mixtures (paper figs. 4 and 10)
+``usedphi``    U_sed/U0 vs phi with Batchelor, Richardson-Zaki (fitted n), Hayakawa-Ichiki (fig. 5)
+``sigma``      sigma_par, sigma_perp with a phi^(1/2) guide, and Gamma vs phi (fig. 6)
+``pdf``        PDF of U_z/U_sed per family and N_Uz vs phi (fig. 7)
+``rdf``        g(r) per family (fig. 8)
+``gzr``        g(z, r) heat maps, families x phi (fig. 9)
+``bidisperse`` per-species U_sed vs phi and U_sphere/U_cube, sigma and Gamma, PDF and N_Uz
+               (figs. 11-13), g(r) within each species (supplementary fig. 2)
+=============  ==============================================================================
+"""
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from pyrmb.errors import UserError  # noqa: E402
+from pyrmb.analysis import observables as obs  # noqa: E402
+from pyrmb.analysis.ensemble import sweep_table  # noqa: E402
+
+__all__ = ["NotApplicable", "FIGURES", "plot_pairs", "plot_domain_size", "plot_used_t", "plot_used_phi", "plot_sigma", "plot_pdf",
+           "plot_rdf", "plot_gzr", "plot_bidisperse", "save"]
+
+X_PHI = r"$\phi$"
+Y_USED = r"$U_\mathrm{sed} / U_0$"
+
+
+class NotApplicable(UserError):
+    """The figure has nothing to show for these runs."""
+
+
+def save(fig, out_dir, stem, header, rows) -> list[Path]:
+    """Write ``stem.png``, ``stem.pdf`` (then close the figure) and ``stem.csv``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / f"{stem}.png", out / f"{stem}.pdf", out / f"{stem}.csv"]
+    fig.savefig(paths[0], dpi=120)
+    fig.savefig(paths[1])
+    plt.close(fig)
+    with open(paths[2], "w", newline="") as fh:
+        wr = csv.writer(fh)
+        wr.writerow(header)
+        for r in rows:
+            wr.writerow([f"{x:.8g}" if isinstance(x, (float, np.floating)) else x for x in r])
+    return paths
+
+
+def _grid(n, ncols=4, size=(3.4, 2.8)):
+    ncols = min(ncols, n)
+    nrows = -(-n // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(size[0] * ncols, size[1] * nrows), squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
+    return fig, axes.ravel()[:n]
+
+
+def _err(a):
+    a = np.asarray(a, dtype=float)
+    return np.where(np.isfinite(a), a, 0.0)
+
+
+def _families(results):
+    fam = {}
+    for r in results:
+        fam.setdefault(r.family, []).append(r)
+    return {f: sorted(rs, key=lambda r: r.phi) for f, rs in fam.items()}
+
+
+# ----------------------------------------------------------------------------------------------
+
+def plot_used_t(results, out_dir, stem="usedt", max_points=4000):
+    """U_sed(t)/U0 against t/t_s, one panel per case, one line per group, SE band over runs.
+
+    At most ``max_points`` frames per case are drawn (and written to the CSV): every k-th one;
+    the full series is in the ``<case>_used_t.csv`` table of ``analyze``."""
+    fig, axes = _grid(len(results))
+    rows = []
+    for ax, r in zip(axes, results):
+        k = max(1, -(-r.t.size // max_points))          # every k-th frame is drawn
+        t = r.t[::k]
+        for g, name in enumerate(r.groups):
+            y, se = r.used_t[::k, g], r.used_t_se[::k, g]
+            e = _err(se)
+            line, = ax.plot(t, y, lw=1.0, label=r.group_label(g))
+            ax.fill_between(t, y - e, y + e, color=line.get_color(), alpha=0.25, lw=0)
+            ax.axhline(r.stats["U_sed"][g], color=line.get_color(), ls=":", lw=0.8)
+            rows.extend((r.case, name, ti, v, s) for ti, v, s in zip(t, y, se))
+        ax.axvline(r.t0, color="k", ls="--", lw=0.8, label=f"transient end ({r.t0_source})")
+        ax.set_xlabel(r"$t / t_s$")
+        ax.set_ylabel(Y_USED)
+        ax.set_title(f"{r.family}, $\\phi$ = {r.phi:.3g} ({r.n_runs} runs)", fontsize=9)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return save(fig, out_dir, stem, ["case", "group", "t/t_s", "U_sed/U0", "stderr"], rows)
+
+
+def plot_used_phi(results, out_dir, stem="usedphi", group="all"):
+    """U_sed/U0 vs phi per family with the Batchelor, Richardson-Zaki and Hayakawa-Ichiki curves."""
+    sw = sweep_table(results, group)
+    if not sw:
+        raise NotApplicable("no periodic runs for a phi sweep")
+    fig, ax = plt.subplots(figsize=(5.0, 4.0))
+    pmax = max(d["phi"].max() for d in sw.values())
+    p = np.linspace(0.0, max(pmax * 1.1, 0.05), 200)
+    rows = []
+    for fam, d in sw.items():
+        eb = ax.errorbar(d["phi"], d["U_sed"], yerr=_err(d["U_sed_se"]), fmt="o-", ms=4, capsize=2,
+                         label=f"{fam}")
+        n, ne = d["n_RZ"], d["n_RZ_se"]
+        ax.plot(p, obs.richardson_zaki(p, n), ls="--", color=eb[0].get_color(), lw=1,
+                label=f"Richardson-Zaki, n = {n:.2f} $\\pm$ {ne:.2f}")
+        for i in range(d["phi"].size):
+            rows.append((fam, d["phi"][i], d["U_sed"][i], d["U_sed_se"][i], n, ne,
+                         float(obs.richardson_zaki(d["phi"][i], n)), float(obs.batchelor(d["phi"][i])),
+                         float(obs.hayakawa_ichiki(d["phi"][i]))))
+    pb = p[obs.batchelor(p) > 0]
+    ax.plot(pb, obs.batchelor(pb), "k:", lw=1, label=r"Batchelor $1 - 6.55\phi$")
+    ax.plot(p, obs.hayakawa_ichiki(p), "k-.", lw=1, label="Hayakawa-Ichiki")
+    ax.set_xlabel(X_PHI)
+    ax.set_ylabel(Y_USED)
+    ax.set_ylim(bottom=0)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return save(fig, out_dir, stem, ["family", "phi", "U_sed/U0", "stderr", "n_RZ", "n_RZ_stderr",
+                                     "richardson_zaki", "batchelor", "hayakawa_ichiki"], rows)
+
+
+def _sigma_axes(axes, sw, rows, label_suffix="", guide=True, fmt="o-"):
+    for fam, d in sw.items():
+        lab = f"{fam}{label_suffix}"
+        for ax, k in zip(axes, ("sigma_par", "sigma_perp", "Gamma")):
+            eb = ax.errorbar(d["phi"], d[k], yerr=_err(d[k + "_se"]), fmt=fmt, ms=4, capsize=2, label=lab)
+            if k != "Gamma" and guide:
+                c = obs.sqrt_phi_guide(d["phi"], d[k])
+                pp = np.linspace(0, min(d["phi"].max(), max(0.1, 3 * d["phi"].min())), 100)
+                ax.plot(pp, c * np.sqrt(pp), ls=":", color=eb[0].get_color(), lw=1,
+                        label=f"{c:.2f} $\\phi^{{1/2}}$")
+        for i in range(d["phi"].size):
+            rows.append((lab, d["phi"][i], d["sigma_par"][i], d["sigma_par_se"][i], d["sigma_perp"][i],
+                         d["sigma_perp_se"][i], d["Gamma"][i], d["Gamma_se"][i]))
+    for ax, y in zip(axes, (r"$\sigma_\parallel = \Delta U_z / U_\mathrm{sed}$",
+                            r"$\sigma_\perp = \Delta U_{xy} / U_\mathrm{sed}$",
+                            r"$\Gamma = \sigma_\parallel / \sigma_\perp$")):
+        ax.set_xlabel(X_PHI)
+        ax.set_ylabel(y)
+        ax.legend(fontsize=7)
+
+
+SIGMA_HEADER = ["series", "phi", "sigma_par", "sigma_par_stderr", "sigma_perp", "sigma_perp_stderr",
+                "Gamma", "Gamma_stderr"]
+
+
+def plot_sigma(results, out_dir, stem="sigma", group="all"):
+    """sigma_par and sigma_perp (with C phi^(1/2) guides) and Gamma against phi."""
+    sw = sweep_table(results, group)
+    if not sw:
+        raise NotApplicable("no periodic runs for a phi sweep")
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    rows = []
+    _sigma_axes(axes, sw, rows)
+    fig.tight_layout()
+    return save(fig, out_dir, stem, SIGMA_HEADER, rows)
+
+
+def _pdf_panel(ax, rs, g_of, rows, fam):
+    for r in rs:
+        g = g_of(r)
+        e = r.pdf_edges
+        x = 0.5 * (e[1:] + e[:-1])
+        ax.plot(x, r.pdf[g], lw=1, label=f"$\\phi$ = {r.phi:.3g}")
+        rows.extend(("pdf", fam, r.phi, xi, yi, si) for xi, yi, si in zip(x, r.pdf[g], r.pdf_se[g]))
+    ax.axvline(0.0, color="k", lw=0.6)
+    ax.set_xlabel(r"$U_i / U_\mathrm{sed}$ (along gravity; < 0: moving up)")
+    ax.set_ylabel("PDF")
+    ax.set_title(fam, fontsize=9)
+    ax.legend(fontsize=7)
+
+
+def _nuz_panel(ax, sw, rows, suffix="", fmt="o-"):
+    for fam, d in sw.items():
+        ax.errorbar(d["phi"], d["N_Uz"], yerr=_err(d["N_Uz_se"]), fmt=fmt, ms=4, capsize=2,
+                    label=f"{fam}{suffix}")
+        rows.extend(("N_Uz", f"{fam}{suffix}", p, p, v, s) for p, v, s in zip(d["phi"], d["N_Uz"], d["N_Uz_se"]))
+    ax.set_xlabel(X_PHI)
+    ax.set_ylabel(r"$N_{U_z}$ (% moving against gravity)")
+    ax.legend(fontsize=7)
+
+
+PDF_HEADER = ["quantity", "series", "phi", "x (-u_z/U_sed for pdf, phi for N_Uz)", "value", "stderr"]
+
+
+def plot_pdf(results, out_dir, stem="pdf", group="all"):
+    """PDF of U_z/U_sed (one panel per family, one curve per phi) and N_Uz against phi."""
+    fams = _families([r for r in results if group in r.groups and r.L > 0])
+    if not fams:
+        raise NotApplicable("the PDF figure shows periodic runs only (none given)")
+    fig, axes = _grid(len(fams) + 1, ncols=len(fams) + 1, size=(4.0, 3.4))
+    rows = []
+    for ax, (fam, rs) in zip(axes, fams.items()):
+        _pdf_panel(ax, rs, lambda r: r.groups.index(group), rows, fam)
+    _nuz_panel(axes[-1], sweep_table(results, group), rows)
+    fig.tight_layout()
+    return save(fig, out_dir, stem, PDF_HEADER, rows)
+
+
+def plot_rdf(results, out_dir, stem="rdf"):
+    """g(r) of all bodies, one panel per family, one curve per phi."""
+    fams = _families([r for r in results if r.rdf is not None])
+    if not fams:
+        raise NotApplicable("g(r) needs runs in a periodic box (none given, or pair statistics off)")
+    fig, axes = _grid(len(fams), ncols=len(fams), size=(4.4, 3.4))
+    rows = []
+    for ax, (fam, rs) in zip(axes, fams.items()):
+        for r in rs:
+            e = r.rdf["r_edges"]
+            x = 0.5 * (e[1:] + e[:-1])
+            ax.plot(x, r.rdf["g"][0], lw=1, label=f"$\\phi$ = {r.phi:.3g}")
+            rows.extend((fam, r.phi, xi, gi, si) for xi, gi, si in zip(x, r.rdf["g"][0], r.rdf["g_se"][0]))
+        ax.axhline(1.0, color="k", lw=0.6, ls=":")
+        ax.set_xlabel(r"$r / R$")
+        ax.set_ylabel(r"$g(r)$")
+        ax.set_title(fam, fontsize=9)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return save(fig, out_dir, stem, ["family", "phi", "r/R", "g", "stderr"], rows)
+
+
+def plot_gzr(results, out_dir, stem="gzr"):
+    """g(z, r) heat maps: rows are families, columns volume fractions."""
+    fams = _families([r for r in results if r.rdf is not None])
+    if not fams:
+        raise NotApplicable("g(z, r) needs runs in a periodic box (none given, or pair statistics off)")
+    ncols = max(len(rs) for rs in fams.values())
+    fig, axes = plt.subplots(len(fams), ncols, figsize=(3.2 * ncols, 3.0 * len(fams)), squeeze=False)
+    rows = []
+    for i, (fam, rs) in enumerate(fams.items()):
+        for j in range(ncols):
+            ax = axes[i, j]
+            if j >= len(rs):
+                ax.set_visible(False)
+                continue
+            r = rs[j]
+            re_, ze = r.rdf["gzr_r_edges"], r.rdf["gzr_z_edges"]
+            vmax = max(2.0, float(np.nanpercentile(r.rdf["gzr"], 99.5)))
+            im = ax.pcolormesh(re_, ze, r.rdf["gzr"], cmap="viridis", shading="flat", vmin=0.0, vmax=vmax,
+                               rasterized=True)
+            fig.colorbar(im, ax=ax, label=r"$g(z, r)$")
+            ax.set_aspect("equal")
+            ax.set_xlabel(r"$r / R$ (horizontal)")
+            ax.set_ylabel(r"$z / R$ (vertical)")
+            ax.set_title(f"{fam}, $\\phi$ = {r.phi:.3g}", fontsize=9)
+            rc, zc = 0.5 * (re_[1:] + re_[:-1]), 0.5 * (ze[1:] + ze[:-1])
+            for a, z in enumerate(zc):
+                rows.extend((fam, r.phi, z, x, r.rdf["gzr"][a, b], r.rdf["gzr_se"][a, b])
+                            for b, x in enumerate(rc))
+    fig.tight_layout()
+    return save(fig, out_dir, stem, ["family", "phi", "z/R", "r/R", "g", "stderr"], rows)
+
+
+def plot_bidisperse(results, out_dir, stem="bidisperse"):
+    """Mixtures: per-species U_sed vs phi and the ratio, sigma/Gamma, PDF and N_Uz."""
+    mix = [r for r in results if len(r.groups) > 2 and r.L > 0]
+    if not mix:
+        raise NotApplicable("no mixture (run with more than one species) among the runs")
+    species = []
+    for r in mix:
+        species.extend(g for g in r.groups[1:] if g not in species)
+    # monodisperse sweeps of the mixture's species, for comparison (paper: insets)
+    mono = [r for r in results if len(r.groups) == 1 and r.L > 0 and r.species
+            and r.species[0] in species]
+    sw_mono = sweep_table(mono, "all")
+    paths = []
+    # (a) U_sed per species vs phi, (b) the ratio of the first two species,
+    # (c) U_sed of the mixture minus that of the monodisperse first species at equal phi
+    fig, (ax, axr, axd) = plt.subplots(1, 3, figsize=(13, 3.6))
+    rows = []
+    for g in ("all",) + tuple(species):
+        for fam, d in sweep_table(mix, g).items():
+            lab = "whole suspension" if g == "all" else g
+            ax.errorbar(d["phi"], d["U_sed"], yerr=_err(d["U_sed_se"]), fmt="o-", ms=4, capsize=2,
+                        label=f"{lab} ({fam})")
+            rows.extend(("U_sed/U0", f"{lab} ({fam})", p, v, s) for p, v, s in zip(d["phi"], d["U_sed"], d["U_sed_se"]))
+    ax.set_xlabel(X_PHI)
+    ax.set_ylabel(Y_USED)
+    ax.legend(fontsize=7)
+    for fam, rs in _families([r for r in mix if r.ratio is not None]).items():
+        (a, b) = rs[0].ratio[0]
+        ph = [r.phi for r in rs]
+        ax_y = [r.ratio[1] for r in rs]
+        ax_e = [r.ratio[2] for r in rs]
+        axr.errorbar(ph, ax_y, yerr=_err(ax_e), fmt="s-", ms=4, capsize=2, label=fam)
+        rows.extend((f"U_{a}/U_{b}", fam, p, v, s) for p, v, s in zip(ph, ax_y, ax_e))
+        axr.set_ylabel(f"$U_\\mathrm{{sed}}^\\mathrm{{{a}}} / U_\\mathrm{{sed}}^\\mathrm{{{b}}}$")
+    axr.axhline(1.0, color="k", lw=0.6, ls=":")
+    axr.set_xlabel(X_PHI)
+    axr.legend(fontsize=7)
+    for fam, d in sweep_table(mix, "all").items():
+        first = fam.split("+")[0].split(":")[0]
+        for mf, dm in sw_mono.items():
+            if mf.split(":")[0] != first:
+                continue
+            ph, dv, de = [], [], []
+            for i, p in enumerate(d["phi"]):
+                j = np.flatnonzero(np.isclose(dm["phi"], p, rtol=0, atol=1e-4))
+                if j.size:
+                    ph.append(p)
+                    dv.append(d["U_sed"][i] - dm["U_sed"][j[0]])
+                    de.append(float(np.hypot(d["U_sed_se"][i], dm["U_sed_se"][j[0]])))
+            if ph:
+                axd.errorbar(ph, dv, yerr=_err(de), fmt="d-", ms=4, capsize=2, label=f"{fam} - {mf}")
+                rows.extend(("U_mix - U_mono", f"{fam} - {mf}", p, v, e) for p, v, e in zip(ph, dv, de))
+    axd.axhline(0.0, color="k", lw=0.6, ls=":")
+    axd.set_xlabel(X_PHI)
+    axd.set_ylabel(r"$(U_\mathrm{sed}^\mathrm{mixture} - U_\mathrm{sed}^\mathrm{mono}) / U_0$")
+    if axd.has_data():
+        axd.legend(fontsize=7)
+    else:
+        axd.text(0.5, 0.5, "no monodisperse run\nof the first species\nat the same $\\phi$",
+                 ha="center", va="center", transform=axd.transAxes, fontsize=8)
+    fig.tight_layout()
+    paths += save(fig, out_dir, f"{stem}_used", ["quantity", "series", "phi", "value", "stderr"], rows)
+
+    # sigma_par, sigma_perp, Gamma per species
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    rows = []
+    for g in ("all",) + tuple(species):
+        _sigma_axes(axes, sweep_table(mix, g), rows, label_suffix=f" [{g}]")
+    _sigma_axes(axes, sw_mono, rows, label_suffix=" [monodisperse]", guide=False, fmt="x--")
+    fig.tight_layout()
+    paths += save(fig, out_dir, f"{stem}_sigma", SIGMA_HEADER, rows)
+
+    # PDF per species (curves per phi) and N_Uz per species
+    fig, axes = _grid(len(species) + 1, ncols=len(species) + 1, size=(4.0, 3.4))
+    rows = []
+    for ax, g in zip(axes, species):
+        rs = sorted([r for r in mix if g in r.groups], key=lambda r: r.phi)
+        _pdf_panel(ax, rs, lambda r, g=g: r.groups.index(g), rows, g)
+    for g in ("all",) + tuple(species):
+        _nuz_panel(axes[-1], sweep_table(mix, g), rows, suffix=f" [{g}]")
+    _nuz_panel(axes[-1], sw_mono, rows, suffix=" [monodisperse]", fmt="x--")
+    fig.tight_layout()
+    paths += save(fig, out_dir, f"{stem}_pdf", PDF_HEADER, rows)
+
+    # g(r) of all bodies and of the pairs within each species
+    mr = sorted([r for r in mix if r.rdf is not None], key=lambda r: (r.family, r.phi))
+    if mr:
+        fig, axes = _grid(len(mr), ncols=min(4, len(mr)), size=(4.0, 3.2))
+        rows = []
+        for ax, r in zip(axes, mr):
+            e = r.rdf["r_edges"]
+            x = 0.5 * (e[1:] + e[:-1])
+            for g, name in enumerate(r.groups):
+                ax.plot(x, r.rdf["g"][g], lw=1, label=r.group_label(g) if g else "all pairs")
+                rows.extend((r.family, r.phi, name, xi, gi, si)
+                            for xi, gi, si in zip(x, r.rdf["g"][g], r.rdf["g_se"][g]))
+            ax.axhline(1.0, color="k", lw=0.6, ls=":")
+            ax.set_xlabel(r"$r / R$")
+            ax.set_ylabel(r"$g(r)$")
+            ax.set_title(f"{r.family}, $\\phi$ = {r.phi:.3g}", fontsize=9)
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        paths += save(fig, out_dir, f"{stem}_rdf", ["family", "phi", "pairs within", "r/R", "g", "stderr"], rows)
+    return paths
+
+
+#: Exact U/U0 of two rigid spheres at r/R = 2.01, 2.1, 3, 6, 10 (VALIDATION.md: Stimson & Jeffery
+#: 1926 for the vertical line of centres, the torque-free two-sphere solution for horizontal).
+PAIR_EXACT_R = (2.01, 2.1, 3.0, 6.0, 10.0)
+PAIR_EXACT = {"vertical": (1.548654, 1.536334, 1.432040, 1.242666, 1.148632),
+              "horizontal": (1.403397, 1.391738, 1.266802, 1.127291, 1.075499)}
+
+
+def plot_pairs(results, out_dir, stem="pairs"):
+    """Two bodies settling in unbounded fluid: U/U0 against the centre distance r/R, vertical
+    and horizontal lines of centres, with the far-field series of Batchelor (1972) and the exact
+    rigid-sphere values of VALIDATION.md."""
+    pts = [p for r in results for p in r.pairs]
+    if not pts:
+        raise NotApplicable("no two-body run in free space (L = 0) among the runs")
+    fig, ax = plt.subplots(figsize=(5.0, 3.8))
+    rows = []
+    rr = np.linspace(2.0, max(10.0, max(p["r"] for p in pts)), 200)
+    for label, sel, far, mk in (
+            ("vertical", lambda c: c > 0.99, 1 + 1.5 / rr - 1 / rr ** 3, "o"),
+            ("horizontal", lambda c: c < 0.01, 1 + 0.75 / rr + 0.5 / rr ** 3, "s"),
+            ("oblique", lambda c: 0.01 <= c <= 0.99, None, "^")):
+        ps = sorted([p for p in pts if sel(p["cos"])], key=lambda p: p["r"])
+        if ps:
+            eb = ax.errorbar([p["r"] for p in ps], [p["U"] for p in ps], yerr=_err([p["U_se"] for p in ps]),
+                             fmt=mk, ms=5, capsize=2, label=f"{label} (pyrmb)")
+            rows.extend((label, p["r"], p["cos"], p["U"], p["U_se"], p["run"]) for p in ps)
+            color = eb[0].get_color()
+        else:
+            color = None
+        if far is not None:
+            ax.plot(rr, far, ls="--", lw=1, color=color, label=f"{label}, far field O(r$^{{-3}}$)")
+            ax.plot(PAIR_EXACT_R, PAIR_EXACT[label], "k" + mk, mfc="none", ms=6,
+                    label=f"{label}, exact rigid spheres")
+    ax.axhline(1.0, color="k", lw=0.6, ls=":")
+    ax.set_xlabel(r"$r / R$")
+    ax.set_ylabel(r"$U_\mathrm{sed} / U_0$")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return save(fig, out_dir, stem, ["orientation", "r/R", "|cos(angle to vertical)|", "U_sed/U0",
+                                     "stderr", "run"], rows)
+
+
+def plot_domain_size(results, out_dir, stem="domainsize"):
+    """U_sed/U0 against the number of bodies M at fixed phi (box side L grows with M), with the
+    linear extrapolation in M^(-1/3) to the infinite system."""
+    keys = {}
+    for r in results:
+        if r.L > 0:
+            keys.setdefault((r.species, round(r.phi, 6)), []).append(r)
+    keys = {k: sorted(v, key=lambda r: r.n_bodies) for k, v in keys.items()
+            if len({r.n_bodies for r in v}) >= 2}
+    if not keys:
+        raise NotApplicable("no volume fraction with runs of at least two body numbers M")
+    fig, axes = _grid(len(keys), ncols=min(3, len(keys)), size=(4.2, 3.4))
+    rows = []
+    for ax, ((species, phi), rs) in zip(axes, keys.items()):
+        M = np.array([r.n_bodies for r in rs], dtype=float)
+        U = np.array([r.stats["U_sed"][0] for r in rs])
+        E = np.array([r.stats_se["U_sed"][0] for r in rs])
+        ax.errorbar(M, U, yerr=_err(E), fmt="o-", ms=4, capsize=2, label="pyrmb")
+        x = M ** (-1.0 / 3.0)
+        slope, icpt = np.polyfit(x, U, 1)
+        mm = np.geomspace(M.min(), M.max(), 50)
+        ax.plot(mm, icpt + slope * mm ** (-1 / 3), "k--", lw=1,
+                label=f"$U_\\infty$ + c $M^{{-1/3}}$, $U_\\infty$ = {icpt:.3f}")
+        ax.set_xscale("log")
+        ax.set_xlabel("number of bodies $M$")
+        ax.set_ylabel(Y_USED)
+        ax.set_title(f"{'+'.join(species)}, $\\phi$ = {phi:.3g}", fontsize=9)
+        ax.legend(fontsize=7)
+        rows.extend(("+".join(species), phi, int(m), u, e, icpt) for m, u, e in zip(M, U, E))
+    fig.tight_layout()
+    return save(fig, out_dir, stem, ["species", "phi", "M", "U_sed/U0", "stderr",
+                                     "U_inf (fit in M^-1/3)"], rows)
+
+
+FIGURES = {
+    "pairs": plot_pairs,
+    "domainsize": plot_domain_size,
+    "usedt": plot_used_t,
+    "usedphi": plot_used_phi,
+    "sigma": plot_sigma,
+    "pdf": plot_pdf,
+    "rdf": plot_rdf,
+    "gzr": plot_gzr,
+    "bidisperse": plot_bidisperse,
+}

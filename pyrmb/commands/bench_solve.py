@@ -1,0 +1,65 @@
+"""bench solve: free-space mobility products and solves for 125 spheres and 125 cubes.
+
+For a random non-overlapping cluster at local phi = 0.1: ms per mobility product, GMRES
+iterations to rtol 1e-6 and seconds per solve under every solvers/*.opts preset, peak memory.
+"""
+import dataclasses
+import os
+import resource
+import time
+
+import numpy as np
+from petsc4py import PETSc
+
+from ..clusters import random_cluster
+from ..presets import insert_preset, list_presets
+from ..shapes import load_shape
+from ..system import external_loads, make_problem
+
+CASES = (("sphere42", 125), ("cube125", 125))
+CLUSTER_PHI = 0.1
+#: Presets skipped by the benchmark (tolerance variants measure nothing new here).
+SKIP = ("loose.opts", "tight.opts")
+
+
+def peak_memory_mb():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def main(app):
+    config = dataclasses.replace(app.config, mobility="free")
+    app.say(f"# bench solve: free-space RPY, random cluster at local phi = {CLUSTER_PHI}, "
+            f"{app.size} rank(s), NUMBA threads {os.environ.get('NUMBA_NUM_THREADS', 'default')}")
+    for name, count in CASES:
+        shape = load_shape(name)
+        q, theta, species = random_cluster([shape], [count], CLUSTER_PHI, seed=1)
+        problem = make_problem(app.comm, config, [shape], species, 0.0)
+        lay = problem.layout
+        problem.update(lay.local(q), lay.local(theta))
+        x, y = problem.M.createVecs()
+        x.setRandom()
+        problem.M.mult(x, y)                       # warm-up (numba compile)
+        reps = 3
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            problem.M.mult(x, y)
+        ms = 1e3 * (time.perf_counter() - t0) / reps
+        app.say(f"\n## {count} x {name} = {lay.n_blobs} blobs: {ms:.1f} ms per mobility product")
+        app.say(f"  {'preset':<22s} {'its':>5s} {'s/solve':>9s} {'ms/it':>8s}")
+        problem.destroy()
+        F = external_loads(config, count)
+        for k, path in enumerate(p for p in list_presets() if os.path.basename(p) not in SKIP):
+            prefix = f"bench{k}_"
+            insert_preset(PETSc.Options(), path, prefix)
+            PETSc.Options().setValue(prefix + "ksp_rtol", "1e-6")
+            prob = make_problem(app.comm, config, [shape], species, 0.0, prefix=prefix)
+            prob.update(lay.local(q), lay.local(theta))
+            t0 = time.perf_counter()
+            prob.solve(lay.local(F), zero_guess=True)
+            dt = time.perf_counter() - t0
+            its = prob.last["iterations"]
+            app.say(f"  {os.path.basename(path):<22s} {its:5d} {dt:9.3f} {1e3 * dt / max(its, 1):8.1f}")
+            prob.destroy()
+    mem = app.comm.allreduce(peak_memory_mb())
+    app.say(f"\n# peak memory (sum over ranks): {mem:.0f} MB")
+    return 0

@@ -1,0 +1,309 @@
+"""``PeriodicRPY``: the periodic RPY mobility by positively split (spectral) Ewald, over MPI.
+
+u = M f with M the RPY mobility of blobs in a cubic periodic box of side L, the k = 0 mode
+dropped (zero box-averaged velocity).  M = real part (pairs within r_c, ``realspace``) + self
+part + wave part (Gaussian gridding, FFT, k-space scaling, ``gridding`` and ``wavespace``).
+
+Layouts (``grid=``):
+
+- ``"distributed"`` (default): the grid is cut into x-slabs by PFFT over the communicator; the
+  blobs travel to the rank that owns their slab (``decomposition.Migration``), are spread into the
+  slab plus ghost planes, the ghost planes are added to their owners, transformed, scaled,
+  transformed back, the ghosts filled, interpolated, and the velocities travel back.
+- ``"replicated"``: every rank spreads its blobs onto the whole grid, an Allreduce sums the grids
+  and every rank transforms the whole grid (the test oracle).
+
+The real part uses the positions and forces of all blobs (Allgatherv); each rank computes the
+velocities of the blobs it owns.
+"""
+import math
+import time
+
+import numpy as np
+from mpi4py import MPI
+
+from pyrmb.errors import UserError
+from pyrmb.periodic import gridding
+from pyrmb.periodic.decomposition import GhostExchange, Migration
+from pyrmb.periodic.parameters import choose_parameters, predicted_cost_ms
+from pyrmb.periodic.realspace import NeighbourList, RealSpaceTable
+from pyrmb.periodic.wavespace import WaveSpace
+
+__all__ = ["PeriodicRPY"]
+
+_PHASES = ("real", "spread", "fft", "scale", "interp", "comm")
+
+
+class _Events:
+    """PETSc log events of the phases (petsc4py imported lazily: the entry point initialises)."""
+
+    def __init__(self):
+        try:
+            from petsc4py import PETSc
+            self.ev = {p: PETSc.Log.Event(f"rmb_{n}") for p, n in
+                       zip(_PHASES, ("real_space", "spreading", "fft", "kscaling",
+                                     "interpolation", "ewald_comm"))}
+        except ImportError:                       # pragma: no cover
+            self.ev = {}
+        self.t = dict.fromkeys(_PHASES, 0.0)
+        self.n_apply = 0
+        self._t0 = {}
+
+    def begin(self, p):
+        if p in self.ev:
+            self.ev[p].begin()
+        self._t0[p] = time.perf_counter()
+
+    def end(self, p):
+        self.t[p] += time.perf_counter() - self._t0[p]
+        if p in self.ev:
+            self.ev[p].end()
+
+
+class PeriodicRPY:
+    """Periodic RPY mobility of the blobs owned by this rank (collective methods).
+
+    Parameters
+    ----------
+    comm : mpi4py communicator.
+    L : box side.  radii : the distinct blob radii that will occur.  eta : viscosity.
+    tol : relative tolerance of M f (-rmb_ewald_tol), in (0, 0.1].
+    xi : Ewald splitting parameter (-rmb_ewald_xi); None chooses it from the blob density.
+    grid : "distributed" or "replicated".
+    n_blobs : total blob count, if known (parameters are otherwise chosen at the first update).
+    threads : FFTW threads (default: numba's thread count on one rank, 1 under MPI).
+    """
+
+    def __init__(self, comm, L, radii, eta=1.0, tol=1e-6, xi=None, grid="distributed",
+                 n_blobs=None, threads=None, params=None):
+        if grid not in ("distributed", "replicated"):
+            raise UserError(f"unknown Ewald grid layout {grid!r}: distributed or replicated")
+        if not (0.0 < tol <= 0.1):
+            raise UserError(f"-rmb_ewald_tol {tol:g} is outside (0, 0.1]")
+        self.comm, self.L, self.eta, self.tol, self.xi_opt = comm, float(L), float(eta), tol, xi
+        self.radii = np.array(sorted(set(float(a) for a in np.atleast_1d(radii))))
+        self.layout = grid
+        if threads is None:
+            import numba
+            threads = numba.get_num_threads() if comm.size == 1 else 1
+        self.threads = threads
+        self.params = None
+        self.events = _Events()
+        self._ready = False
+        self._fixed = params
+        if params is not None:
+            self._build(params)
+        elif n_blobs is not None:
+            self._setup(int(n_blobs))
+        else:                                     # validate what can be validated now
+            choose_parameters(self.L, self.radii, tol, 1000, eta, xi if xi else None,
+                              memory_limit=float("inf")) if xi else None
+
+    # ------------------------------------------------------------------ set-up
+    def _setup(self, n_total):
+        rep = self.layout == "replicated"
+        p = choose_parameters(self.L, self.radii, self.tol, n_total, self.eta, self.xi_opt,
+                              nranks=self.comm.size, replicated=rep)
+        if self.params is not None and (p.M, p.P, p.xi) == (self.params.M, self.params.P,
+                                                           self.params.xi):
+            self.params = p
+            return
+        self._build(p)
+
+    def _build(self, p):
+        """Tables, FFT plan, ghost maps and grid for the parameters p."""
+        rep = self.layout == "replicated"
+        self.params = p
+        table = RealSpaceTable(self.radii, p.xi, p.r_c * 1.001 + 1e-12, self.eta)
+        self.nlist = NeighbourList(table, self.L, p.r_c, self.eta)
+        if getattr(self, "wave", None) is not None:
+            self.wave.destroy()
+        wcomm = MPI.COMM_SELF if rep else self.comm
+        self.wave = WaveSpace(wcomm, p.M, self.L, self.radii, p.xi, p.eta_g, self.eta,
+                              threads=self.threads)
+        self.g = (p.P - 1) // 2
+        if not rep:
+            self.ghosts = GhostExchange(self.comm, p.M, self.wave.x0, self.wave.x1, self.g)
+            slabs = self.comm.allgather((self.wave.x0, self.wave.x1))
+            self.plane_owner = np.empty(p.M, dtype=np.int64)
+            for q, (a, b) in enumerate(slabs):
+                self.plane_owner[a:b] = q
+        ns = self.radii.size
+        nxg = p.M if rep else self.wave.nx + 2 * self.g
+        self.grid = np.zeros((ns, nxg, p.M, p.M, 3))
+
+    def _species(self, radius):
+        radius = np.asarray(radius, dtype=float)
+        sp = np.searchsorted(self.radii, radius)
+        sp = np.clip(sp, 0, self.radii.size - 1)
+        lo = np.clip(sp - 1, 0, self.radii.size - 1)
+        closer = np.abs(self.radii[lo] - radius) < np.abs(self.radii[sp] - radius)
+        sp = np.where(closer, lo, sp)
+        if radius.size and np.max(np.abs(self.radii[sp] - radius) / self.radii[sp]) > 1e-10:
+            raise ValueError(f"blob radius not among the declared radii {self.radii.tolist()}")
+        return sp.astype(np.int64)
+
+    def _allgather(self, a):
+        counts = np.array(self.counts, dtype=np.int64) * int(np.prod(a.shape[1:]))
+        displs = np.zeros_like(counts)
+        np.cumsum(counts[:-1], out=displs[1:])
+        out = np.empty((self.n_total,) + a.shape[1:], dtype=a.dtype)
+        mt = MPI._typedict[a.dtype.char]
+        self.comm.Allgatherv([np.ascontiguousarray(a), mt], [out, (counts, displs), mt])
+        return out
+
+    # ------------------------------------------------------------------ interface
+    def update(self, r, radius):
+        """New configuration: r (n_local, 3) positions, radius (n_local,) blob radii."""
+        r = np.asarray(r, dtype=float).reshape(-1, 3)
+        n = r.shape[0]
+        self.counts = self.comm.allgather(n)
+        self.n_total = int(sum(self.counts))
+        if self._fixed is None and (self.params is None or self.params.n_blobs != self.n_total):
+            self._setup(self.n_total)
+        p = self.params
+        L = self.L
+        sp = self._species(radius)
+        xw = r - L * np.floor(r / L)
+        xw[xw >= L] -= L
+        self.n_local, self.sp = n, sp
+        ev = self.events
+        ev.begin("comm")
+        xs = self._allgather(xw)
+        ss = self._allgather(sp)
+        ev.end("comm")
+        off = int(sum(self.counts[:self.comm.rank]))
+        ev.begin("real")
+        self.nlist.build(xw, off + np.arange(n, dtype=np.int64), sp, xs, ss)
+        ev.end("real")
+        ev.begin("spread")
+        if self.layout == "replicated":
+            self.w, self.idx, centre = gridding.gaussian_weights(xw, L, p.M, p.P, p.sigma)
+            self.wsp = sp
+            self.order, self.bstart = gridding.colour_blocks(centre, p.M, p.P)
+        else:
+            centre = np.floor(xw[:, 0] / p.h + 0.5).astype(np.int64) % p.M
+            ev.end("spread")
+            ev.begin("comm")
+            self.mig = Migration(self.comm, self.plane_owner[centre])
+            xm = self.mig.forward(xw)
+            self.wsp = self.mig.forward(sp)
+            ev.end("comm")
+            ev.begin("spread")
+            self.w, self.idx, cm = gridding.gaussian_weights(xm, L, p.M, p.P, p.sigma,
+                                                             x0=self.wave.x0, wrap_x=False)
+            loc = cm - self.wave.x0
+            if xm.shape[0] and (loc.min() < 0 or loc.max() >= self.wave.nx):
+                raise RuntimeError("blob migrated to a rank that does not own its plane")
+            self.order, self.bstart = gridding.colour_blocks(loc, self.wave.nx, p.P)
+        ev.end("spread")
+        self._ready = True
+
+    def apply(self, f):
+        """u = M f for the blobs of this rank: f (n_local, 3) -> u (n_local, 3)."""
+        if not self._ready:
+            raise RuntimeError("PeriodicRPY.apply called before update")
+        f = np.ascontiguousarray(np.asarray(f, dtype=float).reshape(-1, 3))
+        ev, p = self.events, self.params
+        ev.begin("comm")
+        fs = self._allgather(f)
+        ev.end("comm")
+        ev.begin("real")
+        u = self.nlist.apply(f, fs)
+        ev.end("real")
+        rep = self.layout == "replicated"
+        if not rep:
+            ev.begin("comm")
+            fm = self.mig.forward(f)
+            ev.end("comm")
+        else:
+            fm = f
+        ev.begin("spread")
+        grid = self.grid
+        grid.fill(0.0)
+        gridding.spread(self.order, self.bstart, self.w, self.idx, self.wsp, fm, grid)
+        ev.end("spread")
+        ev.begin("comm")
+        if rep:
+            if self.comm.size > 1:
+                self.comm.Allreduce(MPI.IN_PLACE, grid, op=MPI.SUM)
+            g = 0
+        else:
+            self.ghosts.add(grid)
+            g = self.g
+        ev.end("comm")
+        ev.begin("fft")
+        self.wave.forward(grid, g)
+        ev.end("fft")
+        ev.begin("scale")
+        self.wave.scale()
+        ev.end("scale")
+        ev.begin("fft")
+        self.wave.backward(grid, g)
+        ev.end("fft")
+        if not rep:
+            ev.begin("comm")
+            self.ghosts.fill(grid)
+            ev.end("comm")
+        ev.begin("interp")
+        uw = gridding.interpolate(self.w, self.idx, self.wsp, grid, p.h)
+        ev.end("interp")
+        if not rep:
+            ev.begin("comm")
+            uw = self.mig.backward(uw)
+            ev.end("comm")
+        u += uw
+        ev.n_apply += 1
+        return u
+
+    def describe(self):
+        """Chosen parameters and predicted cost split (for -rmb_ewald_view)."""
+        d = {"layout": self.layout, "ranks": self.comm.size}
+        if self.params is not None:
+            d.update(self.params.as_dict())
+            d["pairs"] = int(self.comm.allreduce(self.nlist.n_pairs)) if self._ready else None
+        return d
+
+    def timings(self, reset=False):
+        """Accumulated seconds per phase on this rank and the number of products."""
+        t = dict(self.events.t)
+        t["n_apply"] = self.events.n_apply
+        if reset:
+            self.events.t = dict.fromkeys(_PHASES, 0.0)
+            self.events.n_apply = 0
+        return t
+
+    @classmethod
+    def tune(cls, comm, L, radii, r, radius, eta=1.0, tol=1e-6, factors=(0.7, 0.85, 1.0, 1.2,
+             1.45), repeats=3, **kw):
+        """Time a few xi around the default at fixed tol; return (fastest backend, table)."""
+        n_total = comm.allreduce(np.asarray(r).reshape(-1, 3).shape[0])
+        base = choose_parameters(L, radii, tol, n_total, eta).xi
+        rng = np.random.default_rng(0)
+        f = rng.standard_normal(np.asarray(r).reshape(-1, 3).shape)
+        best, table = None, []
+        for fac in factors:
+            try:
+                b = cls(comm, L, radii, eta, tol, xi=base * fac, n_blobs=n_total, **kw)
+            except UserError:
+                continue
+            b.update(r, radius)
+            b.apply(f)
+            comm.Barrier()
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                b.apply(f)
+            dt = comm.allreduce((time.perf_counter() - t0) / repeats, op=MPI.MAX)
+            table.append((b.params.xi, b.params.M, b.params.r_c, dt))
+            if best is None or dt < best[1]:
+                if best is not None:
+                    best[0].destroy()
+                best = (b, dt)
+            else:
+                b.destroy()
+        return best[0], table
+
+    def destroy(self):
+        if getattr(self, "wave", None) is not None:
+            self.wave.destroy()
+            self.wave = None

@@ -1,0 +1,28 @@
+"""Independent dense references for tests (numpy only)."""
+import numpy as np
+
+from pyrmb.quaternion import rotation_matrix
+from pyrmb.rpy import rpy_matrix
+
+
+def dense_saddle_velocities(shapes, species, q, theta, F, eta=1.0):
+    """U = (K^T M^-1 K)^-1 F by dense linear algebra (free-space RPY), (M, 6)."""
+    R = rotation_matrix(theta)
+    r, a, owner = [], [], []
+    for p, s in enumerate(species):
+        r.append(q[p] + shapes[s].r_ref @ R[p].T)
+        a.append(np.full(shapes[s].n_blobs, shapes[s].a))
+        owner.append(np.full(shapes[s].n_blobs, p))
+    r, a, owner = np.concatenate(r), np.concatenate(a), np.concatenate(owner)
+    M = rpy_matrix(r, a, eta)
+    n = len(r)
+    K = np.zeros((3 * n, 6 * len(species)))
+    for i in range(n):
+        p = owner[i]
+        d = r[i] - q[p]
+        K[3 * i:3 * i + 3, 6 * p:6 * p + 3] = np.eye(3)
+        # omega x d = -[d]_x omega
+        K[3 * i:3 * i + 3, 6 * p + 3:6 * p + 6] = -np.array([[0, -d[2], d[1]], [d[2], 0, -d[0]], [-d[1], d[0], 0]])
+    Minv_K = np.linalg.solve(M, K)
+    N = np.linalg.inv(K.T @ Minv_K)
+    return (N @ np.asarray(F).ravel()).reshape(-1, 6)

@@ -1,0 +1,53 @@
+"""Exact identities of the periodic RPY backend (VALIDATION.md, "Exact identities")."""
+import math
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from pyrmb.periodic import PeriodicRPY
+from pyrmb.periodic.realspace import screened_FG, real_kernel_FG, rpy_FG
+from scipy.special import erfc
+
+HASIMOTO = 2.837297479480619
+
+
+@pytest.mark.parametrize("tol", [1e-3, 1e-6, 1e-9])
+@pytest.mark.parametrize("aL", [0.01, 0.1, 0.25, 0.4])
+def test_hasimoto_one_blob(tol, aL):
+    """VALIDATION 'One RPY blob in a cubic periodic box': U = mu0 [1 - 2.8373 a/L + 4pi/3 (a/L)^3] F."""
+    L = 3.0
+    a = aL * L
+    b = PeriodicRPY(MPI.COMM_WORLD, L, [a], tol=tol)
+    b.update(np.array([[1.1, -0.4, 7.3]]), np.array([a]))      # outside [0, L): wrapped
+    F = np.array([[0.3, -0.5, 1.0]])
+    u = b.apply(F)
+    exact = (1 - HASIMOTO * aL + 4 * math.pi / 3 * aL ** 3) / (6 * math.pi * a) * F
+    assert np.linalg.norm(u - exact) / np.linalg.norm(exact) < tol
+
+
+def test_self_value_closed_form():
+    """mu0 - F_W(0) equals the closed-form PSE self term of DESIGN section 4."""
+    for a, xi in [(0.2435531, 1.7), (0.1746, 3.0), (1.0, 0.5)]:
+        F, G = screened_FG([0.0], a, a, xi)
+        mu0 = 1 / (6 * math.pi * a)
+        sp = math.sqrt(math.pi)
+        F0 = (1 - math.exp(-4 * a * a * xi * xi) + 4 * sp * a * xi * erfc(2 * a * xi)) / (4 * sp * a * xi)
+        assert abs((mu0 - F[0]) / mu0 - F0) < 1e-13
+        assert abs(F[0] - G[0]) < 1e-15 * mu0
+
+
+def test_real_kernel_decays_and_rpy_limits():
+    """The real kernel vanishes far away; RPY coefficients match VALIDATION's equal-radius form."""
+    a, xi = 0.25, 2.0
+    F, G = real_kernel_FG(np.array([4.0, 6.0]), a, a, xi)
+    assert np.all(np.abs(F) < 1e-12) and np.all(np.abs(G) < 1e-12)
+    mu0 = 1 / (6 * math.pi * a)
+    for r in (0.1, 0.3, 0.49, 0.51, 2.0):
+        Fr, Gr = rpy_FG(r, a, a, 1.0)
+        if r >= 2 * a:
+            c = 1 / (8 * math.pi * r)
+            I, R = c * (1 + 2 * a * a / (3 * r * r)), c * (1 - 2 * a * a / (r * r))
+        else:
+            I, R = mu0 * (1 - 9 * r / (32 * a)), mu0 * 3 * r / (32 * a)
+        assert abs(Fr - I) < 1e-14 * mu0 and abs(Gr - (I + R)) < 1e-14 * mu0
