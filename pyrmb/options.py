@@ -54,7 +54,7 @@ OPTIONS = [
     Option("force", "vec3", (0.0, 0.0, -1.0), "external force on every body, fx,fy,fz"),
     Option("torque", "vec3", (0.0, 0.0, 0.0), "external torque on every body, tx,ty,tz"),
     # --- box and mobility
-    Option("mobility", "choice", "free", "blob mobility backend", choices=("free", "periodic")),
+    Option("mobility", "choice", "periodic", "blob mobility backend", choices=("free", "periodic")),
     Option("L", "real", 0.0, "periodic box side (0 = from -rmb_phi and the bodies)", check=_nonneg),
     Option("phi", "real", 0.0, "volume fraction M V / L^3 (sets L when -rmb_L is 0)", check=_phi),
     Option("ewald_tol", "real", 1e-6, "relative L2 tolerance of the periodic product M F",

@@ -22,7 +22,7 @@ def cluster_file(tmp_path_factory):
 
 
 def solve_json(path, n=1, extra=()):
-    proc = run_pyrmb(["solve", "-rmb_config", path, "-rmb_format", "json", "-mob_ksp_rtol", "1e-8", *extra],
+    proc = run_pyrmb(["solve", "-rmb_mobility", "free", "-rmb_config", path, "-rmb_format", "json", "-mob_ksp_rtol", "1e-8", *extra],
                      n=n, check=True)
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
@@ -59,7 +59,7 @@ def test_presets_on_two_ranks(cluster_file, preset):
 
 def test_table_output_and_force_option(cluster_file):
     path, _ = cluster_file
-    proc = run_pyrmb(["solve", "-rmb_config", path, "-rmb_force", "0,0,-2"], check=True)
+    proc = run_pyrmb(["solve", "-rmb_mobility", "free", "-rmb_config", path, "-rmb_force", "0,0,-2"], check=True)
     rows = [ln.split() for ln in proc.stdout.splitlines() if ln.strip() and not ln.startswith("#")]
     assert len(rows) == 6
     U2 = np.array([[float(x) for x in r[2:]] for r in rows])
@@ -84,7 +84,7 @@ def test_bad_configuration_errors(tmp_path, case, n):
     text, message = BAD_CONFIGS[case]
     path = tmp_path / "bad.txt"
     path.write_text(text)
-    proc = run_pyrmb(["solve", "-rmb_config", str(path)], n=n, timeout=120)
+    proc = run_pyrmb(["solve", "-rmb_mobility", "free", "-rmb_config", str(path)], n=n, timeout=120)
     assert proc.returncode != 0
     first = [ln for ln in proc.stderr.splitlines() if ln.startswith("pyrmb solve: error:")]
     assert first and message in first[0], proc.stderr
@@ -95,7 +95,7 @@ def test_bad_configuration_errors(tmp_path, case, n):
 def test_more_ranks_than_bodies(tmp_path):
     path = tmp_path / "two.txt"
     path.write_text("sphere42 0 0 0 1 0 0 0\nsphere42 3 0 0 1 0 0 0\n")
-    proc = run_pyrmb(["solve", "-rmb_config", str(path)], n=3, timeout=120)
+    proc = run_pyrmb(["solve", "-rmb_mobility", "free", "-rmb_config", str(path)], n=3, timeout=120)
     assert proc.returncode != 0 and "3 MPI ranks for 2 bodies" in proc.stderr
 
 
@@ -107,7 +107,7 @@ def test_more_ranks_than_bodies(tmp_path):
 ])
 def test_bad_options(cluster_file, args, message):
     path, _ = cluster_file
-    proc = run_pyrmb(["solve", "-rmb_config", path, *args], timeout=120)
+    proc = run_pyrmb(["solve", "-rmb_mobility", "free", "-rmb_config", path, *args], timeout=120)
     assert proc.returncode == 2 and message in proc.stderr, proc.stderr
 
 

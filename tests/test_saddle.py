@@ -15,7 +15,7 @@ from pyrmb.presets import insert_preset, list_presets
 from pyrmb.shapes import load_shape
 from pyrmb.system import make_problem
 
-CONFIG = read_config({})
+CONFIG = read_config({"rmb_mobility": "free"})
 RTOL = 1e-6
 _prefix_counter = [0]
 

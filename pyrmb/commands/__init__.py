@@ -1,9 +1,11 @@
 """Subcommands of python -m pyrmb: name -> function(app) -> exit status."""
-from . import solve, twospheres, bench
+from . import bench, init, mainjob, run, solve, twospheres
 
 COMMANDS = {
+    "main": mainjob.main,
+    "run": run.main,
+    "init": init.main,
     "solve": solve.main,
     "twospheres": twospheres.main,
-    "main": twospheres.main,
     "bench": bench.main,
 }

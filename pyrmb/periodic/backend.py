@@ -71,7 +71,7 @@ class PeriodicRPY:
     xi : Ewald splitting parameter (-rmb_ewald_xi); None chooses it from the blob density.
     grid : "distributed" or "replicated".
     n_blobs : total blob count, if known (parameters are otherwise chosen at the first update).
-    threads : FFTW threads (default: numba's thread count on one rank, 1 under MPI).
+    threads : FFTW threads (default 1: two FFTW threads were slower on the 2-core machine).
     """
 
     def __init__(self, comm, L, radii, eta=1.0, tol=1e-6, xi=None, grid="distributed",
@@ -83,10 +83,7 @@ class PeriodicRPY:
         self.comm, self.L, self.eta, self.tol, self.xi_opt = comm, float(L), float(eta), tol, xi
         self.radii = np.array(sorted(set(float(a) for a in np.atleast_1d(radii))))
         self.layout = grid
-        if threads is None:
-            import numba
-            threads = numba.get_num_threads() if comm.size == 1 else 1
-        self.threads = threads
+        self.threads = 1 if threads is None else int(threads)   # FFTW threads (measured: 1)
         self.params = None
         self.events = _Events()
         self._ready = False
@@ -180,7 +177,8 @@ class PeriodicRPY:
         if self.layout == "replicated":
             self.w, self.idx, centre = gridding.gaussian_weights(xw, L, p.M, p.P, p.sigma)
             self.wsp = sp
-            self.order, self.bstart = gridding.colour_blocks(centre, p.M, p.P)
+            self.order, self.bstart = gridding.colour_blocks(
+                centre, p.M, p.P, gridding.node_key(self.idx, p.P))
         else:
             centre = np.floor(xw[:, 0] / p.h + 0.5).astype(np.int64) % p.M
             ev.end("spread")
@@ -195,7 +193,8 @@ class PeriodicRPY:
             loc = cm - self.wave.x0
             if xm.shape[0] and (loc.min() < 0 or loc.max() >= self.wave.nx):
                 raise RuntimeError("blob migrated to a rank that does not own its plane")
-            self.order, self.bstart = gridding.colour_blocks(loc, self.wave.nx, p.P)
+            self.order, self.bstart = gridding.colour_blocks(
+                loc, self.wave.nx, p.P, gridding.node_key(self.idx, p.P))
         ev.end("spread")
         self._ready = True
 
@@ -246,7 +245,7 @@ class PeriodicRPY:
             self.ghosts.fill(grid)
             ev.end("comm")
         ev.begin("interp")
-        uw = gridding.interpolate(self.w, self.idx, self.wsp, grid, p.h)
+        uw = gridding.interpolate(self.order, self.w, self.idx, self.wsp, grid, p.h)
         ev.end("interp")
         if not rep:
             ev.begin("comm")

@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-__all__ = ["gaussian_weights", "colour_blocks", "spread", "interpolate"]
+__all__ = ["gaussian_weights", "node_key", "colour_blocks", "spread", "interpolate"]
 
 
 @njit(cache=True)
@@ -43,6 +43,13 @@ def _weights(x, L, M, h, P, sigma, x0, wrap_x, w, idx, centre):
                     idx[n, d, p] = (i0 + p - g) % M
 
 
+def node_key(idx, P):
+    """Sort key of the nearest node (x-major) of every blob, from the node indices."""
+    g = (P - 1) // 2
+    c = idx[:, :, g].astype(np.int64)
+    return (c[:, 0] * (c[:, 1].max(initial=0) + 1) + c[:, 1]) * (c[:, 2].max(initial=0) + 1) + c[:, 2]
+
+
 def gaussian_weights(x, L, M, P, sigma, x0=0, wrap_x=True):
     """Weights w (n, 3, P), node indices idx (n, 3, P) and the nearest x-node of every blob.
 
@@ -58,10 +65,11 @@ def gaussian_weights(x, L, M, P, sigma, x0=0, wrap_x=True):
     return w, idx, centre
 
 
-def colour_blocks(centre, nx, P):
+def colour_blocks(centre, nx, P, key=None):
     """Order the blobs by blocks of x-planes (>= P-1 planes, an even number of blocks).
 
     centre: nearest x-plane of each blob, local to the nx planes of the slab (or grid).
+    key: optional finer sort key (nearest node, x-major), for cache reuse between blobs.
     Returns (order, block_start); with a single block spreading runs serially.
     """
     B = max(P - 1, 1)
@@ -71,7 +79,11 @@ def colour_blocks(centre, nx, P):
     if nb < 2:
         nb = 1
     bid = np.minimum(centre // B, nb - 1) if nb > 1 else np.zeros_like(centre)
-    order = np.argsort(bid, kind="stable").astype(np.int64)
+    if key is not None:
+        pre = np.argsort(key, kind="stable")
+        order = pre[np.argsort(bid[pre], kind="stable")].astype(np.int64)
+    else:
+        order = np.argsort(bid, kind="stable").astype(np.int64)
     block_start = np.zeros(nb + 1, dtype=np.int64)
     np.cumsum(np.bincount(bid, minlength=nb), out=block_start[1:])
     return order, block_start
@@ -117,9 +129,10 @@ def spread(order, block_start, w, idx, species, f, grid):
 
 
 @njit(parallel=True, cache=True)
-def _interp(w, idx, sp, grid, scale, u):
+def _interp(order, w, idx, sp, grid, scale, u):
     P = w.shape[2]
-    for n in prange(w.shape[0]):
+    for e in prange(order.size):
+        n = order[e]
         s = sp[n]
         u0 = 0.0
         u1 = 0.0
@@ -141,8 +154,8 @@ def _interp(w, idx, sp, grid, scale, u):
         u[n, 2] = scale * u2
 
 
-def interpolate(w, idx, species, grid, h):
-    """u_n = h^3 sum over nodes of Gaussian weight * grid velocity."""
+def interpolate(order, w, idx, species, grid, h):
+    """u_n = h^3 sum over nodes of Gaussian weight * grid velocity (blobs visited in order)."""
     u = np.empty((w.shape[0], 3))
-    _interp(w, idx, species, grid, h ** 3, u)
+    _interp(order, w, idx, species, grid, h ** 3, u)
     return u

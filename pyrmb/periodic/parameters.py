@@ -14,8 +14,9 @@ Given the relative tolerance eps of M F:
 - r_c: the smallest r beyond which the real kernel |F|, |G| < 0.02 eps mu0 (scanned, see
   ``realspace.cutoff_radius``; the naive s/xi underestimates because the tail is shifted by ~2a).
 - xi: given (-rmb_ewald_xi), else 1.15 rho^(1/3) (rho the blob number density) raised if needed
-  so that r_c stays below L/2 (small boxes), then the candidate of lowest predicted cost among a
-  few multiples.
+  so that r_c stays below L/2 (small boxes), then the candidate of lowest predicted cost
+  (``predicted_cost_ms``, constants ``COST_NS`` measured on the development machine) among
+  0.6 ... 1.45 times it.  ``PeriodicRPY.tune`` times a few xi instead.
 """
 import math
 import os
@@ -29,8 +30,10 @@ from pyrmb.periodic.realspace import cutoff_radius
 
 __all__ = ["EwaldParameters", "choose_parameters", "next_smooth", "check_box"]
 
-# Calibrated on the 2-core development machine (ns per unit of work, one core).
-COST_NS = {"pair": 2.0, "grid": 0.9, "fft": 0.6}
+# Measured on the (shared, loaded) 2-core development machine, ns per unit of work on one core:
+# per real-space pair entry, per node and component of spreading + interpolation, per
+# 2.5 n log2 n of one real FFT of n nodes.
+COST_NS = {"pair": 6.0, "grid": 1.6, "fft": 0.35}
 
 
 def next_smooth(n):
@@ -187,7 +190,7 @@ def choose_parameters(L, radii, tol, n_blobs, eta=1.0, xi=None, nranks=1, replic
                 break
             p = build(p.xi * 1.25)
         best = p
-        for f in (0.8, 1.25):                     # cost balance among neighbours
+        for f in (0.6, 0.7, 0.85, 1.2, 1.45):     # cost balance among neighbours
             x = p.xi * f
             if f < 1.0 and x < (s + 1.0) / (0.3 * L):
                 continue

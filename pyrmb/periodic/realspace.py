@@ -39,7 +39,7 @@ from numba import njit, prange
 __all__ = ["rpy_FG", "screened_FG", "RealSpaceTable", "real_kernel_FG", "cutoff_radius",
            "NeighbourList"]
 
-_NTAB = 8192
+_NTAB = 16384
 RC_FACTOR = 0.02        # |F|, |G| < RC_FACTOR tol mu0 beyond r_c
 
 
@@ -125,7 +125,7 @@ def cutoff_radius(xi, radii, tol, eta=1.0):
     amax = max(radii)
     thr = RC_FACTOR * tol / (6.0 * math.pi * eta * amax)
     rmax = 2.0 * amax + 12.0 / xi
-    r = np.linspace(0.0, rmax, 1200)
+    r = np.linspace(0.0, rmax, 600)
     rc = 0.0
     for ai in radii:
         for aj in radii:
@@ -139,7 +139,10 @@ def cutoff_radius(xi, radii, tol, eta=1.0):
 class RealSpaceTable:
     """Tabulated W_ij(r) for every pair of radius species, on [0, r_max] (uniform, cubic)."""
 
-    def __init__(self, radii, xi, r_max, eta=1.0, n=_NTAB):
+    def __init__(self, radii, xi, r_max, eta=1.0, n=None):
+        # cubic interpolation error ~ (3/128) (2 xi dr)^4 W: 600 nodes per 1/xi give ~3e-12
+        if n is None:
+            n = int(min(max(math.ceil(600 * xi * r_max), 1024), _NTAB))
         self.radii = np.asarray(radii, dtype=float)
         ns = self.radii.size
         self.dr = r_max / (n - 1)
@@ -249,7 +252,7 @@ def _build(xt, gt, st, xs, ss, L, rc, nc, cstart, corder, radii, Ftab, Gtab, inv
 
 @njit(parallel=True, cache=True)
 def _apply(xt, st, selfv, xs, fs, L, start, nbr, shift, cF, cD, ft, u):
-    for t in prange(xt.shape[0]):
+    for t in prange(xt.shape[0]):   # targets in cell order: neighbours stay in cache
         s = selfv[st[t]]
         ux = s * ft[t, 0]
         uy = s * ft[t, 1]
@@ -293,17 +296,31 @@ class NeighbourList:
 
     def build(self, xt, gt, st, xs, ss):
         tb, nc, L = self.table, self.nc, self.L
-        self.xt, self.st, self.xs = xt, st.astype(np.int64), xs
         ss = ss.astype(np.int64)
+        self.torder = None
         if nc >= 3:
             cell = np.minimum((xs / L * nc).astype(np.int64), nc - 1)
             cid = (cell[:, 0] * nc + cell[:, 1]) * nc + cell[:, 2]
             corder = np.argsort(cid, kind="stable").astype(np.int64)
             cstart = np.zeros(nc ** 3 + 1, dtype=np.int64)
             np.cumsum(np.bincount(cid, minlength=nc ** 3), out=cstart[1:])
+            tcell = np.minimum((xt / L * nc).astype(np.int64), nc - 1)
+            self.torder = np.argsort((tcell[:, 0] * nc + tcell[:, 1]) * nc + tcell[:, 2],
+                                     kind="stable")
+            xt, gt, st = xt[self.torder], gt[self.torder], st[self.torder]
+            # sources stored in cell order as well
+            inv = np.empty_like(corder)
+            inv[corder] = np.arange(corder.size)
+            gt = inv[np.asarray(gt, dtype=np.int64)]
+            xs, ss = np.ascontiguousarray(xs[corder]), ss[corder]
+            self.sorder = corder
+            corder = np.arange(corder.size, dtype=np.int64)
         else:
+            self.sorder = None
             corder = np.arange(xs.shape[0], dtype=np.int64)
             cstart = np.array([0, xs.shape[0]], dtype=np.int64)
+        self.xt, self.st, self.xs = np.ascontiguousarray(xt), st.astype(np.int64), xs
+        xt = self.xt
         nt = xt.shape[0]
         start = np.zeros(nt + 1, dtype=np.int64)
         dummy_i = np.zeros(1, dtype=np.int32)
@@ -325,8 +342,15 @@ class NeighbourList:
     def apply(self, ft, fs):
         """ft: forces of the targets (for the self term), fs: forces of all sources."""
         u = np.empty_like(ft)
+        if self.torder is not None:
+            ft = ft[self.torder]
+            fs = fs[self.sorder]
         _apply(self.xt, self.st, self.table.self_value, self.xs, fs, self.L, self.start,
                self.nbr, self.shift, self.cF, self.cD, ft, u)
+        if self.torder is not None:
+            out = np.empty_like(u)
+            out[self.torder] = u
+            return out
         return u
 
     @property

@@ -25,41 +25,68 @@ __all__ = ["WaveSpace"]
 
 
 @njit(parallel=True, cache=True)
-def _scale(fh, kx, ky, kz, nyx, nyy, nyz, radii, xi, eta_g, eta):
-    ns = fh.shape[0]
+def _factors(kx, ky, kz, nyx, nyy, nyz, radii, xi, eta_g, eta, base, sinc):
+    """Per-mode scalar factor (0 at k = 0 and on Nyquist planes) and sinc(k a_s)."""
     inv4x2 = 0.25 / (xi * xi)
-    sinc = np.empty((kx.size, ns))
     for i in prange(kx.size):
         for j in range(ky.size):
             for l in range(kz.size):
                 k2 = kx[i] * kx[i] + ky[j] * ky[j] + kz[l] * kz[l]
                 if k2 == 0.0 or nyx[i] or nyy[j] or nyz[l]:
+                    base[i, j, l] = 0.0
+                    for s in range(radii.size):
+                        sinc[s, i, j, l] = 0.0
+                    continue
+                k = math.sqrt(k2)
+                q = k2 * inv4x2
+                base[i, j, l] = (1.0 + q) * math.exp(-(1.0 - eta_g) * q) / (eta * k2)
+                for s in range(radii.size):
+                    ka = k * radii[s]
+                    sinc[s, i, j, l] = math.sin(ka) / ka
+
+
+@njit(parallel=True, cache=True)
+def _scale(fh, kx, ky, kz, base, sinc):
+    ns = fh.shape[0]
+    for i in prange(kx.size):
+        for j in range(ky.size):
+            for l in range(kz.size):
+                b = base[i, j, l]
+                if b == 0.0:
                     for s in range(ns):
                         for c in range(3):
                             fh[s, c, i, j, l] = 0.0
                     continue
-                k = math.sqrt(k2)
-                q = k2 * inv4x2
-                base = (1.0 + q) * math.exp(-(1.0 - eta_g) * q) / (eta * k2)
-                tx = 0j
-                ty = 0j
-                tz = 0j
-                for s in range(ns):
-                    ka = k * radii[s]
-                    sn = math.sin(ka) / ka
-                    sinc[i, s] = sn
-                    tx += sn * fh[s, 0, i, j, l]
-                    ty += sn * fh[s, 1, i, j, l]
-                    tz += sn * fh[s, 2, i, j, l]
+                if ns == 1:
+                    sn = sinc[0, i, j, l]
+                    tx = fh[0, 0, i, j, l]
+                    ty = fh[0, 1, i, j, l]
+                    tz = fh[0, 2, i, j, l]
+                    b *= sn * sn
+                else:
+                    tx = 0j
+                    ty = 0j
+                    tz = 0j
+                    for s in range(ns):
+                        sn = sinc[s, i, j, l]
+                        tx += sn * fh[s, 0, i, j, l]
+                        ty += sn * fh[s, 1, i, j, l]
+                        tz += sn * fh[s, 2, i, j, l]
+                k2 = kx[i] * kx[i] + ky[j] * ky[j] + kz[l] * kz[l]
                 kf = (kx[i] * tx + ky[j] * ty + kz[l] * tz) / k2
-                px = base * (tx - kx[i] * kf)
-                py = base * (ty - ky[j] * kf)
-                pz = base * (tz - kz[l] * kf)
-                for s in range(ns):
-                    sn = sinc[i, s]
-                    fh[s, 0, i, j, l] = sn * px
-                    fh[s, 1, i, j, l] = sn * py
-                    fh[s, 2, i, j, l] = sn * pz
+                px = b * (tx - kx[i] * kf)
+                py = b * (ty - ky[j] * kf)
+                pz = b * (tz - kz[l] * kf)
+                if ns == 1:
+                    fh[0, 0, i, j, l] = px
+                    fh[0, 1, i, j, l] = py
+                    fh[0, 2, i, j, l] = pz
+                else:
+                    for s in range(ns):
+                        sn = sinc[s, i, j, l]
+                        fh[s, 0, i, j, l] = sn * px
+                        fh[s, 1, i, j, l] = sn * py
+                        fh[s, 2, i, j, l] = sn * pz
 
 
 class WaveSpace:
@@ -78,7 +105,8 @@ class WaveSpace:
         self.xi, self.eta_g, self.eta = float(xi), float(eta_g), float(eta)
         ns = self.radii.size
         self.fft = PFFT(comm, (M, M, M), axes=(0, 1, 2), dtype=float, backend="fftw",
-                        grid=(-1,), threads=threads)
+                        grid=(-1,), threads=threads, planner_effort="FFTW_ESTIMATE")
+        # FFTW_ESTIMATE: plans that do not depend on timings, so runs repeat bit for bit (restart)
         sin_, sout = self.fft.local_slice(False), self.fft.local_slice(True)
         self.x0, self.x1 = sin_[0].start, sin_[0].stop
         self.nx = self.x1 - self.x0
@@ -94,6 +122,10 @@ class WaveSpace:
         self.nyz = (kr[sout[2]] == M // 2) & nyq
         oshape = self.fft.forward.output_array.shape
         self.fh = np.empty((ns, 3) + oshape, dtype=complex)
+        self.base = np.empty(oshape)
+        self.sinc = np.empty((ns,) + oshape)
+        _factors(self.kx, self.ky, self.kz, self.nyx, self.nyy, self.nyz, self.radii, self.xi,
+                 self.eta_g, self.eta, self.base, self.sinc)
         self.timings = {}
 
     def forward(self, grid, g):
@@ -103,8 +135,7 @@ class WaveSpace:
                 self.fft.forward(grid[s, g:g + self.nx, :, :, c], self.fh[s, c])
 
     def scale(self):
-        _scale(self.fh, self.kx, self.ky, self.kz, self.nyx, self.nyy, self.nyz, self.radii,
-               self.xi, self.eta_g, self.eta)
+        _scale(self.fh, self.kx, self.ky, self.kz, self.base, self.sinc)
 
     def backward(self, grid, g):
         for s in range(self.fh.shape[0]):

@@ -1,0 +1,19 @@
+"""python -m pyrmb init: write an equilibrium initial configuration (text format).
+
+  python -m pyrmb init -rmb_shapes sphere42:125 -rmb_phi 0.3 -rmb_seed 4 -rmb_output out/init
+writes out/init/initial.txt (shape x y z qw qx qy qz per line), usable with -rmb_config.
+"""
+import os
+
+from ..configuration import write_text_configuration
+from ..initial import initial_configuration
+
+
+def main(app):
+    conf, L, report = initial_configuration(app.config)
+    path = os.path.join(app.config.output, "initial.txt")
+    if app.rank == 0:
+        os.makedirs(app.config.output, exist_ok=True)
+        write_text_configuration(path, conf)
+    app.say(f"# {report}\n# box side L = {L:.10g}; wrote {path} (use it with -rmb_config {path} -rmb_L {L:.10g})")
+    return 0

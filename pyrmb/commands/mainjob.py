@@ -1,0 +1,42 @@
+"""The README's main job: a small periodic sedimentation run (runs/demo.opts) and its plots.
+
+Output in -rmb_output (default out/demo): trajectory.h5, checkpoint.h5, trajectory.xdmf and the
+analysis (tables and figures).  An existing demo output folder is replaced.
+"""
+import os
+import shutil
+
+from petsc4py import PETSc
+
+from ..options import read_config
+from ..presets import solvers_dir
+from . import run
+
+DEMO_OPTIONS = os.path.join(os.path.dirname(solvers_dir()), "runs", "demo.opts")
+
+
+def main(app):
+    opts = PETSc.Options()
+    if not opts.hasName("rmb_output"):
+        opts.setValue("rmb_output", "out/demo")
+    # runs/demo.opts below whatever the command line says (command line wins)
+    for key, value in _read(DEMO_OPTIONS):
+        if not opts.hasName(key):
+            opts.setValue(key, value)
+    app.config = read_config(opts.getAll())
+    out = app.config.output
+    if app.rank == 0 and os.path.isdir(out) and not app.config.restart:
+        shutil.rmtree(out)
+    app.comm.Barrier()
+    run.main(app)
+    if app.rank == 0 and app.config.plots:
+        from ..analysis import cli
+        print(f"# analysis of {out}", flush=True)
+        cli.main_analyze([out, "-o", os.path.join(out, "analysis")])
+        cli.main_plot([out, "-o", os.path.join(out, "analysis")])
+    return 0
+
+
+def _read(path):
+    from ..presets import read_preset
+    return read_preset(path)

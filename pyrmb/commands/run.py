@@ -1,0 +1,274 @@
+"""python -m pyrmb run: a sedimentation run with PETSc TS, HDF5 frames, checkpoints, restart.
+
+Thin driver: initial configuration -> mobility problem -> Sedimentation callbacks -> TS ->
+RunOutput monitor.  See DESIGN sections 5-6.
+"""
+import dataclasses
+import json
+import os
+import signal
+import time
+
+import numpy as np
+from petsc4py import PETSc
+
+from .. import __version__
+from ..dynamics import Sedimentation, pack_state
+from ..errors import UserError
+from ..initial import initial_configuration
+from ..system import external_loads, isolated_velocity, make_problem
+from .. import trajio
+
+#: Defaults of the time stepper (overridden by -rmb_ts_* options): rk 2a, fixed step.
+TS_DEFAULTS = {"ts_type": "rk", "ts_rk_type": "2a", "ts_adapt_type": "none",
+               "ts_exact_final_time": "matchstep"}
+EXIT_INTERRUPTED = 4
+
+
+class Interrupted(Exception):
+    pass
+
+
+def case_string(shapes, counts, L, mobility):
+    kinds = "+".join(f"{s.name}:{c}" for s, c in zip(shapes, counts))
+    return f"{kinds} L={L:.6g} mobility={mobility}"
+
+
+def main(app):
+    c = app.config
+    opts = PETSc.Options()
+    for k, v in TS_DEFAULTS.items():
+        if not opts.hasName("rmb_" + k):
+            opts.setValue("rmb_" + k, v)
+    out = c.output
+    restart = None
+    if c.restart:
+        restart = trajio.load_checkpoint(out) if app.rank == 0 else None
+        restart = app.comm.bcast(restart)
+    else:
+        _check_fresh_output(app, out)
+    conf, L, report = initial_configuration(c)
+    if restart is not None:
+        counts = np.bincount(conf.species, minlength=len(conf.shapes))
+        case = case_string(conf.shapes, counts, L, c.mobility)
+        if restart["case"] != case:
+            raise UserError(f"-rmb_restart: the checkpoint in {out} is of case '{restart['case']}', "
+                            f"these options give '{case}' (shapes, body count, L and mobility must match)")
+        conf = dataclasses.replace(conf, q=np.asarray(restart["q"]), theta=np.asarray(restart["theta"]),
+                                   species=np.asarray(restart["species"]))
+        report = f"restart from {restart['path']} at step {restart['step']}"
+    app.say(f"# pyrmb run: {report}")
+    counts = np.bincount(conf.species, minlength=len(conf.shapes))
+    case = case_string(conf.shapes, counts, L, c.mobility)
+    box = L if c.mobility == "periodic" else 0.0
+    # reference speeds of one body of each species: same box (U0) and unbounded fluid (U_St)
+    refs = []
+    for s in conf.shapes:
+        U0 = -isolated_velocity(c, s, box)[0][2]
+        U_St = float(s.body_mobility[2, 2])
+        refs.append((U0, U_St))
+    U0 = refs[0][0]
+    t_s = 1.0 / U0                       # t_s = R / U0 with R = 1
+    app.say(f"# {conf.n_bodies} bodies ({case}), U0 = {U0:.6g}, U_St = {refs[0][1]:.6g}, t_s = {t_s:.6g}"
+            f"; {app.size} rank(s)")
+    problem = make_problem(app.comm, c, conf.shapes, conf.species, box)
+    lay = problem.layout
+    sed = Sedimentation(problem, lay.local(external_loads(c, conf.n_bodies)), box, c.psi0, c.steric_b)
+    writer = RunOutput(app, lay, conf, out, case, L, box, refs, t_s, restart)
+
+    ts = PETSc.TS().create(comm=problem.comm)
+    ts.setOptionsPrefix("rmb_")
+    ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
+    Y = PETSc.Vec().createMPI((7 * lay.n_local_bodies, 7 * lay.n_bodies), comm=problem.comm)
+    Y.getArray()[:] = pack_state(lay.local(conf.q), lay.local(conf.theta))
+    ts.setRHSFunction(sed.rhs, Y.duplicate())
+    ts.setPostStep(sed.post_step)
+    ts.setTimeStep(c.dt * t_s)
+    step0, t0 = (restart["step"], restart["time"]) if restart else (0, 0.0)
+    n_steps = c.steps if c.t_end <= 0 else int(np.ceil((c.t_end * t_s - t0) / (c.dt * t_s) - 1e-9)) + step0
+    if c.t_end > 0 and c.t_end * t_s <= t0 * (1 + 1e-12):
+        raise UserError(f"-rmb_t_end {c.t_end}: the run is already at t = {t0 / t_s:.6g} t_s")
+    t_end = c.t_end * t_s if c.t_end > 0 else (c.steps * c.dt * t_s)
+    ts.setMaxTime(t_end)
+    ts.setMaxSteps(max(n_steps, step0))       # TS max_steps is absolute
+    ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
+    ts.setTime(t0)
+    ts.setStepNumber(step0)
+    ts.setFromOptions()
+    if restart is not None and restart.get("lambda_guess") is not None:
+        writer.restore_guess(problem, restart)
+    sed.on_rhs = writer.on_rhs
+    ts.setMonitor(writer.monitor)
+    writer.ts = ts
+    writer.sed = sed
+    writer.install_signals()
+    stage = PETSc.Log.Stage("rmb_time_stepping")
+    stage.push()
+    try:
+        ts.solve(Y)
+    finally:
+        stage.pop()
+    writer.finish(ts, Y)
+    if writer.interrupted:
+        raise_interrupt(app, writer)
+    problem.destroy()
+    return 0
+
+
+def raise_interrupt(app, writer):
+    app.say(f"pyrmb run: interrupted by signal {writer.interrupted} at step {writer.last_step}; "
+            f"checkpoint written, continue with -rmb_restart")
+    app.comm.Barrier()
+    raise SystemExit(EXIT_INTERRUPTED)
+
+
+def _check_fresh_output(app, out):
+    problem = None
+    if app.rank == 0:
+        try:
+            os.makedirs(out, exist_ok=True)
+            probe = os.path.join(out, ".pyrmb_write_test")
+            with open(probe, "w"):
+                pass
+            os.remove(probe)
+            if os.path.exists(os.path.join(out, trajio.TRAJECTORY_NAME)):
+                problem = (f"-rmb_output {out}: holds a run already (continue it with -rmb_restart, "
+                           "or choose another folder); nothing was overwritten")
+        except OSError as exc:
+            problem = f"-rmb_output {out}: cannot write there ({exc.strerror})"
+    problem = app.comm.bcast(problem)
+    if problem:
+        raise UserError(problem)
+
+
+class RunOutput:
+    """Frames, checkpoints and progress of a run: the TS monitor (rank 0 writes)."""
+
+    def __init__(self, app, layout, conf, out, case, L, box, refs, t_s, restart):
+        self.app, self.layout, self.c = app, layout, app.config
+        self.out, self.t_s = out, t_s
+        self.pending = None
+        self.interrupted = None
+        self.last_step = 0
+        self.wall_last_ckpt = time.time()
+        self.t_start = time.time()
+        self.step_start = restart["step"] if restart else 0
+        self.its_since = 0
+        self.solves_since = 0
+        self.species = conf.species
+        self.case, self.L = case, L
+        self.writer = None
+        self.event_io = PETSc.Log.Event("rmb_io")
+        if app.rank == 0:
+            path = os.path.join(out, trajio.TRAJECTORY_NAME)
+            if restart is not None:
+                self.writer = trajio.TrajectoryWriter.reopen(path, truncate_to_frames=restart["frames_written"])
+            else:
+                attrs = dict(code_version=__version__, n_ranks=app.size, L=box, phi=_phi(conf, L), eta=self.c.eta,
+                             gravity=-self.c.force[2], U0=refs[0][0], U_St=refs[0][1],
+                             options=app.options_string(), seed=self.c.seed, dt=self.c.dt * t_s,
+                             ts_type=PETSc.Options().getString("rmb_ts_type", "rk"),
+                             mobility=self.c.mobility, case=case, t_s=t_s, box_L=L)
+                shapes = [dict(name=s.name, a=s.a, volume=s.volume, U0=u0, U_St=ust, r_ref=s.r_ref)
+                          for s, (u0, ust) in zip(conf.shapes, refs)]
+                self.writer = trajio.TrajectoryWriter(path, attrs, shapes, conf.species)
+
+    def install_signals(self):
+        def handler(signum, frame):
+            self.interrupted = signum
+        signal.signal(signal.SIGTERM, handler)
+        signal.signal(signal.SIGINT, handler)
+
+    # -------------------------------------------------------------- frames
+    def monitor(self, ts, step, t, Y):
+        self.last_step = step
+        y = Y.getArray(readonly=True).copy()
+        if step % self.c.frame_every == 0:
+            self.pending = (step, t, y)
+        stop = self.app.comm.allreduce(1 if self.interrupted else 0)
+        due = step > self.step_start and (step % self.c.checkpoint_every == 0
+                                          or time.time() - self.wall_last_ckpt > 60 * self.c.checkpoint_minutes)
+        due = self.app.comm.bcast(due)
+        final = step >= ts.getMaxSteps() or t >= ts.getMaxTime() * (1 - 1e-12)
+        if due or stop or final:
+            self.checkpoint(ts, step, t, y)
+        if step > self.step_start and (step % self.c.progress_every == 0 or final) and not self.c.quiet:
+            self.progress(ts, step, t)
+        if stop:
+            if not self.interrupted:
+                self.interrupted = signal.SIGTERM
+            ts.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
+
+    def on_rhs(self, t, y, U):
+        self.its_since += self.sed.problem.last["iterations"]
+        self.solves_since += 1
+        if self.pending is not None and self.pending[1] == t and np.array_equal(self.pending[2], y):
+            self.write_frame(U)
+
+    def write_frame(self, U):
+        step, t, y = self.pending
+        self.pending = None
+        lay = self.layout
+        state = lay.allgather_bodies(np.asarray(y).reshape(-1, 7))
+        Ug = lay.allgather_bodies(U)
+        if self.writer is not None:
+            self.event_io.begin()
+            last = self.sed.problem.last
+            self.writer.append(step, t, state[:, :3], state[:, 3:], Ug[:, :3], Ug[:, 3:],
+                               last["iterations"], last["residual"])
+            self.writer.flush()
+            self.event_io.end()
+
+    def finish(self, ts, Y):
+        if self.pending is not None and self.pending[0] == ts.getStepNumber():
+            U, _ = self.sed.velocities(self.pending[2])   # velocities of the final frame
+            self.write_frame(U)
+        if self.writer is not None:
+            self.writer.close()
+        self.app.say(f"# done: step {ts.getStepNumber()}, t = {ts.getTime() / self.t_s:.6g} t_s, "
+                     f"{self.sed.n_solves} solves, {self.sed.iterations} GMRES iterations, "
+                     f"wall {time.time() - self.t_start:.1f} s; output in {self.out}")
+
+    # -------------------------------------------------------------- checkpoints
+    def checkpoint(self, ts, step, t, y):
+        lay = self.layout
+        state = lay.allgather_bodies(y.reshape(-1, 7))
+        x = self.sed.problem.x
+        lam, U = self.sed.problem.split(x, readonly=True)
+        lam_g = lay.allgather_blobs(lam)
+        U_g = lay.allgather_bodies(U)
+        if self.writer is None:
+            return
+        self.event_io.begin()
+        frames = self.writer.n_frames
+        trajio.write_checkpoint(self.out, dict(
+            step=step, time=t, dt=ts.getTimeStep(), ts_type=ts.getType(), options=self.app.options_string(),
+            case=self.case, n_bodies=lay.n_bodies, L=self.L, rng_state=json.dumps({"seed": self.c.seed}),
+            frames_written=frames, q=state[:, :3], theta=state[:, 3:], species=self.species,
+            lambda_guess=lam_g, U_guess=U_g))
+        self.wall_last_ckpt = time.time()
+        self.event_io.end()
+
+    def restore_guess(self, problem, restart):
+        lay = problem.layout
+        lam, U = problem.split(problem.x)
+        i0, i1 = lay.blob_range
+        b0, b1 = lay.body_range
+        lam[:] = np.asarray(restart["lambda_guess"]).reshape(-1, 3)[i0:i1]
+        U[:] = np.asarray(restart["U_guess"]).reshape(-1, 6)[b0:b1]
+
+    # -------------------------------------------------------------- progress
+    def progress(self, ts, step, t):
+        wall = time.time() - self.t_start
+        done = step - self.step_start
+        per = wall / max(done, 1)
+        left = max(ts.getMaxSteps() - step, 0) * per
+        its = self.its_since / max(self.solves_since, 1)
+        self.its_since = self.solves_since = 0
+        self.app.say(f"step {step:6d}  t/t_s {t / self.t_s:9.4f}  dt/t_s {ts.getTimeStep() / self.t_s:.4g}  "
+                     f"GMRES its {its:5.1f}  {1e3 * per:8.1f} ms/step  ETA {left:7.1f} s")
+
+
+def _phi(conf, L):
+    vol = sum(conf.shapes[s].volume for s in conf.species)
+    return vol / L**3

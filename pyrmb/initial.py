@@ -1,0 +1,41 @@
+"""Initial configurations of a run: from -rmb_config, or equilibrium hard particles by MC."""
+import numpy as np
+
+from .configuration import Configuration, read_configuration
+from .errors import UserError
+from .packing import HardShape, equilibrium_configuration
+from .shapes import parse_species
+
+__all__ = ["hard_shape", "initial_configuration"]
+
+
+def hard_shape(shape):
+    """The hard-particle geometry of a body model for the Monte Carlo (DESIGN section 7)."""
+    if shape.kind == "cube":
+        return HardShape.cube(shape.size)
+    return HardShape.sphere(shape.size)
+
+
+def initial_configuration(config):
+    """(Configuration, L, report) from -rmb_config or -rmb_shapes/-rmb_phi/-rmb_L/-rmb_seed."""
+    if config.config:
+        conf = read_configuration(config.config, config.blob_radius, config.eta, config.frame)
+        counts = np.bincount(conf.species, minlength=len(conf.shapes))
+        vol = sum(s.volume * c for s, c in zip(conf.shapes, counts))
+        if config.L > 0:
+            L = config.L
+        elif config.phi > 0:
+            L = (vol / config.phi) ** (1 / 3)
+        else:
+            raise UserError("give the box with -rmb_L or -rmb_phi")
+        return conf, L, f"read {conf.n_bodies} bodies from {config.config}"
+    shapes, counts = parse_species(config.shapes, config.blob_radius, config.eta)
+    if config.L <= 0 and config.phi <= 0:
+        raise UserError("give the volume fraction -rmb_phi (or the box side -rmb_L)")
+    vol = sum(s.volume * c for s, c in zip(shapes, counts))
+    L = config.L if config.L > 0 else (vol / config.phi) ** (1 / 3)
+    option = "-rmb_L" if config.L > 0 else "-rmb_phi"
+    packing = equilibrium_configuration([hard_shape(s) for s in shapes], counts, L, config.seed,
+                                        sweeps=config.mc_sweeps, phi_option=option)
+    conf = Configuration(shapes, packing.species, packing.q, packing.theta)
+    return conf, L, "Monte Carlo: " + packing.summary()
