@@ -1,7 +1,8 @@
 """Configurations of bodies: reading text and HDF5 files.
 
-Text format, one body a line (``#`` starts a comment):  ``shape x y z qw qx qy qz``
-where shape is a built-in name (sphere42, cube125, cube125h5) or a vertex file path (relative
+Text format, one body a line (``#`` starts a comment):  ``shape x y z qw qx qy qz [fx fy fz tx ty tz]``
+(the optional six numbers are an extra force and torque on that body, added to -rmb_force and
+-rmb_torque), where shape is a built-in name (sphere42, cube125, cube125h5) or a vertex file path (relative
 to the configuration file).  Quaternions are normalised; one whose norm is off by more than
 pyrmb.quaternion.NORM_TOLERANCE is rejected.
 """
@@ -19,11 +20,15 @@ __all__ = ["Configuration", "read_configuration", "write_text_configuration"]
 
 @dataclass(frozen=True, eq=False)
 class Configuration:
-    """shapes: list of Shape; species (M,) int; q (M,3); theta (M,4) unit (w,x,y,z)."""
+    """shapes: list of Shape; species (M,) int; q (M,3); theta (M,4) unit (w,x,y,z);
+    L: box side recorded in the file (0 if none: text files and free-space runs);
+    loads: (M,6) extra force/torque per body (None = none)."""
     shapes: list
     species: np.ndarray
     q: np.ndarray
     theta: np.ndarray
+    L: float = 0.0
+    loads: np.ndarray = None
 
     @property
     def n_bodies(self):
@@ -39,24 +44,25 @@ def read_configuration(path, blob_radius=0.0, eta=1.0, frame=-1):
     if path.endswith((".h5", ".hdf5")):
         return _read_h5(path, blob_radius, eta, frame)
     base = os.path.dirname(os.path.abspath(path))
-    shapes, index, species, q, theta = [], {}, [], [], []
+    shapes, index, species, q, theta, loads = [], {}, [], [], [], []
     with open(path) as fh:
         for lineno, line in enumerate(fh, 1):
             words = line.split("#")[0].split()
             if not words:
                 continue
             where = f"{path}:{lineno}"
-            if len(words) != 8:
-                raise UserError(f"{where}: expected 8 fields 'shape x y z qw qx qy qz', got {len(words)}")
+            if len(words) not in (8, 14):
+                raise UserError(f"{where}: expected 8 fields 'shape x y z qw qx qy qz' (or 14 with "
+                                f"'fx fy fz tx ty tz'), got {len(words)}")
             try:
                 nums = [float(w) for w in words[1:]]
             except ValueError as exc:
                 raise UserError(f"{where}: {exc}")
             if not np.all(np.isfinite(nums)):
                 raise UserError(f"{where}: non-finite number")
-            norm = np.linalg.norm(nums[3:])
+            norm = np.linalg.norm(nums[3:7])
             if abs(norm - 1.0) > NORM_TOLERANCE:
-                raise UserError(f"{where}: quaternion ({', '.join(words[4:])}) has norm {norm:.6g}; "
+                raise UserError(f"{where}: quaternion ({', '.join(words[4:8])}) has norm {norm:.6g}; "
                                 f"a unit quaternion is needed (|norm - 1| <= {NORM_TOLERANCE:g})")
             name = words[0]
             if name not in index:
@@ -67,15 +73,51 @@ def read_configuration(path, blob_radius=0.0, eta=1.0, frame=-1):
                 index[name] = len(shapes) - 1
             species.append(index[name])
             q.append(nums[:3])
-            theta.append(nums[3:])
+            theta.append(nums[3:7])
+            loads.append(nums[7:] if len(nums) == 13 else [0.0] * 6)
     if not species:
         raise UserError(f"-rmb_config {path}: the configuration has zero bodies")
-    return Configuration(shapes, np.array(species), np.array(q), normalise(np.array(theta)))
+    loads = np.array(loads)
+    return Configuration(shapes, np.array(species), np.array(q), normalise(np.array(theta)),
+                         loads=loads if np.any(loads) else None)
 
 
 def _read_h5(path, blob_radius, eta, frame):
+    """A frame of a pyrmb trajectory, or the state of a checkpoint (whose run folder has the
+    trajectory with the shapes)."""
+    import h5py
     from . import trajio  # h5py only when needed
-    return trajio.read_configuration(path, frame=frame, eta=eta)
+    with h5py.File(path, "r", locking=False) as f:
+        fmt = f.attrs.get("format", "")
+        fmt = fmt.decode() if isinstance(fmt, bytes) else str(fmt)
+    if fmt == trajio.CHECKPOINT_FORMAT:
+        folder = os.path.dirname(os.path.abspath(path))
+        ck = trajio.load_checkpoint(folder)
+        traj = trajio.read_trajectory(os.path.join(folder, trajio.TRAJECTORY_NAME))
+        q, theta, species = ck["q"], ck["theta"], ck["species"]
+    else:
+        traj = trajio.read_trajectory(path)
+        n = traj.n_frames
+        if n == 0:
+            raise UserError(f"-rmb_config {path}: the trajectory has no frames")
+        k = frame if frame >= 0 else n + frame
+        if not 0 <= k < n:
+            raise UserError(f"-rmb_frame {frame}: {path} has frames 0..{n - 1}")
+        q, theta, species = traj.read("q", k, k + 1)[0], traj.read("theta", k, k + 1)[0], traj.species
+    shapes = [_shape_from_file(s, eta) for s in traj.shapes]
+    L = float(traj.attrs.get("box_L", traj.L))
+    return Configuration(shapes, np.asarray(species, dtype=int), np.asarray(q), normalise(np.asarray(theta)), L)
+
+
+def _shape_from_file(s, eta):
+    """A Shape from the r_ref and a stored in a trajectory (kind from the built-in name)."""
+    from .shapes import BUILTIN_SHAPES, Shape
+    if s.name in BUILTIN_SHAPES:
+        ref = BUILTIN_SHAPES[s.name](eta)
+        if ref.r_ref.shape == s.r_ref.shape and np.allclose(ref.r_ref, s.r_ref) and np.isclose(ref.a, s.a):
+            return ref
+    circ = float(np.linalg.norm(s.r_ref, axis=1).max()) + float(s.a)
+    return Shape(s.name, np.asarray(s.r_ref), float(s.a), float(s.volume), "generic", circ, eta, source="h5")
 
 
 def write_text_configuration(path, config):

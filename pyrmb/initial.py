@@ -22,10 +22,14 @@ def initial_configuration(config):
         conf = read_configuration(config.config, config.blob_radius, config.eta, config.frame)
         counts = np.bincount(conf.species, minlength=len(conf.shapes))
         vol = sum(s.volume * c for s, c in zip(conf.shapes, counts))
-        if config.L > 0:
+        if config.mobility == "free":
+            L = 0.0
+        elif config.L > 0:
             L = config.L
         elif config.phi > 0:
             L = (vol / config.phi) ** (1 / 3)
+        elif conf.L > 0:
+            L = conf.L
         else:
             raise UserError("give the box with -rmb_L or -rmb_phi")
         return conf, L, f"read {conf.n_bodies} bodies from {config.config}"

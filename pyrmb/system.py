@@ -13,8 +13,9 @@ __all__ = ["box_side", "make_backend", "make_problem", "external_loads", "BACKEN
            "isolated_velocity"]
 
 
-def box_side(config, shapes, counts):
-    """L from -rmb_L, else from -rmb_phi: L = (sum_s N_s V_s / phi)^(1/3); 0 for free space."""
+def box_side(config, shapes, counts, recorded=0.0):
+    """L from -rmb_L, else from -rmb_phi: L = (sum_s N_s V_s / phi)^(1/3), else the L recorded
+    in an .h5 configuration; 0 for free space."""
     if config.mobility == "free":
         return 0.0
     if config.L > 0:
@@ -22,6 +23,8 @@ def box_side(config, shapes, counts):
     if config.phi > 0:
         volume = sum(s.volume * c for s, c in zip(shapes, counts))
         return (volume / config.phi) ** (1.0 / 3.0)
+    if recorded > 0:
+        return recorded
     raise UserError("-rmb_mobility periodic needs the box: give -rmb_L or -rmb_phi")
 
 
@@ -53,11 +56,13 @@ def make_problem(comm, config, shapes, species, L, prefix="mob_"):
     return MobilityProblem(layout, make_backend(layout, config, L), prefix=prefix)
 
 
-def external_loads(config, n):
-    """Force and torque per body from -rmb_force/-rmb_torque: (n, 6)."""
+def external_loads(config, n, extra=None):
+    """Force and torque per body from -rmb_force/-rmb_torque plus per-body extra loads: (n, 6)."""
     F = np.zeros((n, 6))
     F[:, :3] = config.force
     F[:, 3:] = config.torque
+    if extra is not None:
+        F += extra
     return F
 
 

@@ -1,16 +1,34 @@
-"""python -m pyrmb bench solve|mobility|step|all: benchmarks that print figures."""
+"""python -m pyrmb bench solve|mobility|all: benchmarks that print figures.
+
+  bench solve      free-space products and solves under every solvers/*.opts preset
+  bench mobility   periodic (spectral Ewald) products: parameters, cost split, scaling in N
+                   (extra flags after the word: --max-blobs N --layout distributed|replicated)
+"""
 from ..errors import UserError
 
 
-def main(app):
+def _solve(app, extra):
     from . import bench_solve
-    which = [a for a in app.argv if not a.startswith("-")]
-    what = which[0] if which else "all"
-    table = {"solve": bench_solve.main}
+    return bench_solve.main(app)
+
+
+def _mobility(app, extra):
+    from ..periodic import bench
+    return bench.main(app.comm, extra)
+
+
+TABLE = {"solve": _solve, "mobility": _mobility}
+
+
+def main(app):
+    words = [a for a in app.argv if not a.startswith("-")]
+    what = words[0] if words else "all"
+    extra = app.argv[app.argv.index(what) + 1:] if what in app.argv else []
+    extra = [a for a in extra if a.startswith("--") or (extra and not a.startswith("-"))]
     if what == "all":
-        for fn in table.values():
-            fn(app)
+        for fn in TABLE.values():
+            fn(app, [])
         return 0
-    if what not in table:
-        raise UserError(f"bench {what}: choose one of {', '.join(table)} or all")
-    return table[what](app)
+    if what not in TABLE:
+        raise UserError(f"bench {what}: choose one of {', '.join(TABLE)} or all")
+    return TABLE[what](app, extra) or 0

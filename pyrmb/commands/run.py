@@ -73,7 +73,7 @@ def main(app):
             f"; {app.size} rank(s)")
     problem = make_problem(app.comm, c, conf.shapes, conf.species, box)
     lay = problem.layout
-    sed = Sedimentation(problem, lay.local(external_loads(c, conf.n_bodies)), box, c.psi0, c.steric_b)
+    sed = Sedimentation(problem, lay.local(external_loads(c, conf.n_bodies, conf.loads)), box, c.psi0, c.steric_b)
     writer = RunOutput(app, lay, conf, out, case, L, box, refs, t_s, restart)
 
     ts = PETSc.TS().create(comm=problem.comm)
@@ -270,5 +270,6 @@ class RunOutput:
 
 
 def _phi(conf, L):
+    """Volume fraction M V / L^3 (0 in unbounded fluid)."""
     vol = sum(conf.shapes[s].volume for s in conf.species)
-    return vol / L**3
+    return vol / L**3 if L > 0 else 0.0

@@ -14,11 +14,11 @@ def main(app):
     c = app.config
     conf = read_configuration(c.config, c.blob_radius, c.eta, c.frame)
     counts = np.bincount(conf.species, minlength=len(conf.shapes))
-    L = box_side(c, conf.shapes, counts)
+    L = box_side(c, conf.shapes, counts, conf.L)
     problem = make_problem(app.comm, c, conf.shapes, conf.species, L)
     lay = problem.layout
     problem.update(lay.local(conf.q), lay.local(conf.theta))
-    U = problem.solve(lay.local(external_loads(c, conf.n_bodies)))
+    U = problem.solve(lay.local(external_loads(c, conf.n_bodies, conf.loads)))
     U = lay.allgather_bodies(U)
     info = problem.last
     if app.rank == 0:

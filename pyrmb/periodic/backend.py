@@ -263,6 +263,22 @@ class PeriodicRPY:
             d["pairs"] = int(self.comm.allreduce(self.nlist.n_pairs)) if self._ready else None
         return d
 
+    def view(self):
+        """Human-readable lines of ``describe()`` (for -rmb_ewald_view), on every rank."""
+        d = self.describe()
+        if "xi" not in d:
+            return "periodic RPY (spectral Ewald): parameters chosen at the first update"
+        c = d["cost_ms"]
+        return "\n".join([
+            f"periodic RPY (positively split Ewald), layout {d['layout']}, {d['ranks']} rank(s)",
+            f"  L = {d['L']:.6g}, blob radii {d['radii']}, eta = {d['eta']:g}, tol = {d['tol']:g}",
+            f"  xi = {d['xi']:.6g} ({'given' if d['xi_given'] else 'automatic'}), "
+            f"r_c = {d['r_c']:.6g}, grid {d['M_grid']}^3 (h = {d['h']:.4g}), "
+            f"Gaussian support P = {d['P']}, sigma = {d['sigma']:.4g}, eta_g = {d['eta_g']:.3f}",
+            f"  real-space pairs ~ {d['pairs_est']:.3g} (built: {d.get('pairs')})",
+            f"  predicted ms per product: real {c['real']:.3g}, spreading {c['spread']:.3g}, "
+            f"FFT {c['fft']:.3g}, interpolation {c['interp']:.3g}, total {c['total']:.3g}"])
+
     def timings(self, reset=False):
         """Accumulated seconds per phase on this rank and the number of products."""
         t = dict(self.events.t)
