@@ -62,8 +62,24 @@ OPTIONS = [
     Option("ewald_xi", "real", 0.0, "Ewald splitting parameter (0 = automatic)", check=_nonneg),
     Option("ewald_tune", "bool", False, "time a few xi at fixed tolerance and keep the fastest"),
     Option("ewald_view", "bool", False, "print the chosen Ewald parameters and cost split"),
-    # --- output format of 'solve'
-    Option("format", "choice", "table", "output of 'solve'", choices=("table", "json")),
+    # --- output format of 'solve' and 'tune'
+    Option("format", "choice", "table", "output of 'solve' (table|json) and 'tune' (table|json|csv)",
+           choices=("table", "json", "csv")),
+    # --- mobility solver: preconditioner reuse
+    # (not -rmb_pc_*: names under -rmb_pc_ belong to the PETSc PC of the TS prefix rmb_)
+    Option("reuse_pc_tol", "real", 0.0, "keep a body's preconditioner rotation until the body has "
+           "turned by more than this angle (radians) since its refresh; 0 = refresh at every "
+           "configuration", check=_nonneg),
+    # --- tune: solver-option experiments
+    Option("tune_presets", "str", "", "tune: comma-separated presets (names in solvers/ or paths); "
+           "empty = every solvers/*.opts"),
+    Option("tune_repeats", "int", 3, "tune: timed solves per preset, after one untimed warm-up solve "
+           "(0 = a single solve, timed with its first-solve costs)", check=_nonneg),
+    Option("tune_sweep", "str", "", "tune: KEY=v1,v2,... sweeps a -mob_* PETSc option (e.g. "
+           "mob_ksp_gmres_restart=30,60,120) or rmb_ewald_tol / rmb_ewald_xi on the first preset"),
+    Option("tune_step", "real", 0.05, "tune: time-step experiment (warm start, preconditioner reuse): "
+           "move the bodies along their velocities so that the fastest moves this far (units of R); "
+           "0 = skip", check=_nonneg),
     # --- run: forces
     Option("psi0", "real", 0.011, "steric repulsion strength psi0 (paper table 1)", check=_nonneg),
     Option("steric_b", "real", 0.1, "steric decay length b in units of the blob radius a",

@@ -6,6 +6,12 @@
 M: blob mobility (shell Mat around a backend), K: rigid kinematics (AIJ), solved by KSP FGMRES
 under the options prefix ``mob_``, preconditioned by default with the body-block PC.
 PETSc objects are created once per layout; update() refreshes their values.
+
+Preconditioner reuse (``pc_reuse_tol``, option -rmb_reuse_pc_tol): the body-block factors,
+blockdiag(M)^-1 and Sp depend on a body only through its rotation (they are translation
+invariant), so the preconditioners use their own rotations ``R_pc``.  A body's R_pc is refreshed
+when it has turned by more than pc_reuse_tol radians since its last refresh; 0 (the default)
+refreshes at every update, so the preconditioner is then exactly the one of the configuration.
 """
 import numpy as np
 from petsc4py import PETSc
@@ -20,6 +26,8 @@ __all__ = ["MobilityProblem", "SolverError"]
 DEFAULT_RTOL = 1e-6
 DEFAULT_RESTART = 60
 DEFAULT_MAX_IT = 1000
+#: Default rotation (radians) a body may turn before its preconditioner block is refreshed.
+DEFAULT_PC_REUSE_TOL = 0.0
 #: Defaults written into the options database when -mob_pc_type fieldsplit is chosen and the
 #: sub-solvers are not given: the exact block inverses the Schur preconditioner is meant to use.
 FIELDSPLIT_DEFAULTS = {
@@ -59,8 +67,9 @@ class MobilityProblem:
     solve(F) -> U: F (m,6) force/torque per local body -> U (m,6) (u, omega) per local body.
     """
 
-    def __init__(self, layout, backend, prefix="mob_"):
+    def __init__(self, layout, backend, prefix="mob_", pc_reuse_tol=DEFAULT_PC_REUSE_TOL):
         self.layout = layout
+        self.pc_reuse_tol = float(pc_reuse_tol)
         self.backend = backend
         comm = PETSc.COMM_WORLD if layout.comm.size == PETSc.COMM_WORLD.size else PETSc.Comm(layout.comm)
         self.comm = comm
@@ -87,6 +96,9 @@ class MobilityProblem:
         self.b = self.x.duplicate()
         self.ksp = self._create_ksp(prefix)
         self.R = None
+        self.R_pc = None          # rotations used by the preconditioners (see pc_reuse_tol)
+        self.theta_pc = None
+        self.pc_refreshed = 0     # local bodies whose R_pc the last update refreshed
         self.event_update = PETSc.Log.Event("rmb_configuration_update")
         self.event_pc = PETSc.Log.Event("rmb_preconditioner")
         self.last = {}
@@ -125,7 +137,9 @@ class MobilityProblem:
         self.event_update.begin()
         lay = self.layout
         self.q = np.asarray(q, dtype=float).reshape(-1, 3)
-        self.R = rotation_matrix(np.asarray(theta, dtype=float).reshape(-1, 4))
+        theta = np.asarray(theta, dtype=float).reshape(-1, 4)
+        self.R = rotation_matrix(theta)
+        self._refresh_pc_rotations(theta)
         d = np.einsum("nij,nj->ni", self.R[lay.blob_body], lay.blob_ref)
         self.r = self.q[lay.blob_body] + d
         self.backend.update(self.r, lay.blob_radius)
@@ -141,10 +155,25 @@ class MobilityProblem:
         self.ksp.setOperators(self.nest)
         self.event_update.end()
 
+    def _refresh_pc_rotations(self, theta):
+        """R_pc := R for the bodies turned by more than pc_reuse_tol since their last refresh."""
+        if self.R_pc is None or self.pc_reuse_tol <= 0.0:
+            self.R_pc, self.theta_pc = self.R, theta.copy()
+            self.pc_refreshed = len(theta)
+            return
+        s = np.where(np.einsum("ni,ni->n", theta, self.theta_pc) < 0.0, -1.0, 1.0)[:, None]
+        angle = 4.0 * np.arctan2(np.linalg.norm(theta - s * self.theta_pc, axis=1),
+                                 np.linalg.norm(theta + s * self.theta_pc, axis=1))
+        stale = angle > self.pc_reuse_tol
+        self.R_pc = self.R_pc.copy()
+        self.R_pc[stale] = self.R[stale]
+        self.theta_pc[stale] = theta[stale]
+        self.pc_refreshed = int(np.count_nonzero(stale))
+
     def _rotations6(self, bodies):
         Q = np.zeros((len(bodies), 6, 6))
-        Q[:, :3, :3] = self.R[bodies]
-        Q[:, 3:, 3:] = self.R[bodies]
+        Q[:, :3, :3] = self.R_pc[bodies]
+        Q[:, 3:, 3:] = self.R_pc[bodies]
         return Q
 
     def _schur_blocks(self):
@@ -176,7 +205,7 @@ class MobilityProblem:
         U_out = U_out.reshape(-1, 6)
         for shape, bodies, blob_index in self.layout.groups:
             f = shape.factors
-            R = self.R[bodies]                                            # (B,3,3)
+            R = self.R_pc[bodies]                                         # (B,3,3)
             sb = np.einsum("bji,bnj->bni", R, s[blob_index]).reshape(len(bodies), -1)   # R^T s
             gb = g[bodies].reshape(-1, 2, 3)
             gb = np.einsum("bji,bkj->bki", R, gb).reshape(-1, 6)         # Q^T g
@@ -193,7 +222,7 @@ class MobilityProblem:
         s = s.reshape(-1, 3)
         lam_out = lam_out.reshape(-1, 3)
         for shape, bodies, blob_index in self.layout.groups:
-            R = self.R[bodies]
+            R = self.R_pc[bodies]
             sb = np.einsum("bji,bnj->bni", R, s[blob_index]).reshape(len(bodies), -1)
             lb = sb @ shape.factors["Minv"]
             lam_out[blob_index] = np.einsum("bij,bnj->bni", R, lb.reshape(len(bodies), -1, 3))

@@ -108,3 +108,18 @@ def test_free_space_run_has_no_rdf(tmp_path, capsys):
     write_synthetic_run(tmp_path / "free", M=2, T=30, L=0.0, phi=0.0)
     assert main_analyze([str(tmp_path / "free"), "-o", str(tmp_path / "o")]) == 0
     assert not list((tmp_path / "o").glob("*_rdf.csv"))
+
+
+def test_main_job_on_a_real_short_run(tmp_path):
+    """The main job (periodic run + analyze + plot) end to end on a few steps of runs/demo.opts."""
+    from conftest import run_pyrmb
+    out = tmp_path / "demo"
+    proc = run_pyrmb(["main", "-rmb_steps", "6", "-rmb_output", str(out), "-rmb_quiet"], check=True)
+    assert "wrote" in proc.stdout
+    for name in ("trajectory.h5", "trajectory.xdmf", "checkpoint.h5"):
+        assert (out / name).exists()
+    ana = out / "analysis"
+    for fig in ("usedt", "usedphi", "sigma", "pdf", "rdf", "gzr"):
+        for ext in ("png", "pdf", "csv"):
+            assert (ana / f"{fig}.{ext}").stat().st_size > 0, f"{fig}.{ext}"
+    assert (ana / "summary.csv").exists()

@@ -63,16 +63,40 @@ CUBES = ("cube125 0 0 0 0.9238795325112867 0.3826834323650898 0 0 0 0 0 0 0.3 0\
          "cube125 2.6 0.4 0.8 0.8660254037844386 0 0.5 0 0 0 0 0.2 0 0\n")
 
 
-@pytest.mark.parametrize("ts_type, order", [("euler", 1), ("rk", 2)])
-def test_time_step_convergence_order(tmp_path, ts_type, order):
+SCHEMES = {"euler": (["-rmb_ts_type", "euler"], 1),
+           "rk2a": (["-rmb_ts_type", "rk"], 2),                       # the default
+           "ssp": (["-rmb_ts_type", "ssp"], 2),                        # PETSc's default rks2
+           "rk3bs": (["-rmb_ts_type", "rk", "-rmb_ts_rk_type", "3bs"], 3)}
+
+
+def final_state(fr):
+    return np.concatenate([fr["q"][-1].ravel(), fr["theta"][-1].ravel()])
+
+
+@pytest.mark.parametrize("scheme", sorted(SCHEMES))
+def test_time_step_convergence_order(tmp_path, scheme):
     # a settling, rotating cube pair (extra torques), steric off, to t = 1.6 t_s with dt, dt/2, dt/4
+    args, order = SCHEMES[scheme]
     ends = []
     for dt in (0.4, 0.2, 0.1):
-        fr, _ = run_config(tmp_path, CUBES, f"{ts_type}_{dt}", "-rmb_dt", str(dt), "-rmb_t_end", "1.6",
-                           "-rmb_ts_type", ts_type, "-rmb_psi0", "0", "-mob_ksp_rtol", "1e-12")
+        fr, _ = run_config(tmp_path, CUBES, f"{scheme}_{dt}", "-rmb_dt", str(dt), "-rmb_t_end", "1.6",
+                           *args, "-rmb_psi0", "0", "-mob_ksp_rtol", "1e-12")
         assert fr["step"][-1] == round(1.6 / dt)
-        ends.append(np.concatenate([fr["q"][-1].ravel(), fr["theta"][-1].ravel()]))
+        ends.append(final_state(fr))
     e1 = np.abs(ends[0] - ends[1]).max()
     e2 = np.abs(ends[1] - ends[2]).max()
     observed = np.log2(e1 / e2)
     assert abs(observed - order) < 0.25, observed
+
+
+def test_adaptive_rk3bs_reaches_end_time_accurately(tmp_path):
+    # adaptive 3bs at tolerance 1e-8 against fixed-step 3bs at dt = 0.1 t_s, whose own error
+    # (from the convergence study: ~1.5e-8 R, third order) bounds the difference
+    common = ["-rmb_t_end", "1.6", "-rmb_ts_type", "rk", "-rmb_ts_rk_type", "3bs", "-rmb_psi0", "0",
+              "-mob_ksp_rtol", "1e-12"]
+    fixed, attrs = run_config(tmp_path, CUBES, "fixed", "-rmb_dt", "0.1", *common)
+    adapt, _ = run_config(tmp_path, CUBES, "adapt", "-rmb_dt", "0.4", "-rmb_ts_adapt_type", "basic",
+                          "-rmb_ts_rtol", "1e-8", "-rmb_ts_atol", "1e-8", *common)
+    assert adapt["time"][-1] == pytest.approx(1.6 * attrs["t_s"], rel=1e-12)     # MATCHSTEP
+    assert adapt["step"][-1] != round(1.6 / 0.4)                                  # it adapted
+    assert np.abs(final_state(adapt) - final_state(fixed)).max() < 1e-7

@@ -51,3 +51,42 @@ def test_real_kernel_decays_and_rpy_limits():
         else:
             I, R = mu0 * (1 - 9 * r / (32 * a)), mu0 * 3 * r / (32 * a)
         assert abs(Fr - I) < 1e-14 * mu0 and abs(Gr - (I + R)) < 1e-14 * mu0
+
+
+def _sphere42():
+    t = (1 + math.sqrt(5)) / 2
+    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
+                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], float)
+    d = np.linalg.norm(v[:, None] - v[None], axis=-1)
+    i, j = np.nonzero(np.triu(np.abs(d - d[d > 0].min()) < 1e-9))
+    p = np.vstack([v, 0.5 * (v[i] + v[j])])
+    return 0.8912656 * p / np.linalg.norm(p, axis=1)[:, None]
+
+
+@pytest.mark.parametrize("L", [6.0, pytest.param(12.0, marks=pytest.mark.slow),
+                               pytest.param(20.0, marks=pytest.mark.slow)])
+def test_sphere42_follows_hasimoto_series(L):
+    """VALIDATION 'Periodic arrays': U/U0 = 1 - 2.8373 R/L + 4.19 (R/L)^3 - 27.4 (R/L)^6 with
+    R = R_h = 1.0000 of sphere42 (U0 its free-space speed 1/(6 pi R_h)); the 42-blob model is
+    not a rigid sphere; measured deviation 2-4e-5 (R_h = 1.0000 is given to 4 digits)."""
+    a = 0.2435531
+    r = _sphere42() + np.array([0.3, 0.7, 0.2]) * L
+    b = PeriodicRPY(MPI.COMM_WORLD, L, [a], tol=1e-6)
+    b.update(r, np.full(42, a))
+    Mfull = np.zeros((126, 126))
+    for k in range(126):
+        e = np.zeros(126)
+        e[k] = 1.0
+        Mfull[:, k] = b.apply(e.reshape(42, 3)).ravel()
+    assert np.allclose(Mfull, Mfull.T, atol=1e-12 * np.abs(Mfull).max())
+    c = r - r.mean(axis=0)
+    K = np.zeros((126, 6))
+    for i in range(42):
+        K[3 * i:3 * i + 3, :3] = np.eye(3)
+        K[3 * i:3 * i + 3, 3:] = -np.array([[0, -c[i, 2], c[i, 1]], [c[i, 2], 0, -c[i, 0]],
+                                             [-c[i, 1], c[i, 0], 0]])
+    N = np.linalg.inv(K.T @ np.linalg.solve(Mfull, K))
+    U = N[2, 2] * 6 * math.pi
+    x = 1.0 / L
+    series = 1 - 2.8373 * x + 4.19 * x ** 3 - 27.4 * x ** 6
+    assert abs(U - series) < 2e-4

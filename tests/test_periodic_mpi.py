@@ -1,4 +1,5 @@
-"""1, 2 and 4 ranks give the same M f (to 1e-12 relative), for both grid layouts."""
+"""1, 2 and 4 ranks give the same M f (to 1e-12 relative), for both grid layouts, with and
+without real-space halos."""
 import os
 import shutil
 import subprocess
@@ -7,15 +8,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mpi4py import MPI
+
+sys.path.insert(0, str(Path(__file__).parent))
+import periodic_mpi_script  # noqa: E402
 
 SCRIPT = Path(__file__).parent / "periodic_mpi_script.py"
 MPIRUN = shutil.which("mpirun")
 
 
-def run(n, layout, tmp):
-    out = tmp / f"u_{n}_{layout}.npy"
+def run(n, tmp):
+    out = tmp / f"u_{n}.npy"
     env = dict(os.environ, NUMBA_NUM_THREADS="1", OMPI_MCA_rmaps_base_oversubscribe="1")
-    cmd = [MPIRUN, "-n", str(n), sys.executable, str(SCRIPT), str(out), layout]
+    cmd = [MPIRUN, "-n", str(n), sys.executable, str(SCRIPT), str(out)]
     res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
     return np.load(out)
@@ -24,10 +29,15 @@ def run(n, layout, tmp):
 @pytest.mark.mpi
 @pytest.mark.skipif(MPIRUN is None, reason="mpirun not found")
 def test_ranks_agree(tmp_path):
-    ref = run(1, "replicated", tmp_path)
-    for n in (1, 2, 4):
-        for layout in ("distributed", "replicated"):
-            if n == 1 and layout == "replicated":
-                continue
-            u = run(n, layout, tmp_path)
-            assert np.linalg.norm(u - ref) / np.linalg.norm(ref) < 1e-12, (n, layout)
+    periodic_mpi_script.main(tmp_path / "u_1.npy", MPI.COMM_SELF)
+    ref = np.load(tmp_path / "u_1.npy")
+    # rows: 400 blobs distributed, 400 replicated, 900 distributed with real-space halos
+    parts = {"distributed": slice(0, 400), "replicated": slice(400, 800),
+             "halo": slice(800, 1700)}
+    r = ref[parts["replicated"]]
+    assert np.linalg.norm(ref[parts["distributed"]] - r) / np.linalg.norm(r) < 1e-12
+    for n in (2, 4):
+        u = run(n, tmp_path)
+        for name, s in parts.items():
+            base = r if name != "halo" else ref[s]
+            assert np.linalg.norm(u[s] - base) / np.linalg.norm(base) < 1e-12, (n, name)

@@ -70,7 +70,7 @@ def test_xi_independence(tol):
     N, L, radii = 200, 5.0, [SPHERE_A, CUBE_A]
     x, f, a = cloud(N, L, radii, 3)
     xi0 = choose_parameters(L, radii, tol, N).xi
-    us = [product(L, radii, x, f, a, tol=tol, xi=xi0 * s)[0] for s in (0.8, 1.0, 1.4)]
+    us = [product(L, radii, x, f, a, tol=tol, xi=xi0 * s)[0] for s in (1.0, 1.3, 1.8)]
     assert rel(us[0], us[1]) < tol and rel(us[2], us[1]) < tol
 
 
@@ -116,3 +116,30 @@ def test_empty_and_zero_force():
     b = PeriodicRPY(COMM, 4.0, [0.25], tol=1e-6, n_blobs=10)
     b.update(np.zeros((0, 3)), np.zeros(0))
     assert b.apply(np.zeros((0, 3))).shape == (0, 3)
+
+
+def test_tune_keeps_a_working_backend():
+    N, L, radii = 300, 6.0, [SPHERE_A]
+    x, f, a = cloud(N, L, radii, 11)
+    b, table = PeriodicRPY.tune(COMM, L, radii, x, a, tol=1e-3, factors=(0.8, 1.25), repeats=1)
+    assert len(table) == 2 and b.params.xi in [t[0] for t in table]
+    ref = product(L, radii, x, f, a, tol=1e-6)[0]
+    b.update(x, a)
+    assert rel(b.apply(f), ref) < 1e-3
+    assert "grid" in b.view()
+
+
+@pytest.mark.parametrize("tol", [1e-3, 1e-9])
+def test_unequal_radii_all_overlap_regimes(tol):
+    """Pairs with r < |a_i - a_j| (one blob inside the other), |a_i - a_j| < r < a_i + a_j and
+    r > a_i + a_j, against the reference (Zuk et al. 2014 closed forms in both codes)."""
+    L, radii = 4.0, [0.1, 0.3]
+    x = np.array([[1.0, 1.0, 1.0], [1.03, 1.01, 0.99],        # r = 0.033 < 0.2
+                  [2.5, 2.5, 2.5], [2.5, 2.8, 2.6],           # 0.2 < r = 0.32 < 0.4
+                  [3.5, 0.5, 2.0], [3.5, 0.5, 2.33],          # 0.33 > 0.2 (equal-ish sizes)
+                  [0.1, 3.9, 0.2], [3.95, 3.9, 0.2]])         # across the boundary
+    a = np.array([0.1, 0.3, 0.3, 0.1, 0.1, 0.1, 0.3, 0.3])
+    f = np.random.default_rng(4).standard_normal(x.shape)
+    f -= f.mean(axis=0)
+    u, _ = product(L, radii, x, f, a, tol=tol)
+    assert rel(u, ewald_rpy(x, f, a, L)) < tol

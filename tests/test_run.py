@@ -97,6 +97,8 @@ def test_sigterm_checkpoints_and_restart(reference, tmp_path):
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 4, err
     assert "interrupted by signal" in out + err
+    with h5py.File(os.path.join(tmp_path, "checkpoint.h5"), "r") as f:
+        assert f.attrs["step"] < 12          # it stopped early, with a checkpoint
     run(tmp_path, 12, extra=["-rmb_restart"])
     assert_same_frames(reference, frames(tmp_path), rtol=1e-12)
 
@@ -154,3 +156,36 @@ def test_end_time_before_start(tmp_path):
     run(tmp_path, 4)       # t = 0.8 t_s
     proc = run_pyrmb(BASE + ["-rmb_output", str(tmp_path), "-rmb_t_end", "0.5", "-rmb_restart"], timeout=120)
     assert proc.returncode == 2 and "-rmb_t_end 0.5" in proc.stderr
+
+
+@pytest.mark.mpi
+def test_sigterm_on_two_ranks_and_restart(tmp_path):
+    ref = tmp_path / "ref"
+    run(ref, 10, n=2)
+    folder = tmp_path / "run"
+    cmd = ["mpirun", "-n", "2", "--oversubscribe", sys.executable, "-m", "pyrmb"] + BASE + [
+        "-rmb_output", str(folder), "-rmb_steps", "10", "-rmb_checkpoint_every", "100"]
+    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    traj = folder / "trajectory.h5"
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        time.sleep(0.05)
+        try:
+            with h5py.File(traj, "r", locking=False) as f:
+                if f["frames/step"].shape[0] >= 3:
+                    break
+        except (OSError, KeyError):
+            continue
+    # signal the ranks themselves, as a batch system does (scancel/srun signal every task)
+    ranks = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    assert len(ranks) == 2
+    for pid in ranks:
+        os.kill(int(pid), signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode != 0
+    assert "interrupted by signal" in out + err, out + err
+    with h5py.File(folder / "checkpoint.h5", "r") as f:
+        assert f.attrs["step"] < 10
+    run(folder, 10, n=2, extra=["-rmb_restart"])
+    assert_same_frames(frames(ref), frames(folder), rtol=1e-12)

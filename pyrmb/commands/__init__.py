@@ -1,5 +1,5 @@
 """Subcommands of python -m pyrmb: name -> function(app) -> exit status."""
-from . import bench, init, mainjob, run, solve, twospheres
+from . import bench, init, mainjob, run, solve, tune, twospheres
 
 COMMANDS = {
     "main": mainjob.main,
@@ -8,4 +8,5 @@ COMMANDS = {
     "solve": solve.main,
     "twospheres": twospheres.main,
     "bench": bench.main,
+    "tune": tune.main,
 }

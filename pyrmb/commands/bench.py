@@ -1,6 +1,7 @@
 """python -m pyrmb bench solve|mobility|all: benchmarks that print figures.
 
   bench solve      free-space products and solves under every solvers/*.opts preset
+  bench step       seconds per rk2a step (update, forces, solve, I/O) of periodic sedimentation
   bench mobility   periodic (spectral Ewald) products: parameters, cost split, scaling in N
                    (extra flags after the word: --max-blobs N --layout distributed|replicated)
 """
@@ -12,12 +13,17 @@ def _solve(app, extra):
     return bench_solve.main(app)
 
 
+def _step(app, extra):
+    from . import bench_step
+    return bench_step.main(app)
+
+
 def _mobility(app, extra):
     from ..periodic import bench
     return bench.main(app.comm, extra)
 
 
-TABLE = {"solve": _solve, "mobility": _mobility}
+TABLE = {"solve": _solve, "mobility": _mobility, "step": _step}
 
 
 def main(app):

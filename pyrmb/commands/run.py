@@ -23,6 +23,8 @@ from .. import trajio
 TS_DEFAULTS = {"ts_type": "rk", "ts_rk_type": "2a", "ts_adapt_type": "none",
                "ts_exact_final_time": "matchstep"}
 EXIT_INTERRUPTED = 4
+#: Step limit of a run that ends at -rmb_t_end (the end time stops it, not the step count).
+MAX_STEPS_WITH_END_TIME = 10**9
 
 
 class Interrupted(Exception):
@@ -74,7 +76,6 @@ def main(app):
     problem = make_problem(app.comm, c, conf.shapes, conf.species, box)
     lay = problem.layout
     sed = Sedimentation(problem, lay.local(external_loads(c, conf.n_bodies, conf.loads)), box, c.psi0, c.steric_b)
-    writer = RunOutput(app, lay, conf, out, case, L, box, refs, t_s, restart)
 
     ts = PETSc.TS().create(comm=problem.comm)
     ts.setOptionsPrefix("rmb_")
@@ -82,7 +83,12 @@ def main(app):
     Y = PETSc.Vec().createMPI((7 * lay.n_local_bodies, 7 * lay.n_bodies), comm=problem.comm)
     Y.getArray()[:] = pack_state(lay.local(conf.q), lay.local(conf.theta))
     ts.setRHSFunction(sed.rhs, Y.duplicate())
-    ts.setPostStep(sed.post_step)
+    writer = RunOutput(app, lay, conf, out, case, L, box, refs, t_s, restart)
+
+    def post_step(ts):
+        sed.post_step(ts)
+        writer.post_step(ts)
+    ts.setPostStep(post_step)
     ts.setTimeStep(c.dt * t_s)
     step0, t0 = (restart["step"], restart["time"]) if restart else (0, 0.0)
     n_steps = c.steps if c.t_end <= 0 else int(np.ceil((c.t_end * t_s - t0) / (c.dt * t_s) - 1e-9)) + step0
@@ -90,7 +96,8 @@ def main(app):
         raise UserError(f"-rmb_t_end {c.t_end}: the run is already at t = {t0 / t_s:.6g} t_s")
     t_end = c.t_end * t_s if c.t_end > 0 else (c.steps * c.dt * t_s)
     ts.setMaxTime(t_end)
-    ts.setMaxSteps(max(n_steps, step0))       # TS max_steps is absolute
+    # TS max_steps is absolute; with an end time the time decides (adaptive steps may be many)
+    ts.setMaxSteps(max(n_steps, step0) if c.t_end <= 0 else MAX_STEPS_WITH_END_TIME)
     ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
     ts.setTime(t0)
     ts.setStepNumber(step0)
@@ -108,6 +115,7 @@ def main(app):
         ts.solve(Y)
     finally:
         stage.pop()
+        writer.restore_signals()
     writer.finish(ts, Y)
     if writer.interrupted:
         raise_interrupt(app, writer)
@@ -149,10 +157,12 @@ class RunOutput:
         self.out, self.t_s = out, t_s
         self.pending = None
         self.interrupted = None
+        self.stop_requested = False
         self.last_step = 0
         self.wall_last_ckpt = time.time()
         self.t_start = time.time()
         self.step_start = restart["step"] if restart else 0
+        self.t_first = restart["time"] if restart else 0.0
         self.its_since = 0
         self.solves_since = 0
         self.species = conf.species
@@ -174,10 +184,19 @@ class RunOutput:
                 self.writer = trajio.TrajectoryWriter(path, attrs, shapes, conf.species)
 
     def install_signals(self):
+        """First SIGTERM/SIGINT: finish the step, checkpoint, stop.  The handler then gives the
+        signals back to the default action, so a second one (or mpirun's own SIGTERM to the
+        remaining ranks when one exits non-zero) ends the process at once."""
         def handler(signum, frame):
             self.interrupted = signum
+            self.restore_signals()
         signal.signal(signal.SIGTERM, handler)
         signal.signal(signal.SIGINT, handler)
+
+    @staticmethod
+    def restore_signals():
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
     # -------------------------------------------------------------- frames
     def monitor(self, ts, step, t, Y):
@@ -185,7 +204,7 @@ class RunOutput:
         y = Y.getArray(readonly=True).copy()
         if step % self.c.frame_every == 0:
             self.pending = (step, t, y)
-        stop = self.app.comm.allreduce(1 if self.interrupted else 0)
+        stop = self.stop_requested
         due = step > self.step_start and (step % self.c.checkpoint_every == 0
                                           or time.time() - self.wall_last_ckpt > 60 * self.c.checkpoint_minutes)
         due = self.app.comm.bcast(due)
@@ -194,7 +213,12 @@ class RunOutput:
             self.checkpoint(ts, step, t, y)
         if step > self.step_start and (step % self.c.progress_every == 0 or final) and not self.c.quiet:
             self.progress(ts, step, t)
-        if stop:
+
+    def post_step(self, ts):
+        """All ranks agree on a signal received by any of them; the TS stops after this step
+        (a reason set here ends TSSolve; its final monitor call writes the checkpoint)."""
+        if self.app.comm.allreduce(1 if self.interrupted else 0):
+            self.stop_requested = True
             if not self.interrupted:
                 self.interrupted = signal.SIGTERM
             ts.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
@@ -262,7 +286,10 @@ class RunOutput:
         wall = time.time() - self.t_start
         done = step - self.step_start
         per = wall / max(done, 1)
-        left = max(ts.getMaxSteps() - step, 0) * per
+        if ts.getMaxSteps() < MAX_STEPS_WITH_END_TIME:
+            left = max(ts.getMaxSteps() - step, 0) * per
+        else:
+            left = wall * max(ts.getMaxTime() - t, 0.0) / max(t - self.t_first, 1e-300)
         its = self.its_since / max(self.solves_since, 1)
         self.its_since = self.solves_since = 0
         self.app.say(f"step {step:6d}  t/t_s {t / self.t_s:9.4f}  dt/t_s {ts.getTimeStep() / self.t_s:.4g}  "

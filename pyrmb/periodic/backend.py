@@ -13,10 +13,13 @@ Layouts (``grid=``):
 - ``"replicated"``: every rank spreads its blobs onto the whole grid, an Allreduce sums the grids
   and every rank transforms the whole grid (the test oracle).
 
-The real part uses the positions and forces of all blobs (Allgatherv); each rank computes the
-velocities of the blobs it owns.
+Real space: in the distributed layout each rank sums the pairs of the blobs of its slab, with
+copies (halos) of the blobs within r_c of the slab from the other ranks (``decomposition.Halo``),
+positions once per configuration and forces at every product; the velocities go back to the
+owners with the wave part.  When a halo would cover the whole box (few planes per rank, or the
+direct all-images sum of small boxes) and in the replicated layout, every rank gathers all
+positions and forces (Allgatherv) instead.
 """
-import math
 import time
 
 import numpy as np
@@ -24,8 +27,8 @@ from mpi4py import MPI
 
 from pyrmb.errors import UserError
 from pyrmb.periodic import gridding
-from pyrmb.periodic.decomposition import GhostExchange, Migration
-from pyrmb.periodic.parameters import choose_parameters, predicted_cost_ms
+from pyrmb.periodic.decomposition import GhostExchange, Halo, Migration, halo_rows
+from pyrmb.periodic.parameters import choose_parameters
 from pyrmb.periodic.realspace import NeighbourList, RealSpaceTable
 from pyrmb.periodic.wavespace import WaveSpace
 
@@ -92,9 +95,8 @@ class PeriodicRPY:
             self._build(params)
         elif n_blobs is not None:
             self._setup(int(n_blobs))
-        else:                                     # validate what can be validated now
-            choose_parameters(self.L, self.radii, tol, 1000, eta, xi if xi else None,
-                              memory_limit=float("inf")) if xi else None
+        elif xi is not None:                      # a given xi is checked against L now
+            choose_parameters(self.L, self.radii, tol, 1, eta, xi, memory_limit=float("inf"))
 
     # ------------------------------------------------------------------ set-up
     def _setup(self, n_total):
@@ -121,7 +123,7 @@ class PeriodicRPY:
         self.g = (p.P - 1) // 2
         if not rep:
             self.ghosts = GhostExchange(self.comm, p.M, self.wave.x0, self.wave.x1, self.g)
-            slabs = self.comm.allgather((self.wave.x0, self.wave.x1))
+            slabs = self.slabs = self.comm.allgather((self.wave.x0, self.wave.x1))
             self.plane_owner = np.empty(p.M, dtype=np.int64)
             for q, (a, b) in enumerate(slabs):
                 self.plane_owner[a:b] = q
@@ -140,11 +142,12 @@ class PeriodicRPY:
             raise ValueError(f"blob radius not among the declared radii {self.radii.tolist()}")
         return sp.astype(np.int64)
 
-    def _allgather(self, a):
-        counts = np.array(self.counts, dtype=np.int64) * int(np.prod(a.shape[1:]))
+    def _allgather(self, a, counts):
+        n_total = int(sum(counts))
+        counts = np.array(counts, dtype=np.int64) * int(np.prod(a.shape[1:]))
         displs = np.zeros_like(counts)
         np.cumsum(counts[:-1], out=displs[1:])
-        out = np.empty((self.n_total,) + a.shape[1:], dtype=a.dtype)
+        out = np.empty((n_total,) + a.shape[1:], dtype=a.dtype)
         mt = MPI._typedict[a.dtype.char]
         self.comm.Allgatherv([np.ascontiguousarray(a), mt], [out, (counts, displs), mt])
         return out
@@ -165,37 +168,54 @@ class PeriodicRPY:
         xw[xw >= L] -= L
         self.n_local, self.sp = n, sp
         ev = self.events
-        ev.begin("comm")
-        xs = self._allgather(xw)
-        ss = self._allgather(sp)
-        ev.end("comm")
-        off = int(sum(self.counts[:self.comm.rank]))
-        ev.begin("real")
-        self.nlist.build(xw, off + np.arange(n, dtype=np.int64), sp, xs, ss)
-        ev.end("real")
-        ev.begin("spread")
         if self.layout == "replicated":
+            ev.begin("spread")
             self.w, self.idx, centre = gridding.gaussian_weights(xw, L, p.M, p.P, p.sigma)
             self.wsp = sp
             self.order, self.bstart = gridding.colour_blocks(
                 centre, p.M, p.P, gridding.node_key(self.idx, p.P))
+            ev.end("spread")
+            xt, st = xw, sp
         else:
             centre = np.floor(xw[:, 0] / p.h + 0.5).astype(np.int64) % p.M
-            ev.end("spread")
             ev.begin("comm")
             self.mig = Migration(self.comm, self.plane_owner[centre])
-            xm = self.mig.forward(xw)
-            self.wsp = self.mig.forward(sp)
+            xt = self.mig.forward(xw)
+            st = self.wsp = self.mig.forward(sp)
             ev.end("comm")
             ev.begin("spread")
-            self.w, self.idx, cm = gridding.gaussian_weights(xm, L, p.M, p.P, p.sigma,
+            self.w, self.idx, cm = gridding.gaussian_weights(xt, L, p.M, p.P, p.sigma,
                                                              x0=self.wave.x0, wrap_x=False)
             loc = cm - self.wave.x0
-            if xm.shape[0] and (loc.min() < 0 or loc.max() >= self.wave.nx):
+            if xt.shape[0] and (loc.min() < 0 or loc.max() >= self.wave.nx):
                 raise RuntimeError("blob migrated to a rank that does not own its plane")
             self.order, self.bstart = gridding.colour_blocks(
                 loc, self.wave.nx, p.P, gridding.node_key(self.idx, p.P))
-        ev.end("spread")
+            ev.end("spread")
+        # real space: halos of the slab (distributed) or all blobs (replicated, small boxes)
+        self.halo = None
+        send = None
+        if self.layout == "distributed" and self.nlist.nc >= 3:
+            send = halo_rows(xt, self.slabs, p.h, p.r_c, L, self.comm.rank)
+        use_halo = self.comm.allreduce(send is not None, op=MPI.LAND) if \
+            self.layout == "distributed" else False
+        ev.begin("comm")
+        if use_halo:
+            self.halo = Halo(self.comm, send)
+            xs = np.concatenate([xt, self.halo.forward(xt)])
+            ss = np.concatenate([st, self.halo.forward(st)])
+            gt = np.arange(xt.shape[0], dtype=np.int64)
+        else:
+            self.counts_t = self.comm.allgather(xt.shape[0])
+            xs = self._allgather(xt, self.counts_t)
+            ss = self._allgather(st, self.counts_t)
+            off = int(sum(self.counts_t[:self.comm.rank]))
+            gt = off + np.arange(xt.shape[0], dtype=np.int64)
+        ev.end("comm")
+        ev.begin("real")
+        self.nlist.build(xt, gt, st, xs, ss)
+        ev.end("real")
+        self._pairs_total = int(self.comm.allreduce(self.nlist.n_pairs))
         self._ready = True
 
     def apply(self, f):
@@ -204,19 +224,17 @@ class PeriodicRPY:
             raise RuntimeError("PeriodicRPY.apply called before update")
         f = np.ascontiguousarray(np.asarray(f, dtype=float).reshape(-1, 3))
         ev, p = self.events, self.params
+        rep = self.layout == "replicated"
         ev.begin("comm")
-        fs = self._allgather(f)
+        fm = f if rep else self.mig.forward(f)
+        if self.halo is not None:
+            fs = np.concatenate([fm, self.halo.forward(fm)])
+        else:
+            fs = self._allgather(fm, self.counts_t)
         ev.end("comm")
         ev.begin("real")
-        u = self.nlist.apply(f, fs)
+        u = self.nlist.apply(fm, fs)
         ev.end("real")
-        rep = self.layout == "replicated"
-        if not rep:
-            ev.begin("comm")
-            fm = self.mig.forward(f)
-            ev.end("comm")
-        else:
-            fm = f
         ev.begin("spread")
         grid = self.grid
         grid.fill(0.0)
@@ -245,22 +263,24 @@ class PeriodicRPY:
             self.ghosts.fill(grid)
             ev.end("comm")
         ev.begin("interp")
-        uw = gridding.interpolate(self.order, self.w, self.idx, self.wsp, grid, p.h)
+        u += gridding.interpolate(self.order, self.w, self.idx, self.wsp, grid, p.h)
         ev.end("interp")
         if not rep:
             ev.begin("comm")
-            uw = self.mig.backward(uw)
+            u = self.mig.backward(u)
             ev.end("comm")
-        u += uw
         ev.n_apply += 1
         return u
 
     def describe(self):
-        """Chosen parameters and predicted cost split (for -rmb_ewald_view)."""
+        """Chosen parameters and predicted cost split (for -rmb_ewald_view); not collective."""
         d = {"layout": self.layout, "ranks": self.comm.size}
         if self.params is not None:
             d.update(self.params.as_dict())
-            d["pairs"] = int(self.comm.allreduce(self.nlist.n_pairs)) if self._ready else None
+            d["pairs"] = self._pairs_total if self._ready else None
+            d["real_space"] = (("halo" if self.comm.size > 1 else "local") if self.halo
+                               is not None else "gather") if self._ready \
+                else None
         return d
 
     def view(self):
@@ -275,7 +295,8 @@ class PeriodicRPY:
             f"  xi = {d['xi']:.6g} ({'given' if d['xi_given'] else 'automatic'}), "
             f"r_c = {d['r_c']:.6g}, grid {d['M_grid']}^3 (h = {d['h']:.4g}), "
             f"Gaussian support P = {d['P']}, sigma = {d['sigma']:.4g}, eta_g = {d['eta_g']:.3f}",
-            f"  real-space pairs ~ {d['pairs_est']:.3g} (built: {d.get('pairs')})",
+            f"  real-space pairs ~ {d['pairs_est']:.3g} (built: {d.get('pairs')}, "
+            f"{d.get('real_space')})",
             f"  predicted ms per product: real {c['real']:.3g}, spreading {c['spread']:.3g}, "
             f"FFT {c['fft']:.3g}, interpolation {c['interp']:.3g}, total {c['total']:.3g}"])
 

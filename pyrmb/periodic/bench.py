@@ -19,6 +19,7 @@ import time
 import numpy as np
 from mpi4py import MPI
 
+from pyrmb import quaternion
 from pyrmb.periodic.backend import PeriodicRPY
 
 SPHERE42_RG, SPHERE42_A = 0.8912656, 0.2435531
@@ -43,16 +44,6 @@ def cube125():
     return np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
 
 
-def _rotations(n, rng):
-    q = rng.standard_normal((n, 4))
-    q /= np.linalg.norm(q, axis=1)[:, None]
-    w, x, y, z = q.T
-    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)],
-                    1)
-
-
 def suspension(shape, n_bodies, phi, seed=0):
     """Blob positions (n_bodies * n_shape, 3) and box side L for bodies of volume 4 pi/3."""
     ref = sphere42() if shape == "sphere42" else cube125()
@@ -62,20 +53,23 @@ def suspension(shape, n_bodies, phi, seed=0):
     site = np.stack(np.meshgrid(*[np.arange(nl)] * 3, indexing="ij"), -1).reshape(-1, 3)
     site = site[rng.permutation(site.shape[0])[:n_bodies]]
     q = (site + 0.5 + rng.uniform(-0.1, 0.1, site.shape)) * (L / nl)
-    R = _rotations(n_bodies, rng)
+    R = quaternion.rotation_matrix(quaternion.random_unit(rng, n_bodies))
     x = (q[:, None, :] + np.einsum("bij,nj->bni", R, ref)).reshape(-1, 3)
     return x, L
 
 
 def _time_products(comm, b, f, repeats):
     b.apply(f)                                   # warm-up (numba, FFTW plans)
+    comm.Barrier()
+    t0 = time.perf_counter()
+    b.apply(f)
+    t1 = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
+    n = int(min(max(math.ceil(1.0 / max(t1, 1e-6)), repeats), 50))   # same count on all ranks
     b.timings(reset=True)
     comm.Barrier()
     t0 = time.perf_counter()
-    n = 0
-    while n < repeats or (time.perf_counter() - t0 < 1.0 and n < 50):
+    for _ in range(n):
         b.apply(f)
-        n += 1
     comm.Barrier()
     dt = (time.perf_counter() - t0) / n
     t = b.timings(reset=True)
@@ -130,7 +124,8 @@ def main(comm=None, argv=()):
                     r = run_case(comm, shape, 125, phi, tol, args.layout, args.repeats)
                     p, s = r["params"], r["split"]
                     say(f"{'125 ' + shape:>13} {r['N']:>6} {phi:>4} {tol:>6.0e} {p['xi']:>6.3f} "
-                        f"{p['M_grid']:>4} {p['P']:>3} {p['r_c']:>6.3f} {p['pairs'] / r['N']:>7.1f} "
+                        f"{p['M_grid']:>4} {p['P']:>3} {p['r_c']:>6.3f} "
+                        f"{p['pairs'] / r['N']:>7.1f} "
                         f"{r['ms']:>8.2f} {s['real']:>7.2f} {s['spread']:>7.2f} {s['fft']:>7.2f} "
                         f"{s['scale']:>6.2f} {s['interp']:>7.2f} {s['comm']:>6.2f} "
                         f"{r['t_update'] * 1e3:>7.1f}", flush=True)

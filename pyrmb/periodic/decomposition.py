@@ -6,12 +6,18 @@ on each side.  ``GhostExchange.add`` adds every ghost plane into the plane that 
 rank, itself included: slabs may be thinner than g, and one rank wraps onto itself);
 ``GhostExchange.fill`` copies owned planes back into the ghost planes before interpolation.
 ``Migration`` sends blobs from the rank that owns them (the body owner) to the slab owner and
-brings the velocities back.
+brings the velocities back.  ``Halo`` sends copies of the blobs within r_c of another rank's slab
+(``halo_rows``) for the real-space sum, positions once per configuration, forces every product.
+
+The ghost-plane exchange is done here rather than by a PETSc DMDA: a DMDA requires every local
+extent to be at least the stencil width, while thin slabs (4 ranks, P = 17, a 30^3 grid) have
+fewer planes than the g = 8 ghost planes; this exchange maps each ghost plane to its owner
+whatever the slab widths.
 """
 import numpy as np
 from mpi4py import MPI
 
-__all__ = ["GhostExchange", "Migration"]
+__all__ = ["GhostExchange", "Migration", "Halo", "halo_rows"]
 
 
 def _counts_displs(counts):
@@ -42,7 +48,7 @@ class GhostExchange:
         self.local = msgs[me][me]
         self.send = [[p for p, _ in msgs[me][o]] if o != me else [] for o in range(size)]
         self.recv = [[d for _, d in msgs[q][me]] if q != me else [] for q in range(size)]
-        self.remote = any(self.send[o] for o in range(size)) or any(self.recv[q] for q in range(size))
+        self.remote = any(self.send) or any(self.recv)
 
     def _exchange(self, grid, out_planes, in_planes):
         plane = grid[:, 0].size
@@ -120,3 +126,47 @@ class Migration:
         out = np.empty_like(tmp)
         out[self.order] = tmp
         return out
+
+
+class Halo:
+    """Copies of selected rows to other ranks (real-space halos); ``send[q]``: rows for rank q."""
+
+    def __init__(self, comm, send):
+        self.comm = comm
+        self.idx = np.concatenate([np.asarray(s, dtype=np.int64) for s in send]) \
+            if send else np.zeros(0, dtype=np.int64)
+        self.scount = np.array([len(s) for s in send], dtype=np.int64)
+        self.rcount = np.empty(comm.size, dtype=np.int64)
+        comm.Alltoall(self.scount, self.rcount)
+        self.n_recv = int(self.rcount.sum())
+
+    def forward(self, a):
+        a = np.ascontiguousarray(a[self.idx])
+        k = int(np.prod(a.shape[1:])) if a.ndim > 1 else 1
+        sc, sd = _counts_displs(self.scount * k)
+        rc, rd = _counts_displs(self.rcount * k)
+        out = np.empty((self.n_recv,) + a.shape[1:], dtype=a.dtype)
+        mt = MPI._typedict[a.dtype.char]
+        self.comm.Alltoallv([a, (sc, sd), mt], [out, (rc, rd), mt])
+        return out
+
+
+def halo_rows(x, slabs, h, r_c, L, me):
+    """For every rank q != me, the rows of x (wrapped positions) within r_c of q's x-slab.
+
+    A slab of planes [a, b) holds the blobs whose nearest plane is in it, x in
+    [(a - 1/2) h, (b - 1/2) h); its halo adds r_c on both sides (periodically).
+    Returns None when some halo would cover the whole box (use all blobs instead).
+    """
+    send = []
+    for q, (a, b) in enumerate(slabs):
+        if q == me:
+            send.append(np.zeros(0, dtype=np.int64))
+            continue
+        lo = (a - 0.5) * h - r_c
+        width = (b - a) * h + 2.0 * r_c
+        if width >= L:
+            return None
+        d = (x[:, 0] - lo) % L
+        send.append(np.nonzero(d < width)[0])
+    return send

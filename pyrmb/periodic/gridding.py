@@ -47,7 +47,9 @@ def node_key(idx, P):
     """Sort key of the nearest node (x-major) of every blob, from the node indices."""
     g = (P - 1) // 2
     c = idx[:, :, g].astype(np.int64)
-    return (c[:, 0] * (c[:, 1].max(initial=0) + 1) + c[:, 1]) * (c[:, 2].max(initial=0) + 1) + c[:, 2]
+    ny = c[:, 1].max(initial=0) + 1
+    nz = c[:, 2].max(initial=0) + 1
+    return (c[:, 0] * ny + c[:, 1]) * nz + c[:, 2]
 
 
 def gaussian_weights(x, L, M, P, sigma, x0=0, wrap_x=True):
@@ -141,14 +143,20 @@ def _interp(order, w, idx, sp, grid, scale, u):
             ix = idx[n, 0, p]
             wx = w[n, 0, p]
             for q in range(P):
-                iy = idx[n, 1, q]
-                wxy = wx * w[n, 1, q]
+                row = grid[s, ix, idx[n, 1, q]]
+                s0 = 0.0                      # row sums: independent dependency chains
+                s1 = 0.0
+                s2 = 0.0
                 for r in range(P):
                     iz = idx[n, 2, r]
-                    ww = wxy * w[n, 2, r]
-                    u0 += ww * grid[s, ix, iy, iz, 0]
-                    u1 += ww * grid[s, ix, iy, iz, 1]
-                    u2 += ww * grid[s, ix, iy, iz, 2]
+                    wz = w[n, 2, r]
+                    s0 += wz * row[iz, 0]
+                    s1 += wz * row[iz, 1]
+                    s2 += wz * row[iz, 2]
+                wxy = wx * w[n, 1, q]
+                u0 += wxy * s0
+                u1 += wxy * s1
+                u2 += wxy * s2
         u[n, 0] = scale * u0
         u[n, 1] = scale * u1
         u[n, 2] = scale * u2

@@ -10,11 +10,13 @@ Given the relative tolerance eps of M F:
   sigma = 1.1 h sqrt(2 ln(10/eps))/(2 pi), 10% wider than the narrowest Gaussian whose aliasing
   error exp(-2 pi^2 sigma^2/h^2) is eps/10 (the margin was measured: it lowers the error of M F
   about 5-fold); support P = 2 ceil(m sigma/h) + 1 nodes (7, 11, 17 for 1e-3, 1e-6, 1e-9);
-  eta_g = 4 xi^2 sigma^2 (0.5-0.7, always < 1).
+  eta_g = 4 xi^2 sigma^2 (about 0.45-0.6, always < 1).
 - r_c: the smallest r beyond which the real kernel |F|, |G| < 0.02 eps mu0 (scanned, see
   ``realspace.cutoff_radius``; the naive s/xi underestimates because the tail is shifted by ~2a).
-- xi: given (-rmb_ewald_xi), else 1.15 rho^(1/3) (rho the blob number density) raised if needed
-  so that r_c stays below L/2 (small boxes), then the candidate of lowest predicted cost
+- xi: given (-rmb_ewald_xi; r_c >= L/2 is then an error), else
+  max(1.15 rho^(1/3), (s + 1)/(0.45 L)) (rho the blob number density), raised further if needed
+  so that r_c stays below L/2 (where 2a alone exceeds ~L/4, e.g. one blob with a/L = 0.4, the
+  real-space sum runs over all periodic images instead), then the candidate of lowest predicted cost
   (``predicted_cost_ms``, constants ``COST_NS`` measured on the development machine) among
   0.6 ... 1.45 times it.  ``PeriodicRPY.tune`` times a few xi instead.
 """
@@ -22,7 +24,6 @@ import math
 import os
 from dataclasses import dataclass, field
 
-import numpy as np
 from scipy.special import erfcinv
 
 from pyrmb.errors import UserError
@@ -106,15 +107,8 @@ def predicted_cost_ms(n, M, P, n_pairs, n_species, nranks=1):
 RECIPE = {"sigma_factor": 1.1, "m_tol": 1.0, "alias_tol": 0.1, "k_tol": 0.1}
 
 
-def screening_s(tol):
-    """s with Hs(2 xi s) = (1 + s^2) exp(-s^2) = tol."""
-    s2 = math.log(1.0 / tol)
-    for _ in range(50):
-        s2 = math.log((1.0 + s2) / tol)
-    return math.sqrt(s2)
-
-
 def _kcut_s(tol):
+    """s with Hs(2 xi s) = (1 + s^2) exp(-s^2) = k_tol * tol."""
     s2 = math.log(1.0 / tol)
     for _ in range(50):
         s2 = math.log((1.0 + s2) / (RECIPE["k_tol"] * tol))
@@ -127,8 +121,8 @@ def _grid_for(xi, tol, L):
     M = max(M, 8)
     h = L / M
     m = math.sqrt(2.0) * erfcinv(tol * RECIPE["m_tol"])
-    sigma = (RECIPE["sigma_factor"] * h * math.sqrt(2.0 * math.log(1.0 / (RECIPE["alias_tol"] * tol)))
-             / (2.0 * math.pi))
+    alias = math.sqrt(2.0 * math.log(1.0 / (RECIPE["alias_tol"] * tol))) / (2.0 * math.pi)
+    sigma = RECIPE["sigma_factor"] * h * alias
     P = 2 * int(math.ceil(m * sigma / h)) + 1
     eta_g = 4.0 * xi * xi * sigma * sigma
     return M, P, float(m), sigma, eta_g
@@ -183,7 +177,7 @@ def choose_parameters(L, radii, tol, n_blobs, eta=1.0, xi=None, nranks=1, replic
             raise UserError(f"real-space cut-off r_c = {p.r_c:.4g} >= L/2 = {0.5 * L:.4g} with "
                             f"-rmb_ewald_xi {xi:g}: raise -rmb_ewald_xi (or -rmb_L)")
     else:
-        x0 = max(1.15 * rho ** (1.0 / 3.0), (s + 1.0) / (0.3 * L))
+        x0 = max(1.15 * rho ** (1.0 / 3.0), (s + 1.0) / (0.45 * L))
         p = build(x0)
         for _ in range(12):                       # small boxes: keep r_c below L/2 if possible
             if p.r_c < 0.5 * L or p.r_c - 2.0 * amax < 0.25 * L:
@@ -192,7 +186,7 @@ def choose_parameters(L, radii, tol, n_blobs, eta=1.0, xi=None, nranks=1, replic
         best = p
         for f in (0.6, 0.7, 0.85, 1.2, 1.45):     # cost balance among neighbours
             x = p.xi * f
-            if f < 1.0 and x < (s + 1.0) / (0.3 * L):
+            if f < 1.0 and x < (s + 1.0) / (0.45 * L):
                 continue
             q = build(x)
             if q.r_c < 0.5 * L and q.cost_ms["total"] < best.cost_ms["total"]:

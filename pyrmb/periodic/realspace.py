@@ -26,10 +26,12 @@ RPY.  This route is used for equal radii as well (no closed form of Fiore et al.
 tests check the self value mu0 - F_W(0) against the closed form of DESIGN section 4 and the whole
 sum against an independent Beenakker-split Ewald sum.
 
-Pairs closer than r_c are found with cell lists (minimum image, when r_c <= L/3) or, in small
-boxes, by a direct loop over all pairs and all periodic images within r_c.  The neighbour list
-with the two scalar coefficients F and G - F of each pair is built in ``build()`` and reused by
-every ``apply()``.
+Pairs closer than r_c are found with cell lists (cells of side >= r_c/2 searched two cells
+around, minimum image; r_c <= L/3) or, in small boxes, by a direct loop over all pairs and all
+periodic images within r_c (so one blob with a/L = 0.4 meets its own images).  Targets and sources
+are stored in cell order for cache locality.  The neighbour list
+with the two scalar coefficients F and (G - F)/r^2 of each pair is built in ``build()`` and
+reused by every ``apply()``.
 """
 import math
 
@@ -159,8 +161,8 @@ class RealSpaceTable:
                                     for s, a in enumerate(self.radii)])
 
 
-@njit(cache=True)
-def _table_FG(Ftab, Gtab, inv_dr, r):
+@njit(cache=True, inline="always")
+def _table_FG(Ftab, Gtab, si, sj, inv_dr, r):
     t = r * inv_dr
     k = int(t)
     x = t - k
@@ -168,24 +170,31 @@ def _table_FG(Ftab, Gtab, inv_dr, r):
     l1 = (x + 1.0) * (x - 1.0) * (x - 2.0) / 2.0
     l2 = -(x + 1.0) * x * (x - 2.0) / 2.0
     l3 = (x + 1.0) * x * (x - 1.0) / 6.0
-    F = l0 * Ftab[k] + l1 * Ftab[k + 1] + l2 * Ftab[k + 2] + l3 * Ftab[k + 3]
-    G = l0 * Gtab[k] + l1 * Gtab[k + 1] + l2 * Gtab[k + 2] + l3 * Gtab[k + 3]
+    F = (l0 * Ftab[si, sj, k] + l1 * Ftab[si, sj, k + 1] + l2 * Ftab[si, sj, k + 2]
+         + l3 * Ftab[si, sj, k + 3])
+    G = (l0 * Gtab[si, sj, k] + l1 * Gtab[si, sj, k + 1] + l2 * Gtab[si, sj, k + 2]
+         + l3 * Gtab[si, sj, k + 3])
     return F, G
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pair_coef(r, si, sj, radii, Ftab, Gtab, inv_dr, eta):
     FR, GR = rpy_FG(r, radii[si], radii[sj], eta)
-    FW, GW = _table_FG(Ftab[si, sj], Gtab[si, sj], inv_dr, r)
+    FW, GW = _table_FG(Ftab, Gtab, si, sj, inv_dr, r)
     return FR - FW, (GR - GW) - (FR - FW)
 
 
 @njit(parallel=True, cache=True)
-def _build(xt, gt, st, xs, ss, L, rc, nc, cstart, corder, radii, Ftab, Gtab, inv_dr, eta,
+def _build(xt, gt, st, xs, ss, L, rc, nc, span, cstart, corder, radii, Ftab, Gtab, inv_dr, eta,
            start, nbr, shift, cF, cD, fill):
-    """Count (fill=False) or fill (fill=True) the neighbour list of the targets xt."""
+    """Count (fill=False) or fill (fill=True) the neighbour list of the targets xt.
+
+    Cells of side L/nc >= rc/span; the (2 span + 1)^3 cells around a target's cell are searched
+    (nc >= 2 span + 1, so they are distinct); nc = 1 means all pairs and images.
+    """
     nt = xt.shape[0]
     rc2 = rc * rc
+    hL = 0.5 * L                       # positions in [0, L): one image shift at most
     nimg = int(math.ceil(rc / L)) + 1
     for t in prange(nt):
         n = 0
@@ -195,9 +204,9 @@ def _build(xt, gt, st, xs, ss, L, rc, nc, cstart, corder, radii, Ftab, Gtab, inv
             cx = min(int(x0 / L * nc), nc - 1)
             cy = min(int(y0 / L * nc), nc - 1)
             cz = min(int(z0 / L * nc), nc - 1)
-            for dx in range(-1, 2):
-                for dy in range(-1, 2):
-                    for dz in range(-1, 2):
+            for dx in range(-span, span + 1):
+                for dy in range(-span, span + 1):
+                    for dz in range(-span, span + 1):
                         c = (((cx + dx) % nc) * nc + (cy + dy) % nc) * nc + (cz + dz) % nc
                         for e in range(cstart[c], cstart[c + 1]):
                             j = corder[e]
@@ -206,9 +215,21 @@ def _build(xt, gt, st, xs, ss, L, rc, nc, cstart, corder, radii, Ftab, Gtab, inv
                             rx = x0 - xs[j, 0]
                             ry = y0 - xs[j, 1]
                             rz = z0 - xs[j, 2]
-                            sx = -round(rx / L)
-                            sy = -round(ry / L)
-                            sz = -round(rz / L)
+                            sx = 0
+                            sy = 0
+                            sz = 0
+                            if rx > hL:
+                                sx = -1
+                            elif rx < -hL:
+                                sx = 1
+                            if ry > hL:
+                                sy = -1
+                            elif ry < -hL:
+                                sy = 1
+                            if rz > hL:
+                                sz = -1
+                            elif rz < -hL:
+                                sz = 1
                             rx += sx * L
                             ry += sy * L
                             rz += sz * L
@@ -222,7 +243,7 @@ def _build(xt, gt, st, xs, ss, L, rc, nc, cstart, corder, radii, Ftab, Gtab, inv
                                     F, D = _pair_coef(math.sqrt(r2), st[t], ss[j], radii, Ftab,
                                                       Gtab, inv_dr, eta)
                                     cF[pos + n] = F
-                                    cD[pos + n] = D
+                                    cD[pos + n] = D / r2 if r2 > 0.0 else 0.0
                                 n += 1
         else:
             for j in range(xs.shape[0]):
@@ -244,14 +265,15 @@ def _build(xt, gt, st, xs, ss, L, rc, nc, cstart, corder, radii, Ftab, Gtab, inv
                                     F, D = _pair_coef(math.sqrt(r2), st[t], ss[j], radii, Ftab,
                                                       Gtab, inv_dr, eta)
                                     cF[pos + n] = F
-                                    cD[pos + n] = D
+                                    cD[pos + n] = D / r2 if r2 > 0.0 else 0.0
                                 n += 1
         if not fill:
             start[t + 1] = n
 
 
 @njit(parallel=True, cache=True)
-def _apply(xt, st, selfv, xs, fs, L, start, nbr, shift, cF, cD, ft, u):
+def _apply(xt, st, selfv, src, L, start, nbr, shift, cF, cD, ft, u):
+    """src (n_s, 6): source positions and forces side by side (one cache line per source)."""
     for t in prange(xt.shape[0]):   # targets in cell order: neighbours stay in cache
         s = selfv[st[t]]
         ux = s * ft[t, 0]
@@ -259,21 +281,15 @@ def _apply(xt, st, selfv, xs, fs, L, start, nbr, shift, cF, cD, ft, u):
         uz = s * ft[t, 2]
         for e in range(start[t], start[t + 1]):
             j = nbr[e]
-            rx = xt[t, 0] - xs[j, 0] + shift[e, 0] * L
-            ry = xt[t, 1] - xs[j, 1] + shift[e, 1] * L
-            rz = xt[t, 2] - xs[j, 2] + shift[e, 2] * L
-            r2 = rx * rx + ry * ry + rz * rz
-            fx, fy, fz = fs[j, 0], fs[j, 1], fs[j, 2]
+            rx = xt[t, 0] - src[j, 0] + shift[e, 0] * L
+            ry = xt[t, 1] - src[j, 1] + shift[e, 1] * L
+            rz = xt[t, 2] - src[j, 2] + shift[e, 2] * L
+            fx, fy, fz = src[j, 3], src[j, 4], src[j, 5]
             F = cF[e]
-            if r2 > 0.0:
-                proj = cD[e] * (rx * fx + ry * fy + rz * fz) / r2
-                ux += F * fx + proj * rx
-                uy += F * fy + proj * ry
-                uz += F * fz + proj * rz
-            else:
-                ux += F * fx
-                uy += F * fy
-                uz += F * fz
+            proj = cD[e] * (rx * fx + ry * fy + rz * fz)     # cD = (G - F)/r^2
+            ux += F * fx + proj * rx
+            uy += F * fy + proj * ry
+            uz += F * fz + proj * rz
         u[t, 0] = ux
         u[t, 1] = uy
         u[t, 2] = uz
@@ -290,8 +306,13 @@ class NeighbourList:
 
     def __init__(self, table, L, rc, eta=1.0):
         self.table, self.L, self.rc, self.eta = table, float(L), float(rc), float(eta)
-        nc = int(L // rc) if rc > 0 else 3
-        self.nc = nc if nc >= 3 else 1
+        # cells of side >= rc/2 searched +-2 (fewer candidates than rc cells searched +-1)
+        if rc > 0 and int(2 * L // rc) >= 5:
+            self.nc, self.span = int(2 * L // rc), 2
+        elif rc > 0 and int(L // rc) >= 3:
+            self.nc, self.span = int(L // rc), 1
+        else:
+            self.nc, self.span = 1, 1
         self.n_pairs = 0
 
     def build(self, xt, gt, st, xs, ss):
@@ -319,14 +340,16 @@ class NeighbourList:
             self.sorder = None
             corder = np.arange(xs.shape[0], dtype=np.int64)
             cstart = np.array([0, xs.shape[0]], dtype=np.int64)
-        self.xt, self.st, self.xs = np.ascontiguousarray(xt), st.astype(np.int64), xs
+        self.xt, self.st = np.ascontiguousarray(xt), st.astype(np.int64)
+        self.src = np.empty((xs.shape[0], 6))
+        self.src[:, :3] = xs
         xt = self.xt
         nt = xt.shape[0]
         start = np.zeros(nt + 1, dtype=np.int64)
         dummy_i = np.zeros(1, dtype=np.int32)
         dummy_s = np.zeros((1, 3), dtype=np.int8)
         dummy_f = np.zeros(1)
-        args = (xt, gt.astype(np.int64), self.st, xs, ss, L, self.rc, nc, cstart, corder,
+        args = (xt, gt.astype(np.int64), self.st, xs, ss, L, self.rc, nc, self.span, cstart, corder,
                 tb.radii, tb.F, tb.G, tb.inv_dr, self.eta)
         _build(*args, start, dummy_i, dummy_s, dummy_f, dummy_f, False)
         np.cumsum(start, out=start)
@@ -345,7 +368,8 @@ class NeighbourList:
         if self.torder is not None:
             ft = ft[self.torder]
             fs = fs[self.sorder]
-        _apply(self.xt, self.st, self.table.self_value, self.xs, fs, self.L, self.start,
+        self.src[:, 3:] = fs
+        _apply(self.xt, self.st, self.table.self_value, self.src, self.L, self.start,
                self.nbr, self.shift, self.cF, self.cD, ft, u)
         if self.torder is not None:
             out = np.empty_like(u)
