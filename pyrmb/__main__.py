@@ -5,11 +5,16 @@ Usage:
     mpirun -n 2 python -m pyrmb COMMAND ...
 
 Commands:
-    main      the README's main job (two-sphere validation, later a demo sedimentation run + plots)
-    solve     solve the mobility problem of one configuration (-rmb_config FILE) and print U
+    main        the README's main job: a small periodic sedimentation run (runs/demo.opts) + plots
+    run         a sedimentation run (PETSc TS, HDF5 trajectory and checkpoints; -rmb_restart)
+    init        write an equilibrium hard-particle initial configuration (text)
+    solve       solve the mobility problem of one configuration (-rmb_config FILE) and print U
+    tune        one configuration under several solver presets / option sweeps: iterations, times
     twospheres  two spheres settling in free space: U/U0 against r/R (CSV + PNG)
-    bench     benchmarks: bench solve | bench mobility | bench step | bench all
-    help      this text and the table of -rmb_* options (also: any command with -help)
+    analyze     observables of runs (no PETSc): python -m pyrmb analyze RUN_DIR... [-o OUT]
+    plot        the paper's figures from runs: python -m pyrmb plot RUN_DIR... [-o OUT]
+    bench       benchmarks: bench solve | bench mobility | bench step | bench all
+    help        this text and the table of -rmb_* options (also: any command with -help)
 
 Options files compose as in PETSc: -options_file runs/x.opts -options_file solvers/y.opts.
 """

@@ -104,8 +104,9 @@ OPTIONS = [
     Option("plots", "bool", True, "main job: draw the plots"),
 ]
 _BY_NAME = {o.name: o for o in OPTIONS}
-#: Prefixes under -rmb_ that belong to PETSc objects (the TS uses the options prefix rmb_).
-PETSC_SUBPREFIXES = ("ts_", "snes_", "ksp_", "pc_")
+#: Prefixes under -rmb_ that belong to PETSc objects: the TS uses the options prefix rmb_
+#: (the explicit schemes have no SNES/KSP, so -rmb_snes_*, -rmb_ksp_*, -rmb_pc_* are errors).
+PETSC_SUBPREFIXES = ("ts_",)
 
 
 Config = dataclass(frozen=True)(type("Config", (), {

@@ -255,3 +255,5 @@ class MobilityProblem:
     def destroy(self):
         for obj in (self.ksp, self.nest, self.M, self.negK, self.negKT, self.Z, self.Sp, self.x, self.b):
             obj.destroy()
+        if hasattr(self.backend, "destroy"):
+            self.backend.destroy()

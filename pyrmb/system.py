@@ -33,14 +33,11 @@ def _free(layout, config, L):
 
 
 def _periodic(layout, config, L):
-    try:
-        from .periodic.backend import PeriodicRPY
-    except ImportError as exc:
-        raise UserError(f"-rmb_mobility periodic is not available in this build ({exc})")
+    from .periodic import PeriodicRPY, check_box
+    check_box(L, max(2 * (np.linalg.norm(s.r_ref, axis=1).max() + s.a) for s in layout.shapes))
     radii = sorted({float(s.a) for s in layout.shapes})
-    backend = PeriodicRPY(layout.comm, L, radii, eta=config.eta, tol=config.ewald_tol,
-                          xi=config.ewald_xi or None)
-    return backend
+    return PeriodicRPY(layout.comm, L, radii, eta=config.eta, tol=config.ewald_tol,
+                       xi=config.ewald_xi or None, n_blobs=layout.n_blobs)
 
 
 #: -rmb_mobility NAME -> factory(layout, config, L)
@@ -51,9 +48,32 @@ def make_backend(layout, config, L):
     return BACKENDS[config.mobility](layout, config, L)
 
 
-def make_problem(comm, config, shapes, species, L, prefix="mob_"):
+def make_problem(comm, config, shapes, species, L, prefix="mob_", q=None, theta=None):
+    """MobilityProblem for the bodies; with the local q, theta given, -rmb_ewald_tune and
+    -rmb_ewald_view act on that configuration (tuning needs blob positions)."""
     layout = BodyLayout(comm, shapes, species)
-    return MobilityProblem(layout, make_backend(layout, config, L), prefix=prefix)
+    backend = make_backend(layout, config, L)
+    if config.mobility == "periodic" and q is not None:
+        backend = _tune_and_view(layout, config, L, backend, q, theta)
+    return MobilityProblem(layout, backend, prefix=prefix, pc_reuse_tol=config.reuse_pc_tol)
+
+
+def _tune_and_view(layout, config, L, backend, q, theta):
+    from .periodic import PeriodicRPY
+    from .quaternion import rotation_matrix
+    say = print if layout.comm.rank == 0 else (lambda *a, **k: None)
+    if config.ewald_tune:
+        r = layout.blob_positions(np.asarray(q), rotation_matrix(np.asarray(theta)))
+        backend.destroy()
+        backend, table = PeriodicRPY.tune(layout.comm, L, backend.params.radii, r, layout.blob_radius,
+                                          eta=config.eta, tol=config.ewald_tol)
+        say("# -rmb_ewald_tune: xi, grid M, r_c, seconds per product")
+        for xi, M, rc, t in table:
+            say(f"#   xi {xi:.4f}  M {M:4d}  r_c {rc:.3f}  {1e3 * t:8.2f} ms"
+                + ("  <- kept" if xi == backend.params.xi else ""))
+    if config.ewald_view:
+        say(backend.view())
+    return backend
 
 
 def external_loads(config, n, extra=None):

@@ -19,8 +19,8 @@ def _step(app, extra):
 
 
 def _mobility(app, extra):
-    from ..periodic import bench
-    return bench.main(app.comm, extra)
+    from . import bench_mobility
+    return bench_mobility.main(app, extra)
 
 
 TABLE = {"solve": _solve, "mobility": _mobility, "step": _step}

@@ -16,6 +16,7 @@ from .. import __version__
 from ..dynamics import Sedimentation, pack_state
 from ..errors import UserError
 from ..initial import initial_configuration
+from ..layout import BodyLayout
 from ..system import external_loads, isolated_velocity, make_problem
 from .. import trajio
 
@@ -73,7 +74,9 @@ def main(app):
     t_s = 1.0 / U0                       # t_s = R / U0 with R = 1
     app.say(f"# {conf.n_bodies} bodies ({case}), U0 = {U0:.6g}, U_St = {refs[0][1]:.6g}, t_s = {t_s:.6g}"
             f"; {app.size} rank(s)")
-    problem = make_problem(app.comm, c, conf.shapes, conf.species, box)
+    lay0 = BodyLayout(app.comm, conf.shapes, conf.species)
+    problem = make_problem(app.comm, c, conf.shapes, conf.species, box,
+                           q=lay0.local(conf.q), theta=lay0.local(conf.theta))
     lay = problem.layout
     sed = Sedimentation(problem, lay.local(external_loads(c, conf.n_bodies, conf.loads)), box, c.psi0, c.steric_b)
 

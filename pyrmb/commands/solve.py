@@ -1,6 +1,7 @@
 """python -m pyrmb solve -rmb_config FILE: body velocities of one configuration.
 
-Prints a table (or -rmb_format json: {"U": [[ux,uy,uz,wx,wy,wz], ...], "iterations": n, ...}).
+Prints a table, or -rmb_format json ({"U": [[ux,uy,uz,wx,wy,wz], ...], "iterations": n, ...})
+or -rmb_format csv (body,shape,ux,uy,uz,wx,wy,wz).
 """
 import json
 
@@ -15,7 +16,10 @@ def main(app):
     conf = read_configuration(c.config, c.blob_radius, c.eta, c.frame)
     counts = np.bincount(conf.species, minlength=len(conf.shapes))
     L = box_side(c, conf.shapes, counts, conf.L)
-    problem = make_problem(app.comm, c, conf.shapes, conf.species, L)
+    from ..layout import BodyLayout
+    lay0 = BodyLayout(app.comm, conf.shapes, conf.species)
+    problem = make_problem(app.comm, c, conf.shapes, conf.species, L,
+                           q=lay0.local(conf.q), theta=lay0.local(conf.theta))
     lay = problem.layout
     problem.update(lay.local(conf.q), lay.local(conf.theta))
     U = problem.solve(lay.local(external_loads(c, conf.n_bodies, conf.loads)))
@@ -26,6 +30,10 @@ def main(app):
             print(json.dumps({"U": U.tolist(), "iterations": int(info["iterations"]),
                               "residual": float(info["residual"]), "mobility": c.mobility,
                               "L": L, "n_bodies": conf.n_bodies, "n_ranks": app.size}))
+        elif c.format == "csv":
+            print("body,shape,ux,uy,uz,wx,wy,wz")
+            for p, row in enumerate(U):
+                print(f"{p},{conf.shapes[conf.species[p]].name}," + ",".join(f"{v:.17g}" for v in row))
         else:
             print(f"# {conf.n_bodies} bodies, mobility {c.mobility}" + (f", L = {L:.6g}" if L else "")
                   + f", {info['iterations']} iterations, residual {info['residual']:.3e}, {app.size} ranks")
