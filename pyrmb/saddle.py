@@ -67,9 +67,11 @@ class MobilityProblem:
     solve(F) -> U: F (m,6) force/torque per local body -> U (m,6) (u, omega) per local body.
     """
 
-    def __init__(self, layout, backend, prefix="mob_", pc_reuse_tol=DEFAULT_PC_REUSE_TOL):
+    def __init__(self, layout, backend, prefix="mob_", pc_reuse_tol=DEFAULT_PC_REUSE_TOL,
+                 owns_backend=False):
         self.layout = layout
         self.pc_reuse_tol = float(pc_reuse_tol)
+        self.owns_backend = owns_backend      # destroy() then also destroys the backend
         self.backend = backend
         comm = PETSc.COMM_WORLD if layout.comm.size == PETSc.COMM_WORLD.size else PETSc.Comm(layout.comm)
         self.comm = comm
@@ -255,5 +257,5 @@ class MobilityProblem:
     def destroy(self):
         for obj in (self.ksp, self.nest, self.M, self.negK, self.negKT, self.Z, self.Sp, self.x, self.b):
             obj.destroy()
-        if hasattr(self.backend, "destroy"):
+        if self.owns_backend and hasattr(self.backend, "destroy"):
             self.backend.destroy()

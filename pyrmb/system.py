@@ -55,7 +55,8 @@ def make_problem(comm, config, shapes, species, L, prefix="mob_", q=None, theta=
     backend = make_backend(layout, config, L)
     if config.mobility == "periodic" and q is not None:
         backend = _tune_and_view(layout, config, L, backend, q, theta)
-    return MobilityProblem(layout, backend, prefix=prefix, pc_reuse_tol=config.reuse_pc_tol)
+    return MobilityProblem(layout, backend, prefix=prefix, pc_reuse_tol=config.reuse_pc_tol,
+                           owns_backend=True)
 
 
 def _tune_and_view(layout, config, L, backend, q, theta):

@@ -189,3 +189,30 @@ def test_sigterm_on_two_ranks_and_restart(tmp_path):
         assert f.attrs["step"] < 10
     run(folder, 10, n=2, extra=["-rmb_restart"])
     assert_same_frames(frames(ref), frames(folder), rtol=1e-12)
+
+
+@pytest.mark.mpi
+def test_sigkill_on_two_ranks_and_restart(tmp_path):
+    ref = tmp_path / "ref"
+    run(ref, 10, n=2)
+    folder = tmp_path / "run"
+    cmd = ["mpirun", "-n", "2", "--oversubscribe", sys.executable, "-m", "pyrmb"] + BASE + [
+        "-rmb_output", str(folder), "-rmb_steps", "10", "-rmb_checkpoint_every", "4"]
+    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    traj = folder / "trajectory.h5"
+    deadline = time.time() + 120
+    while time.time() < deadline:     # a checkpoint (step 4) and frames after it
+        time.sleep(0.05)
+        try:
+            with h5py.File(traj, "r", locking=False) as f:
+                if f["frames/step"].shape[0] >= 7:
+                    break
+        except (OSError, KeyError):
+            continue
+    for pid in subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split():
+        os.kill(int(pid), signal.SIGKILL)
+    proc.communicate(timeout=120)
+    assert proc.returncode != 0
+    run(folder, 10, n=2, extra=["-rmb_restart"])
+    assert_same_frames(frames(ref), frames(folder), rtol=1e-12)
