@@ -76,18 +76,17 @@ class BodyLayout:
 
     def allgather_bodies(self, a):
         """Global per-body array from the local rows a (m, ...) on every rank."""
-        a = np.ascontiguousarray(a, dtype=float)
-        width = int(np.prod(a.shape[1:]))
-        out = np.empty((self.n_bodies,) + a.shape[1:])
-        self.comm.Allgatherv(a, [out, self.body_counts * width, self.body_starts[:-1] * width, MPI_DOUBLE()])
-        return out
+        return self._allgather(a, self.n_bodies, self.body_counts, self.body_starts)
 
     def allgather_blobs(self, a):
         """Global per-blob array from the local rows a (n, ...) on every rank."""
+        return self._allgather(a, self.n_blobs, self.blob_counts, self.blob_starts)
+
+    def _allgather(self, a, total, counts, starts):
         a = np.ascontiguousarray(a, dtype=float)
         width = int(np.prod(a.shape[1:]))
-        out = np.empty((self.n_blobs,) + a.shape[1:])
-        self.comm.Allgatherv(a, [out, self.blob_counts * width, self.blob_starts[:-1] * width, MPI_DOUBLE()])
+        out = np.empty((total,) + a.shape[1:])
+        self.comm.Allgatherv(a, [out, counts * width, starts[:-1] * width, MPI_DOUBLE()])
         return out
 
 

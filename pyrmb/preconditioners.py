@@ -23,10 +23,8 @@ def find_problem(A):
     return problem
 
 
-class BodyBlockPC:
-    """Exact inverse of the block-diagonal saddle matrix (one block per body, free-space
-    self-mobility): lambda~ = M_p^-1 s_p, U_p = -N_p (g_p + K_p^T lambda~),
-    lambda_p = M_p^-1 (s_p + K_p U_p).  Batched per shape with the body-frame factors."""
+class _ProblemPC:
+    """Finds the MobilityProblem from the PC's operator in setUp (the problem owns the data)."""
 
     def __init__(self):
         self.problem = None
@@ -34,6 +32,12 @@ class BodyBlockPC:
     def setUp(self, pc):
         A, _ = pc.getOperators()
         self.problem = find_problem(A)
+
+
+class BodyBlockPC(_ProblemPC):
+    """Exact inverse of the block-diagonal saddle matrix (one block per body, free-space
+    self-mobility): lambda~ = M_p^-1 s_p, U_p = -N_p (g_p + K_p^T lambda~),
+    lambda_p = M_p^-1 (s_p + K_p U_p).  Batched per shape with the body-frame factors."""
 
     def apply(self, pc, x, y):
         s, g = self.problem.split(x, readonly=True)
@@ -45,15 +49,8 @@ class BodyBlockPC:
                            "free-space saddle blocks\n")
 
 
-class BlockDiagonalMobilityPC:
+class BlockDiagonalMobilityPC(_ProblemPC):
     """blockdiag(M)^-1 on the blob field: lambda_p = R_p M_ref^-1 R_p^T s_p (fieldsplit A00)."""
-
-    def __init__(self):
-        self.problem = None
-
-    def setUp(self, pc):
-        A, _ = pc.getOperators()
-        self.problem = find_problem(A)
 
     def apply(self, pc, x, y):
         self.problem.mobility_block_inverse(x.getArray(readonly=True), y.getArray())

@@ -34,6 +34,73 @@ def reference(tmp_path_factory):
     return frames(folder)
 
 
+@pytest.fixture(scope="module")
+def reference2(tmp_path_factory):
+    """The same run on 2 ranks, uninterrupted."""
+    folder = tmp_path_factory.mktemp("ref2")
+    run(folder, 12, n=2)
+    return frames(folder)
+
+
+def start_and_wait(folder, n, checkpoint_every, min_frames):
+    """Start a 12-step run in the background; return the Popen once `min_frames` frames are on
+    disk (and a checkpoint, if one is due before that)."""
+    cmd = [sys.executable, "-m", "pyrmb"] + BASE + ["-rmb_output", str(folder), "-rmb_steps", "12",
+                                                     "-rmb_checkpoint_every", str(checkpoint_every)]
+    if n > 1:
+        cmd = ["mpirun", "-n", str(n), "--oversubscribe"] + cmd
+    env = dict(os.environ, NUMBA_NUM_THREADS="1" if n > 1 else os.environ.get("NUMBA_NUM_THREADS", "2"))
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    need_checkpoint = checkpoint_every < min_frames
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        time.sleep(0.05)
+        try:
+            with h5py.File(os.path.join(folder, "trajectory.h5"), "r", locking=False) as f:
+                n_frames = f["frames/step"].shape[0]
+        except (OSError, KeyError):
+            continue
+        if n_frames >= min_frames and (not need_checkpoint or os.path.exists(os.path.join(folder, "checkpoint.h5"))):
+            return proc
+    proc.kill()
+    raise AssertionError("the background run did not write its frames in time")
+
+
+def signal_ranks(proc, n, signum):
+    """Signal every rank process, as a batch system does (mpirun's children when n > 1)."""
+    pids = [proc.pid] if n == 1 else [int(p) for p in subprocess.run(
+        ["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()]
+    assert len(pids) == n
+    for pid in pids:
+        os.kill(pid, signum)
+
+
+RANKS = [1, pytest.param(2, marks=pytest.mark.mpi)]
+
+
+@pytest.mark.parametrize("n", RANKS)
+def test_restart_after_sigkill_between_checkpoints(reference, reference2, tmp_path, n):
+    proc = start_and_wait(tmp_path, n, checkpoint_every=4, min_frames=7)   # checkpoint 4, frames to 6+
+    signal_ranks(proc, n, signal.SIGKILL)
+    proc.communicate(timeout=120)
+    assert proc.returncode != 0
+    run(tmp_path, 12, n=n, extra=["-rmb_restart"])
+    assert_same_frames(reference if n == 1 else reference2, frames(tmp_path), rtol=1e-12)
+
+
+@pytest.mark.parametrize("n", RANKS)
+def test_sigterm_checkpoints_and_restart(reference, reference2, tmp_path, n):
+    proc = start_and_wait(tmp_path, n, checkpoint_every=100, min_frames=3)
+    signal_ranks(proc, n, signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 4, err                  # EXIT_INTERRUPTED (mpirun passes it on)
+    assert "interrupted by signal" in out + err
+    with h5py.File(os.path.join(tmp_path, "checkpoint.h5"), "r") as f:
+        assert f.attrs["step"] < 12          # it stopped early, with a checkpoint
+    run(tmp_path, 12, n=n, extra=["-rmb_restart"])
+    assert_same_frames(reference if n == 1 else reference2, frames(tmp_path), rtol=1e-12)
+
+
 def assert_same_frames(a, b, rtol):
     assert np.array_equal(a["step"], b["step"])
     for k in ("time", "q", "theta", "u", "omega"):
@@ -58,51 +125,6 @@ def test_restart_after_steps_equals_uninterrupted(reference, tmp_path):
     assert_same_frames(reference, frames(tmp_path), rtol=1e-12)
 
 
-def test_restart_after_sigkill_between_checkpoints(reference, tmp_path):
-    cmd = [sys.executable, "-m", "pyrmb"] + BASE + ["-rmb_output", str(tmp_path), "-rmb_steps", "12",
-                                                     "-rmb_checkpoint_every", "4"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    traj = os.path.join(tmp_path, "trajectory.h5")
-    deadline = time.time() + 120
-    while time.time() < deadline:       # wait for a checkpoint and a frame after it
-        time.sleep(0.05)
-        try:
-            with h5py.File(traj, "r", locking=False) as f:
-                n = f["frames/step"].shape[0]
-        except (OSError, KeyError):
-            continue
-        if n >= 7 and os.path.exists(os.path.join(tmp_path, "checkpoint.h5")):
-            break
-    proc.kill()
-    proc.wait()
-    run(tmp_path, 12, extra=["-rmb_restart"])
-    assert_same_frames(reference, frames(tmp_path), rtol=1e-12)
-
-
-def test_sigterm_checkpoints_and_restart(reference, tmp_path):
-    cmd = [sys.executable, "-m", "pyrmb"] + BASE + ["-rmb_output", str(tmp_path), "-rmb_steps", "12",
-                                                     "-rmb_checkpoint_every", "100"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    traj = os.path.join(tmp_path, "trajectory.h5")
-    deadline = time.time() + 120
-    while time.time() < deadline:
-        time.sleep(0.05)
-        try:
-            with h5py.File(traj, "r", locking=False) as f:
-                if f["frames/step"].shape[0] >= 3:
-                    break
-        except (OSError, KeyError):
-            continue
-    proc.send_signal(signal.SIGTERM)
-    out, err = proc.communicate(timeout=120)
-    assert proc.returncode == 4, err
-    assert "interrupted by signal" in out + err
-    with h5py.File(os.path.join(tmp_path, "checkpoint.h5"), "r") as f:
-        assert f.attrs["step"] < 12          # it stopped early, with a checkpoint
-    run(tmp_path, 12, extra=["-rmb_restart"])
-    assert_same_frames(reference, frames(tmp_path), rtol=1e-12)
-
-
 def test_corrupt_newest_checkpoint_falls_back(reference, tmp_path):
     run(tmp_path, 9)           # checkpoints at 4, 8 and the final 9: prev = 8
     with open(os.path.join(tmp_path, "checkpoint.h5"), "r+b") as fh:
@@ -113,12 +135,11 @@ def test_corrupt_newest_checkpoint_falls_back(reference, tmp_path):
 
 
 @pytest.mark.mpi
-def test_two_ranks_agree_and_restart(reference, tmp_path):
-    run(tmp_path / "a", 12, n=2)
-    assert_same_frames(reference, frames(tmp_path / "a"), rtol=1e-6)
-    run(tmp_path / "b", 6, n=2)
-    run(tmp_path / "b", 12, n=2, extra=["-rmb_restart"])
-    assert_same_frames(frames(tmp_path / "a"), frames(tmp_path / "b"), rtol=1e-12)
+def test_two_ranks_agree_and_restart(reference, reference2, tmp_path):
+    assert_same_frames(reference, reference2, rtol=1e-6)       # 1 vs 2 ranks: solver tolerance
+    run(tmp_path, 6, n=2)
+    run(tmp_path, 12, n=2, extra=["-rmb_restart"])
+    assert_same_frames(reference2, frames(tmp_path), rtol=1e-12)
 
 
 @pytest.mark.parametrize("args, message", [
@@ -156,63 +177,3 @@ def test_end_time_before_start(tmp_path):
     run(tmp_path, 4)       # t = 0.8 t_s
     proc = run_pyrmb(BASE + ["-rmb_output", str(tmp_path), "-rmb_t_end", "0.5", "-rmb_restart"], timeout=120)
     assert proc.returncode == 2 and "-rmb_t_end 0.5" in proc.stderr
-
-
-@pytest.mark.mpi
-def test_sigterm_on_two_ranks_and_restart(tmp_path):
-    ref = tmp_path / "ref"
-    run(ref, 10, n=2)
-    folder = tmp_path / "run"
-    cmd = ["mpirun", "-n", "2", "--oversubscribe", sys.executable, "-m", "pyrmb"] + BASE + [
-        "-rmb_output", str(folder), "-rmb_steps", "10", "-rmb_checkpoint_every", "100"]
-    env = dict(os.environ, NUMBA_NUM_THREADS="1")
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    traj = folder / "trajectory.h5"
-    deadline = time.time() + 120
-    while time.time() < deadline:
-        time.sleep(0.05)
-        try:
-            with h5py.File(traj, "r", locking=False) as f:
-                if f["frames/step"].shape[0] >= 3:
-                    break
-        except (OSError, KeyError):
-            continue
-    # signal the ranks themselves, as a batch system does (scancel/srun signal every task)
-    ranks = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
-    assert len(ranks) == 2
-    for pid in ranks:
-        os.kill(int(pid), signal.SIGTERM)
-    out, err = proc.communicate(timeout=120)
-    assert proc.returncode != 0
-    assert "interrupted by signal" in out + err, out + err
-    with h5py.File(folder / "checkpoint.h5", "r") as f:
-        assert f.attrs["step"] < 10
-    run(folder, 10, n=2, extra=["-rmb_restart"])
-    assert_same_frames(frames(ref), frames(folder), rtol=1e-12)
-
-
-@pytest.mark.mpi
-def test_sigkill_on_two_ranks_and_restart(tmp_path):
-    ref = tmp_path / "ref"
-    run(ref, 10, n=2)
-    folder = tmp_path / "run"
-    cmd = ["mpirun", "-n", "2", "--oversubscribe", sys.executable, "-m", "pyrmb"] + BASE + [
-        "-rmb_output", str(folder), "-rmb_steps", "10", "-rmb_checkpoint_every", "4"]
-    env = dict(os.environ, NUMBA_NUM_THREADS="1")
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    traj = folder / "trajectory.h5"
-    deadline = time.time() + 120
-    while time.time() < deadline:     # a checkpoint (step 4) and frames after it
-        time.sleep(0.05)
-        try:
-            with h5py.File(traj, "r", locking=False) as f:
-                if f["frames/step"].shape[0] >= 7:
-                    break
-        except (OSError, KeyError):
-            continue
-    for pid in subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split():
-        os.kill(int(pid), signal.SIGKILL)
-    proc.communicate(timeout=120)
-    assert proc.returncode != 0
-    run(folder, 10, n=2, extra=["-rmb_restart"])
-    assert_same_frames(frames(ref), frames(folder), rtol=1e-12)
