@@ -27,6 +27,19 @@ def _counts_displs(counts):
     return counts, displs
 
 
+def exchange_rows(comm, a, scount, rcount):
+    """Alltoallv of rows: a (sum scount, ...) sent in rank blocks of scount[q] rows; returns the
+    rcount.sum() rows received, in rank order."""
+    a = np.ascontiguousarray(a)
+    k = int(np.prod(a.shape[1:])) if a.ndim > 1 else 1
+    sc, sd = _counts_displs(scount * k)
+    rc, rd = _counts_displs(rcount * k)
+    out = np.empty((int(rcount.sum()),) + a.shape[1:], dtype=a.dtype)
+    mt = MPI._typedict[a.dtype.char]
+    comm.Alltoallv([a, (sc, sd), mt], [out, (rc, rd), mt])
+    return out
+
+
 class GhostExchange:
     """Ghost-plane add/fill for x-slabs with g ghost planes on each side (all ranks know all)."""
 
@@ -105,24 +118,11 @@ class Migration:
 
     def forward(self, a):
         """Rows a[order] go to their destinations; returns the received rows (n_recv, k)."""
-        a = np.ascontiguousarray(a[self.order])
-        k = int(np.prod(a.shape[1:])) if a.ndim > 1 else 1
-        sc, sd = _counts_displs(self.scount * k)
-        rc, rd = _counts_displs(self.rcount * k)
-        out = np.empty((self.n_recv,) + a.shape[1:], dtype=a.dtype)
-        mt = MPI._typedict[a.dtype.char]
-        self.comm.Alltoallv([a, (sc, sd), mt], [out, (rc, rd), mt])
-        return out
+        return exchange_rows(self.comm, a[self.order], self.scount, self.rcount)
 
     def backward(self, b):
         """Inverse of ``forward``: rows computed on the destinations return in original order."""
-        b = np.ascontiguousarray(b)
-        k = int(np.prod(b.shape[1:])) if b.ndim > 1 else 1
-        sc, sd = _counts_displs(self.rcount * k)
-        rc, rd = _counts_displs(self.scount * k)
-        tmp = np.empty((int(self.scount.sum()),) + b.shape[1:], dtype=b.dtype)
-        mt = MPI._typedict[b.dtype.char]
-        self.comm.Alltoallv([b, (sc, sd), mt], [tmp, (rc, rd), mt])
+        tmp = exchange_rows(self.comm, b, self.rcount, self.scount)
         out = np.empty_like(tmp)
         out[self.order] = tmp
         return out
@@ -141,14 +141,7 @@ class Halo:
         self.n_recv = int(self.rcount.sum())
 
     def forward(self, a):
-        a = np.ascontiguousarray(a[self.idx])
-        k = int(np.prod(a.shape[1:])) if a.ndim > 1 else 1
-        sc, sd = _counts_displs(self.scount * k)
-        rc, rd = _counts_displs(self.rcount * k)
-        out = np.empty((self.n_recv,) + a.shape[1:], dtype=a.dtype)
-        mt = MPI._typedict[a.dtype.char]
-        self.comm.Alltoallv([a, (sc, sd), mt], [out, (rc, rd), mt])
-        return out
+        return exchange_rows(self.comm, a[self.idx], self.scount, self.rcount)
 
 
 def halo_rows(x, slabs, h, r_c, L, me):
