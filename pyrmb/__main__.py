@@ -18,6 +18,7 @@ Commands:
 
 Options files compose as in PETSc: -options_file runs/x.opts -options_file solvers/y.opts.
 """
+import os
 import sys
 
 PETSC_COMMANDS = ("main", "solve", "twospheres", "bench", "help", "run", "init", "tune")
@@ -37,10 +38,20 @@ def main(argv=None):
         print(f"pyrmb: unknown command '{command}'; commands: {', '.join(PETSC_COMMANDS + PLAIN_COMMANDS)}",
               file=sys.stderr)
         return 2
+    _one_numba_thread_per_rank()
     import petsc4py
     petsc4py.init([argv[0]] + rest)   # before the first 'from petsc4py import PETSc'
     from .app import run_command
     return run_command(command, rest, __doc__)
+
+
+def _one_numba_thread_per_rank():
+    """Under mpirun with several ranks, numba kernels use one thread per rank (DESIGN section 10:
+    the ranks already fill the cores), unless NUMBA_NUM_THREADS is set.  Must run before numba
+    is imported."""
+    size = os.environ.get("OMPI_COMM_WORLD_SIZE") or os.environ.get("PMI_SIZE")
+    if size and int(size) > 1 and "NUMBA_NUM_THREADS" not in os.environ:
+        os.environ["NUMBA_NUM_THREADS"] = "1"
 
 
 if __name__ == "__main__":
