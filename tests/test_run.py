@@ -66,10 +66,24 @@ def start_and_wait(folder, n, checkpoint_every, min_frames):
     raise AssertionError("the background run did not write its frames in time")
 
 
+def children(pid):
+    """Process ids whose parent is pid (from /proc; no procps needed)."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as fh:
+                    fields = fh.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                out.append(int(entry))
+    return out
+
+
 def signal_ranks(proc, n, signum):
     """Signal every rank process, as a batch system does (mpirun's children when n > 1)."""
-    pids = [proc.pid] if n == 1 else [int(p) for p in subprocess.run(
-        ["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()]
+    pids = [proc.pid] if n == 1 else children(proc.pid)
     assert len(pids) == n
     for pid in pids:
         os.kill(pid, signum)
