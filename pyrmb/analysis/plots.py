@@ -46,6 +46,12 @@ class NotApplicable(UserError):
     """The figure has nothing to show for these runs."""
 
 
+def _legend(ax):
+    """A small legend, only when something in the axes is labelled."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
+
+
 def save(fig, out_dir, stem, header, rows) -> list[Path]:
     """Write ``stem.png``, ``stem.pdf`` (then close the figure) and ``stem.csv``."""
     out = Path(out_dir)
@@ -106,7 +112,7 @@ def plot_used_t(results, out_dir, stem="usedt", max_points=4000):
         ax.set_xlabel(r"$t / t_s$")
         ax.set_ylabel(Y_USED)
         ax.set_title(f"{r.family}, $\\phi$ = {r.phi:.3g} ({r.n_runs} runs)", fontsize=9)
-        ax.legend(fontsize=7)
+        _legend(ax)
     fig.tight_layout()
     return save(fig, out_dir, stem, ["case", "group", "t/t_s", "U_sed/U0", "stderr"], rows)
 
@@ -136,7 +142,7 @@ def plot_used_phi(results, out_dir, stem="usedphi", group="all"):
     ax.set_xlabel(X_PHI)
     ax.set_ylabel(Y_USED)
     ax.set_ylim(bottom=0)
-    ax.legend(fontsize=7)
+    _legend(ax)
     fig.tight_layout()
     return save(fig, out_dir, stem, ["family", "phi", "U_sed/U0", "stderr", "n_RZ", "n_RZ_stderr",
                                      "richardson_zaki", "batchelor", "hayakawa_ichiki"], rows)
@@ -160,7 +166,7 @@ def _sigma_axes(axes, sw, rows, label_suffix="", guide=True, fmt="o-"):
                             r"$\Gamma = \sigma_\parallel / \sigma_\perp$")):
         ax.set_xlabel(X_PHI)
         ax.set_ylabel(y)
-        ax.legend(fontsize=7)
+        _legend(ax)
 
 
 SIGMA_HEADER = ["series", "phi", "sigma_par", "sigma_par_stderr", "sigma_perp", "sigma_perp_stderr",
@@ -190,7 +196,7 @@ def _pdf_panel(ax, rs, g_of, rows, fam):
     ax.set_xlabel(r"$U_i / U_\mathrm{sed}$ (along gravity; < 0: moving up)")
     ax.set_ylabel("PDF")
     ax.set_title(fam, fontsize=9)
-    ax.legend(fontsize=7)
+    _legend(ax)
 
 
 def _nuz_panel(ax, sw, rows, suffix="", fmt="o-"):
@@ -200,7 +206,7 @@ def _nuz_panel(ax, sw, rows, suffix="", fmt="o-"):
         rows.extend(("N_Uz", f"{fam}{suffix}", p, p, v, s) for p, v, s in zip(d["phi"], d["N_Uz"], d["N_Uz_se"]))
     ax.set_xlabel(X_PHI)
     ax.set_ylabel(r"$N_{U_z}$ (% moving against gravity)")
-    ax.legend(fontsize=7)
+    _legend(ax)
 
 
 PDF_HEADER = ["quantity", "series", "phi", "x (-u_z/U_sed for pdf, phi for N_Uz)", "value", "stderr"]
@@ -237,7 +243,7 @@ def plot_rdf(results, out_dir, stem="rdf"):
         ax.set_xlabel(r"$r / R$")
         ax.set_ylabel(r"$g(r)$")
         ax.set_title(fam, fontsize=9)
-        ax.legend(fontsize=7)
+        _legend(ax)
     fig.tight_layout()
     return save(fig, out_dir, stem, ["family", "phi", "r/R", "g", "stderr"], rows)
 
@@ -299,7 +305,7 @@ def plot_bidisperse(results, out_dir, stem="bidisperse"):
             rows.extend(("U_sed/U0", f"{lab} ({fam})", p, v, s) for p, v, s in zip(d["phi"], d["U_sed"], d["U_sed_se"]))
     ax.set_xlabel(X_PHI)
     ax.set_ylabel(Y_USED)
-    ax.legend(fontsize=7)
+    _legend(ax)
     for fam, rs in _families([r for r in mix if r.ratio is not None]).items():
         (a, b) = rs[0].ratio[0]
         ph = [r.phi for r in rs]
@@ -310,7 +316,7 @@ def plot_bidisperse(results, out_dir, stem="bidisperse"):
         axr.set_ylabel(f"$U_\\mathrm{{sed}}^\\mathrm{{{a}}} / U_\\mathrm{{sed}}^\\mathrm{{{b}}}$")
     axr.axhline(1.0, color="k", lw=0.6, ls=":")
     axr.set_xlabel(X_PHI)
-    axr.legend(fontsize=7)
+    _legend(axr)
     for fam, d in sweep_table(mix, "all").items():
         first = fam.split("+")[0].split(":")[0]
         for mf, dm in sw_mono.items():
@@ -330,7 +336,7 @@ def plot_bidisperse(results, out_dir, stem="bidisperse"):
     axd.set_xlabel(X_PHI)
     axd.set_ylabel(r"$(U_\mathrm{sed}^\mathrm{mixture} - U_\mathrm{sed}^\mathrm{mono}) / U_0$")
     if axd.has_data():
-        axd.legend(fontsize=7)
+        _legend(axd)
     else:
         axd.text(0.5, 0.5, "no monodisperse run\nof the first species\nat the same $\\phi$",
                  ha="center", va="center", transform=axd.transAxes, fontsize=8)
@@ -374,7 +380,7 @@ def plot_bidisperse(results, out_dir, stem="bidisperse"):
             ax.set_xlabel(r"$r / R$")
             ax.set_ylabel(r"$g(r)$")
             ax.set_title(f"{r.family}, $\\phi$ = {r.phi:.3g}", fontsize=9)
-            ax.legend(fontsize=7)
+            _legend(ax)
         fig.tight_layout()
         paths += save(fig, out_dir, f"{stem}_rdf", ["family", "phi", "pairs within", "r/R", "g", "stderr"], rows)
     return paths
@@ -416,7 +422,7 @@ def plot_pairs(results, out_dir, stem="pairs"):
     ax.axhline(1.0, color="k", lw=0.6, ls=":")
     ax.set_xlabel(r"$r / R$")
     ax.set_ylabel(r"$U_\mathrm{sed} / U_0$")
-    ax.legend(fontsize=7)
+    _legend(ax)
     fig.tight_layout()
     return save(fig, out_dir, stem, ["orientation", "r/R", "|cos(angle to vertical)|", "U_sed/U0",
                                      "stderr", "run"], rows)
@@ -449,7 +455,7 @@ def plot_domain_size(results, out_dir, stem="domainsize"):
         ax.set_xlabel("number of bodies $M$")
         ax.set_ylabel(Y_USED)
         ax.set_title(f"{'+'.join(species)}, $\\phi$ = {phi:.3g}", fontsize=9)
-        ax.legend(fontsize=7)
+        _legend(ax)
         rows.extend(("+".join(species), phi, int(m), u, e, icpt) for m, u, e in zip(M, U, E))
     fig.tight_layout()
     return save(fig, out_dir, stem, ["species", "phi", "M", "U_sed/U0", "stderr",
