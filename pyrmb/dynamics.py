@@ -26,7 +26,8 @@ class Sedimentation:
 
     problem: MobilityProblem; loads: (m,6) external force/torque on the local bodies;
     L: box side (0 = free space); psi0, b_over_a: steric parameters (psi0 = 0 switches it off).
-    last_U: (m,6) velocities of the latest RHS evaluation, with last_t and last_y its arguments.
+    n_solves, iterations: mobility solves so far and their GMRES iterations;
+    on_rhs: optional hook(t, y, U) called after every RHS evaluation (the run's frame writer).
     """
 
     def __init__(self, problem, loads, L, psi0, b_over_a):

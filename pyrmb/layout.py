@@ -70,9 +70,13 @@ class BodyLayout:
         """Rows of a global per-body array owned by this rank."""
         return a[self.body_range[0]:self.body_range[1]]
 
+    def blob_offsets(self, R):
+        """d_i = R_p r_i^ref = r_i - q_p of the local blobs; R (m,3,3) local rotations."""
+        return np.einsum("nij,nj->ni", R[self.blob_body], self.blob_ref)
+
     def blob_positions(self, q, R):
         """Lab-frame positions of local blobs: r_i = q_p + R_p r_i^ref; q (m,3), R (m,3,3) local."""
-        return q[self.blob_body] + np.einsum("nij,nj->ni", R[self.blob_body], self.blob_ref)
+        return q[self.blob_body] + self.blob_offsets(R)
 
     def allgather_bodies(self, a):
         """Global per-body array from the local rows a (m, ...) on every rank."""

@@ -142,7 +142,7 @@ class MobilityProblem:
         theta = np.asarray(theta, dtype=float).reshape(-1, 4)
         self.R = rotation_matrix(theta)
         self._refresh_pc_rotations(theta)
-        d = np.einsum("nij,nj->ni", self.R[lay.blob_body], lay.blob_ref)
+        d = lay.blob_offsets(self.R)
         self.r = self.q[lay.blob_body] + d
         self.backend.update(self.r, lay.blob_radius)
         vK, vKT = self.csr.values(d)

@@ -49,12 +49,12 @@ def make_backend(layout, config, L):
 
 
 def make_problem(comm, config, shapes, species, L, prefix="mob_", q=None, theta=None):
-    """MobilityProblem for the bodies; with the local q, theta given, -rmb_ewald_tune and
-    -rmb_ewald_view act on that configuration (tuning needs blob positions)."""
+    """MobilityProblem for the bodies; with the configuration given (q (M,3), theta (M,4), all
+    bodies), -rmb_ewald_tune and -rmb_ewald_view act on it (tuning needs blob positions)."""
     layout = BodyLayout(comm, shapes, species)
     backend = make_backend(layout, config, L)
     if config.mobility == "periodic" and q is not None:
-        backend = _tune_and_view(layout, config, L, backend, q, theta)
+        backend = _tune_and_view(layout, config, L, backend, layout.local(q), layout.local(theta))
     return MobilityProblem(layout, backend, prefix=prefix, pc_reuse_tol=config.reuse_pc_tol,
                            owns_backend=True)
 

@@ -5,7 +5,6 @@ iterations to rtol 1e-6 and seconds per solve under every solvers/*.opts preset,
 """
 import dataclasses
 import os
-import resource
 import time
 
 import numpy as np
@@ -15,15 +14,12 @@ from ..clusters import random_cluster
 from ..presets import insert_preset, list_presets
 from ..shapes import load_shape
 from ..system import external_loads, make_problem
+from .bench import peak_memory_mb
 
 CASES = (("sphere42", 125), ("cube125", 125))
 CLUSTER_PHI = 0.1
 #: Presets skipped by the benchmark (tolerance variants measure nothing new here).
 SKIP = ("loose.opts", "tight.opts")
-
-
-def peak_memory_mb():
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def main(app):

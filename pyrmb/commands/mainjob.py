@@ -9,7 +9,7 @@ import shutil
 from petsc4py import PETSc
 
 from ..options import read_config
-from ..presets import solvers_dir
+from ..presets import read_preset, solvers_dir
 from . import run
 
 DEMO_OPTIONS = os.path.join(os.path.dirname(solvers_dir()), "runs", "demo.opts")
@@ -20,7 +20,7 @@ def main(app):
     if not opts.hasName("rmb_output"):
         opts.setValue("rmb_output", "out/demo")
     # runs/demo.opts below whatever the command line says (command line wins)
-    for key, value in _read(DEMO_OPTIONS):
+    for key, value in read_preset(DEMO_OPTIONS):
         if not opts.hasName(key):
             opts.setValue(key, value)
     app.config = read_config(opts.getAll())
@@ -35,8 +35,3 @@ def main(app):
         cli.main_analyze([out, "-o", os.path.join(out, "analysis")])
         cli.main_plot([out, "-o", os.path.join(out, "analysis")])
     return 0
-
-
-def _read(path):
-    from ..presets import read_preset
-    return read_preset(path)

@@ -16,7 +16,6 @@ from .. import __version__
 from ..dynamics import Sedimentation, pack_state
 from ..errors import UserError
 from ..initial import initial_configuration
-from ..layout import BodyLayout
 from ..system import external_loads, isolated_velocity, make_problem
 from .. import trajio
 
@@ -26,10 +25,6 @@ TS_DEFAULTS = {"ts_type": "rk", "ts_rk_type": "2a", "ts_adapt_type": "none",
 EXIT_INTERRUPTED = 4
 #: Step limit of a run that ends at -rmb_t_end (the end time stops it, not the step count).
 MAX_STEPS_WITH_END_TIME = 10**9
-
-
-class Interrupted(Exception):
-    pass
 
 
 def case_string(shapes, counts, L, mobility):
@@ -51,9 +46,9 @@ def main(app):
     else:
         _check_fresh_output(app, out)
     conf, L, report = initial_configuration(c)
+    counts = np.bincount(conf.species, minlength=len(conf.shapes))
+    case = case_string(conf.shapes, counts, L, c.mobility)
     if restart is not None:
-        counts = np.bincount(conf.species, minlength=len(conf.shapes))
-        case = case_string(conf.shapes, counts, L, c.mobility)
         if restart["case"] != case:
             raise UserError(f"-rmb_restart: the checkpoint in {out} is of case '{restart['case']}', "
                             f"these options give '{case}' (shapes, body count, L and mobility must match)")
@@ -61,8 +56,6 @@ def main(app):
                                    species=np.asarray(restart["species"]))
         report = f"restart from {restart['path']} at step {restart['step']}"
     app.say(f"# pyrmb run: {report}")
-    counts = np.bincount(conf.species, minlength=len(conf.shapes))
-    case = case_string(conf.shapes, counts, L, c.mobility)
     box = L if c.mobility == "periodic" else 0.0
     # reference speeds of one body of each species: same box (U0) and unbounded fluid (U_St)
     refs = []
@@ -74,9 +67,7 @@ def main(app):
     t_s = 1.0 / U0                       # t_s = R / U0 with R = 1
     app.say(f"# {conf.n_bodies} bodies ({case}), U0 = {U0:.6g}, U_St = {refs[0][1]:.6g}, t_s = {t_s:.6g}"
             f"; {app.size} rank(s)")
-    lay0 = BodyLayout(app.comm, conf.shapes, conf.species)
-    problem = make_problem(app.comm, c, conf.shapes, conf.species, box,
-                           q=lay0.local(conf.q), theta=lay0.local(conf.theta))
+    problem = make_problem(app.comm, c, conf.shapes, conf.species, box, q=conf.q, theta=conf.theta)
     lay = problem.layout
     sed = Sedimentation(problem, lay.local(external_loads(c, conf.n_bodies, conf.loads)), box, c.psi0, c.steric_b)
 
@@ -86,7 +77,7 @@ def main(app):
     Y = PETSc.Vec().createMPI((7 * lay.n_local_bodies, 7 * lay.n_bodies), comm=problem.comm)
     Y.getArray()[:] = pack_state(lay.local(conf.q), lay.local(conf.theta))
     ts.setRHSFunction(sed.rhs, Y.duplicate())
-    writer = RunOutput(app, lay, conf, out, case, L, box, refs, t_s, restart)
+    writer = RunOutput(app, sed, conf, out, case, L, box, refs, t_s, restart)
 
     def post_step(ts):
         sed.post_step(ts)
@@ -94,13 +85,12 @@ def main(app):
     ts.setPostStep(post_step)
     ts.setTimeStep(c.dt * t_s)
     step0, t0 = (restart["step"], restart["time"]) if restart else (0, 0.0)
-    n_steps = c.steps if c.t_end <= 0 else int(np.ceil((c.t_end * t_s - t0) / (c.dt * t_s) - 1e-9)) + step0
     if c.t_end > 0 and c.t_end * t_s <= t0 * (1 + 1e-12):
         raise UserError(f"-rmb_t_end {c.t_end}: the run is already at t = {t0 / t_s:.6g} t_s")
     t_end = c.t_end * t_s if c.t_end > 0 else (c.steps * c.dt * t_s)
     ts.setMaxTime(t_end)
     # TS max_steps is absolute; with an end time the time decides (adaptive steps may be many)
-    ts.setMaxSteps(max(n_steps, step0) if c.t_end <= 0 else MAX_STEPS_WITH_END_TIME)
+    ts.setMaxSteps(max(c.steps, step0) if c.t_end <= 0 else MAX_STEPS_WITH_END_TIME)
     ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
     ts.setTime(t0)
     ts.setStepNumber(step0)
@@ -109,8 +99,6 @@ def main(app):
         writer.restore_guess(problem, restart)
     sed.on_rhs = writer.on_rhs
     ts.setMonitor(writer.monitor)
-    writer.ts = ts
-    writer.sed = sed
     writer.install_signals()
     stage = PETSc.Log.Stage("rmb_time_stepping")
     stage.push()
@@ -155,8 +143,8 @@ def _check_fresh_output(app, out):
 class RunOutput:
     """Frames, checkpoints and progress of a run: the TS monitor (rank 0 writes)."""
 
-    def __init__(self, app, layout, conf, out, case, L, box, refs, t_s, restart):
-        self.app, self.layout, self.c = app, layout, app.config
+    def __init__(self, app, sed, conf, out, case, L, box, refs, t_s, restart):
+        self.app, self.sed, self.layout, self.c = app, sed, sed.layout, app.config
         self.out, self.t_s = out, t_s
         self.pending = None
         self.interrupted = None
@@ -166,8 +154,7 @@ class RunOutput:
         self.t_start = time.time()
         self.step_start = restart["step"] if restart else 0
         self.t_first = restart["time"] if restart else 0.0
-        self.its_since = 0
-        self.solves_since = 0
+        self.progress_mark = (0, 0)     # (solves, iterations) of sed at the last progress line
         self.species = conf.species
         self.case, self.L = case, L
         self.writer = None
@@ -227,8 +214,6 @@ class RunOutput:
             ts.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
 
     def on_rhs(self, t, y, U):
-        self.its_since += self.sed.problem.last["iterations"]
-        self.solves_since += 1
         if self.pending is not None and self.pending[1] == t and np.array_equal(self.pending[2], y):
             self.write_frame(U)
 
@@ -293,8 +278,9 @@ class RunOutput:
             left = max(ts.getMaxSteps() - step, 0) * per
         else:
             left = wall * max(ts.getMaxTime() - t, 0.0) / max(t - self.t_first, 1e-300)
-        its = self.its_since / max(self.solves_since, 1)
-        self.its_since = self.solves_since = 0
+        solves, iterations = self.sed.n_solves, self.sed.iterations
+        its = (iterations - self.progress_mark[1]) / max(solves - self.progress_mark[0], 1)
+        self.progress_mark = (solves, iterations)
         self.app.say(f"step {step:6d}  t/t_s {t / self.t_s:9.4f}  dt/t_s {ts.getTimeStep() / self.t_s:.4g}  "
                      f"GMRES its {its:5.1f}  {1e3 * per:8.1f} ms/step  ETA {left:7.1f} s")
 

@@ -16,10 +16,7 @@ def main(app):
     conf = read_configuration(c.config, c.blob_radius, c.eta, c.frame)
     counts = np.bincount(conf.species, minlength=len(conf.shapes))
     L = box_side(c, conf.shapes, counts, conf.L)
-    from ..layout import BodyLayout
-    lay0 = BodyLayout(app.comm, conf.shapes, conf.species)
-    problem = make_problem(app.comm, c, conf.shapes, conf.species, L,
-                           q=lay0.local(conf.q), theta=lay0.local(conf.theta))
+    problem = make_problem(app.comm, c, conf.shapes, conf.species, L, q=conf.q, theta=conf.theta)
     lay = problem.layout
     problem.update(lay.local(conf.q), lay.local(conf.theta))
     U = problem.solve(lay.local(external_loads(c, conf.n_bodies, conf.loads)))
