@@ -1,20 +1,50 @@
-"""Solver presets: PETSc options files under solvers/, re-prefixed for side-by-side runs.
+"""Solver presets and run definitions: the PETSc options files shipped with pyrmb.
 
 A preset is an options file whose keys use the mobility prefix ``-mob_``; tune/bench load it
 under a private prefix (``-tune3_ksp_type ...``) so several presets live in one database.
+
+The files are package data, found with ``importlib.resources`` (so an installed pyrmb finds
+them wherever it lives): ``pyrmb/data/solvers`` and ``pyrmb/data/runs``.  In the source tree
+these two are symbolic links to the top-level ``solvers/`` and ``runs/`` folders, the single
+source of the files (so ``-options_file runs/spheres.opts`` works from the repository root);
+building a wheel copies the files into the package.  See docs/architecture.md#package-data.
 """
 import glob
+from importlib import resources
 import os
 import shlex
 
 from .errors import UserError
 
-__all__ = ["solvers_dir", "list_presets", "read_preset", "insert_preset"]
+__all__ = ["solvers_dir", "runs_dir", "list_presets", "resolve", "run_definition",
+           "read_preset", "insert_preset"]
+
+#: Folder of the package data, inside the ``pyrmb`` package.
+DATA_FOLDER = "data"
+
+
+def _data_dir(kind):
+    """Path of the package-data folder ``kind`` ("solvers" or "runs")."""
+    folder = resources.files(__package__) / DATA_FOLDER / kind
+    if not isinstance(folder, os.PathLike) or not folder.is_dir():
+        raise RuntimeError(f"pyrmb package data {DATA_FOLDER}/{kind} not found at {folder} "
+                           "(pyrmb must be installed as files, with its package data)")
+    return os.fspath(folder)
 
 
 def solvers_dir():
-    """The solvers/ folder of the source tree (next to the package)."""
-    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "solvers")
+    """The folder of the solver presets (``*.opts``, keys under ``-mob_``)."""
+    return _data_dir("solvers")
+
+
+def runs_dir():
+    """The folder of the run definitions (``*.opts`` of -rmb_* options, e.g. ``demo.opts``)."""
+    return _data_dir("runs")
+
+
+def run_definition(name):
+    """A run definition by path, or by name in the runs folder (with or without .opts)."""
+    return _find(name, runs_dir(), "run definition")
 
 
 def list_presets():
@@ -22,12 +52,17 @@ def list_presets():
 
 
 def resolve(name):
-    """A preset by path, or by name in solvers/ (with or without .opts)."""
-    for cand in (name, os.path.join(solvers_dir(), name), os.path.join(solvers_dir(), name + ".opts")):
+    """A preset by path, or by name in the solvers folder (with or without .opts)."""
+    return _find(name, solvers_dir(), "preset")
+
+
+def _find(name, folder, what):
+    for cand in (name, os.path.join(folder, name), os.path.join(folder, name + ".opts")):
         if os.path.isfile(cand):
             return cand
-    raise UserError(f"preset '{name}' not found (looked for it as a path and in {solvers_dir()}; "
-                    f"available: {', '.join(os.path.basename(p) for p in list_presets())})")
+    available = sorted(os.path.basename(p) for p in glob.glob(os.path.join(folder, "*.opts")))
+    raise UserError(f"{what} '{name}' not found (looked for it as a path and in {folder}; "
+                    f"available: {', '.join(available)})")
 
 
 def read_preset(path):
