@@ -13,6 +13,7 @@ Commands:
     twospheres  two spheres settling in free space: U/U0 against r/R (CSV + PNG)
     analyze     observables of runs (no PETSc): python -m pyrmb analyze RUN_DIR... [-o OUT]
     plot        the paper's figures from runs: python -m pyrmb plot RUN_DIR... [-o OUT]
+    campaign    many runs (cases x phi x seeds), locally or as a SLURM job array (no PETSc here)
     bench       benchmarks: bench solve | bench mobility | bench step | bench all
     help        this text and the table of -rmb_* options (also: any command with -help)
 
@@ -22,7 +23,7 @@ import os
 import sys
 
 PETSC_COMMANDS = ("main", "solve", "twospheres", "bench", "help", "run", "init", "tune")
-PLAIN_COMMANDS = ("analyze", "plot")
+PLAIN_COMMANDS = ("analyze", "plot", "campaign")
 
 
 def main(argv=None):
@@ -31,6 +32,9 @@ def main(argv=None):
         print(__doc__)
         return 0 if len(argv) >= 2 else 2
     command, rest = argv[1], argv[2:]
+    if command == "campaign":            # never through pyrmb.commands: no PETSc/MPI here
+        from .campaign import cli
+        return cli.main(rest)
     if command in PLAIN_COMMANDS:
         from .commands import plain
         return plain.main(command, rest)

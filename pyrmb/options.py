@@ -102,6 +102,27 @@ OPTIONS = [
     Option("progress_every", "int", 10, "print a progress line every N steps", check=_positive),
     Option("quiet", "bool", False, "no progress lines"),
     Option("plots", "bool", True, "main job: draw the plots"),
+    # --- campaign: many runs (python -m pyrmb campaign CASE.opts ...; README 'Campaigns')
+    Option("campaign_phi", "str", "", "campaign: volume fractions, e.g. 0.1,0.24,0.36 (empty = "
+           "each case's -rmb_phi)"),
+    Option("campaign_seeds", "str", "", "campaign: seeds, a list 1,2,5 or an inclusive range "
+           "1:15 (or 1:15:2); empty = each case's -rmb_seed"),
+    Option("campaign_jobs", "int", 0, "campaign: runs at once (0 = cores / ranks locally; on "
+           "SLURM > 0 throttles the array to this many tasks)", check=_nonneg),
+    Option("campaign_ranks", "int", 1, "campaign: MPI ranks per run", check=_positive),
+    Option("campaign_oversubscribe", "bool", False, "campaign: allow more ranks in total than cores"),
+    Option("campaign_launcher", "str", "mpirun --bind-to none", "campaign: MPI launcher of runs "
+           "with more than one rank (words; '-n P' is appended)"),
+    Option("campaign_retries", "int", 2, "campaign: failed attempts a run may have beyond its "
+           "first (counted over all invocations)", check=_nonneg),
+    Option("campaign_slurm", "str", "", "campaign: write this SLURM job-array script instead of "
+           "running (one array task per run)"),
+    Option("campaign_time", "str", "24:00:00", "campaign: SLURM wall-time limit of one array task"),
+    Option("campaign_signal", "int", 300, "campaign: SIGTERM this many seconds before the SLURM "
+           "time limit (each run checkpoints)", check=_positive),
+    Option("campaign_task", "int", -1, "campaign: carry out run number N of -rmb_output's "
+           "campaign.json (the command of a SLURM array task)"),
+    Option("campaign_status", "bool", False, "campaign: print every run's status and exit"),
 ]
 _BY_NAME = {o.name: o for o in OPTIONS}
 #: Prefixes under -rmb_ that belong to PETSc objects: the TS uses the options prefix rmb_

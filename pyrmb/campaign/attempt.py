@@ -1,0 +1,150 @@
+"""One attempt of one campaign run: its argument list, restart or fresh start, the result.
+
+A run folder with a loadable checkpoint continues with ``-rmb_restart``.  Files of an attempt
+that died before its first checkpoint are renamed ``<name>.partial<k>`` (never deleted) and the
+run starts afresh.  A checkpoint that already reaches the end of the run makes it done without
+a launch (a campaign process killed between the end of a run and its record).
+"""
+from __future__ import annotations
+
+import re
+import sys
+import warnings
+from pathlib import Path
+
+from pyrmb import trajio
+from pyrmb.errors import UserError
+from pyrmb.campaign.state import now, this_host
+
+__all__ = ["EXIT_INTERRUPTED", "run_argv", "prepare", "record_start", "record_end",
+           "read_progress", "failure_message", "eligible"]
+
+#: Exit status of an interrupted run (pyrmb.commands.run.EXIT_INTERRUPTED; not imported, since
+#: that module imports petsc4py).
+EXIT_INTERRUPTED = 4
+#: Files of a run folder that an attempt without a loadable checkpoint leaves behind.
+PARTIAL_FILES = (trajio.TRAJECTORY_NAME, trajio.XDMF_NAME, trajio.CHECKPOINT_NAME,
+                 trajio.CHECKPOINT_PREV_NAME, "checkpoint.h5.tmp")
+#: Relative slack when comparing a checkpoint's time with the end time.
+END_TIME_RTOL = 1e-9
+#: Bytes read from the end of a log for the newest progress line.
+LOG_TAIL_BYTES = 8192
+_STEP = re.compile(r"^step\s+(\d+)\b.*?([0-9.]+)\s*ms/step", re.M)
+
+
+def eligible(rec, retries) -> bool:
+    """A run to launch: not done and with at most ``retries`` failures so far."""
+    return rec["status"] != "done" and len(rec["failures"]) <= retries
+
+
+def run_argv(d, rec) -> list:
+    """``python -m pyrmb run`` with the run's options, phi, seed and folder (no restart flag)."""
+    argv = [sys.executable, "-m", "pyrmb", "run"]
+    for name, value in rec["options"]:
+        argv.append("-" + name)
+        if value is not None:
+            argv.append(value)
+    return argv + ["-rmb_phi", repr(float(rec["phi"])), "-rmb_seed", str(rec["seed"]),
+                   "-rmb_output", str((Path(d) / rec["folder"]).resolve())]
+
+
+def _checkpoint(folder):
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return trajio.load_checkpoint(folder)
+    except UserError:
+        return None
+
+
+def _reaches_end(folder: Path, ck, rec) -> bool:
+    if rec["t_end"] > 0:
+        try:
+            t_s = float(trajio.read_trajectory(folder / trajio.TRAJECTORY_NAME).attrs["t_s"])
+        except (UserError, KeyError, OSError):
+            return False
+        return ck["time"] >= rec["t_end"] * t_s * (1 - END_TIME_RTOL)
+    return ck["step"] >= rec["steps_total"]
+
+
+def prepare(d, rec) -> tuple:
+    """(argv, log path relative to d, note) of the next attempt, or (None, None, note) when the
+    folder's checkpoint shows the run finished."""
+    folder = Path(d) / rec["folder"]
+    folder.mkdir(parents=True, exist_ok=True)
+    attempt = rec["attempts"] + 1
+    argv = run_argv(d, rec)
+    ck = _checkpoint(folder)
+    if ck is not None:
+        if _reaches_end(folder, ck, rec):
+            return None, None, f"its checkpoint is at the end (step {ck['step']})"
+        argv.append("-rmb_restart")
+        note = f"restart from step {ck['step']}"
+    else:
+        moved = []
+        for name in PARTIAL_FILES:
+            p = folder / name
+            if p.exists():
+                p.rename(folder / f"{name}.partial{attempt}")
+                moved.append(name)
+        note = "fresh start" + (f" (no loadable checkpoint; {', '.join(moved)} renamed "
+                                f"*.partial{attempt})" if moved else "")
+    return argv, f"{rec['folder']}/run.{attempt}.log", note
+
+
+def record_start(rec, log, pid) -> None:
+    rec.update(status="running", attempts=rec["attempts"] + 1, log=log, pid=pid,
+               host=this_host(), started=now(), interrupted=False)
+
+
+def record_end(rec, rc, stopped: bool, retries: int, log_file, wall: float) -> str:
+    """Store the result of an attempt; returns 'done', 'interrupted', 'retry' or 'failed'.
+
+    ``stopped``: the campaign signalled the run (any exit status then means interrupted)."""
+    rec["exit_status"] = rc
+    rec["pid"] = None
+    rec["ended"] = now()
+    rec["wall_seconds"] = float(rec.get("wall_seconds") or 0.0) + wall
+    step, sps = read_progress(log_file)
+    if step is not None:
+        rec["step"] = step
+        rec["s_per_step"] = sps
+    if rc == 0:
+        rec.update(status="done", interrupted=False, step=rec["steps_total"])
+        return "done"
+    if stopped or rc == EXIT_INTERRUPTED:
+        rec.update(status="pending", interrupted=True)
+        return "interrupted"
+    rec["failures"].append({"attempt": rec["attempts"], "exit_status": rc, "log": rec["log"],
+                            "time": now(), "message": failure_message(log_file)})
+    rec["interrupted"] = False
+    rec["status"] = "pending" if len(rec["failures"]) <= retries else "failed"
+    return "retry" if rec["status"] == "pending" else "failed"
+
+
+def _tail(log_file) -> str:
+    try:
+        with open(log_file, "rb") as fh:
+            fh.seek(0, 2)
+            fh.seek(max(0, fh.tell() - LOG_TAIL_BYTES))
+            return fh.read().decode("utf-8", "replace")
+    except OSError:
+        return ""
+
+
+def read_progress(log_file) -> tuple:
+    """(step, seconds per step) of the newest progress line ``step N ... X ms/step`` of a run's
+    log, or (None, None)."""
+    m = list(_STEP.finditer(_tail(log_file)))
+    if not m:
+        return None, None
+    return int(m[-1].group(1)), float(m[-1].group(2)) / 1e3
+
+
+def failure_message(log_file) -> str:
+    """The run's own error line (``pyrmb run: error: ...``), else the last line of its log."""
+    lines = [x.strip() for x in _tail(log_file).splitlines() if x.strip()]
+    for x in reversed(lines):
+        if "error" in x.lower():
+            return x
+    return lines[-1] if lines else "(empty log)"

@@ -1,0 +1,88 @@
+"""python -m pyrmb campaign: many ordinary runs, locally or as a SLURM job array.
+
+Usage:
+    python -m pyrmb campaign CASE.opts [CASE.opts ...] [options] -rmb_output DIR
+        -rmb_campaign_phi 0.1,0.24,0.36  -rmb_campaign_seeds 1:15
+        -rmb_campaign_jobs K  -rmb_campaign_ranks P  -rmb_campaign_retries R
+        -rmb_campaign_slurm FILE [-rmb_campaign_time 24:00:00 -rmb_campaign_signal 300]
+    python -m pyrmb campaign -rmb_output DIR -rmb_campaign_status
+    python -m pyrmb campaign -rmb_output DIR -rmb_campaign_task N     (one SLURM array task)
+
+Each leading options file is a case (named after the file); run (case, phi, seed) is the run
+folder DIR/<case>/phi<phi>_seed<seed>/.  Repeating the command skips finished runs, continues
+interrupted ones from their checkpoints and retries failed ones (at most R failures each).
+DIR/campaign.json records the expansion and every run's status.  Exit status: 0 all runs done,
+1 some runs failed, 2 bad input, 4 stopped by a signal (repeat the command to continue).
+
+This process must not initialise MPI (an MPI singleton parent makes Open MPI's mpirun of the
+runs fail), so ``python -m pyrmb campaign`` comes here without importing pyrmb.commands, whose
+modules import petsc4py.
+"""
+import os
+import sys
+
+from pyrmb.errors import UserError
+from pyrmb.options import OPTIONS
+
+PROG = "pyrmb campaign"
+
+
+def _usage():
+    rows = [f"  -rmb_{o.name:<24s} {o.kind:<5s} default {str(o.default)!r:<24s} {o.help}"
+            for o in OPTIONS if o.name.startswith("campaign_")]
+    return __doc__ + "\nCampaign options:\n" + "\n".join(rows)
+
+
+def main(argv) -> int:
+    if any(a in ("-help", "-h", "--help") for a in argv):
+        print(_usage())
+        return 0
+    try:
+        return _main(list(argv))
+    except UserError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr, flush=True)
+        return 2
+
+
+def _main(argv) -> int:
+    from pyrmb.campaign import local, plan, slurm, state
+    if os.environ.get("OMPI_COMM_WORLD_SIZE") or os.environ.get("PMI_SIZE"):
+        raise UserError("run the campaign command without mpirun/srun; it starts the runs' "
+                        "ranks itself (-rmb_campaign_ranks)")
+    inv = plan.parse_command_line(argv)
+    s = inv.settings
+    if "output" not in inv.given:
+        raise UserError("give the campaign folder with -rmb_output DIR")
+    d = s.output
+    if s.campaign_task >= 0 or s.campaign_status:
+        if inv.case_files:
+            raise UserError(f"{'-rmb_campaign_task' if s.campaign_task >= 0 else '-rmb_campaign_status'}"
+                            f" reads the runs from {d}/campaign.json; give no options files")
+        if s.campaign_task >= 0:
+            return slurm.run_task(d, s.campaign_task)
+        st = state.load_state(d)
+        if st is None:
+            raise UserError(f"-rmb_output {d}: no campaign.json there")
+        print(state.status_table(st))
+        return 0
+    cores = local.available_cores()
+    ranks = s.campaign_ranks
+    jobs = s.campaign_jobs or max(1, cores // ranks)
+    if jobs * ranks > cores and not s.campaign_oversubscribe and not s.campaign_slurm:
+        raise UserError(f"-rmb_campaign_jobs {jobs} x -rmb_campaign_ranks {ranks} = {jobs * ranks} "
+                        f"ranks, but this machine has {cores} cores; lower them or add "
+                        "-rmb_campaign_oversubscribe")
+    p = plan.build_plan(inv)
+    st = state.open_campaign(d, p, s, argv)
+    with state.session_lock(d):
+        state.save_state(d, st)
+        if s.campaign_slurm:
+            path = slurm.write_script(s.campaign_slurm, d, st, ranks, s.campaign_jobs,
+                                      s.campaign_time, s.campaign_signal)
+            print(f"wrote {path}: {len(st['runs'])} array tasks of {ranks} rank(s); submit with "
+                  f"'sbatch {path}' (again to continue), follow with 'python -m pyrmb campaign "
+                  f"-rmb_output {d} -rmb_campaign_status'")
+            return 0
+        runner = local.LocalRunner(d, st, jobs, ranks, s.campaign_retries, s.campaign_launcher,
+                                   s.campaign_oversubscribe, say=lambda *a: print(*a, flush=True))
+        return runner.run()

@@ -1,0 +1,218 @@
+"""``DIR/campaign.json``: the expansion of a campaign and the status of each of its runs.
+
+The file is JSON (see README 'Campaigns')::
+
+    {"format": "pyrmb-campaign", "format_version": 1, "created": ..., "updated": ...,
+     "command": [...], "expansion": {"cases": ..., "common": ..., "phi": ..., "seeds": ...},
+     "settings": {"jobs": K, "ranks": P, "retries": R, ...},
+     "runs": [{"id": "spheres/phi0.1_seed1", "case", "phi", "seed", "folder", "options",
+               "steps_total", "t_end", "status": "pending|running|done|failed", "attempts",
+               "exit_status", "log", "failures": [{"attempt", "exit_status", "log", "time",
+               "message"}], "interrupted", "step", "s_per_step", "wall_seconds", "pid", "host"}]}
+
+Paths (``folder``, ``log``) are relative to DIR.  Every write goes to a temporary file that is
+fsynced and renamed over the old one, so a crash leaves either the old or the new file.
+"""
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import socket
+import time
+from pathlib import Path
+
+from pyrmb.errors import UserError
+from pyrmb.campaign.plan import run_folder, total_steps
+
+__all__ = ["STATE_NAME", "STATUSES", "load_state", "save_state", "new_state", "open_campaign",
+           "session_lock", "update_state", "counts", "status_table", "run_path", "now"]
+
+STATE_NAME = "campaign.json"
+LOCK_NAME = ".campaign.lock"
+UPDATE_LOCK_NAME = ".campaign.json.lock"
+FORMAT = "pyrmb-campaign"
+FORMAT_VERSION = 1
+STATUSES = ("pending", "running", "done", "failed")
+RUN_KEYS = ("id", "case", "phi", "seed", "folder", "options", "steps_total", "t_end", "status",
+            "attempts", "exit_status", "log", "failures", "interrupted")
+
+
+def now() -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%S%z")
+
+
+def run_path(d, rec, key="folder") -> Path:
+    return Path(d) / rec[key]
+
+
+def load_state(d) -> dict | None:
+    """The campaign of folder ``d`` (None if it has no campaign.json); UserError if corrupt."""
+    path = Path(d) / STATE_NAME
+    if not path.exists():
+        return None
+    what = "nothing was changed: repair it or move it away"
+    try:
+        state = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError) as e:
+        raise UserError(f"{path}: unreadable campaign file ({e}); {what}") from None
+    except json.JSONDecodeError as e:
+        raise UserError(f"{path}: corrupt campaign file (line {e.lineno}: {e.msg}); {what}") from None
+    problem = _check(state)
+    if problem:
+        raise UserError(f"{path}: corrupt campaign file ({problem}); {what}")
+    return state
+
+
+def _check(state) -> str | None:
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        return f"'format' is not {FORMAT!r}"
+    if state.get("format_version") != FORMAT_VERSION:
+        return f"format_version {state.get('format_version')!r}, this pyrmb reads {FORMAT_VERSION}"
+    if not isinstance(state.get("expansion"), dict) or not isinstance(state.get("runs"), list):
+        return "'expansion' or 'runs' missing"
+    for i, r in enumerate(state["runs"]):
+        if not isinstance(r, dict):
+            return f"run {i} is not an object"
+        missing = [k for k in RUN_KEYS if k not in r]
+        if missing:
+            return f"run {i} lacks {', '.join(missing)}"
+        if r["status"] not in STATUSES:
+            return f"run {i} has status {r['status']!r}, not one of {', '.join(STATUSES)}"
+    return None
+
+
+def save_state(d, state) -> Path:
+    """Write ``d/campaign.json`` atomically (temporary file, fsync, rename)."""
+    d = Path(d)
+    state["updated"] = now()
+    path = d / STATE_NAME
+    tmp = d / (STATE_NAME + f".tmp{os.getpid()}")
+    with open(tmp, "w") as fh:
+        json.dump(state, fh, indent=1)
+        fh.write("\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    fd = os.open(d, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    return path
+
+
+def _settings(s) -> dict:
+    return {"jobs": s.campaign_jobs, "ranks": s.campaign_ranks, "retries": s.campaign_retries,
+            "oversubscribe": s.campaign_oversubscribe, "launcher": s.campaign_launcher}
+
+
+def new_state(plan, settings, argv) -> dict:
+    cases = {c.name: c for c in plan.cases}
+    runs = []
+    for r in plan.runs:
+        cfg = cases[r.case].config
+        runs.append({"id": r.id, "case": r.case, "phi": r.phi, "seed": r.seed,
+                     "folder": f"{r.case}/{run_folder(r.phi, r.seed)}",
+                     "options": [list(o) for o in cases[r.case].options],
+                     "steps_total": total_steps(cfg), "t_end": cfg.t_end, "status": "pending",
+                     "attempts": 0, "exit_status": None, "log": None, "failures": [],
+                     "interrupted": False, "step": 0, "s_per_step": None, "wall_seconds": 0.0,
+                     "pid": None, "host": None})
+    return {"format": FORMAT, "format_version": FORMAT_VERSION, "created": now(), "updated": now(),
+            "command": list(argv), "expansion": plan.expansion(), "settings": _settings(settings),
+            "runs": runs}
+
+
+def _first_difference(old: dict, new: dict) -> str:
+    if set(old["cases"]) != set(new["cases"]):
+        return f"its cases are {', '.join(old['cases'])}; these options give {', '.join(new['cases'])}"
+    for name in new["cases"]:
+        a, b = dict(map(tuple, old["cases"][name]["options"])), dict(map(tuple, new["cases"][name]["options"]))
+        for k in sorted(set(a) | set(b)):
+            if a.get(k, "(unset)") != b.get(k, "(unset)"):
+                return (f"case {name}: -{k} is {a.get(k, '(unset)')} there, "
+                        f"{b.get(k, '(unset)')} in these options")
+    for key, flag in (("phi", "-rmb_campaign_phi"), ("seeds", "-rmb_campaign_seeds")):
+        for name in new[key]:
+            if old[key].get(name) != new[key][name]:
+                return (f"{flag} of case {name}: {','.join(map(str, old[key].get(name) or []))} there, "
+                        f"{','.join(map(str, new[key][name]))} here")
+    return "the common options differ"
+
+
+def open_campaign(d, plan, settings, argv) -> dict:
+    """The state of folder ``d`` for this plan: loaded (same campaign) or new (empty folder).
+
+    UserError, with nothing changed, for a different campaign, a corrupt campaign.json or a
+    folder that holds other files."""
+    d = Path(d)
+    state = load_state(d)
+    expansion = json.loads(json.dumps(plan.expansion()))
+    if state is None:
+        if d.exists() and any(f.name not in (LOCK_NAME, UPDATE_LOCK_NAME) for f in d.iterdir()):
+            raise UserError(f"-rmb_output {d}: the folder holds files but no {STATE_NAME}; nothing "
+                            "was changed: give a new or empty folder")
+        d.mkdir(parents=True, exist_ok=True)
+        return new_state(plan, settings, argv)
+    if json.dumps(state["expansion"], sort_keys=True) != json.dumps(expansion, sort_keys=True):
+        raise UserError(f"-rmb_output {d} holds a different campaign ("
+                        f"{_first_difference(state['expansion'], expansion)}); nothing was "
+                        "changed: give another folder, or the campaign's own options")
+    state["settings"] = _settings(settings)
+    return state
+
+
+@contextlib.contextmanager
+def session_lock(d, shared=False):
+    """Hold ``d/.campaign.lock``: exclusive for a local campaign process, shared for SLURM
+    array tasks (many at once).  UserError if another campaign process holds it."""
+    fh = open(Path(d) / LOCK_NAME, "a+")
+    try:
+        try:
+            fcntl.flock(fh, (fcntl.LOCK_SH if shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise UserError(f"-rmb_output {d}: another campaign process is working in this folder "
+                            f"({LOCK_NAME} is locked); wait for it or stop it") from None
+        yield
+    finally:
+        fh.close()
+
+
+@contextlib.contextmanager
+def update_state(d):
+    """Read-modify-write of campaign.json under ``d/.campaign.json.lock`` (SLURM tasks)."""
+    with open(Path(d) / UPDATE_LOCK_NAME, "a+") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        state = load_state(d)
+        if state is None:
+            raise UserError(f"-rmb_output {d}: no {STATE_NAME} (write the campaign first)")
+        yield state
+        save_state(d, state)
+
+
+def counts(state) -> dict:
+    c = {s: 0 for s in STATUSES}
+    for r in state["runs"]:
+        c[r["status"]] += 1
+    return c
+
+
+def status_table(state) -> str:
+    """One line per run: index, id, status, attempts, exit status, step, log."""
+    rows = [("#", "run", "status", "attempts", "exit", "step", "log")]
+    for i, r in enumerate(state["runs"]):
+        st = r["status"] + (" (interrupted)" if r["interrupted"] and r["status"] == "pending" else "")
+        rows.append((str(i), r["id"], st, str(r["attempts"]),
+                     "" if r["exit_status"] is None else str(r["exit_status"]),
+                     f"{r.get('step', 0)}/{r['steps_total']}", r["log"] or ""))
+    w = [max(len(x[i]) for x in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(x[i].ljust(w[i]) for i in range(len(w))).rstrip() for x in rows]
+    c = counts(state)
+    lines.append(", ".join(f"{v} {k}" for k, v in c.items()) + f" of {len(state['runs'])} runs")
+    return "\n".join(lines)
+
+
+def this_host() -> str:
+    return socket.gethostname()
