@@ -20,6 +20,7 @@ modules import petsc4py.
 """
 import os
 import sys
+from pathlib import Path
 
 from pyrmb.errors import UserError
 from pyrmb.options import OPTIONS
@@ -54,6 +55,9 @@ def _main(argv) -> int:
     if "output" not in inv.given:
         raise UserError("give the campaign folder with -rmb_output DIR")
     d = s.output
+    if any(c.isspace() for c in str(Path(d).resolve())):
+        raise UserError(f"-rmb_output {d}: the path {Path(d).resolve()} holds white space, which "
+                        "a PETSc option value of the runs cannot carry; choose another folder")
     if s.campaign_task >= 0 or s.campaign_status:
         if inv.case_files:
             raise UserError(f"{'-rmb_campaign_task' if s.campaign_task >= 0 else '-rmb_campaign_status'}"
