@@ -4,10 +4,13 @@
                                        [--rdf-frames F] [--no-pair]
     python -m pyrmb plot    RUN_DIR... [-o OUT] [--figure NAME|all] (same analysis options)
 
-RUN_DIR is a run folder (with trajectory.h5), a trajectory file, or a folder of run folders.
-Runs are grouped by their ``case`` attribute: runs of one case form an ensemble (seeds), several
-cases form phi sweeps.  ``analyze`` prints a table and writes CSV files into OUT (default
-``analysis``); ``plot`` draws the figures into OUT (default ``figures``).
+RUN_DIR is a run folder (with trajectory.h5), a trajectory file, a folder of run folders, or a
+campaign folder (with campaign.json, from ``python -m pyrmb campaign``).  Runs are grouped by
+their ``case`` attribute (in a campaign: by campaign case and phi): runs of one case form an
+ensemble (seeds), several cases form phi sweeps.  A campaign contributes its finished runs
+(``--include-unfinished``: also the others that have a trajectory).  ``analyze`` prints a table
+and writes CSV files into OUT (default ``analysis``, or ``DIR/analysis`` for one campaign
+folder); ``plot`` draws the figures into OUT (default ``figures``, or ``DIR/figures``).
 """
 from __future__ import annotations
 
@@ -26,9 +29,13 @@ __all__ = ["main_analyze", "main_plot", "write_tables", "format_table"]
 def _parser(prog, out_default):
     p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders, trajectory files, "
-                   "or folders of run folders")
-    p.add_argument("-o", "--output", default=out_default, metavar="OUT",
-                   help=f"output folder (default {out_default})")
+                   "folders of run folders, or campaign folders")
+    p.add_argument("-o", "--output", default=None, metavar="OUT",
+                   help=f"output folder (default {out_default}, or DIR/{out_default} for one "
+                   "campaign folder DIR)")
+    p.set_defaults(out_default=out_default)
+    p.add_argument("--include-unfinished", action="store_true",
+                   help="campaign folders: also analyse runs that are not done but have a trajectory")
     p.add_argument("--transient", type=float, default=None, metavar="T",
                    help="discard t < T (units of t_s = R/U0); default: detected (MSER)")
     p.add_argument("--bins", type=int, default=80, metavar="N", help="bins of the PDF of U_z/U_sed")
@@ -47,8 +54,17 @@ def _run_analysis(a):
         raise UserError(f"--dr {a.dr}: must be positive")
     if a.rdf_frames < 1:
         raise UserError(f"--rdf-frames {a.rdf_frames}: must be at least 1")
-    return analyze_folders(a.runs, transient=a.transient, bins=a.bins, dr=a.dr,
-                           rdf_frames=a.rdf_frames, pair=not a.no_pair)
+    if a.output is None:
+        from pyrmb.analysis.ensemble import is_campaign
+        one = len(a.runs) == 1 and is_campaign(a.runs[0])
+        a.output = str(Path(a.runs[0]) / a.out_default) if one else a.out_default
+    notes = []
+    results = analyze_folders(a.runs, transient=a.transient, bins=a.bins, dr=a.dr,
+                              rdf_frames=a.rdf_frames, pair=not a.no_pair,
+                              include_unfinished=a.include_unfinished, notes=notes)
+    for n in notes:
+        print(n)
+    return results
 
 
 def _pm(v, e, digits=4):
@@ -61,7 +77,7 @@ def _pm(v, e, digits=4):
 
 def format_table(results) -> str:
     """The per-case, per-group table that ``analyze`` prints."""
-    from pyrmb.analysis.ensemble import sweep_table
+    from pyrmb.analysis.ensemble import richardson_zaki_rows
     head = ("case", "runs", "t0/t_s", "t_end/t_s", "group", "U_sed/U0", "sigma_par", "sigma_perp",
             "Gamma", "N_Uz %")
     lines = []
@@ -83,12 +99,10 @@ def format_table(results) -> str:
     out += [fmt.format(*l) for l in lines]
     out.append("(t0: d = detected by MSER, g = given with --transient; ± one standard error over "
                "runs, or over time batches for a single run)")
-    groups = sorted({g for r in results for g in r.groups}, key=lambda g: (g != "all", g))
-    for g in groups:
-        for fam, d in sweep_table(results, g).items():
-            if d["phi"].size >= 2:
-                out.append(f"Richardson-Zaki fit {fam} [{g}]: n = {_pm(d['n_RZ'], d['n_RZ_se'])} "
-                           f"over {d['phi'].size} volume fractions")
+    for fam, g, n, se, k, lo, hi in richardson_zaki_rows(results):
+        if k >= 2:
+            out.append(f"Richardson-Zaki fit {fam} [{g}]: n = {_pm(n, se)} over {k} volume "
+                       f"fractions {lo:.4g}-{hi:.4g}")
     return "\n".join(out)
 
 
@@ -102,8 +116,9 @@ def _write_csv(path, header, rows):
 
 
 def write_tables(results, out_dir) -> list[Path]:
-    """summary.csv, sweep.csv and per case <tag>_used_t.csv, _pdf.csv, _rdf.csv, _gzr.csv."""
-    from pyrmb.analysis.ensemble import sweep_table
+    """summary.csv, sweep.csv, richardson_zaki.csv and per case <tag>_used_t.csv, _pdf.csv,
+    _rdf.csv, _gzr.csv."""
+    from pyrmb.analysis.ensemble import richardson_zaki_rows, sweep_table
     from pyrmb.analysis.observables import STAT_NAMES
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -129,6 +144,9 @@ def write_tables(results, out_dir) -> list[Path]:
                             + [d["n_RZ"], d["n_RZ_se"]])
     paths.append(_write_csv(out / "sweep.csv", ["family", "group", "phi", "n_runs"]
                             + [x for k in STAT_NAMES for x in (k, k + "_stderr")] + ["n_RZ", "n_RZ_stderr"], rows))
+    paths.append(_write_csv(out / "richardson_zaki.csv", ["family", "group", "n_RZ", "n_RZ_stderr",
+                                                          "n_phi", "phi_min", "phi_max"],
+                            richardson_zaki_rows(results)))
     for r in results:
         rows = [[t] + [x for g in range(len(r.groups)) for x in (r.used_t[i, g], r.used_t_se[i, g])]
                 for i, t in enumerate(r.t)]
@@ -168,8 +186,8 @@ def main_analyze(argv=None) -> int:
     except UserError as e:
         return _fail(prog, e)
     print(format_table(results))
-    print(f"wrote {len(paths)} tables to {a.output}/ (summary.csv, sweep.csv, per case "
-          "_used_t, _pdf, _rdf, _gzr)")
+    print(f"wrote {len(paths)} tables to {a.output}/ (summary.csv, sweep.csv, "
+          "richardson_zaki.csv, per case _used_t, _pdf, _rdf, _gzr)")
     return 0
 
 

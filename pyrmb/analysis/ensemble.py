@@ -20,6 +20,7 @@ from pyrmb.analysis import observables as obs
 
 __all__ = ["Ensemble", "CaseResult", "find_runs", "load_ensemble", "group_by_case",
            "check_same_case", "analyze_ensemble", "analyze_folders", "sweep_table",
+           "is_campaign", "campaign_ensembles", "richardson_zaki_rows",
            "COMPARED_ATTRS"]
 
 #: (attribute, relative tolerance or None for exact equality) compared between runs of a case.
@@ -287,9 +288,68 @@ def analyze_ensemble(ens: Ensemble, transient: float | None = None, bins: int = 
                       pairs=tuple(pairs))
 
 
-def analyze_folders(paths, **kw) -> list[CaseResult]:
-    """Group ``paths`` by case and analyse each case (keywords of :func:`analyze_ensemble`)."""
-    return [analyze_ensemble(e, **kw) for e in group_by_case(paths)]
+def is_campaign(path) -> bool:
+    """A campaign folder: it holds ``campaign.json`` (python -m pyrmb campaign)."""
+    from pyrmb.campaign.state import STATE_NAME
+    return (Path(path) / STATE_NAME).is_file()
+
+
+def campaign_ensembles(folder, include_unfinished: bool = False) -> tuple[list, str]:
+    """The ensembles of a campaign folder: ([(case name, Ensemble), ...], summary line).
+
+    One ensemble per campaign case and volume fraction, over its seeds.  The runs are those
+    of ``campaign.json``; only finished ones (status done) unless ``include_unfinished``, which
+    adds every other run that has a trajectory.  Cases are told apart by their campaign name,
+    so two cases of one composition (say two steric ranges) are never mixed.
+    """
+    from pyrmb.campaign.state import counts, load_state
+    st = load_state(folder)
+    groups: dict[tuple, list] = {}
+    left_out = 0
+    for r in st["runs"]:
+        path = Path(folder) / r["folder"] / TRAJECTORY_NAME
+        if r["status"] == "done" or (include_unfinished and path.is_file()):
+            groups.setdefault((r["case"], float(r["phi"])), []).append(path)
+        else:
+            left_out += 1
+    c = counts(st)
+    note = (f"campaign {folder}: {len(st['runs'])} runs ({', '.join(f'{v} {k}' for k, v in c.items())}); "
+            f"analysing {sum(map(len, groups.values()))} runs in {len(groups)} (case, phi) ensembles")
+    if left_out:
+        note += (f"; {left_out} unfinished run(s) left out" +
+                 ("" if include_unfinished else " (--include-unfinished adds those with a trajectory)"))
+    if not groups:
+        raise UserError(note.replace("analysing 0 runs in 0 (case, phi) ensembles", "no run to analyse"))
+    out = []
+    for (case, _), paths in sorted(groups.items()):
+        trajs = [read_trajectory(p) for p in paths]
+        check_same_case(trajs)
+        out.append((case, Ensemble(tuple(trajs))))
+    return out, note
+
+
+def analyze_folders(paths, include_unfinished: bool = False, notes: list | None = None,
+                    **kw) -> list[CaseResult]:
+    """Analyse every case of ``paths`` (keywords of :func:`analyze_ensemble`).
+
+    Campaign folders (:func:`is_campaign`) give one result per campaign case and phi, labelled
+    ``<composition> (<case>)``; other paths are grouped by their ``case`` attribute.  The
+    summary line of each campaign is appended to ``notes``.
+    """
+    results, plain = [], []
+    for p in paths:
+        if not is_campaign(p):
+            plain.append(p)
+            continue
+        ens, note = campaign_ensembles(p, include_unfinished)
+        if notes is not None:
+            notes.append(note)
+        for name, e in ens:
+            r = analyze_ensemble(e, **kw)
+            results.append(dataclasses.replace(r, family=f"{r.family} ({name})", case=f"{name}: {r.case}"))
+    if plain:
+        results += [analyze_ensemble(e, **kw) for e in group_by_case(plain)]
+    return sorted(results, key=lambda r: (r.family, r.phi, r.L))
 
 
 def sweep_table(results: list, group: str = "all") -> dict:
@@ -317,3 +377,14 @@ def sweep_table(results: list, group: str = "all") -> dict:
             d["n_RZ"], d["n_RZ_se"] = float("nan"), float("nan")
         out[f] = d
     return out
+
+
+def richardson_zaki_rows(results) -> list[tuple]:
+    """(family, group, n, n_se, number of phi, phi_min, phi_max) of every phi sweep: the
+    Richardson-Zaki exponent of U_sed/U0 = (1 - phi)^n per shape (family) and per species."""
+    rows = []
+    for g in sorted({g for r in results for g in r.groups}, key=lambda g: (g != "all", g)):
+        for fam, d in sweep_table(results, g).items():
+            rows.append((fam, g, d["n_RZ"], d["n_RZ_se"], int(d["phi"].size),
+                         float(d["phi"].min()), float(d["phi"].max())))
+    return rows
