@@ -337,3 +337,23 @@ def test_slurm_script_and_one_array_task(tmp_path, capsys):
     bad = subprocess.run(["bash", str(script)], capture_output=True, text=True, timeout=60,
                          env=dict(env, SLURM_ARRAY_TASK_ID="3"))
     assert bad.returncode == BAD_INPUT and "-rmb_campaign_task 3: the campaign in" in bad.stderr
+
+
+def test_eta_from_measured_step_times():
+    from pyrmb.campaign.local import LocalRunner
+
+    def rec(case, status, steps_total, step=0, sps=None, wall=0.0, failures=()):
+        return {"case": case, "status": status, "steps_total": steps_total, "step": step,
+                "s_per_step": sps, "wall_seconds": wall, "failures": list(failures)}
+    runs = [rec("a", "done", 10, wall=20.0),              # 2 s/step, start-up included
+            rec("a", "running", 10, step=5, sps=1.0),      # 1 s/step from its progress lines
+            rec("a", "pending", 10),
+            rec("b", "pending", 4),                         # no measurement of b: all cases' mean
+            rec("b", "failed", 4, failures=[{}] * 3)]       # beyond the retries: not counted
+    runner = LocalRunner("unused", {"runs": runs}, jobs=2, ranks=1, retries=2, launcher="mpirun",
+                         oversubscribe=False)
+    mean_a = (2.0 + 1.0) / 2
+    expected = ((10 - 5) * mean_a + 10 * mean_a + 4 * mean_a) / 2
+    assert runner.eta_seconds() == pytest.approx(expected)
+    assert LocalRunner("unused", {"runs": [rec("a", "pending", 10)]}, 1, 1, 2, "mpirun",
+                       False).eta_seconds() is None

@@ -151,7 +151,7 @@ class LocalRunner:
             more = (f"retry {len(rec['failures'])} of {self.retries}" if outcome == "retry"
                     else f"no retries left (-rmb_campaign_retries {self.retries})")
             self.say(f"[{_stamp()}] FAILED {rec['id']} exit {rc} (attempt {rec['attempts']}; "
-                     f"{more}): {f['message']} | log {log}")
+                     f"{more}): {f['message']} | log {log} | {self._progress()}")
         return outcome
 
     # -------------------------------------------------------------- signals
