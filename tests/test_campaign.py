@@ -112,14 +112,12 @@ def test_reinvocation_skips_done_runs(done):
 # ---------------------------------------------------------------------------------------------
 # SIGTERM of the campaign: every run checkpoints; the next invocation continues them
 
-def test_sigterm_stops_runs_and_next_invocation_continues(tmp_path):
-    case = case_file(tmp_path, "long", steps=100, checkpoint_every=1000, progress_every=5)
-    d = tmp_path / "c"
-    args = [case, "-rmb_campaign_phi", "0.05", "-rmb_campaign_seeds", "1,2", "-rmb_campaign_jobs", "2",
-            "-rmb_output", d]
+def start_and_interrupt(args, logs):
+    """Start the campaign, SIGTERM it once every log shows a time step; (stdout, stderr, rc)."""
+    # env from os.environ: not the C environment of this (possibly MPI-initialised) process
     proc = subprocess.Popen([sys.executable, "-m", "pyrmb", "campaign", *map(str, args)], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    logs = [d / "long" / f"phi0.05_seed{s}" / "run.1.log" for s in (1, 2)]
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ))
     deadline = time.monotonic() + 180
     while time.monotonic() < deadline and proc.poll() is None:
         if all(p.exists() and "\nstep " in p.read_text() for p in logs):
@@ -128,7 +126,16 @@ def test_sigterm_stops_runs_and_next_invocation_continues(tmp_path):
     assert proc.poll() is None, "the runs ended before they could be interrupted"
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=180)
-    assert proc.returncode == INTERRUPTED, out + err
+    return out, err, proc.returncode
+
+
+def test_sigterm_stops_runs_and_next_invocation_continues(tmp_path):
+    case = case_file(tmp_path, "long", steps=100, checkpoint_every=1000, progress_every=5)
+    d = tmp_path / "c"
+    args = [case, "-rmb_campaign_phi", "0.05", "-rmb_campaign_seeds", "1,2", "-rmb_campaign_jobs", "2",
+            "-rmb_output", d]
+    out, err, rc = start_and_interrupt(args, [d / "long" / f"phi0.05_seed{s}" / "run.1.log" for s in (1, 2)])
+    assert rc == INTERRUPTED, out + err
     st = state(d)
     for r in st["runs"]:
         assert r["status"] == "pending" and r["interrupted"] and r["exit_status"] == 4, r
@@ -141,6 +148,26 @@ def test_sigterm_stops_runs_and_next_invocation_continues(tmp_path):
         assert "restart from" in (d / r["folder"] / "run.2.log").read_text()
         steps = steps_of(d / r["folder"])[0]
         assert steps.tolist() == list(range(101))                # continued, no gap, no repeat
+
+
+@pytest.mark.slow
+def test_sigterm_reaches_the_ranks_of_an_mpirun_run(tmp_path):
+    """Two ranks under the real mpirun: the campaign signals the rank processes."""
+    case = case_file(tmp_path, "long", steps=40, checkpoint_every=1000, progress_every=2)
+    d = tmp_path / "c"
+    args = [case, "-rmb_campaign_phi", "0.05", "-rmb_campaign_seeds", "1,2", "-rmb_campaign_jobs", "1",
+            "-rmb_campaign_ranks", "2", "-rmb_campaign_oversubscribe", "-rmb_output", d]
+    out, err, rc = start_and_interrupt(args, [d / "long" / "phi0.05_seed1" / "run.1.log"])
+    assert rc == INTERRUPTED, out + err
+    first, second = state(d)["runs"]
+    assert first["status"] == "pending" and first["interrupted"] and first["exit_status"] == 4
+    assert (d / first["folder"] / "checkpoint.h5").is_file()
+    assert second["status"] == "pending" and second["attempts"] == 0     # never started
+    again = campaign(args, timeout=600)
+    assert again.returncode == DONE, again.stdout + again.stderr
+    for r in state(d)["runs"]:
+        assert r["status"] == "done"
+        assert steps_of(d / r["folder"])[0].tolist() == list(range(41))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -14,9 +14,10 @@ interrupted ones from their checkpoints and retries failed ones (at most R failu
 DIR/campaign.json records the expansion and every run's status.  Exit status: 0 all runs done,
 1 some runs failed, 2 bad input, 4 stopped by a signal (repeat the command to continue).
 
-This process must not initialise MPI (an MPI singleton parent makes Open MPI's mpirun of the
-runs fail), so ``python -m pyrmb campaign`` comes here without importing pyrmb.commands, whose
-modules import petsc4py.
+This process does not initialise MPI: an mpirun started from an MPI singleton (with its
+environment) exits with status 1 and no output (Open MPI 4.1 here).  So ``python -m pyrmb
+campaign`` comes here without importing pyrmb.commands, whose modules import petsc4py, and the
+runs get the environment of ``os.environ``.
 """
 import os
 import sys
@@ -47,9 +48,6 @@ def main(argv) -> int:
 
 def _main(argv) -> int:
     from pyrmb.campaign import local, plan, slurm, state
-    if os.environ.get("OMPI_COMM_WORLD_SIZE") or os.environ.get("PMI_SIZE"):
-        raise UserError("run the campaign command without mpirun/srun; it starts the runs' "
-                        "ranks itself (-rmb_campaign_ranks)")
     inv = plan.parse_command_line(argv)
     s = inv.settings
     if "output" not in inv.given:
@@ -69,6 +67,9 @@ def _main(argv) -> int:
             raise UserError(f"-rmb_output {d}: no campaign.json there")
         print(state.status_table(st))
         return 0
+    if os.environ.get("OMPI_COMM_WORLD_SIZE") or os.environ.get("PMI_SIZE"):
+        raise UserError("run the campaign command without mpirun/srun; it starts the runs' "
+                        "ranks itself (-rmb_campaign_ranks)")
     cores = local.available_cores()
     ranks = s.campaign_ranks
     jobs = s.campaign_jobs or max(1, cores // ranks)
