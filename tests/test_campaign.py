@@ -6,6 +6,7 @@ own logic is tested.
 """
 import json
 import os
+import shutil
 import signal
 import stat
 import subprocess
@@ -107,6 +108,33 @@ def test_reinvocation_skips_done_runs(done):
     assert [r["attempts"] for r in state(d)["runs"]] == [r["attempts"] for r in before["runs"]]
     status = campaign(["-rmb_output", d, "-rmb_campaign_status"])
     assert status.returncode == 0 and "4 done" in status.stdout
+
+
+def test_stale_records_finished_checkpoint_and_partial_files(done, tmp_path):
+    """A campaign process killed hard: a run recorded as running whose checkpoint is at the end
+    is done without a launch; a run folder without a loadable checkpoint keeps its files
+    (renamed *.partial<k>) and the run starts afresh."""
+    src, args, _ = done
+    d = tmp_path / "c"
+    shutil.copytree(src, d)
+    st = state(d)
+    a, b = st["runs"][0], st["runs"][1]
+    a.update(status="running", pid=None)
+    b.update(status="pending")
+    for name in ("checkpoint.h5", "checkpoint.prev.h5"):
+        (d / b["folder"] / name).unlink()
+    (d / "campaign.json").write_text(json.dumps(st))
+    args = [str(x) for x in args]
+    args[args.index(str(src))] = str(d)
+    proc = campaign(args)
+    assert proc.returncode == DONE, proc.stdout + proc.stderr
+    assert f"done   {a['id']}: its checkpoint is at the end (step 6)" in proc.stdout
+    after = state(d)["runs"]
+    assert after[0]["status"] == "done" and after[0]["attempts"] == 1
+    assert after[1]["status"] == "done" and after[1]["attempts"] == 2
+    assert (d / b["folder"] / "trajectory.h5.partial2").is_file()
+    assert steps_of(d / b["folder"])[0].tolist() == list(range(7))
+    assert proc.stdout.count(" start  ") == 1
 
 
 # ---------------------------------------------------------------------------------------------

@@ -16,7 +16,7 @@ from pyrmb import trajio
 from pyrmb.errors import UserError
 from pyrmb.campaign.state import now, this_host
 
-__all__ = ["EXIT_INTERRUPTED", "run_argv", "prepare", "record_start", "record_end",
+__all__ = ["EXIT_INTERRUPTED", "run_argv", "prepare", "record_complete", "record_start", "record_end",
            "read_progress", "failure_message", "eligible"]
 
 #: Exit status of an interrupted run (pyrmb.commands.run.EXIT_INTERRUPTED; not imported, since
@@ -92,6 +92,11 @@ def prepare(d, rec) -> tuple:
     return argv, f"{rec['folder']}/run.{attempt}.log", note
 
 
+def record_complete(rec) -> None:
+    """The run's checkpoint reaches its end (see :func:`prepare`): done without a launch."""
+    rec.update(status="done", interrupted=False, step=rec["steps_total"], pid=None)
+
+
 def record_start(rec, log, pid) -> None:
     rec.update(status="running", attempts=rec["attempts"] + 1, log=log, pid=pid,
                host=this_host(), started=now(), interrupted=False)
@@ -110,7 +115,7 @@ def record_end(rec, rc, stopped: bool, retries: int, log_file, wall: float) -> s
         rec["step"] = step
         rec["s_per_step"] = sps
     if rc == 0:
-        rec.update(status="done", interrupted=False, step=rec["steps_total"])
+        record_complete(rec)
         return "done"
     if stopped or rc == EXIT_INTERRUPTED:
         rec.update(status="pending", interrupted=True)

@@ -115,7 +115,7 @@ class LocalRunner:
         rec = self.state["runs"][i]
         argv, log, note = attempt.prepare(self.d, rec)
         if argv is None:
-            rec.update(status="done", interrupted=False, step=rec["steps_total"])
+            attempt.record_complete(rec)
             save_state(self.d, self.state)
             self.say(f"[{_stamp()}] done   {rec['id']}: {note}")
             return

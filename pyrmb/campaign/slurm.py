@@ -90,7 +90,7 @@ def run_task(d, index, ranks=None, say=print) -> int:
                 return 1
             argv, log, note = attempt.prepare(d, rec)
             if argv is None:
-                rec.update(status="done", interrupted=False, step=rec["steps_total"])
+                attempt.record_complete(rec)
                 say(f"run {index} {rec['id']}: done ({note})")
                 return 0
             cmd = ["srun", f"--ntasks={ranks}", "--kill-on-bad-exit=1"] + argv
