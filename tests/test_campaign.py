@@ -158,7 +158,7 @@ def start_and_interrupt(args, logs):
 
 
 def test_sigterm_stops_runs_and_next_invocation_continues(tmp_path):
-    case = case_file(tmp_path, "long", steps=100, checkpoint_every=1000, progress_every=5)
+    case = case_file(tmp_path, "long", steps=30, checkpoint_every=1000, progress_every=2)
     d = tmp_path / "c"
     args = [case, "-rmb_campaign_phi", "0.05", "-rmb_campaign_seeds", "1,2", "-rmb_campaign_jobs", "2",
             "-rmb_output", d]
@@ -168,14 +168,14 @@ def test_sigterm_stops_runs_and_next_invocation_continues(tmp_path):
     for r in st["runs"]:
         assert r["status"] == "pending" and r["interrupted"] and r["exit_status"] == 4, r
         assert (d / r["folder"] / "checkpoint.h5").is_file()        # written on the signal
-        assert 0 < steps_of(d / r["folder"])[0][-1] < 100
+        assert 0 < steps_of(d / r["folder"])[0][-1] < 30
     again = campaign(args)
     assert again.returncode == DONE, again.stdout + again.stderr
     for r in state(d)["runs"]:
         assert r["status"] == "done" and r["attempts"] == 2 and r["failures"] == []
         assert "restart from" in (d / r["folder"] / "run.2.log").read_text()
         steps = steps_of(d / r["folder"])[0]
-        assert steps.tolist() == list(range(101))                # continued, no gap, no repeat
+        assert steps.tolist() == list(range(31))                 # continued, no gap, no repeat
 
 
 @pytest.mark.slow
