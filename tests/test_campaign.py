@@ -412,3 +412,15 @@ def test_eta_from_measured_step_times():
     assert runner.eta_seconds() == pytest.approx(expected)
     assert LocalRunner("unused", {"runs": [rec("a", "pending", 10)]}, 1, 1, 2, "mpirun",
                        False).eta_seconds() is None
+
+
+def test_missing_launcher_or_srun_is_one_line(done, tmp_path, capsys):
+    d, _, _ = done
+    rc = cli.main([case_file(tmp_path), "-rmb_campaign_phi", "0.1", "-rmb_campaign_ranks", "2",
+                   "-rmb_campaign_jobs", "1", "-rmb_campaign_oversubscribe",
+                   "-rmb_campaign_launcher", "no-such-mpirun -x", "-rmb_output", str(tmp_path / "c")])
+    err = capsys.readouterr().err
+    assert rc == BAD_INPUT and "'no-such-mpirun' is not a program on PATH" in err
+    assert not (tmp_path / "c").exists()
+    proc = campaign(["-rmb_output", d, "-rmb_campaign_task", "0"], env={"PATH": os.path.dirname(sys.executable)})
+    assert proc.returncode == BAD_INPUT and "srun is not on PATH" in proc.stderr, proc.stderr

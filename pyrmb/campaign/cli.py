@@ -20,6 +20,8 @@ campaign`` comes here without importing pyrmb.commands, whose modules import pet
 runs get the environment of ``os.environ``.
 """
 import os
+import shlex
+import shutil
 import sys
 from pathlib import Path
 
@@ -77,6 +79,10 @@ def _main(argv) -> int:
         raise UserError(f"-rmb_campaign_jobs {jobs} x -rmb_campaign_ranks {ranks} = {jobs * ranks} "
                         f"ranks, but this machine has {cores} cores; lower them or add "
                         "-rmb_campaign_oversubscribe")
+    launcher = shlex.split(s.campaign_launcher)
+    if ranks > 1 and not s.campaign_slurm and not (launcher and shutil.which(launcher[0])):
+        raise UserError(f"-rmb_campaign_launcher {s.campaign_launcher}: "
+                        f"'{(launcher or [''])[0]}' is not a program on PATH")
     p = plan.build_plan(inv)
     st = state.open_campaign(d, p, s, argv)
     with state.session_lock(d):

@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import re
 import shlex
+import shutil
 import signal
 import subprocess
 import sys
@@ -75,6 +76,9 @@ def run_task(d, index, ranks=None, say=print) -> int:
     n = len(state["runs"])
     if not 0 <= index < n:
         raise UserError(f"-rmb_campaign_task {index}: the campaign in {d} has runs 0-{n - 1}")
+    if not shutil.which("srun"):
+        raise UserError("-rmb_campaign_task: srun is not on PATH (this is the command of a SLURM "
+                        "array task; locally, run the campaign without -rmb_campaign_task)")
     settings = state["settings"]
     ranks = ranks or settings["ranks"]
     retries = settings["retries"]
