@@ -276,6 +276,7 @@ def test_retries_are_bounded_over_invocations(tmp_path):
     (["-rmb_campaign_ranks", str(os.cpu_count() + 1), "-rmb_campaign_jobs", "1"], "lower them or add -rmb_campaign_oversubscribe"),
     (["-rmb_dt", "-1"], "-rmb_dt -1: must be > 0"),
     (["-rmb_output", "two words"], "holds white space, which a PETSc option value of the runs cannot carry"),
+    (["-rmb_campaign_slurm", "job.sh", "-rmb_campaign_time", "1h"], "-rmb_campaign_time 1h: not a SLURM time"),
 ])
 def test_bad_option_one_line_nothing_written(tmp_path, capsys, extra, message):
     d = tmp_path / "c"

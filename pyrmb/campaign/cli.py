@@ -83,6 +83,8 @@ def _main(argv) -> int:
     if ranks > 1 and not s.campaign_slurm and not (launcher and shutil.which(launcher[0])):
         raise UserError(f"-rmb_campaign_launcher {s.campaign_launcher}: "
                         f"'{(launcher or [''])[0]}' is not a program on PATH")
+    if s.campaign_slurm:
+        slurm.check_time(s.campaign_time)
     p = plan.build_plan(inv)
     st = state.open_campaign(d, p, s, argv)
     with state.session_lock(d):

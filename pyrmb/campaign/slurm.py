@@ -24,18 +24,23 @@ from pyrmb.errors import UserError
 from pyrmb.campaign import attempt
 from pyrmb.campaign.state import load_state, session_lock, update_state
 
-__all__ = ["write_script", "run_task", "SLURM_LOG_DIR"]
+__all__ = ["check_time", "write_script", "run_task", "SLURM_LOG_DIR"]
 
 #: Folder of DIR that receives SLURM's own output of each array task.
 SLURM_LOG_DIR = "slurm"
 _TIME = re.compile(r"^(\d+-)?\d{1,3}(:\d{2}){0,2}$")
 
 
-def write_script(path, d, state, ranks, jobs, time_limit, signal_seconds) -> Path:
-    """Write the job-array script ``path`` for the campaign in ``d``."""
+def check_time(time_limit) -> None:
+    """UserError unless ``time_limit`` is a SLURM time: minutes, or [days-]hours:minutes:seconds."""
     if not _TIME.match(time_limit):
         raise UserError(f"-rmb_campaign_time {time_limit}: not a SLURM time (minutes, "
                         "[days-]hours:minutes:seconds)")
+
+
+def write_script(path, d, state, ranks, jobs, time_limit, signal_seconds) -> Path:
+    """Write the job-array script ``path`` for the campaign in ``d``."""
+    check_time(time_limit)
     d = Path(d).resolve()
     n = len(state["runs"])
     (d / SLURM_LOG_DIR).mkdir(exist_ok=True)
