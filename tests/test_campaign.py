@@ -425,3 +425,36 @@ def test_missing_launcher_or_srun_is_one_line(done, tmp_path, capsys):
     assert not (tmp_path / "c").exists()
     proc = campaign(["-rmb_output", d, "-rmb_campaign_task", "0"], env={"PATH": os.path.dirname(sys.executable)})
     assert proc.returncode == BAD_INPUT and "srun is not on PATH" in proc.stderr, proc.stderr
+
+
+def test_slurm_signal_before_the_time_limit_then_resubmission_continues(tmp_path):
+    """SLURM's --signal=TERM@S reaches the ranks (here: the run that the fake srun became); the
+    task records the run as interrupted, and the same script submitted again continues it."""
+    d = tmp_path / "c"
+    script = tmp_path / "job.sh"
+    case = case_file(tmp_path, "long", steps=30, checkpoint_every=1000, progress_every=2)
+    assert cli.main([case, "-rmb_campaign_phi", "0.05", "-rmb_campaign_seeds", "1", "-rmb_output",
+                     str(d), "-rmb_campaign_slurm", str(script)]) == 0
+    bindir = tmp_path / "bin"
+    bindir.mkdir()
+    executable(bindir / "srun", FAKE_SRUN)
+    env = dict(os.environ, PATH=f"{bindir}:{os.environ['PATH']}", SLURM_ARRAY_TASK_ID="0",
+               FAKE_SRUN_CALLS=str(tmp_path / "calls"))
+    task = subprocess.Popen(["bash", str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env)
+    log = d / "long" / "phi0.05_seed1" / "run.1.log"
+    deadline = time.monotonic() + 180
+    while time.monotonic() < deadline and not (log.exists() and "\nstep " in log.read_text()):
+        time.sleep(0.1)
+    pid = state(d)["runs"][0]["pid"]               # srun's pid: the run itself after the exec
+    os.kill(pid, signal.SIGTERM)
+    out, err = task.communicate(timeout=180)
+    assert task.returncode == INTERRUPTED, out + err
+    (r,) = state(d)["runs"]
+    assert r["status"] == "pending" and r["interrupted"] and r["exit_status"] == 4
+    again = subprocess.run(["bash", str(script)], capture_output=True, text=True, env=env, timeout=240)
+    assert again.returncode == 0, again.stdout + again.stderr
+    (r,) = state(d)["runs"]
+    assert r["status"] == "done" and r["attempts"] == 2
+    assert "restart from" in (d / r["folder"] / "run.2.log").read_text()
+    assert steps_of(d / r["folder"])[0].tolist() == list(range(31))
