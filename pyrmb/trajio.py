@@ -32,6 +32,7 @@ import h5py
 import numpy as np
 
 from pyrmb.errors import UserError
+from pyrmb.xdmf import XDMF_MAX_FRAMES, write_xdmf  # noqa: F401 (the ParaView files; re-exported)
 
 __all__ = [
     "TRAJECTORY_FORMAT", "CHECKPOINT_FORMAT", "FORMAT_VERSION", "FRAME_CONVENTION",
@@ -68,8 +69,6 @@ _FRAME_FIELDS = {
     "iterations": (lambda m: (), np.int32),
     "residual": (lambda m: (), np.float64),
 }
-#: The XDMF file lists at most this many frames (evenly strided); the HDF5 file has them all.
-XDMF_MAX_FRAMES = 5000
 
 CHECKPOINT_ATTRS = ("step", "time", "dt", "ts_type", "options", "case", "n_bodies", "L",
                     "rng_state", "frames_written")
@@ -292,68 +291,6 @@ class TrajectoryWriter:
 
     def __exit__(self, *exc):
         self.close()
-
-
-# ----------------------------------------------------------------------------------------------
-# XDMF companion
-# ----------------------------------------------------------------------------------------------
-
-def write_xdmf(h5path, _file: h5py.File | None = None, max_frames: int = XDMF_MAX_FRAMES) -> Path:
-    """Write ``<h5path minus .h5>.xdmf``: an XDMF 3 temporal collection of Polyvertex grids.
-
-    Every grid references one frame of ``/frames/q`` (geometry) and of ``theta``, ``u``,
-    ``omega`` (attributes) by hyperslab, plus the constant ``/species``.  At most ``max_frames``
-    frames are listed (evenly strided); the file is replaced atomically.
-    """
-    h5path = Path(h5path)
-    f = _file if _file is not None else _open_read(h5path)
-    try:
-        m = int(f.attrs["n_bodies"])
-        t = int(f["frames/step"].shape[0])
-        times = f["frames/time"][:] if t else np.zeros(0)
-    finally:
-        if _file is None:
-            f.close()
-    stride = max(1, -(-t // max_frames))
-    fname = h5path.name
-    parts = [
-        '<?xml version="1.0" encoding="utf-8"?>\n',
-        '<Xdmf xmlns:xi="http://www.w3.org/2001/XInclude" Version="3.0">\n',
-        '  <Domain>\n',
-        '    <Grid Name="trajectory" GridType="Collection" CollectionType="Temporal">\n',
-    ]
-
-    def slab(name, k, ncomp):
-        dims = f"1 {m} {ncomp}"
-        return (
-            f'          <DataItem ItemType="HyperSlab" Dimensions="{dims}" Type="HyperSlab">\n'
-            f'            <DataItem Dimensions="3 3" Format="XML">{k} 0 0 1 1 1 1 {m} {ncomp}</DataItem>\n'
-            f'            <DataItem Dimensions="{t} {m} {ncomp}" NumberType="Float" Precision="8" '
-            f'Format="HDF">{fname}:/frames/{name}</DataItem>\n'
-            f'          </DataItem>\n')
-
-    for k in range(0, t, stride):
-        parts.append(f'      <Grid Name="frame{k}" GridType="Uniform">\n'
-                     f'        <Time Value="{float(times[k])!r}"/>\n'
-                     f'        <Topology TopologyType="Polyvertex" NumberOfElements="{m}" NodesPerElement="1"/>\n'
-                     f'        <Geometry GeometryType="XYZ">\n')
-        parts.append(slab("q", k, 3))
-        parts.append('        </Geometry>\n')
-        for name, ncomp, kind in (("theta", 4, "Matrix"), ("u", 3, "Vector"), ("omega", 3, "Vector")):
-            parts.append(f'        <Attribute Name="{name}" AttributeType="{kind}" Center="Node">\n')
-            parts.append(slab(name, k, ncomp))
-            parts.append('        </Attribute>\n')
-        parts.append(f'        <Attribute Name="species" AttributeType="Scalar" Center="Node">\n'
-                     f'          <DataItem Dimensions="{m}" NumberType="Int" Precision="4" '
-                     f'Format="HDF">{fname}:/species</DataItem>\n'
-                     f'        </Attribute>\n'
-                     f'      </Grid>\n')
-    parts.append('    </Grid>\n  </Domain>\n</Xdmf>\n')
-    out = h5path.with_suffix(".xdmf")
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text("".join(parts))
-    os.replace(tmp, out)
-    return out
 
 
 # ----------------------------------------------------------------------------------------------

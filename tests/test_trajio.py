@@ -146,10 +146,15 @@ def test_xdmf_is_wellformed_and_references_existing_datasets(tmp_path):
             assert names == {"theta", "u", "omega", "species"}
             for item in g.iter("DataItem"):
                 if item.get("Format") == "HDF":
-                    fname, dset = item.text.strip().split(":")
+                    ref, _, sel = item.text.strip().partition("|")   # file:/dataset|slab
+                    fname, dset = ref.split(":")
                     assert fname == "trajectory.h5" and dset in f
                     dims = tuple(int(v) for v in item.get("Dimensions").split())
-                    assert dims == f[dset].shape
+                    if sel:                                 # start:stride:count:dataset shape
+                        start, stride, count, full = ([int(v) for v in s.split()] for s in sel.split(":"))
+                        assert tuple(full) == f[dset].shape and dims == tuple(count[1:])
+                    else:
+                        assert dims == f[dset].shape
     _write_frames(w, [3])
     w.close()                                   # refreshed on close
     assert len(ET.parse(x).getroot().find("Domain/Grid").findall("Grid")) == 4
