@@ -63,7 +63,7 @@ case "$cmd" in
     setup) setup ;;
     main)  setup; exec python -m pyrmb main "$@" ;;
     test)  setup; python -m pytest -q -m "not slow" "$@"; ;;
-    slow)  setup; exec python -m pytest -q -m slow "$@" ;;
+    slow)  setup; DEBIAN_PACKAGES="paraview xvfb" setup_debian; exec python -m pytest -q -m slow "$@" ;;
     bench) setup; exec python -m pyrmb bench all "$@" ;;
     env)   setup; exec "$@" ;;
     *) sed -n '2,11p' "$0"; exit 2 ;;

@@ -94,6 +94,7 @@ def render(run_dir, output, frame=-1, size=(1600, 1200), view_name="iso", u_rang
         b.LineWidth = 2.0
     bar = pv.GetScalarBar(lut, view)
     bar.TitleColor = bar.LabelColor = [0.0, 0.0, 0.0]
+    pv.Render(view)                   # the first render resets the camera: set it afterwards
     direction, up = VIEWS[view_name]
     n = math.sqrt(sum(x * x for x in direction))
     view.CameraFocalPoint = [0.0, 0.0, 0.0]
