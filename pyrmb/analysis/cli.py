@@ -2,7 +2,8 @@
 
     python -m pyrmb analyze RUN_DIR... [-o OUT] [--transient T] [--bins N] [--dr DR]
                                        [--rdf-frames F] [--no-pair]
-    python -m pyrmb plot    RUN_DIR... [-o OUT] [--figure NAME|all] (same analysis options)
+    python -m pyrmb plot    RUN_DIR... [-o OUT] [--figure NAME|snapshot|all] [--frame K]
+                                       (same analysis options)
 
 RUN_DIR is a run folder (with trajectory.h5), a trajectory file, or a folder of run folders.
 Runs are grouped by their ``case`` attribute: runs of one case form an ensemble (seeds), several
@@ -179,21 +180,28 @@ def main_plot(argv=None) -> int:
     prog = "python -m pyrmb plot"
     p = _parser(prog, "figures")
     p.add_argument("--figure", action="append", default=None, metavar="NAME",
-                   help=f"figure to draw: {', '.join(FIGURES)} or all (default all; repeatable)")
+                   help=f"figure to draw: {', '.join(FIGURES)}, snapshot or all (default all = all "
+                   "but snapshot; repeatable)")
+    p.add_argument("--frame", type=int, action="append", default=None, metavar="K",
+                   help="frame drawn by --figure snapshot (negative: from the end; default -1; repeatable)")
     a = p.parse_args(argv)
     names = a.figure or ["all"]
     if "all" in names:
-        names = list(FIGURES)
-    bad = [n for n in names if n not in FIGURES]
+        names = list(FIGURES) + [n for n in names if n == "snapshot"]
+    bad = [n for n in names if n not in FIGURES and n != "snapshot"]
     if bad:
-        return _fail(prog, f"unknown figure {', '.join(bad)}; choose from {', '.join(FIGURES)}, all")
+        return _fail(prog, f"unknown figure {', '.join(bad)}; choose from {', '.join(FIGURES)}, snapshot, all")
     explicit = a.figure is not None and "all" not in a.figure
     try:
-        results = _run_analysis(a)
+        results = _run_analysis(a) if set(names) != {"snapshot"} else []
         written = []
         for n in names:
             try:
-                paths = FIGURES[n](results, a.output)
+                if n == "snapshot":
+                    from pyrmb.analysis.snapshot import plot_snapshots
+                    paths = plot_snapshots(a.runs, a.output, a.frame or [-1])
+                else:
+                    paths = FIGURES[n](results, a.output)
             except NotApplicable as e:
                 if explicit:
                     raise

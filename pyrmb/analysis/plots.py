@@ -18,7 +18,13 @@ name           figure
 ``gzr``        g(z, r) heat maps, families x phi (fig. 9)
 ``bidisperse`` per-species U_sed vs phi and U_sphere/U_cube, sigma and Gamma, PDF and N_Uz
                (figs. 11-13), g(r) within each species (supplementary fig. 2)
+``overview``   one page (a)-(h) of a run or campaign: U_sed(t), U_sed(phi), PDF, g(r), sigma_par,
+               sigma_perp, Gamma, N_Uz (the layout of figs. 4-8)
 =============  ==============================================================================
+
+``plot --figure snapshot`` (pictures of the bodies) is :mod:`pyrmb.analysis.snapshot`.  Every PNG
+is written at ``FIG_DPI`` with the common ``STYLE``; axis labels give quantity and unit (or the
+scale it is divided by).
 """
 from __future__ import annotations
 
@@ -35,11 +41,24 @@ from pyrmb.errors import UserError  # noqa: E402
 from pyrmb.analysis import observables as obs  # noqa: E402
 from pyrmb.analysis.ensemble import sweep_table  # noqa: E402
 
-__all__ = ["NotApplicable", "FIGURES", "plot_pairs", "plot_domain_size", "plot_used_t", "plot_used_phi", "plot_sigma", "plot_pdf",
+__all__ = ["NotApplicable", "FIGURES", "FIG_DPI", "STYLE", "panel_label", "plot_overview", "plot_pairs", "plot_domain_size", "plot_used_t", "plot_used_phi", "plot_sigma", "plot_pdf",
            "plot_rdf", "plot_gzr", "plot_bidisperse", "save"]
 
-X_PHI = r"$\phi$"
+X_PHI = r"volume fraction $\phi$"
 Y_USED = r"$U_\mathrm{sed} / U_0$"
+Y_GR = r"$g(r)$ (relative to an ideal gas)"
+
+#: Resolution of every PNG (dots per inch); the PDF is vector.
+FIG_DPI = 200
+#: One style for every figure: sizes in points at the figure's size in inches (panels are about
+#: 4 x 3.2 in, so a figure is legible printed at that size or shown at 100 %).
+STYLE = {"font.size": 10, "axes.labelsize": 10, "axes.titlesize": 10, "xtick.labelsize": 9,
+         "ytick.labelsize": 9, "legend.fontsize": 8, "legend.framealpha": 0.85,
+         "lines.linewidth": 1.3, "lines.markersize": 4.5, "axes.grid": True, "grid.alpha": 0.3,
+         "grid.linewidth": 0.6, "figure.dpi": 100, "savefig.dpi": FIG_DPI, "font.family": "DejaVu Sans"}
+plt.rcParams.update(STYLE)
+#: Size of one panel in inches.
+PANEL = (4.0, 3.2)
 
 
 class NotApplicable(UserError):
@@ -49,7 +68,15 @@ class NotApplicable(UserError):
 def _legend(ax):
     """A small legend, only when something in the axes is labelled."""
     if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=7)
+        ax.legend()
+
+
+def panel_label(ax, tag, title=None):
+    """The paper's panel tag ``(a)`` at the top left of ``ax``, with an optional title."""
+    ax.text(-0.02, 1.02, f"({tag})", transform=ax.transAxes, ha="right", va="bottom",
+            fontweight="bold", fontsize=11)
+    if title:
+        ax.set_title(title)
 
 
 def save(fig, out_dir, stem, header, rows) -> list[Path]:
@@ -57,8 +84,8 @@ def save(fig, out_dir, stem, header, rows) -> list[Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / f"{stem}.png", out / f"{stem}.pdf", out / f"{stem}.csv"]
-    fig.savefig(paths[0], dpi=120)
-    fig.savefig(paths[1])
+    fig.savefig(paths[0], dpi=FIG_DPI, bbox_inches="tight", pad_inches=0.05)
+    fig.savefig(paths[1], bbox_inches="tight", pad_inches=0.05)
     plt.close(fig)
     with open(paths[2], "w", newline="") as fh:
         wr = csv.writer(fh)
@@ -68,7 +95,7 @@ def save(fig, out_dir, stem, header, rows) -> list[Path]:
     return paths
 
 
-def _grid(n, ncols=4, size=(3.4, 2.8)):
+def _grid(n, ncols=4, size=PANEL):
     ncols = min(ncols, n)
     nrows = -(-n // ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(size[0] * ncols, size[1] * nrows), squeeze=False)
@@ -111,21 +138,16 @@ def plot_used_t(results, out_dir, stem="usedt", max_points=4000):
         ax.axvline(r.t0, color="k", ls="--", lw=0.8, label=f"transient end ({r.t0_source})")
         ax.set_xlabel(r"$t / t_s$")
         ax.set_ylabel(Y_USED)
-        ax.set_title(f"{r.family}, $\\phi$ = {r.phi:.3g} ({r.n_runs} runs)", fontsize=9)
+        ax.set_title(f"{r.family}, $\\phi$ = {r.phi:.3g} ({r.n_runs} runs)")
         _legend(ax)
     fig.tight_layout()
     return save(fig, out_dir, stem, ["case", "group", "t/t_s", "U_sed/U0", "stderr"], rows)
 
 
-def plot_used_phi(results, out_dir, stem="usedphi", group="all"):
-    """U_sed/U0 vs phi per family with the Batchelor, Richardson-Zaki and Hayakawa-Ichiki curves."""
-    sw = sweep_table(results, group)
-    if not sw:
-        raise NotApplicable("no periodic runs for a phi sweep")
-    fig, ax = plt.subplots(figsize=(5.0, 4.0))
+def _used_phi_axes(ax, sw, rows):
+    """U_sed/U0 vs phi per family with its Richardson-Zaki fit, Batchelor and Hayakawa-Ichiki."""
     pmax = max(d["phi"].max() for d in sw.values())
     p = np.linspace(0.0, max(pmax * 1.1, 0.05), 200)
-    rows = []
     for fam, d in sw.items():
         eb = ax.errorbar(d["phi"], d["U_sed"], yerr=_err(d["U_sed_se"]), fmt="o-", ms=4, capsize=2,
                          label=f"{fam}")
@@ -143,6 +165,16 @@ def plot_used_phi(results, out_dir, stem="usedphi", group="all"):
     ax.set_ylabel(Y_USED)
     ax.set_ylim(bottom=0)
     _legend(ax)
+
+
+def plot_used_phi(results, out_dir, stem="usedphi", group="all"):
+    """U_sed/U0 vs phi per family with the Batchelor, Richardson-Zaki and Hayakawa-Ichiki curves."""
+    sw = sweep_table(results, group)
+    if not sw:
+        raise NotApplicable("no periodic runs for a phi sweep")
+    fig, ax = plt.subplots(figsize=(5.0, 4.0))
+    rows = []
+    _used_phi_axes(ax, sw, rows)
     fig.tight_layout()
     return save(fig, out_dir, stem, ["family", "phi", "U_sed/U0", "stderr", "n_RZ", "n_RZ_stderr",
                                      "richardson_zaki", "batchelor", "hayakawa_ichiki"], rows)
@@ -185,17 +217,17 @@ def plot_sigma(results, out_dir, stem="sigma", group="all"):
     return save(fig, out_dir, stem, SIGMA_HEADER, rows)
 
 
-def _pdf_panel(ax, rs, g_of, rows, fam):
+def _pdf_panel(ax, rs, g_of, rows, fam, label=lambda r: f"$\\phi$ = {r.phi:.3g}"):
     for r in rs:
         g = g_of(r)
         e = r.pdf_edges
         x = 0.5 * (e[1:] + e[:-1])
-        ax.plot(x, r.pdf[g], lw=1, label=f"$\\phi$ = {r.phi:.3g}")
+        ax.plot(x, r.pdf[g], lw=1, label=label(r))
         rows.extend(("pdf", fam, r.phi, xi, yi, si) for xi, yi, si in zip(x, r.pdf[g], r.pdf_se[g]))
     ax.axvline(0.0, color="k", lw=0.6)
     ax.set_xlabel(r"$U_i / U_\mathrm{sed}$ (along gravity; < 0: moving up)")
-    ax.set_ylabel("PDF")
-    ax.set_title(fam, fontsize=9)
+    ax.set_ylabel(r"PDF (per unit of $U_i / U_\mathrm{sed}$)")
+    ax.set_title(fam)
     _legend(ax)
 
 
@@ -226,6 +258,18 @@ def plot_pdf(results, out_dir, stem="pdf", group="all"):
     return save(fig, out_dir, stem, PDF_HEADER, rows)
 
 
+def _rdf_axes(ax, rs, rows, fam, label=lambda r: f"$\\phi$ = {r.phi:.3g}"):
+    for r in rs:
+        e = r.rdf["r_edges"]
+        x = 0.5 * (e[1:] + e[:-1])
+        ax.plot(x, r.rdf["g"][0], lw=1, label=label(r))
+        rows.extend((fam, r.phi, xi, gi, si) for xi, gi, si in zip(x, r.rdf["g"][0], r.rdf["g_se"][0]))
+    ax.axhline(1.0, color="k", lw=0.6, ls=":")
+    ax.set_xlabel(r"$r / R$")
+    ax.set_ylabel(Y_GR)
+    _legend(ax)
+
+
 def plot_rdf(results, out_dir, stem="rdf"):
     """g(r) of all bodies, one panel per family, one curve per phi."""
     fams = _families([r for r in results if r.rdf is not None])
@@ -234,16 +278,8 @@ def plot_rdf(results, out_dir, stem="rdf"):
     fig, axes = _grid(len(fams), ncols=len(fams), size=(4.4, 3.4))
     rows = []
     for ax, (fam, rs) in zip(axes, fams.items()):
-        for r in rs:
-            e = r.rdf["r_edges"]
-            x = 0.5 * (e[1:] + e[:-1])
-            ax.plot(x, r.rdf["g"][0], lw=1, label=f"$\\phi$ = {r.phi:.3g}")
-            rows.extend((fam, r.phi, xi, gi, si) for xi, gi, si in zip(x, r.rdf["g"][0], r.rdf["g_se"][0]))
-        ax.axhline(1.0, color="k", lw=0.6, ls=":")
-        ax.set_xlabel(r"$r / R$")
-        ax.set_ylabel(r"$g(r)$")
-        ax.set_title(fam, fontsize=9)
-        _legend(ax)
+        _rdf_axes(ax, rs, rows, fam)
+        ax.set_title(fam)
     fig.tight_layout()
     return save(fig, out_dir, stem, ["family", "phi", "r/R", "g", "stderr"], rows)
 
@@ -271,7 +307,7 @@ def plot_gzr(results, out_dir, stem="gzr"):
             ax.set_aspect("equal")
             ax.set_xlabel(r"$r / R$ (horizontal)")
             ax.set_ylabel(r"$z / R$ (vertical)")
-            ax.set_title(f"{fam}, $\\phi$ = {r.phi:.3g}", fontsize=9)
+            ax.set_title(f"{fam}, $\\phi$ = {r.phi:.3g}")
             rc, zc = 0.5 * (re_[1:] + re_[:-1]), 0.5 * (ze[1:] + ze[:-1])
             for a, z in enumerate(zc):
                 rows.extend((fam, r.phi, z, x, r.rdf["gzr"][a, b], r.rdf["gzr_se"][a, b])
@@ -378,8 +414,8 @@ def plot_bidisperse(results, out_dir, stem="bidisperse"):
                             for xi, gi, si in zip(x, r.rdf["g"][g], r.rdf["g_se"][g]))
             ax.axhline(1.0, color="k", lw=0.6, ls=":")
             ax.set_xlabel(r"$r / R$")
-            ax.set_ylabel(r"$g(r)$")
-            ax.set_title(f"{r.family}, $\\phi$ = {r.phi:.3g}", fontsize=9)
+            ax.set_ylabel(Y_GR)
+            ax.set_title(f"{r.family}, $\\phi$ = {r.phi:.3g}")
             _legend(ax)
         fig.tight_layout()
         paths += save(fig, out_dir, f"{stem}_rdf", ["family", "phi", "pairs within", "r/R", "g", "stderr"], rows)
@@ -454,7 +490,7 @@ def plot_domain_size(results, out_dir, stem="domainsize"):
         ax.set_xscale("log")
         ax.set_xlabel("number of bodies $M$")
         ax.set_ylabel(Y_USED)
-        ax.set_title(f"{'+'.join(species)}, $\\phi$ = {phi:.3g}", fontsize=9)
+        ax.set_title(f"{'+'.join(species)}, $\\phi$ = {phi:.3g}")
         _legend(ax)
         rows.extend(("+".join(species), phi, int(m), u, e, icpt) for m, u, e in zip(M, U, E))
     fig.tight_layout()
@@ -462,7 +498,60 @@ def plot_domain_size(results, out_dir, stem="domainsize"):
                                      "U_inf (fit in M^-1/3)"], rows)
 
 
+def _case_label(r):
+    return f"{r.family}, $\\phi$ = {r.phi:.3g}"
+
+
+def plot_overview(results, out_dir, stem="overview"):
+    """One page of a run or campaign in the layout of the paper's figures 4-8, panels (a)-(h):
+    U_sed(t)/U0, U_sed/U0 vs phi (with Richardson-Zaki, Batchelor, Hayakawa-Ichiki), the PDF of
+    U_z/U_sed, g(r), sigma_par, sigma_perp, Gamma and N_Uz vs phi.  A panel without data for
+    these runs (free space: no phi sweep, no g(r)) says so.  The CSV is the per-case table."""
+    if not results:
+        raise NotApplicable("no runs")
+    fig, axes = plt.subplots(2, 4, figsize=(4 * PANEL[0], 2 * PANEL[1] + 0.5))
+    ax = axes.ravel()
+    for r in results:                                           # (a) U_sed(t), whole suspension
+        line, = ax[0].plot(r.t, r.used_t[:, 0], lw=1.0, label=_case_label(r))
+        ax[0].axhline(r.stats["U_sed"][0], color=line.get_color(), ls=":", lw=0.8)
+    ax[0].set_xlabel(r"$t / t_s$")
+    ax[0].set_ylabel(Y_USED)
+    _legend(ax[0])
+    sw = sweep_table(results, "all")
+    periodic = [r for r in results if r.L > 0 and "all" in r.groups]
+    rdf = [r for r in results if r.rdf is not None]
+    scratch = []
+    if sw:
+        _used_phi_axes(ax[1], sw, scratch)                      # (b)
+        _sigma_axes(ax[4:7], sw, scratch)                       # (e), (f), (g)
+        _nuz_panel(ax[7], sw, scratch)                          # (h)
+    for fam, rs in _families(periodic).items():                 # (c)
+        _pdf_panel(ax[2], rs, lambda r: 0, scratch, fam, label=_case_label)
+    ax[2].set_title("")
+    for fam, rs in _families(rdf).items():                      # (d)
+        _rdf_axes(ax[3], rs, scratch, fam, label=_case_label)
+    for a, what, ok in ((ax[1], "a phi sweep", sw), (ax[2], "the PDF", periodic),
+                        (ax[3], "g(r)", rdf), (ax[4], "a phi sweep", sw), (ax[5], "a phi sweep", sw),
+                        (ax[6], "a phi sweep", sw), (ax[7], "a phi sweep", sw)):
+        if not ok:
+            a.set_axis_off()
+            a.text(0.5, 0.5, f"{what} needs runs\nin a periodic box", ha="center", va="center",
+                   transform=a.transAxes)
+    titles = ("settling velocity", "hindered settling", "vertical velocity PDF", "microstructure",
+              "fluctuations along gravity", "fluctuations across gravity", "anisotropy",
+              "bodies moving up")
+    for a, tag, title in zip(ax, "abcdefgh", titles):
+        panel_label(a, tag, title)
+    fig.tight_layout()
+    names = obs.STAT_NAMES
+    rows = [(r.case, r.family, r.phi, r.n_runs, *[x for k in names for x in (r.stats[k][0], r.stats_se[k][0])])
+            for r in results]
+    return save(fig, out_dir, stem, ["case", "family", "phi", "n_runs"]
+                + [x for k in names for x in (k, k + "_stderr")], rows)
+
+
 FIGURES = {
+    "overview": plot_overview,
     "pairs": plot_pairs,
     "domainsize": plot_domain_size,
     "usedt": plot_used_t,

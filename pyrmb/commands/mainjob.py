@@ -1,7 +1,8 @@
 """The README's main job: a small periodic sedimentation run (runs/demo.opts) and its plots.
 
-Output in -rmb_output (default out/demo): trajectory.h5, checkpoint.h5, trajectory.xdmf and the
-analysis (tables and figures).  An existing demo output folder is replaced.
+Output in -rmb_output (default out/demo): trajectory.h5, checkpoint.h5, the ParaView files
+(trajectory.xdmf, trajectory_shapes.vtm, trajectory_box.xdmf) and the analysis (tables, figures,
+the overview page and a snapshot of the last frame).  An existing demo output folder is replaced.
 """
 import os
 import shutil
@@ -33,5 +34,6 @@ def main(app):
         from ..analysis import cli
         print(f"# analysis of {out}", flush=True)
         cli.main_analyze([out, "-o", os.path.join(out, "analysis")])
-        cli.main_plot([out, "-o", os.path.join(out, "analysis")])
+        # the paper's figures, the overview page and a picture of the last frame
+        cli.main_plot([out, "-o", os.path.join(out, "analysis"), "--figure", "all", "--figure", "snapshot"])
     return 0
