@@ -301,6 +301,7 @@ def plot_gzr(results, out_dir, stem="gzr"):
             r = rs[j]
             re_, ze = r.rdf["gzr_r_edges"], r.rdf["gzr_z_edges"]
             vmax = max(2.0, float(np.nanpercentile(r.rdf["gzr"], 99.5)))
+            ax.grid(False)
             im = ax.pcolormesh(re_, ze, r.rdf["gzr"], cmap="viridis", shading="flat", vmin=0.0, vmax=vmax,
                                rasterized=True)
             fig.colorbar(im, ax=ax, label=r"$g(z, r)$")

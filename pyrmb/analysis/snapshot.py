@@ -199,6 +199,7 @@ def plot_snapshots(runs, out_dir, frames=(-1,), stem="snapshot"):
                                      gridspec_kw=dict(width_ratios=(1.15, 1.0)))
             for ax, (name, view), tag in zip(axes, VIEWS.items(), "ab"):
                 draw_bodies(ax, q, theta, u_z, tr.species, surfaces, tr.L, view, norm, cmap)
+                ax.grid(False)
                 if view.xlabel:
                     ax.set_xlabel(view.xlabel)
                     ax.set_ylabel(view.ylabel)
