@@ -26,12 +26,12 @@ SCENE = os.path.join(ROOT, "pyrmb", "paraview_scene.py")
 
 
 def pvpython(*args, timeout=180):
-    """Run ``xvfb-run -a pvpython ARGS``; one retry when the X server was not up in time."""
+    """Run ``xvfb-run -a pvpython ARGS``; two retries when the X server was not up in time (seen under load)."""
     for tool in ("pvpython", "xvfb-run"):
         if shutil.which(tool) is None:
             pytest.fail(f"{tool} not found: ./rmb.sh slow installs the Debian packages paraview and xvfb")
     cmd = ["xvfb-run", "-a", "-s", "-screen 0 1920x1200x24", "pvpython", *map(str, args)]
-    for attempt in range(2):
+    for attempt in range(3):
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
         if p.returncode == 0 or "bad X server connection" not in p.stdout + p.stderr:
             break
