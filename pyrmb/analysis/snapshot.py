@@ -13,7 +13,6 @@ Output per frame k: ``snapshot_<run>_<k>.png``/``.pdf`` and a ``.csv`` of the dr
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 
@@ -58,9 +57,8 @@ def view_basis(view: View):
     return e1, e2, d
 
 
-def _padded(faces):
-    """Faces as an (f, kmax) index array, short faces padded with their last vertex."""
-    k = max(len(f) for f in faces)
+def _padded(faces, k):
+    """Faces as an (f, k) index array, short faces padded with their last vertex."""
     return np.array([np.concatenate([f, np.repeat(f[-1], k - len(f))]) for f in faces])
 
 
@@ -80,8 +78,7 @@ def project_bodies(q, theta, species, surfaces, view: View):
         b = np.flatnonzero(species == s_idx)
         if b.size == 0:
             continue
-        F = _padded(surf.faces)
-        F = np.concatenate([F, np.repeat(F[:, -1:], kmax - F.shape[1], axis=1)], axis=1)
+        F = _padded(surf.faces, kmax)
         W = q[b, None, :] + np.einsum("bij,nj->bni", R[b], surf.vertices)   # (B, n, 3)
         N = np.einsum("bij,fj->bfi", R[b], surf.normals)                   # (B, f, 3)
         faces_w = W[:, F]                                                  # (B, f, k, 3)
