@@ -119,7 +119,7 @@ def test_main_job_on_a_real_short_run(tmp_path):
     for name in ("trajectory.h5", "trajectory.xdmf", "checkpoint.h5"):
         assert (out / name).exists()
     ana = out / "analysis"
-    for fig in ("usedt", "usedphi", "sigma", "pdf", "rdf", "gzr"):
+    for fig in ("overview", "usedt", "usedphi", "sigma", "pdf", "rdf", "gzr", "snapshot_demo_6"):
         for ext in ("png", "pdf", "csv"):
             assert (ana / f"{fig}.{ext}").stat().st_size > 0, f"{fig}.{ext}"
     assert (ana / "summary.csv").exists()

@@ -136,3 +136,24 @@ def test_bodies_drawn_inside_the_box_even_when_stored_outside(tmp_path):
     assert main_plot([str(tmp_path), "-o", str(tmp_path / "f"), "--figure", "snapshot"]) == 0
     rows = (tmp_path / "f" / f"snapshot_{tmp_path.name}_0.csv").read_text().splitlines()
     assert float(rows[1].split(",")[2]) == pytest.approx(1.0)
+
+
+def test_surfaces_are_the_bodies():
+    """cube125 -> a cube of side h = (4 pi/3)^(1/3) with 6 square faces; sphere42 -> a closed
+    polyhedron of volume 4 pi/3 whose vertices lie on one sphere; the .vtp files ParaView reads
+    hold those points and faces."""
+    import xml.etree.ElementTree as ET
+    from pyrmb.surfaces import vtp_text
+    cube, sphere = (body_surface(s["r_ref"], s["volume"]) for s in shape_records(("cube125", "sphere42")))
+    assert len(cube.faces) == 6 and all(len(f) == 4 for f in cube.faces) and cube.faceted
+    assert np.allclose(np.abs(cube.vertices), CUBE_SIDE / 2, atol=1e-12)
+    assert sphere.volume == pytest.approx(4 * math.pi / 3, rel=1e-12) and not sphere.faceted
+    r = np.linalg.norm(sphere.vertices, axis=1)
+    assert np.ptp(r) < 1e-12 * r.mean()
+    for surf in (cube, sphere):                 # outward normals: centroid . n > 0 on every face
+        assert all(surf.vertices[f].mean(axis=0) @ n > 0 for f, n in zip(surf.faces, surf.normals))
+        piece = ET.fromstring(vtp_text(surf)).find("PolyData/Piece")
+        assert int(piece.get("NumberOfPoints")) == len(surf.vertices)
+        assert int(piece.get("NumberOfPolys")) == len(surf.faces)
+        pts = np.array(piece.find("Points/DataArray").text.split(), float).reshape(-1, 3)
+        assert np.allclose(pts, surf.vertices, rtol=1e-9, atol=1e-12)
