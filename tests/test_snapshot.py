@@ -68,6 +68,8 @@ def test_snapshot_of_a_short_run_via_plot(tmp_path, capsys):
     assert main_plot([str(tmp_path / "run"), "-o", str(tmp_path / "fig"), "--figure", "snapshot",
                       "--frame", "3"]) == 2
     assert "--frame 3: the run has 3 frames" in capsys.readouterr().err
+    assert main_plot([str(tmp_path / "run"), "-o", str(tmp_path / "fig"), "--figure", "usedt", "--frame", "1"]) == 2
+    assert "for --figure snapshot only" in capsys.readouterr().err
 
 
 def test_frame_indices():

@@ -191,6 +191,8 @@ def main_plot(argv=None) -> int:
     bad = [n for n in names if n not in FIGURES and n != "snapshot"]
     if bad:
         return _fail(prog, f"unknown figure {', '.join(bad)}; choose from {', '.join(FIGURES)}, snapshot, all")
+    if a.frame is not None and "snapshot" not in names:
+        return _fail(prog, f"--frame {a.frame[0]}: frames are chosen for --figure snapshot only")
     explicit = a.figure is not None and "all" not in a.figure
     try:
         results = _run_analysis(a) if set(names) != {"snapshot"} else []
