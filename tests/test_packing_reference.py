@@ -1,4 +1,4 @@
-"""The packing package reproduces, bit for bit, the single-module pyrmb/packing.py it was split from.
+"""The package pyrmb/packing/ reproduces, bit for bit, the single module pyrmb/packing.py.
 
 Splitting pyrmb/packing.py into the package pyrmb/packing/ moved code without changing it, so a
 seed must still give exactly the same configuration: the same numpy random stream consumed in the
@@ -63,8 +63,8 @@ def record(p):
     return {"q": np.ascontiguousarray(p.q, dtype="<f8").tobytes().hex(),
             "theta": np.ascontiguousarray(p.theta, dtype="<f8").tobytes().hex(),
             "species": np.ascontiguousarray(p.species, dtype="<i8").tobytes().hex(),
-            "start": p.start, "sweeps": int(p.sweeps), "compression_sweeps": int(p.compression_sweeps),
-            "seed": int(p.seed), **{k: float(getattr(p, k)).hex() for k in SCALARS}}
+            "start": p.start, "sweeps": int(p.sweeps), "seed": int(p.seed),
+            "compression_sweeps": int(p.compression_sweeps), **{k: float(getattr(p, k)).hex() for k in SCALARS}}
 
 
 def digest(rec):

@@ -1,0 +1,90 @@
+"""Hard-particle geometry: the shapes, the box side of a volume fraction, the exact overlap check.
+
+A hard sphere has size = radius, a hard cube size = side (any orientation); overlaps are tested
+with the minimum image in a periodic cube of side L (the kernels are in pyrmb.packing.kernels).
+"""
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import quaternion
+from ..shapes import CUBE_SIDE
+from .kernels import _KINDS, _overlap_pairs_brute
+
+__all__ = ["HardShape", "box_side", "overlaps", "particle_arrays", "cell_grid", "CUBE_SIDE"]
+
+
+@dataclass(frozen=True)
+class HardShape:
+    """A hard particle: kind 'sphere' (size = radius) or 'cube' (size = side)."""
+    kind: str
+    size: float
+
+    def __post_init__(self):
+        if self.kind not in _KINDS:
+            raise ValueError(f"HardShape kind {self.kind!r}: expected one of {sorted(_KINDS)}")
+        if not (self.size > 0 and math.isfinite(self.size)):
+            raise ValueError(f"HardShape size must be positive, got {self.size}")
+
+    @classmethod
+    def sphere(cls, radius=1.0):
+        return cls("sphere", float(radius))
+
+    @classmethod
+    def cube(cls, side=CUBE_SIDE):
+        return cls("cube", float(side))
+
+    @property
+    def volume(self):
+        return 4.0 * math.pi / 3.0 * self.size ** 3 if self.kind == "sphere" else self.size ** 3
+
+    @property
+    def circumradius(self):
+        return self.size if self.kind == "sphere" else 0.5 * math.sqrt(3.0) * self.size
+
+    @property
+    def inradius(self):
+        return self.size if self.kind == "sphere" else 0.5 * self.size
+
+    @property
+    def half(self):
+        """Radius for spheres, half-side for cubes (the kernels' size parameter)."""
+        return self.size if self.kind == "sphere" else 0.5 * self.size
+
+
+
+def box_side(shapes, counts, phi):
+    """L with sum(counts * V) / L^3 = phi."""
+    vol = sum(c * s.volume for s, c in zip(shapes, counts))
+    return (vol / phi) ** (1.0 / 3.0)
+
+
+def particle_arrays(shapes, species):
+    """Per-particle arrays of the kernels: kind (M,) int64, half (M,) radius or half-side, circ
+    (M,) circumradius, for species (M,) indices into the HardShapes `shapes`."""
+    kind = np.array([_KINDS[shapes[s].kind] for s in species], dtype=np.int64)
+    half = np.array([shapes[s].half for s in species], dtype=float)
+    circ = np.array([shapes[s].circumradius for s in species], dtype=float)
+    return kind, half, circ
+
+
+def cell_grid(L, circ, half, n):
+    """Cells per side (cell side >= the largest sum of circumradii) and a safe cell capacity."""
+    reach = 2.0 * float(np.max(circ))
+    nc = max(1, min(int(L / reach), int(round((4 * n + 27) ** (1.0 / 3.0)))))  # dilute: few cells
+    c = L / nc
+    rin = float(np.min(half))                 # inscribed-sphere radius (half-side for cubes)
+    cap = int((c + 2 * rin) ** 3 / (4.0 / 3.0 * math.pi * rin ** 3)) + 4
+    return nc, min(n, cap)
+
+
+def overlaps(q, theta, species, shapes, L):
+    """Exact all-pairs overlap check (minimum image): list of overlapping pairs (i, j), i < j.
+    Touching (zero gap) counts as overlap."""
+    species = np.asarray(species, dtype=np.int64)
+    kind, half, circ = particle_arrays(shapes, species)
+    R = np.ascontiguousarray(quaternion.rotation_matrix(np.asarray(theta, dtype=float)))
+    pairs, _ = _overlap_pairs_brute(np.ascontiguousarray(q, dtype=float), R, kind, half, circ,
+                                    float(L))
+    return [(int(i), int(j)) for i, j in pairs]
