@@ -1,0 +1,238 @@
+"""Solver experiments on one configuration: several solver presets, one mobility problem each.
+
+Every Case (a preset options file, extra mob_* options on top of it, the config of its mobility
+backend) is loaded under its own options prefix and solves the same mobility problem: one untimed
+warm-up solve, then `repeats` timed solves (0: a single solve, timed), each from a zero initial
+guess.  A row records the KSP and PC types (read from the KSP after set-up), the iterations, the
+true residual ||b - A x|| / ||b|| (with the MATNEST), the times, the velocities, and the error
+max_p |U_p - U_ref,p| / max_p |U_ref,p| over the 6-vectors (u, omega R) against the reference
+row (the smallest rtol; ties: the smallest Ewald tolerance).
+
+The time-step experiment (step > 0) moves the bodies along their velocities for the time in which
+the fastest moves `step` R (and turns by omega dt), then solves again from a zero guess and
+warm-started from the previous solution, each with a fresh preconditioner and with the
+preconditioner rotations of the previous configuration kept for bodies turned by at most
+reuse_tol.  Unused options under the prefixes are read back from PETSc (`options_left`).
+
+Library code: errors are plain exceptions carrying values (OptionsRejected); the command
+pyrmb.commands.tune reads the options and pyrmb.commands.tune_report formats the rows.
+"""
+import ctypes
+import dataclasses
+import math
+import time
+
+import numpy as np
+from petsc4py import PETSc
+
+from .layout import BodyLayout
+from .presets import insert_preset
+from .quaternion import normalise, product
+from .saddle import MobilityProblem, SolverError
+from .system import external_loads, make_backend
+
+__all__ = ["Case", "OptionsRejected", "tune_rows", "step_configuration", "options_left",
+           "true_residual", "pc_name"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """One row of the table: a preset file, extra mob_* options on top of it, the config of the
+    backend (Ewald tolerance)."""
+    label: str
+    path: str
+    options: tuple = ()          # ((key without 'mob_', value), ...)
+    config: object = None
+
+
+class OptionsRejected(ValueError):
+    """PETSc rejected the options of `case` (a Case) when its solver was set up; `ierr` is
+    PETSc's error code (PETSc prints its own message)."""
+
+    def __init__(self, case, ierr):
+        super().__init__(f"PETSc rejected the options of {case.label} (PETSc error {ierr})")
+        self.case = case
+        self.ierr = ierr
+
+
+# --------------------------------------------------------------------------- PETSc helpers
+def options_left(prefixes):
+    """[(name, value)] of the options under `prefixes` that PETSc never used, from
+    PetscOptionsLeftGet (the list -options_left prints); None if libpetsc cannot be reached."""
+    try:
+        with open("/proc/self/maps") as fh:
+            path = next(line.split()[-1] for line in fh if "libpetsc" in line and ".so" in line)
+        lib = ctypes.CDLL(path)
+        get, restore = lib.PetscOptionsLeftGet, lib.PetscOptionsLeftRestore
+    except (OSError, StopIteration, AttributeError):
+        return None
+    n = ctypes.c_int64() if np.dtype(PETSc.IntType).itemsize == 8 else ctypes.c_int32()
+    names, values = ctypes.POINTER(ctypes.c_char_p)(), ctypes.POINTER(ctypes.c_char_p)()
+    if get(None, ctypes.byref(n), ctypes.byref(names), ctypes.byref(values)) != 0:
+        return None
+    left = []
+    for i in range(n.value):
+        name = names[i].decode()
+        value = values[i].decode() if values[i] is not None else ""
+        if name.startswith(tuple(prefixes)):
+            left.append((name, value))
+    restore(None, ctypes.byref(n), ctypes.byref(names), ctypes.byref(values))
+    return left
+
+
+def true_residual(problem):
+    """||b - A x|| / ||b|| of the last solve, with the saddle MATNEST."""
+    r = problem.b.duplicate()
+    problem.nest.mult(problem.x, r)
+    r.aypx(-1.0, problem.b)
+    out = r.norm() / problem.b.norm()
+    r.destroy()
+    return out
+
+
+def pc_name(pc):
+    t = pc.getType()
+    if t == "python":
+        return f"python({type(pc.getPythonContext()).__name__})"
+    if t == "fieldsplit":
+        try:
+            fact = PETSc.Options(pc.getOptionsPrefix()).getString("pc_fieldsplit_schur_fact_type", "full")
+        except PETSc.Error:
+            fact = "?"
+        return f"fieldsplit(schur {fact})"
+    return t
+
+
+def _make_problem(layout, backend, case, prefix, mob_options, reuse_tol=0.0):
+    opts = PETSc.Options()
+    insert_preset(opts, case.path, prefix)
+    for key, value in case.options + mob_options:
+        opts.setValue(prefix + key, value)
+    try:
+        return MobilityProblem(layout, backend, prefix=prefix, pc_reuse_tol=reuse_tol)
+    except PETSc.Error as exc:
+        raise OptionsRejected(case, exc.ierr) from exc
+
+
+def _timed_solve(comm, problem, F, zero_guess, x0=None):
+    if x0 is not None:
+        for dst, src in zip(problem.split(problem.x), x0):
+            dst[:] = src
+    comm.Barrier()
+    t0 = time.perf_counter()
+    converged = True
+    try:
+        U = problem.solve(F, zero_guess=zero_guess)
+    except SolverError:
+        converged = False
+        U = problem.split(problem.x, readonly=True)[1].copy()
+    comm.Barrier()
+    return U, time.perf_counter() - t0, converged
+
+
+def step_configuration(q, theta, U, step, L):
+    """The configuration after a step in which the fastest body moves `step` (units of R):
+    q + u dt, exp(omega dt) theta; returns (q, theta, dt, max rotation angle)."""
+    speed = np.linalg.norm(U[:, :3], axis=1).max()
+    dt = step / speed if speed > 0 else 0.0
+    q2 = q + dt * U[:, :3]
+    if L > 0:
+        q2 = np.mod(q2, L)
+    rot = dt * U[:, 3:]
+    angle = np.linalg.norm(rot, axis=1)
+    axis = np.where(angle[:, None] > 0, rot / np.where(angle > 0, angle, 1.0)[:, None], [1.0, 0.0, 0.0])
+    dq = np.concatenate([np.cos(0.5 * angle)[:, None], np.sin(0.5 * angle)[:, None] * axis], axis=1)
+    return q2, normalise(product(dq, theta)), dt, float(angle.max())
+
+
+# --------------------------------------------------------------------------- the experiment
+def tune_rows(comm, conf, L, cases, repeats=3, step=0.0, mob_options=(), prefix_base="tune",
+              reuse_tol=math.inf):
+    """Run every Case on the configuration; returns (rows, prefixes).  Collective on comm.
+
+    Each row: preset, ksp_type, pc_type, rtol, ewald_tol, iterations, converged, true_residual,
+    ms_per_solve, ms_per_solve_min, ms_per_iteration, U (global (M, 6) list), and with step > 0
+    the step_* keys (iterations and ms of the four time-step variants) and step_angle; the
+    "reuse" variants keep the preconditioner rotations of bodies turned by at most reuse_tol
+    (default: of all bodies).
+    """
+    layout = BodyLayout(comm, conf.shapes, conf.species)
+    base = cases[0].config
+    F = layout.local(external_loads(base, conf.n_bodies, conf.loads))
+    q, theta = layout.local(conf.q), layout.local(conf.theta)
+    backends, rows, prefixes = {}, [], []
+    try:
+        for k, case in enumerate(cases):
+            c = case.config
+            key = (c.mobility, c.ewald_tol, c.ewald_xi)
+            if key not in backends:
+                backends[key] = make_backend(layout, c, L)
+            backend = backends[key]
+            prefix = f"{prefix_base}{k}_"
+            prefixes.append(prefix)
+            problem = _make_problem(layout, backend, case, prefix, mob_options)
+            problem.update(q, theta)
+            times = []
+            for i in range(repeats + 1):
+                U, dt, converged = _timed_solve(comm, problem, F, zero_guess=True)
+                if i > 0 or repeats == 0:
+                    times.append(dt)
+            its = int(problem.last["iterations"])
+            ms = 1e3 * float(np.mean(times))
+            row = {"preset": case.label, "path": case.path,
+                   "ksp_type": problem.ksp.getType(), "pc_type": pc_name(problem.ksp.getPC()),
+                   "rtol": float(problem.ksp.getTolerances()[0]),
+                   "ewald_tol": float(c.ewald_tol) if c.mobility == "periodic" else None,
+                   "iterations": its, "converged": converged,
+                   "true_residual": float(true_residual(problem)),
+                   "ms_per_solve": ms, "ms_per_solve_min": 1e3 * float(np.min(times)),
+                   "ms_per_iteration": ms / max(its, 1),
+                   "U": layout.allgather_bodies(U).tolist()}
+            if step > 0:
+                row.update(_step_experiment(comm, layout, backend, case, prefix, mob_options,
+                                            problem, q, theta, F, U, step, L, reuse_tol))
+            problem.destroy()
+            rows.append(row)
+    finally:
+        for b in backends.values():
+            if hasattr(b, "destroy"):
+                b.destroy()
+    _errors_against_reference(rows)
+    return rows, prefixes
+
+
+def _step_experiment(comm, layout, backend, case, prefix, mob_options, problem, q, theta, F, U, step, L,
+                     reuse_tol):
+    """Iterations and ms at the configuration one step on: zero guess / warm start, fresh /
+    reused preconditioner rotations."""
+    Ug = layout.allgather_bodies(U)
+    qg, thg = layout.allgather_bodies(q), layout.allgather_bodies(theta)
+    q2, th2, dt, angle = step_configuration(qg, thg, Ug, step, L)
+    q2, th2 = layout.local(q2), layout.local(th2)
+    x0 = [a.copy() for a in problem.split(problem.x, readonly=True)]
+    out = {"step_dt": dt, "step_angle": angle}
+    problem.update(q2, th2)                                  # fresh preconditioner
+    variants = [("", problem)]
+    reuse = _make_problem(layout, backend, case, prefix, mob_options, reuse_tol=reuse_tol)
+    reuse.update(q, theta)
+    reuse.update(q2, th2)                       # keeps the rotations of (q, theta) within reuse_tol
+    out["step_pc_refreshed"] = int(comm.allreduce(reuse.pc_refreshed))
+    variants.append(("_reuse", reuse))
+    for tag, prob in variants:
+        _, t, _ = _timed_solve(comm, prob, F, zero_guess=True)
+        out[f"step_its_zero{tag}"], out[f"step_ms_zero{tag}"] = int(prob.last["iterations"]), 1e3 * t
+        _, t, _ = _timed_solve(comm, prob, F, zero_guess=False, x0=x0)
+        out[f"step_its_warm{tag}"], out[f"step_ms_warm{tag}"] = int(prob.last["iterations"]), 1e3 * t
+    reuse.destroy()
+    return out
+
+
+def _errors_against_reference(rows):
+    ok = [r for r in rows if r["converged"]] or rows
+    ref = min(ok, key=lambda r: (r["rtol"], r["ewald_tol"] or 0.0))
+    Uref = np.array(ref["U"])
+    scale = np.linalg.norm(Uref, axis=1).max()
+    for r in rows:
+        r["reference"] = ref["preset"]
+        r["error"] = float(np.linalg.norm(np.array(r["U"]) - Uref, axis=1).max() / scale) if scale > 0 else 0.0
+
