@@ -54,6 +54,7 @@ setup_env() {
     export OMPI_MCA_rmaps_base_oversubscribe=1   # allow -n 3, -n 4 on the 2-core machines
     export OMPI_MCA_btl_vader_single_copy_mechanism=none
     export MPLBACKEND=Agg
+    export NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING=1   # no ANSI codes on stdout (colorama)
 }
 
 setup() { setup_debian; setup_venv; setup_env; }
