@@ -198,8 +198,14 @@ class MobilityProblem:
         return a.reshape(-1, 3), b.reshape(-1, 6)
 
     # ----------------------------------------------------------------- block inverses
-    def body_block_inverse(self, s, g, lam_out, U_out):
-        """Exact inverse of the per-body free-space saddle blocks (BodyBlockPC)."""
+    def body_block_inverse(self, s, g, lam_out, U_out, coarse=None):
+        """Exact inverse of the per-body free-space saddle blocks (BodyBlockPC).
+
+        coarse: optional collective callable F (m,6) -> dU (m,6) (lab frame), a body-level
+        correction U += coarse(-g) for the coupling of the net body loads F = -g
+        (CoarseBodyPC).  lambda keeps its body-block value: the rigid motion that the other
+        bodies' loads induce is an incident flow on the blobs of p, not a force density on p.
+        """
         self.event_pc.begin()
         s = s.reshape(-1, 3)
         g = g.reshape(-1, 6)
@@ -216,6 +222,8 @@ class MobilityProblem:
             lb = lt + Ub @ f["W"].T                                      # M^-1 (s' + K U')
             lam_out[blob_index] = np.einsum("bij,bnj->bni", R, lb.reshape(len(bodies), -1, 3))
             U_out[bodies] = np.einsum("bij,bkj->bki", R, Ub.reshape(-1, 2, 3)).reshape(-1, 6)
+        if coarse is not None:
+            U_out += coarse(-g)
         self.event_pc.end()
 
     def mobility_block_inverse(self, s, lam_out):

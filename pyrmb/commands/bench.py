@@ -1,7 +1,8 @@
 """python -m pyrmb bench solve|mobility|all: benchmarks that print figures.
 
   bench solve      free-space products and solves under every solvers/*.opts preset
-  bench step       seconds per rk2a step (update, forces, solve, I/O) of periodic sedimentation
+  bench step       ms per rk2a step of runs/spheres.opts and runs/cubes.opts at phi 0.1, 0.4
+                   (--cases sphere0.1,cube0.4 --steps N --warmup N)
   bench mobility   periodic (spectral Ewald) products: parameters, cost split, scaling in N
                    (extra flags after the word: --max-blobs N --layout distributed|replicated)
 """
@@ -40,7 +41,7 @@ def _solve(app, extra):
 
 def _step(app, extra):
     from . import bench_step
-    return bench_step.main(app)
+    return bench_step.main(app, extra)
 
 
 def _mobility(app, extra):

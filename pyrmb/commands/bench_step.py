@@ -1,85 +1,178 @@
-"""bench step: seconds per rk2a time step of periodic sedimentation, with its parts.
+"""bench step: milliseconds per rk2a time step of the production runs, with its parts.
 
-125 spheres and 125 cubes at phi = 0.1 and 0.4, Ewald tolerance 1e-4 and 1e-6, MC initial
-states.  A step is two RHS evaluations (rk2a): configuration update (blobs, K, Ewald set-up),
-forces (gravity + steric), mobility solve (warm-started), plus the I/O of one frame.
+The cases are exactly the run definitions ``runs/spheres.opts`` and ``runs/cubes.opts`` (their
+-rmb_* values and their -mob_* solver options, e.g. -mob_ksp_rtol 1e-5) at phi = 0.1 and 0.4,
+MC initial states (seed 1), dt = -rmb_dt t_s.  A step is the rk2a (Heun) step of ``run``: two
+RHS evaluations, each a configuration update, forces (gravity + steric) and a warm-started
+mobility solve.  The first ``--warmup`` steps (default 10: numba, FFTW plans, the warm start
+settling) are untimed; the next ``--steps`` (default 5) are timed.
+
+Printed per case (times are the maximum over ranks): ms/step, its split into update / forces /
+solve (pc: its preconditioner part), products (mobility applications) per solve, GMRES iterations per solve, the backend's
+ms per step in each phase (real space, spreading, FFT, k-scaling, interpolation, communication;
+they include the backend's share of the update) and the peak resident memory of every rank
+(resource.getrusage ru_maxrss).  Options after the word: ``--cases sphere0.1,cube0.4``
+(default all four), ``--steps N``, ``--warmup N``.  Command-line -mob_* options override the
+run files' (so ``-options_file solvers/X.opts`` compares presets).
+
+The module imports pyrmb absolutely and needs only MobilityProblem.update/solve/last,
+Sedimentation.forces and the backend's timings(), so the same driver also times older trees.
 """
+import argparse
+import dataclasses
 import os
-import tempfile
 import time
 
 import numpy as np
+from mpi4py import MPI
+from petsc4py import PETSc
 
-from ..dynamics import Sedimentation, pack_state
-from ..system import external_loads
-from .. import trajio
-from .bench import PERIODIC_CASES, peak_memory_mb, periodic_case
+from pyrmb import quaternion as quat
+from pyrmb.commands.bench import peak_memory_mb
+from pyrmb.dynamics import Sedimentation, pack_state, unpack_state
+from pyrmb.errors import UserError
+from pyrmb.options import _BY_NAME, _parse
+from pyrmb.system import external_loads, isolated_velocity, make_problem
 
-TOLERANCES = (1e-4, 1e-6)
-STEPS = 3
-#: Time step in code units: about 0.05 t_s, since t_s = R/U0 is about 20 for f = 1, eta = 1.
-DT_SIM = 1.0
+#: (label, run file, phi) of the benchmark cases (issue 9).
+CASES = (("sphere0.1", "spheres.opts", 0.1), ("sphere0.4", "spheres.opts", 0.4),
+         ("cube0.1", "cubes.opts", 0.1), ("cube0.4", "cubes.opts", 0.4))
+WARMUP = 10
+STEPS = 5
+PHASES = ("real", "spread", "fft", "scale", "interp", "comm")
+#: Run-file options that do not change a step (output, length of the run).
+IGNORED = ("t_end", "steps", "frame_every", "checkpoint_every", "output", "progress_every")
 
 
-def main(app):
-    app.say(f"# bench step: periodic RPY, rk2a (2 solves/step), {STEPS} timed steps after one warm-up, "
-            f"{app.size} rank(s), mobility KSP rtol from -mob_ksp_rtol (default 1e-6)")
-    app.say(f"  {'bodies':<13s} {'phi':>4s} {'tol':>6s} {'s/step':>7s} {'update':>7s} {'forces':>7s} "
-            f"{'solve':>7s} {'I/O':>7s} {'its/solve':>9s}")
-    with tempfile.TemporaryDirectory(prefix="pyrmb_bench_") as scratch:
-        for k, (shapes, phi) in enumerate(PERIODIC_CASES):
-            for tol in TOLERANCES:
-                path = os.path.join(scratch, f"case{k}_{tol:g}.h5")
-                parts, its = _time_steps(app, shapes, phi, tol, path)
-                app.say(f"  {shapes:<13s} {phi:4.2f} {tol:6.0e} {parts.sum():7.3f} {parts[0]:7.3f} "
-                        f"{parts[1]:7.3f} {parts[2]:7.3f} {parts[3]:7.3f} {its:9.1f}")
-    app.say(f"# peak memory (sum over ranks): {app.comm.allreduce(peak_memory_mb()):.0f} MB")
+def runs_dir():
+    """runs/ of the source tree this pyrmb is imported from."""
+    import pyrmb
+    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(pyrmb.__file__))), "runs")
+
+
+def read_run_file(path):
+    """(rmb values {name: value}, mob options {key: raw}) of a run definition .opts file."""
+    rmb, mob = {}, {}
+    with open(path) as fh:
+        for line in fh:
+            words = line.split("#", 1)[0].split()
+            if not words:
+                continue
+            key, raw = words[0].lstrip("-"), " ".join(words[1:])
+            if key.startswith("rmb_") and key[4:] not in IGNORED:
+                opt = _BY_NAME.get(key[4:])
+                if opt is None:
+                    raise UserError(f"{path}: unknown option -{key}")
+                rmb[key[4:]] = _parse(opt, raw)
+            elif key.startswith("mob_"):
+                mob[key] = raw
+    return rmb, mob
+
+
+def main(app, extra=()):
+    ap = argparse.ArgumentParser(prog="pyrmb bench step")
+    ap.add_argument("--cases", default=",".join(c[0] for c in CASES))
+    ap.add_argument("--steps", type=int, default=STEPS)
+    ap.add_argument("--warmup", type=int, default=WARMUP)
+    args = ap.parse_args(list(extra))
+    chosen = args.cases.split(",")
+    unknown = [c for c in chosen if c not in [k[0] for k in CASES]]
+    if unknown:
+        raise UserError(f"bench step --cases {args.cases}: unknown {unknown}; "
+                        f"choose from {', '.join(k[0] for k in CASES)}")
+    opts = PETSc.Options()
+    app.say(f"# bench step: runs/*.opts settings, rk2a (2 solves/step), {args.steps} timed steps "
+            f"after {args.warmup}, {app.size} rank(s), warm-started solves; times max over ranks")
+    app.say(f"  {'case':<10s} {'ms/step':>8s} {'update':>7s} {'forces':>7s} {'solve':>7s} "
+            f"{'pc':>6s} {'prod/sol':>8s} {'its/sol':>7s} | " + " ".join(f"{p:>6s}" for p in PHASES)
+            + " | peak MB per rank")
+    for label, fname, phi in CASES:
+        if label not in chosen:
+            continue
+        rmb, mob = read_run_file(os.path.join(runs_dir(), fname))
+        added = [k for k in mob if not opts.hasName(k)]
+        for k in added:
+            opts.setValue(k, mob[k])
+        try:
+            r = time_case(app, dataclasses.replace(app.config, **rmb, phi=phi, L=0.0, config="",
+                                                   seed=1), args.warmup, args.steps)
+        finally:
+            for k in added:
+                opts.delValue(k)
+        peaks = app.comm.allgather(peak_memory_mb())
+        app.say(f"  {label:<10s} {r['ms']:8.1f} {r['update']:7.1f} {r['forces']:7.1f} "
+                f"{r['solve']:7.1f} {r['pc']:6.1f} {r['products']:8.2f} {r['its']:7.2f} | "
+                + " ".join(f"{r['phase'][p]:6.1f}" for p in PHASES)
+                + " | " + " ".join(f"{m:.0f}" for m in peaks))
     return 0
 
 
-def _time_steps(app, shapes, phi, tol, path):
-    """Mean seconds per step (update, forces, solve, I/O) and GMRES iterations per solve."""
-    c, conf, L, problem = periodic_case(app, shapes, phi, tol)
+def _rk2a_step(sed, y, dt, clock):
+    """One Heun step y -> y + dt/2 (f(y) + f(y + dt f(y))), timing update/forces/solve."""
+    k = []
+    ys = y
+    for stage in range(2):
+        q, theta = unpack_state(ys)
+        t0 = time.perf_counter()
+        sed.problem.update(q, theta)
+        t1 = time.perf_counter()
+        F = sed.forces(q)
+        t2 = time.perf_counter()
+        U = sed.problem.solve(F)
+        t3 = time.perf_counter()
+        clock[:3] += (t1 - t0, t2 - t1, t3 - t2)
+        clock[3] += sed.problem.last["products"]
+        clock[4] += sed.problem.last["iterations"]
+        omega = np.concatenate([np.zeros((len(U), 1)), U[:, 3:]], axis=1)
+        k.append(np.concatenate([U[:, :3], 0.5 * quat.product(omega, theta)], axis=1).ravel())
+        ys = y + dt * k[0]
+    y = y + 0.5 * dt * (k[0] + k[1])
+    yy = y.reshape(-1, 7)
+    yy[:, 3:] = quat.normalise(yy[:, 3:])
+    yy[:, :3] = np.mod(yy[:, :3], sed.L)
+    return y
+
+
+def _time_preconditioner(problem, clock):
+    """Accumulate the seconds of the problem's block inverses (the preconditioner) in clock[5]."""
+    for name in ("body_block_inverse", "mobility_block_inverse"):
+        inner = getattr(problem, name)
+
+        def timed(*a, _inner=inner, **kw):
+            t0 = time.perf_counter()
+            out = _inner(*a, **kw)
+            clock[5] += time.perf_counter() - t0
+            return out
+        setattr(problem, name, timed)
+
+
+def time_case(app, c, warmup, steps):
+    """ms per step and its parts, products and iterations per solve, backend phases per step."""
+    from pyrmb.initial import initial_configuration
+    conf, L, _ = initial_configuration(c)
+    U0 = -isolated_velocity(c, conf.shapes[0], L)[0][2]
+    dt = c.dt / U0                                   # dt t_s, t_s = R/U0 with R = 1
+    problem = make_problem(app.comm, c, conf.shapes, conf.species, L)
     lay = problem.layout
     sed = Sedimentation(problem, lay.local(external_loads(c, conf.n_bodies)), L, c.psi0, c.steric_b)
-    writer = _frame_writer(app, path, conf.n_bodies)
     y = pack_state(lay.local(conf.q), lay.local(conf.theta))
-    parts = np.zeros(4)
-    its = 0
-    for k in range(STEPS + 1):              # step 0 is the warm-up (numba, FFTW plans)
-        tk = np.zeros(4)
-        for stage in range(2):
-            t0 = time.perf_counter()
-            q, theta = y.reshape(-1, 7)[:, :3], y.reshape(-1, 7)[:, 3:]
-            problem.update(q, theta)
-            t1 = time.perf_counter()
-            F = sed.forces(q)
-            t2 = time.perf_counter()
-            U = problem.solve(F)
-            t3 = time.perf_counter()
-            tk[:3] += (t1 - t0, t2 - t1, t3 - t2)
-            if k > 0:
-                its += problem.last["iterations"]
-            y = y + 0.5 * DT_SIM * np.concatenate([U[:, :3], np.zeros((len(U), 4))], axis=1).ravel()
-        t0 = time.perf_counter()
-        state, Ug = lay.allgather_bodies(y.reshape(-1, 7)), lay.allgather_bodies(U)
-        if writer is not None:
-            writer.append(k, 0.0, state[:, :3], state[:, 3:], Ug[:, :3], Ug[:, 3:], 0, 0.0)
-            writer.flush()
-        tk[3] = time.perf_counter() - t0
-        if k > 0:
-            parts += tk
-    if writer is not None:
-        writer.close()
+    clock = np.zeros(6)
+    _time_preconditioner(problem, clock)
+    for _ in range(warmup):
+        y = _rk2a_step(sed, y, dt, clock)
+    clock[:] = 0.0
+    problem.backend.timings(reset=True)
+    app.comm.Barrier()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        y = _rk2a_step(sed, y, dt, clock)
+    app.comm.Barrier()
+    wall = time.perf_counter() - t0
+    t = problem.backend.timings(reset=True)
     problem.destroy()
-    return parts / STEPS, its / (2 * STEPS)
+    mx = lambda v: app.comm.allreduce(v, op=MPI.MAX) * 1e3 / steps   # noqa: E731
+    return dict(ms=mx(wall), update=mx(clock[0]), forces=mx(clock[1]), solve=mx(clock[2]),
+                pc=mx(clock[5]),
+                products=clock[3] / (2 * steps), its=clock[4] / (2 * steps),
+                phase={p: mx(t[p]) for p in PHASES})
 
-
-def _frame_writer(app, path, n_bodies):
-    """A trajectory writer on rank 0 (None elsewhere) with placeholder attributes."""
-    if app.rank != 0:
-        return None
-    attrs = {k: 0 for k in trajio.REQUIRED_ATTRS}
-    attrs.update(code_version="bench", options="", ts_type="rk", mobility="periodic", case="bench")
-    shapes = [dict(name="body", a=1.0, volume=1.0, U0=1.0, U_St=1.0, r_ref=np.zeros((1, 3)))]
-    return trajio.TrajectoryWriter(path, attrs, shapes, np.zeros(n_bodies, dtype=int))

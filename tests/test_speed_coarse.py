@@ -1,0 +1,106 @@
+"""Coarse body-level preconditioner (issue 9): its dense body mobility and its solves."""
+import json
+import math
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from conftest import run_pyrmb
+from pyrmb.clusters import random_cluster
+from pyrmb.configuration import Configuration, write_text_configuration
+from pyrmb.options import read_config
+from pyrmb.periodic import PeriodicRPY
+from pyrmb.periodic.body_mobility import XI_RC, BodyEwald, free_rows
+from pyrmb.quaternion import random_unit
+from pyrmb.rpy import rpy_matrix
+from pyrmb.shapes import load_shape
+from pyrmb.system import make_problem
+
+RADII = [0.7, 1.1]
+
+
+def spheres(N=30, L=9.0, seed=3):
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-0.5 * L, 1.5 * L, (N, 3))          # any image: the sums wrap
+    s = rng.integers(0, 2, N)
+    return x, s, L
+
+
+def test_body_ewald_matches_the_spectral_ewald_backend():
+    # independent periodic RPY (PeriodicRPY at tol 1e-6) of the same spheres, k = 0 dropped in both;
+    # BodyEwald truncates both sums at exp(-XI_RC^2) relative
+    x, s, L = spheres()
+    C = BodyEwald(L, RADII).rows(x, np.arange(len(x)), s, x, s)
+    b = PeriodicRPY(MPI.COMM_SELF, L, RADII, tol=1e-6, n_blobs=len(x))
+    b.update(x, np.array(RADII)[s])
+    f = np.random.default_rng(5).standard_normal((len(x), 3))
+    u = b.apply(f).ravel()
+    b.destroy()
+    assert np.linalg.norm(C @ f.ravel() - u) / np.linalg.norm(u) < 4 * math.exp(-XI_RC ** 2)
+
+
+def test_body_ewald_rows_are_blocks_of_the_symmetric_matrix():
+    x, s, L = spheres()
+    be = BodyEwald(L, RADII)
+    full = be.rows(x, np.arange(len(x)), s, x, s)
+    part = be.rows(x[7:19], np.arange(7, 19), s[7:19], x, s)       # what a rank builds
+    assert np.array_equal(part, full[21:57])
+    assert np.abs(full - full.T).max() < 1e-14 * np.abs(full).max()
+    assert np.linalg.eigvalsh(full).min() > 0.0
+
+
+def test_free_rows_equal_the_dense_rpy_matrix():
+    x, s, _ = spheres(N=12, L=4.0)          # overlapping spheres included
+    a = np.array(RADII)[s]
+    ref = rpy_matrix(x, a)
+    assert np.abs(free_rows(x, np.arange(12), a, x, a) - ref).max() < 1e-14 * np.abs(ref).max()
+
+
+def _solve(mobility, pc, L=0.0, rtol=1e-10):
+    shapes = [load_shape("sphere42"), load_shape("cube125")]
+    species = np.array([0, 1, 0, 1, 1, 0])
+    rng = np.random.default_rng(2)
+    q = np.array([[1.0, 1.0, 1.0], [3.6, 1.2, 0.8], [1.1, 3.7, 1.3], [3.4, 3.5, 3.9],
+                  [1.2, 1.3, 3.8], [3.9, 1.0, 3.6]]) + (2.0 if L else 0.0)
+    theta = random_unit(rng, len(species))
+    F = rng.standard_normal((len(species), 6))
+    c = read_config({"rmb_mobility": mobility, "rmb_ewald_tol": "1e-6"})
+    opts = PETSc.Options()
+    opts.setValue("co_ksp_rtol", str(rtol))
+    opts.setValue("co_pc_type", "python")
+    opts.setValue("co_pc_python_type", f"pyrmb.preconditioners.{pc}")
+    prob = make_problem(MPI.COMM_WORLD, c, shapes, species, L, prefix="co_")
+    for k in ("co_ksp_rtol", "co_pc_type", "co_pc_python_type"):
+        opts.delValue(k)
+    prob.update(q, theta)
+    U1 = prob.solve(F, zero_guess=True)
+    prob.update(q + 0.1, theta)                # a new configuration rebuilds the coarse matrix
+    U2 = prob.solve(F, zero_guess=True)
+    prob.destroy()
+    return np.vstack([U1, U2])
+
+
+@pytest.mark.parametrize("mobility,L", [("periodic", 9.0), ("free", 0.0)])
+def test_coarse_pc_gives_the_body_block_velocities(mobility, L):
+    Ub = _solve(mobility, "BodyBlockPC", L)
+    Uc = _solve(mobility, "CoarseBodyPC", L)
+    assert np.linalg.norm(Uc - Ub) / np.linalg.norm(Ub) < 1e-8
+
+
+@pytest.mark.mpi
+def test_coarse_preset_ranks_agree(tmp_path):
+    shapes = [load_shape("sphere42"), load_shape("cube125")]
+    q, theta, species = random_cluster(shapes, [3, 3], phi=0.1, seed=11)
+    path = str(tmp_path / "cluster.txt")
+    write_text_configuration(path, Configuration(shapes, species, q, theta))
+    out = []
+    for n in (1, 2):
+        proc = run_pyrmb(["solve", "-rmb_mobility", "periodic", "-rmb_L", "12", "-rmb_config", path,
+                          "-rmb_format", "json", "-options_file", "solvers/body_coarse.opts",
+                          "-mob_ksp_rtol", "1e-9"], n=n, check=True)
+        out.append(json.loads([ln for ln in proc.stdout.splitlines() if ln.startswith("{")][-1]))
+    U1, U2 = (np.array(o["U"]) for o in out)
+    assert out[1]["n_ranks"] == 2
+    assert np.linalg.norm(U2 - U1) / np.linalg.norm(U1) < 40 * 1e-9
