@@ -12,8 +12,8 @@ solve (pc: its preconditioner part), products (mobility applications) per solve,
 ms per step in each phase (real space, spreading, FFT, k-scaling, interpolation, communication;
 they include the backend's share of the update) and the peak resident memory of every rank
 (resource.getrusage ru_maxrss).  Options after the word: ``--cases sphere0.1,cube0.4``
-(default all four), ``--steps N``, ``--warmup N``.  Command-line -mob_* options override the
-run files' (so ``-options_file solvers/X.opts`` compares presets).
+(default all four), ``--steps N``, ``--warmup N``.  Options given on the command line override
+the run files' (``-mob_pc_python_type ...`` compares preconditioners, ``-rmb_dt 0.1`` steps).
 
 The module imports pyrmb absolutely and needs only MobilityProblem.update/solve/last,
 Sedimentation.forces and the backend's timings(), so the same driver also times older trees.
@@ -90,6 +90,7 @@ def main(app, extra=()):
         if label not in chosen:
             continue
         rmb, mob = read_run_file(os.path.join(runs_dir(), fname))
+        rmb = {k: v for k, v in rmb.items() if not opts.hasName("rmb_" + k)}
         added = [k for k in mob if not opts.hasName(k)]
         for k in added:
             opts.setValue(k, mob[k])

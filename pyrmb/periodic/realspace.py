@@ -184,17 +184,29 @@ def _pair_coef(r, si, sj, radii, Ftab, Gtab, inv_dr, eta):
     return FR - FW, (GR - GW) - (FR - FW)
 
 
+@njit(cache=True, inline="always")
+def _cell_gap(x, k, w, slack):
+    """Distance along one axis from x to the cell [k w, (k+1) w) (unwrapped k), less slack."""
+    lo = k * w - x
+    hi = x - (k + 1) * w
+    return max(0.0, lo - slack, hi - slack)
+
+
 @njit(parallel=True, cache=True)
 def _build(xt, gt, st, xs, ss, L, rc, nc, span, cstart, corder, radii, Ftab, Gtab, inv_dr, eta,
            start, nbr, shift, cF, cD, fill):
     """Count (fill=False) or fill (fill=True) the neighbour list of the targets xt.
 
     Cells of side L/nc >= rc/span; the (2 span + 1)^3 cells around a target's cell are searched
-    (nc >= 2 span + 1, so they are distinct); nc = 1 means all pairs and images.
+    (nc >= 2 span + 1, so they are distinct), except those whose box is r_c or more from the
+    target (a pair within r_c lies in the cell copy at its minimum image, which is kept, so the
+    list and its order are those of the full search); nc = 1 means all pairs and images.
     """
     nt = xt.shape[0]
     rc2 = rc * rc
     hL = 0.5 * L                       # positions in [0, L): one image shift at most
+    w = L / nc
+    slack = 1e-9 * L                   # cell assignment round-off: never prune a cell wrongly
     nimg = int(math.ceil(rc / L)) + 1
     for t in prange(nt):
         n = 0
@@ -205,8 +217,13 @@ def _build(xt, gt, st, xs, ss, L, rc, nc, span, cstart, corder, radii, Ftab, Gta
             cy = min(int(y0 / L * nc), nc - 1)
             cz = min(int(z0 / L * nc), nc - 1)
             for dx in range(-span, span + 1):
+                gx = _cell_gap(x0, cx + dx, w, slack)
                 for dy in range(-span, span + 1):
+                    gy = _cell_gap(y0, cy + dy, w, slack)
                     for dz in range(-span, span + 1):
+                        gz = _cell_gap(z0, cz + dz, w, slack)
+                        if gx * gx + gy * gy + gz * gz >= rc2:
+                            continue               # the whole cell is beyond r_c
                         c = (((cx + dx) % nc) * nc + (cy + dy) % nc) * nc + (cz + dz) % nc
                         for e in range(cstart[c], cstart[c + 1]):
                             j = corder[e]

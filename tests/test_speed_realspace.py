@@ -1,0 +1,42 @@
+"""Real-space neighbour list (issue 9: cells beyond r_c pruned per target) against brute force."""
+import numpy as np
+import pytest
+
+from pyrmb.periodic.realspace import NeighbourList, RealSpaceTable, _pair_coef
+
+
+def brute_pairs(x, L, rc):
+    """{(t, j, shift)} of all pairs at minimum-image distance < rc (t != j), positions in [0, L)."""
+    d = x[:, None, :] - x[None, :, :]
+    shift = -np.rint(d / L).astype(int)
+    r2 = np.einsum("tjd,tjd->tj", d + shift * L, d + shift * L)
+    np.fill_diagonal(r2, np.inf)
+    t, j = np.nonzero(r2 < rc * rc)
+    return {(a, b, tuple(shift[a, b])) for a, b in zip(t, j)}
+
+
+@pytest.mark.parametrize("L,rc,nc,span", [(6.0, 1.1, 10, 2), (6.0, 2.5, 1, 1)])
+def test_neighbour_list_is_the_brute_force_pair_set(L, rc, nc, span):
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0.0, L, (700, 3))
+    w = L / nc
+    x[:60] = np.round(x[:60] / w) * w % L         # blobs on cell faces, edges and corners
+    x[60:70] = np.nextafter(x[:10], 0.0)
+    radii = [0.2, 0.3]
+    s = rng.integers(0, 2, len(x))
+    tb = RealSpaceTable(radii, 2.0, rc * 1.001)
+    nl = NeighbourList(tb, L, rc)
+    assert (nl.nc, nl.span) == (nc, span)
+    nl.build(x, np.arange(len(x)), s, x, s)
+    # back to the caller's numbering: targets and sources are stored in cell order
+    t = np.repeat(np.arange(len(x)), np.diff(nl.start))
+    j = nl.nbr.astype(int)
+    if nl.torder is not None:
+        t, j = nl.torder[t], nl.sorder[j]
+    got = {(a, b, tuple(int(v) for v in sh)) for a, b, sh in zip(t, j, nl.shift)}
+    assert got == brute_pairs(x, L, rc)
+    # and every stored coefficient is the kernel at the pair's distance
+    r = np.linalg.norm(x[t] - x[j] + nl.shift * L, axis=1)
+    for e in rng.choice(len(r), 50, replace=False):
+        F, D = _pair_coef(r[e], s[t[e]], s[j[e]], tb.radii, tb.F, tb.G, tb.inv_dr, 1.0)
+        assert nl.cF[e] == F and abs(nl.cD[e] - D / r[e] ** 2) <= 1e-15 * abs(D / r[e] ** 2)
