@@ -11,7 +11,8 @@ Printed per case (times are the maximum over ranks): ms/step, its split into upd
 solve (pc: its preconditioner part), products (mobility applications) per solve, GMRES iterations per solve, the backend's
 ms per step in each phase (real space, spreading, FFT, k-scaling, interpolation, communication;
 they include the backend's share of the update) and the peak resident memory of every rank
-(resource.getrusage ru_maxrss).  Options after the word: ``--cases sphere0.1,cube0.4``
+(resource.getrusage ru_maxrss: the peak of the process so far, so of this case and the ones
+before it; ``--cases`` with one case gives that case's own peak).  Options after the word: ``--cases sphere0.1,cube0.4``
 (default all four), ``--steps N``, ``--warmup N``.  Options given on the command line override
 the run files' (``-mob_pc_python_type ...`` compares preconditioners, ``-rmb_dt 0.1`` steps).
 
@@ -112,7 +113,7 @@ def _rk2a_step(sed, y, dt, clock):
     """One Heun step y -> y + dt/2 (f(y) + f(y + dt f(y))), timing update/forces/solve."""
     k = []
     ys = y
-    for stage in range(2):
+    for _ in range(2):
         q, theta = unpack_state(ys)
         t0 = time.perf_counter()
         sed.problem.update(q, theta)
