@@ -38,11 +38,40 @@ def main(argv=None):
         print(f"pyrmb: unknown command '{command}'; commands: {', '.join(PETSC_COMMANDS + PLAIN_COMMANDS)}",
               file=sys.stderr)
         return 2
+    if command == "help" or "-help" in rest or "-h" in rest:
+        return _help(argv[0], rest)
+    from .options import options_file_problem
+    problem = options_file_problem(rest, os.environ.get("PETSC_OPTIONS", ""))
+    if problem:
+        if _rank() == 0:
+            print(f"pyrmb {command}: error: {problem}", file=sys.stderr)
+        return 2
     _one_numba_thread_per_rank()
     import petsc4py
     petsc4py.init([argv[0]] + rest)   # before the first 'from petsc4py import PETSc'
     from .app import run_command
     return run_command(command, rest, __doc__)
+
+
+def _rank():
+    """This process's MPI rank from the launcher's environment (before MPI is initialised)."""
+    return int(os.environ.get("OMPI_COMM_WORLD_RANK") or os.environ.get("PMI_RANK") or 0)
+
+
+def _help(argv0, rest):
+    """Our usage and -rmb_* option table first; PETSc's generic help only with -help petsc."""
+    from .options import help_table
+    if _rank() == 0:
+        print(__doc__)
+        print(help_table())
+        print("\nPETSc's own options (-mob_* for the mobility KSP/PC, -rmb_ts_* for the TS): "
+              "add 'petsc' (-help petsc) for PETSc's generic help after this text.", flush=True)
+    words = rest[rest.index("-help") + 1:] if "-help" in rest else []
+    if words[:1] == ["petsc"]:
+        import petsc4py
+        petsc4py.init([argv0, "-help"])
+        from petsc4py import PETSc  # noqa: F401  (PetscInitialize prints the help)
+    return 0
 
 
 def _one_numba_thread_per_rank():

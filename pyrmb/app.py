@@ -1,55 +1,163 @@
 """Application context of a PETSc command: options, communicator, error handling, factories.
 
-run_command() reads the options once into a frozen Config, installs an excepthook that aborts
-the whole MPI job on an uncaught exception (never a hang), and turns UserError/SolverError into
-one-line messages with a non-zero exit status on every rank.
+run_command() reads the options once into a frozen Config, checks the PETSc options (type
+names, finite reals), and turns UserError/SolverError into one-line messages with a non-zero
+exit status.  An error raised on every rank together (option and input checks) ends every rank
+cleanly with that status; an error that only some ranks know about aborts the MPI job (never a
+hang).  Options that nothing used are warned about once, with a spelling suggestion.
 """
+import math
 import sys
 import time
+import warnings
 
-import numpy as np
 from petsc4py import PETSc
 
 from .errors import UserError
-from .options import help_table, read_config
+from .options import OPTIONS, read_config, suggestion
 
 __all__ = ["App", "run_command"]
 
 EXIT_USER_ERROR = 2
 EXIT_SOLVER_ERROR = 3
-#: Seconds a non-root rank waits before reporting its own error, so that an error raised on all
-#: ranks is printed once (rank 0 aborts the job first).
-ERROR_GRACE_SECONDS = 1.0
+#: Seconds a failing rank waits for every other rank to report the same failure before it
+#: aborts the job (ranks that check the same input reach the check within milliseconds).
+ERROR_AGREEMENT_SECONDS = 5.0
+#: Option suffixes PETSc reads as real numbers: checked for being finite numbers up front.
+PETSC_REAL_SUFFIXES = ("ksp_rtol", "ksp_atol", "ksp_divtol", "ts_dt", "ts_max_time",
+                       "ts_time_step", "ts_rtol", "ts_atol", "ts_adapt_dt_min", "ts_adapt_dt_max")
+#: TSAdapt types (petsc4py has no TSAdapt class to ask).
+TS_ADAPT_TYPES = ("none", "basic", "dsp", "cfl", "glee", "history")
+#: Options read only at PetscFinalize or by PETSc's start-up: never reported as unused.
+READ_AT_EXIT = ("options_left", "log_view", "log_view_memory", "log_trace", "memory_view",
+                "malloc_dump", "malloc_debug", "objects_dump", "options_view", "help")
+#: Names used for spelling suggestions of misspelt PETSc options (under -mob_ and -rmb_).
+PETSC_SUFFIXES = (
+    "ksp_type", "ksp_rtol", "ksp_atol", "ksp_divtol", "ksp_max_it", "ksp_gmres_restart",
+    "ksp_monitor", "ksp_monitor_true_residual", "ksp_converged_reason", "ksp_view",
+    "ksp_norm_type", "ksp_pc_side", "ksp_initial_guess_nonzero", "pc_type", "pc_side",
+    "pc_fieldsplit_type", "pc_fieldsplit_schur_fact_type", "pc_fieldsplit_schur_precondition",
+    "ts_type", "ts_rk_type", "ts_adapt_type", "ts_dt", "ts_max_time", "ts_max_steps",
+    "ts_monitor", "ts_view", "ts_exact_final_time", "ts_adapt_dt_min", "ts_adapt_dt_max")
+
+
+def _type_names(cls):
+    return sorted({v for k, v in vars(cls).items() if not k.startswith("_") and isinstance(v, str)})
+
+
+def _registered(cls, name):
+    """Whether PETSc knows `name` as a type of cls (KSP, PC, TS): a trial object says it."""
+    obj = cls().create(comm=PETSc.COMM_SELF)
+    try:
+        obj.setType(name)
+        return True
+    except PETSc.Error:
+        return False
+    finally:
+        obj.destroy()
+
+
+def check_petsc_options(options):
+    """UserError for an unknown KSP/PC/TS type or a non-finite real in the PETSc options
+    (every prefix: -mob_, -rmb_ts_, fieldsplit sub-solvers, tune presets)."""
+    for key, raw in sorted(options.items()):
+        value = "" if raw is None else str(raw)
+        kind = None
+        if key.endswith("ksp_type"):
+            kind, ok, known = "KSP", _registered(PETSc.KSP, value), _type_names(PETSc.KSP.Type)
+        elif key.endswith("pc_type"):
+            kind, ok, known = "PC", _registered(PETSc.PC, value), _type_names(PETSc.PC.Type)
+        elif key.endswith("ts_type"):
+            kind, ok, known = "TS", _registered(PETSc.TS, value), _type_names(PETSc.TS.Type)
+        elif key.endswith("ts_rk_type"):
+            known = _type_names(PETSc.TS.RKType)
+            kind, ok = "TS RK", value in known
+        elif key.endswith("ts_adapt_type"):
+            kind, ok, known = "TSAdapt", value in TS_ADAPT_TYPES, TS_ADAPT_TYPES
+        if kind is not None and not ok:
+            close = suggestion(value, known).replace(" (did you mean -", " (did you mean ")
+            raise UserError(f"-{key} {value}: unknown {kind} type{close}")
+        if key.endswith(PETSC_REAL_SUFFIXES):
+            try:
+                finite = math.isfinite(float(value))
+            except ValueError:
+                raise UserError(f"-{key} {value}: not a number") from None
+            if not finite:
+                raise UserError(f"-{key} {value}: not a finite number")
 
 
 class App:
     """What every command gets: comm (mpi4py), config (frozen options), say() on rank 0."""
 
-    def __init__(self, argv):
+    def __init__(self, argv, command=""):
         self.comm = PETSc.COMM_WORLD.tompi4py()
         self.rank, self.size = self.comm.rank, self.comm.size
+        self.command = command
         self.opts = PETSc.Options()
         self.argv = argv
-        self.config = read_config(self.opts.getAll())
+        given = self.opts.getAll()
+        self.config = read_config(given)
+        for key in given:                      # what we read counts as used (-options_left)
+            if key.startswith("rmb_") and key[4:] in _RMB_NAMES:
+                self.opts.hasName(key)
+        check_petsc_options(given)
         self.started = time.time()
+        self._warned = set()
 
     def say(self, *args, **kw):
         if self.rank == 0:
             print(*args, **kw, flush=True)
 
+    def warn(self, text):
+        """One warning line on rank 0 (stderr)."""
+        if self.rank == 0:
+            print(f"pyrmb {self.command}: warning: {text}", file=sys.stderr, flush=True)
+
     def options_string(self):
         return " ".join(f"-{k} {v}" if v else f"-{k}" for k, v in sorted(self.opts.getAll().items()))
 
+    def warn_unused(self, final=True):
+        """Warn once per option that nothing used (PETSc's -options_left list).  Before the end
+        (final=False) the *_view options are skipped: PETSc reads them after its solves."""
+        from .commands.tune import options_left
+        left = options_left(("",)) or []
+        candidates = (["rmb_" + n for n in _RMB_NAMES] + list(READ_AT_EXIT)
+                      + [p + s for p in ("mob_", "rmb_") for s in PETSC_SUFFIXES])
+        for name, value in left:
+            if name in self._warned or name in READ_AT_EXIT or (not final and "view" in name):
+                continue
+            self._warned.add(name)
+            shown = f"-{name}" + (f" {value}" if value else "")
+            self.warn(f"option {shown} was not used by '{self.command}'"
+                      f"{suggestion(name, candidates)}")
 
-def _abort(exc_text, code):
-    from mpi4py import MPI
-    comm = MPI.COMM_WORLD
-    if comm.rank != 0:
-        time.sleep(ERROR_GRACE_SECONDS)
-    print(exc_text, file=sys.stderr, flush=True)
-    if comm.size > 1:
-        comm.Abort(code)
-    sys.exit(code)
+
+_RMB_NAMES = {o.name for o in OPTIONS}
+
+
+def _agreed(comm, seconds):
+    """True if every rank of comm reaches this point within `seconds` (all failed together)."""
+    request = comm.Ibarrier()
+    deadline = time.time() + seconds
+    while time.time() < deadline:
+        if request.Test():
+            return True
+        time.sleep(0.005)
+    return False
+
+
+def _fail(text, code, error_comm):
+    """Print the error once and exit: cleanly on every rank if every rank failed together,
+    else abort the MPI job from this rank."""
+    if error_comm is None or error_comm.size == 1:
+        print(text, file=sys.stderr, flush=True)
+        sys.exit(code)
+    if _agreed(error_comm, ERROR_AGREEMENT_SECONDS):
+        if error_comm.rank == 0:
+            print(text, file=sys.stderr, flush=True)
+        sys.exit(code)
+    print(text, file=sys.stderr, flush=True)
+    error_comm.Abort(code)
 
 
 def _excepthook(etype, value, tb):
@@ -62,19 +170,36 @@ def _excepthook(etype, value, tb):
         MPI.COMM_WORLD.Abort(1)
 
 
+def _one_line_warnings(command, rank):
+    """Python warnings as one line on rank 0 ('pyrmb CMD: warning: ...'), no source line."""
+    def show(message, category, filename, lineno, file=None, line=None):
+        if rank == 0:
+            print(f"pyrmb {command}: warning: {message}", file=sys.stderr, flush=True)
+    warnings.showwarning = show
+
+
 def run_command(command, argv, usage):
     from .saddle import SolverError
     sys.excepthook = _excepthook
+    error_comm = PETSc.COMM_WORLD.tompi4py().Dup()    # only the error agreement uses it
+    _one_line_warnings(command, error_comm.rank)
     try:
-        if "-help" in argv or "-h" in argv or command == "help":
-            if PETSc.COMM_WORLD.rank == 0:
+        if command == "help":
+            from .options import help_table
+            if error_comm.rank == 0:
                 print(usage)
                 print(help_table())
             return 0
-        app = App(argv)
+        app = App(argv, command)
         from . import commands
-        return commands.COMMANDS[command](app) or 0
+        status = commands.COMMANDS[command](app) or 0
+        if command != "tune":                      # tune lists the options left itself
+            app.warn_unused()
+        return status
     except UserError as exc:
-        _abort(f"pyrmb {command}: error: {exc}", EXIT_USER_ERROR)
+        _fail(f"pyrmb {command}: error: {exc}", EXIT_USER_ERROR, error_comm)
     except SolverError as exc:
-        _abort(f"pyrmb {command}: solver error: {exc}", EXIT_SOLVER_ERROR)
+        _fail(f"pyrmb {command}: solver error: {exc}", EXIT_SOLVER_ERROR, error_comm)
+    except PETSc.Error as exc:
+        _fail(f"pyrmb {command}: error: PETSc error {exc.ierr} (the lines above say where)",
+              EXIT_USER_ERROR, error_comm)

@@ -11,24 +11,26 @@ import os
 
 import numpy as np
 
-from .errors import UserError
+from .errors import UserError, writing
 from .quaternion import NORM_TOLERANCE, normalise
 from .shapes import load_shape
 
-__all__ = ["Configuration", "read_configuration", "write_text_configuration"]
+__all__ = ["Configuration", "read_configuration", "write_text_configuration", "write_atomically"]
 
 
 @dataclass(frozen=True, eq=False)
 class Configuration:
     """shapes: list of Shape; species (M,) int; q (M,3); theta (M,4) unit (w,x,y,z);
     L: box side recorded in the file (0 if none: text files and free-space runs);
-    loads: (M,6) extra force/torque per body (None = none)."""
+    loads: (M,6) extra force/torque per body (None = none);
+    where: (M,) where each body comes from, e.g. 'cfg.txt:3' (None = generated)."""
     shapes: list
     species: np.ndarray
     q: np.ndarray
     theta: np.ndarray
     L: float = 0.0
     loads: np.ndarray = None
+    where: tuple = None
 
     @property
     def n_bodies(self):
@@ -44,42 +46,53 @@ def read_configuration(path, blob_radius=0.0, eta=1.0, frame=-1):
     if path.endswith((".h5", ".hdf5")):
         return _read_h5(path, blob_radius, eta, frame)
     base = os.path.dirname(os.path.abspath(path))
-    shapes, index, species, q, theta, loads = [], {}, [], [], [], []
-    with open(path) as fh:
-        for lineno, line in enumerate(fh, 1):
-            words = line.split("#")[0].split()
-            if not words:
-                continue
-            where = f"{path}:{lineno}"
-            if len(words) not in (8, 14):
-                raise UserError(f"{where}: expected 8 fields 'shape x y z qw qx qy qz' (or 14 with "
-                                f"'fx fy fz tx ty tz'), got {len(words)}")
+    shapes, index, species, q, theta, loads, lines = [], {}, [], [], [], [], []
+    try:
+        with open(path) as fh:
+            text = fh.read()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UserError(f"-rmb_config {path}: cannot read it as text ({getattr(exc, 'strerror', None) or exc})")
+    for lineno, line in enumerate(text.splitlines(), 1):
+        words = line.split("#")[0].split()
+        if not words:
+            continue
+        where = f"{path}:{lineno}"
+        if len(words) not in (8, 14):
+            raise UserError(f"{where}: expected 8 fields 'shape x y z qw qx qy qz' (or 14 with "
+                            f"'fx fy fz tx ty tz'), got {len(words)}")
+        try:
+            nums = [float(w) for w in words[1:]]
+        except ValueError as exc:
+            raise UserError(f"{where}: {exc}")
+        bad = [k for k, v in enumerate(nums) if not np.isfinite(v)]
+        if bad:
+            raise UserError(f"{where}: field {bad[0] + 2} ('{_FIELDS[bad[0]]}') is "
+                            f"{words[bad[0] + 1]}, not a finite number")
+        norm = np.linalg.norm(nums[3:7])
+        if abs(norm - 1.0) > NORM_TOLERANCE:
+            raise UserError(f"{where}: quaternion ({', '.join(words[4:8])}) has norm {norm:.6g}; "
+                            f"a unit quaternion is needed (|norm - 1| <= {NORM_TOLERANCE:g})")
+        name = words[0]
+        if name not in index:
             try:
-                nums = [float(w) for w in words[1:]]
-            except ValueError as exc:
+                shapes.append(load_shape(name, blob_radius, eta, base))
+            except UserError as exc:
                 raise UserError(f"{where}: {exc}")
-            if not np.all(np.isfinite(nums)):
-                raise UserError(f"{where}: non-finite number")
-            norm = np.linalg.norm(nums[3:7])
-            if abs(norm - 1.0) > NORM_TOLERANCE:
-                raise UserError(f"{where}: quaternion ({', '.join(words[4:8])}) has norm {norm:.6g}; "
-                                f"a unit quaternion is needed (|norm - 1| <= {NORM_TOLERANCE:g})")
-            name = words[0]
-            if name not in index:
-                try:
-                    shapes.append(load_shape(name, blob_radius, eta, base))
-                except UserError as exc:
-                    raise UserError(f"{where}: {exc}")
-                index[name] = len(shapes) - 1
-            species.append(index[name])
-            q.append(nums[:3])
-            theta.append(nums[3:7])
-            loads.append(nums[7:] if len(nums) == 13 else [0.0] * 6)
+            index[name] = len(shapes) - 1
+        species.append(index[name])
+        q.append(nums[:3])
+        theta.append(nums[3:7])
+        loads.append(nums[7:] if len(nums) == 13 else [0.0] * 6)
+        lines.append(where)
     if not species:
         raise UserError(f"-rmb_config {path}: the configuration has zero bodies")
     loads = np.array(loads)
     return Configuration(shapes, np.array(species), np.array(q), normalise(np.array(theta)),
-                         loads=loads if np.any(loads) else None)
+                         loads=loads if np.any(loads) else None, where=tuple(lines))
+
+
+#: Names of the numbers of a configuration line (after the shape).
+_FIELDS = ("x", "y", "z", "qw", "qx", "qy", "qz", "fx", "fy", "fz", "tx", "ty", "tz")
 
 
 def _read_h5(path, blob_radius, eta, frame):
@@ -87,14 +100,18 @@ def _read_h5(path, blob_radius, eta, frame):
     trajectory with the shapes)."""
     import h5py
     from . import trajio  # h5py only when needed
-    with h5py.File(path, "r", locking=False) as f:
-        fmt = f.attrs.get("format", "")
-        fmt = fmt.decode() if isinstance(fmt, bytes) else str(fmt)
+    try:
+        with h5py.File(path, "r", locking=False) as f:
+            fmt = f.attrs.get("format", "")
+            fmt = fmt.decode() if isinstance(fmt, bytes) else str(fmt)
+    except OSError as exc:
+        raise UserError(f"-rmb_config {path}: not a readable HDF5 file ({exc})") from None
     if fmt == trajio.CHECKPOINT_FORMAT:
         folder = os.path.dirname(os.path.abspath(path))
         ck = trajio.load_checkpoint(folder)
         traj = trajio.read_trajectory(os.path.join(folder, trajio.TRAJECTORY_NAME))
         q, theta, species = ck["q"], ck["theta"], ck["species"]
+        source = ck["path"]
     else:
         traj = trajio.read_trajectory(path)
         n = traj.n_frames
@@ -104,9 +121,18 @@ def _read_h5(path, blob_radius, eta, frame):
         if not 0 <= k < n:
             raise UserError(f"-rmb_frame {frame}: {path} has frames 0..{n - 1}")
         q, theta, species = traj.read("q", k, k + 1)[0], traj.read("theta", k, k + 1)[0], traj.species
+        source = f"{path} frame {k}"
+    where = tuple(f"{source} body {i}" for i in range(len(species)))
+    for name, a in (("q", q), ("theta", theta)):
+        bad = np.flatnonzero(~np.all(np.isfinite(a), axis=1))
+        if bad.size:
+            raise UserError(f"{where[bad[0]]}: {name} = {a[bad[0]].tolist()} is not finite")
     shapes = [_shape_from_file(s, eta) for s in traj.shapes]
     L = float(traj.attrs.get("box_L", traj.L))
-    return Configuration(shapes, np.asarray(species, dtype=int), np.asarray(q), normalise(np.asarray(theta)), L)
+    if not np.isfinite(L) or L < 0:
+        raise UserError(f"{path}: box side L = {L} is not a finite number >= 0")
+    return Configuration(shapes, np.asarray(species, dtype=int), np.asarray(q), normalise(np.asarray(theta)), L,
+                         where=where)
 
 
 def _shape_from_file(s, eta):
@@ -121,9 +147,26 @@ def _shape_from_file(s, eta):
 
 
 def write_text_configuration(path, config):
-    """Write the text format (names of built-in shapes, or vertex-file paths)."""
-    with open(path, "w") as fh:
-        fh.write("# shape x y z qw qx qy qz\n")
-        for s, q, t in zip(config.species, config.q, config.theta):
-            name = config.shapes[s].name if config.shapes[s].source == "builtin" else config.shapes[s].source
-            fh.write(f"{name} " + " ".join(f"{v:.17g}" for v in (*q, *t)) + "\n")
+    """Write the text format (names of built-in shapes, or vertex-file paths).  The file is
+    written as PATH.tmp and renamed into place: a failed write never replaces a good file."""
+    lines = ["# shape x y z qw qx qy qz\n"]
+    for s, q, t in zip(config.species, config.q, config.theta):
+        name = config.shapes[s].name if config.shapes[s].source == "builtin" else config.shapes[s].source
+        lines.append(f"{name} " + " ".join(f"{v:.17g}" for v in (*q, *t)) + "\n")
+    write_atomically(path, "".join(lines))
+
+
+def write_atomically(path, text):
+    """Write text to PATH.tmp, then rename it to PATH; WriteError naming PATH on failure."""
+    tmp = f"{path}.tmp"
+    with writing(path):
+        try:
+            with open(tmp, "w") as fh:
+                fh.write(text)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        except OSError:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+            raise

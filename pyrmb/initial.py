@@ -1,12 +1,14 @@
 """Initial configurations of a run: from -rmb_config, or equilibrium hard particles by MC."""
+import warnings
+
 import numpy as np
 
 from .configuration import Configuration, read_configuration
 from .errors import UserError
-from .packing import HardShape, equilibrium_configuration
+from .packing import HardShape, equilibrium_configuration, overlap_depths
 from .shapes import parse_species
 
-__all__ = ["hard_shape", "initial_configuration"]
+__all__ = ["hard_shape", "initial_configuration", "check_overlaps"]
 
 
 def hard_shape(shape):
@@ -32,6 +34,7 @@ def initial_configuration(config):
             L = conf.L
         else:
             raise UserError("give the box with -rmb_L or -rmb_phi")
+        check_overlaps(conf, L, config.allow_overlaps)
         return conf, L, f"read {conf.n_bodies} bodies from {config.config}"
     shapes, counts = parse_species(config.shapes, config.blob_radius, config.eta)
     if config.L <= 0 and config.phi <= 0:
@@ -43,3 +46,23 @@ def initial_configuration(config):
                                         sweeps=config.mc_sweeps, phi_option=option)
     conf = Configuration(shapes, packing.species, packing.q, packing.theta)
     return conf, L, "Monte Carlo: " + packing.summary()
+
+
+def check_overlaps(conf, L, allow=False):
+    """UserError naming the first pair of overlapping bodies (their file lines and the overlap
+    depth) judged with the Monte Carlo's hard-particle geometry (hard_shape, pyrmb.packing),
+    with the minimum image in a periodic box of side L > 0; with `allow`, a warning instead."""
+    hard = [hard_shape(s) for s in conf.shapes]
+    found = overlap_depths(conf.q, conf.theta, conf.species, hard, L)
+    if not found:
+        return
+    where = conf.where or tuple(f"body {i}" for i in range(conf.n_bodies))
+    i, j, depth = found[0]
+    names = [conf.shapes[conf.species[k]].name for k in (i, j)]
+    text = (f"{where[i]} and {where[j]}: the bodies ({names[0]}, {names[1]}) overlap by "
+            f"{depth:.4g} R (hard-particle geometry of the Monte Carlo"
+            f"{', minimum image' if L > 0 else ''})"
+            + (f"; {len(found)} overlapping pairs in all" if len(found) > 1 else ""))
+    if not allow:
+        raise UserError(text + "; -rmb_allow_overlaps accepts them")
+    warnings.warn(f"{text}; accepted (-rmb_allow_overlaps)", UserWarning, stacklevel=2)

@@ -10,10 +10,13 @@ of range raise UserError naming the option.
 from dataclasses import dataclass, fields
 import difflib
 import math
+import os
+import re
 
 from .errors import UserError
 
-__all__ = ["OPTIONS", "Config", "read_config", "help_table", "Option"]
+__all__ = ["OPTIONS", "Config", "read_config", "help_table", "Option", "PHYSICS_OPTIONS",
+           "suggestion", "options_file_problem", "parse_options_string", "restart_changes"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +56,8 @@ OPTIONS = [
     Option("eta", "real", 1.0, "fluid viscosity", check=_positive),
     Option("force", "vec3", (0.0, 0.0, -1.0), "external force on every body, fx,fy,fz"),
     Option("torque", "vec3", (0.0, 0.0, 0.0), "external torque on every body, tx,ty,tz"),
+    Option("allow_overlaps", "bool", False, "accept a configuration whose bodies overlap (judged by "
+           "the Monte Carlo hard-particle geometry); a warning names the pairs"),
     # --- box and mobility
     Option("mobility", "choice", "periodic", "blob mobility backend", choices=("free", "periodic")),
     Option("L", "real", 0.0, "periodic box side (0 = from -rmb_phi and the bodies)", check=_nonneg),
@@ -145,6 +150,8 @@ def _parse(opt, raw):
             v = ()
         if len(v) != 3:
             raise UserError(f"{flag} {raw}: expected three numbers x,y,z")
+        if not all(math.isfinite(x) for x in v):
+            raise UserError(f"{flag} {raw}: not three finite numbers")
         return v
     if opt.kind == "choice":
         if raw not in opt.choices:
@@ -164,8 +171,7 @@ def read_config(all_options):
             continue
         opt = _BY_NAME.get(name)
         if opt is None:
-            close = difflib.get_close_matches(name, _BY_NAME, n=1)
-            hint = f" (did you mean -rmb_{close[0]}?)" if close else ""
+            hint = suggestion(key, ["rmb_" + n for n in _BY_NAME])
             raise UserError(f"unknown option -{key}{hint}; -help lists the -rmb_* options")
         v = _parse(opt, "" if raw is None else str(raw))
         if opt.check is not None:
@@ -185,3 +191,97 @@ def help_table():
         extra = f" [{'|'.join(o.choices)}]" if o.choices else ""
         lines.append(f"  -rmb_{o.name:<20s} {o.kind:<6s} default {str(d)!r:<16s} {o.help}{extra}")
     return "\n".join(lines)
+
+
+def suggestion(name, candidates):
+    """' (did you mean -X?)' for the closest of `candidates` (names without '-'), or ''."""
+    close = difflib.get_close_matches(name, list(candidates), n=1, cutoff=0.75)
+    return f" (did you mean -{close[0]}?)" if close else ""
+
+
+#: Options that define the physics (and identity) of a run: a restart that changes one of them
+#: is refused, since the trajectory's attributes and frames would no longer describe one run.
+#: Every other option (dt, TS type, tolerances, output cadence, run length) only changes the
+#: numerics, and a restart records its changes as a segment (docs/formats.md).
+PHYSICS_OPTIONS = ("shapes", "blob_radius", "eta", "force", "torque", "mobility", "L", "phi",
+                   "psi0", "steric_b", "seed", "mc_sweeps", "config", "frame", "allow_overlaps")
+#: Options that say how a run is invoked, not what it computes: never a restart change.
+INVOCATION_OPTIONS = ("rmb_restart", "rmb_output", "rmb_quiet", "rmb_progress_every", "rmb_plots",
+                      "options_left", "help", "log_view")
+
+
+def options_file_problem(argv, environ_options=""):
+    """Check every ``-options_file FILE`` of the command line and of PETSC_OPTIONS, and those
+    nested in the files, before PETSc reads them: '-options_file F: ...' or None."""
+    todo = list(argv) + environ_options.split()
+    seen = set()
+    while todo:
+        words, todo = todo, []
+        for i, w in enumerate(words[:-1]):
+            if w not in ("-options_file", "-options_file_yaml"):
+                continue
+            path = words[i + 1]
+            if not os.path.isfile(path):
+                return f"{w} {path}: no such file"
+            if path in seen:
+                continue
+            seen.add(path)
+            try:
+                with open(path) as fh:
+                    todo += fh.read().replace("#", " # ").split()
+            except OSError as exc:
+                return f"{w} {path}: cannot read it ({exc.strerror})"
+    return None
+
+
+def parse_options_string(text):
+    """{name: value} of a ``-key value -flag ...`` string (the ``options`` attribute of a run)."""
+    out, words, i = {}, text.split(), 0
+    while i < len(words):
+        key = words[i][1:]
+        value = ""
+        if i + 1 < len(words) and not _OPTION_WORD.match(words[i + 1]):
+            value = words[i + 1]
+            i += 1
+        out[key] = value
+        i += 1
+    return out
+
+
+_OPTION_WORD = re.compile(r"^-[A-Za-z_]")
+
+
+def _values(options):
+    """Parsed -rmb_* values (with defaults) and raw PETSc values of an options dict."""
+    rmb = {}
+    for o in OPTIONS:
+        raw = options.get("rmb_" + o.name)
+        try:
+            rmb["rmb_" + o.name] = o.default if raw is None else _parse(o, str(raw))
+        except UserError:
+            rmb["rmb_" + o.name] = raw
+    other = {k: str(v or "") for k, v in options.items()
+             if not (k.startswith("rmb_") and k[4:] in _BY_NAME)}
+    return rmb, other
+
+
+def restart_changes(old, new):
+    """Compare the options of a checkpoint with those of a restart.
+
+    old, new : dict {name: value string} (names without '-').
+    Returns (physics, numerics): lists of (flag, old value, new value); physics changes are
+    those of PHYSICS_OPTIONS, numerics every other change except INVOCATION_OPTIONS.
+    """
+    (ro, po), (rn, pn) = _values(old), _values(new)
+    physics, numerics = [], []
+    for k in ro:
+        if ro[k] != rn[k] and k not in INVOCATION_OPTIONS:
+            (physics if k[4:] in PHYSICS_OPTIONS else numerics).append((f"-{k}", _show(ro[k]), _show(rn[k])))
+    for k in sorted(set(po) | set(pn)):
+        if po.get(k) != pn.get(k) and k not in INVOCATION_OPTIONS:
+            numerics.append((f"-{k}", po.get(k, "(unset)"), pn.get(k, "(unset)")))
+    return physics, numerics
+
+
+def _show(v):
+    return ",".join(f"{x:g}" for x in v) if isinstance(v, tuple) else str(v)

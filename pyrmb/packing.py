@@ -39,6 +39,7 @@ from . import quaternion
 from .errors import UserError
 
 __all__ = ["HardShape", "Packing", "HardParticleMC", "equilibrium_configuration", "overlaps",
+           "overlap_depths",
            "box_side", "CUBE_SIDE", "PHI_MAX", "MIN_IMAGE_FACTOR"]
 
 CUBE_SIDE = (4.0 * math.pi / 3.0) ** (1.0 / 3.0)
@@ -247,7 +248,8 @@ def _pair_gap(i, j, q, R, kind, half, circ, L, exact, d, t, C, Ca):
 
 @numba.njit(cache=True)
 def _overlap_pairs_brute(q, R, kind, half, circ, L):
-    """All overlapping pairs by an all-pairs loop (the final exact check), and the min gap."""
+    """All overlapping pairs (i, j, gap) by an all-pairs loop (the final exact check), and the min
+    gap."""
     n = q.shape[0]
     out = []
     gmin = 1e300
@@ -256,7 +258,7 @@ def _overlap_pairs_brute(q, R, kind, half, circ, L):
         for j in range(i + 1, n):
             g = _pair_gap(i, j, q, R, kind, half, circ, L, True, d, t, C, Ca)
             if g <= 0.0:
-                out.append((i, j))
+                out.append((i, j, g))
             gmin = min(gmin, g)
     return out, gmin
 
@@ -803,11 +805,22 @@ def equilibrium_configuration(shapes, counts, L, seed, sweeps=300, max_compressi
 def overlaps(q, theta, species, shapes, L):
     """Exact all-pairs overlap check (minimum image): list of overlapping pairs (i, j), i < j.
     Touching (zero gap) counts as overlap."""
+    return [(i, j) for i, j, _ in overlap_depths(q, theta, species, shapes, L)]
+
+
+#: Box side standing for unbounded space in the overlap check (L = 0): the minimum-image shift
+#: L * floor(d / L + 1/2) is then 0 for every finite offset d.
+UNBOUNDED_L = 1e300
+
+
+def overlap_depths(q, theta, species, shapes, L):
+    """Overlapping pairs (i, j, depth), i < j, depth = -gap >= 0 (the separating-axis bound for
+    cube pairs): minimum image in a periodic box of side L, unbounded space if L = 0."""
     species = np.asarray(species, dtype=np.int64)
     kind = np.array([_KINDS[shapes[s].kind] for s in species], dtype=np.int64)
     half = np.array([shapes[s].half for s in species], dtype=float)
     circ = np.array([shapes[s].circumradius for s in species], dtype=float)
     R = np.ascontiguousarray(quaternion.rotation_matrix(np.asarray(theta, dtype=float)))
     pairs, _ = _overlap_pairs_brute(np.ascontiguousarray(q, dtype=float), R, kind, half, circ,
-                                    float(L))
-    return [(int(i), int(j)) for i, j in pairs]
+                                    float(L) if L > 0 else UNBOUNDED_L)
+    return [(int(i), int(j), -float(g)) for i, j, g in pairs]

@@ -158,17 +158,26 @@ def read_vertex_file(path, blob_radius=0.0, eta=1.0, volume=UNIT_VOLUME):
     if not os.path.isfile(path):
         raise UserError(f"vertex file '{path}' does not exist (shapes are one of "
                         f"{', '.join(BUILTIN_SHAPES)} or a vertex file)")
-    with open(path) as fh:
-        lines = [ln.split("#")[0].split() for ln in fh]
-    lines = [ln for ln in lines if ln]
     try:
-        n = int(lines[0][0])
-        s = float(lines[0][1]) if len(lines[0]) > 1 else 0.0
-        r = np.array([[float(x) for x in ln[:3]] for ln in lines[1:1 + n]])
+        with open(path) as fh:
+            lines = [(k, ln.split("#")[0].split()) for k, ln in enumerate(fh, 1)]
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UserError(f"vertex file '{path}': cannot read it as text ({getattr(exc, 'strerror', None) or exc})")
+    lines = [(k, ln) for k, ln in lines if ln]
+    try:
+        n = int(lines[0][1][0])
+        s = float(lines[0][1][1]) if len(lines[0][1]) > 1 else 0.0
+        r = np.array([[float(x) for x in ln[:3]] for _, ln in lines[1:1 + n]])
     except (ValueError, IndexError) as exc:
         raise UserError(f"vertex file '{path}': malformed ({exc}); expected 'N [s]' then N lines 'x y z'")
     if n < 1 or r.shape != (n, 3):
         raise UserError(f"vertex file '{path}': header says {n} blobs, found {len(r)} lines of 3 numbers")
+    if not np.isfinite(s) or s < 0:
+        raise UserError(f"{path}:{lines[0][0]}: blob spacing s = {lines[0][1][1]} is not a finite number >= 0")
+    bad = np.flatnonzero(~np.all(np.isfinite(r), axis=1))
+    if bad.size:
+        k, words = lines[1 + bad[0]]
+        raise UserError(f"{path}:{k}: blob position ({', '.join(words[:3])}) is not finite")
     r -= r.mean(axis=0)
     a = blob_radius if blob_radius > 0 else (0.5 * s if s > 0 else (0.5 * min_distance(r) if n > 1 else 0.0))
     if a <= 0:

@@ -8,6 +8,7 @@ import json
 import numpy as np
 
 from ..configuration import read_configuration
+from ..initial import check_overlaps
 from ..system import box_side, external_loads, make_problem
 
 
@@ -16,6 +17,7 @@ def main(app):
     conf = read_configuration(c.config, c.blob_radius, c.eta, c.frame)
     counts = np.bincount(conf.species, minlength=len(conf.shapes))
     L = box_side(c, conf.shapes, counts, conf.L)
+    check_overlaps(conf, L, c.allow_overlaps)
     problem = make_problem(app.comm, c, conf.shapes, conf.species, L, q=conf.q, theta=conf.theta)
     lay = problem.layout
     problem.update(lay.local(conf.q), lay.local(conf.theta))
