@@ -7,13 +7,14 @@ cleanly with that status; an error that only some ranks know about aborts the MP
 hang).  Options that nothing used are warned about once, with a spelling suggestion.
 """
 import math
+import os
 import sys
 import time
 import warnings
 
 from petsc4py import PETSc
 
-from .errors import UserError
+from .errors import UserError, WriteError
 from .options import OPTIONS, read_config, suggestion
 
 __all__ = ["App", "run_command"]
@@ -113,6 +114,20 @@ class App:
         if self.rank == 0:
             print(f"pyrmb {self.command}: warning: {text}", file=sys.stderr, flush=True)
 
+    def rank0(self, fn, broadcast=True):
+        """fn() on rank 0, its result broadcast (or None on the other ranks); a UserError it
+        raises (a failed write, say) is raised on every rank: a clean exit 2 everywhere."""
+        result, problem = None, None
+        if self.rank == 0:
+            try:
+                result = fn()
+            except UserError as exc:
+                problem = str(exc)
+        problem = self.comm.bcast(problem)
+        if problem:
+            raise UserError(problem)
+        return self.comm.bcast(result) if broadcast else result
+
     def options_string(self):
         return " ".join(f"-{k} {v}" if v else f"-{k}" for k, v in sorted(self.opts.getAll().items()))
 
@@ -124,7 +139,8 @@ class App:
         candidates = (["rmb_" + n for n in _RMB_NAMES] + list(READ_AT_EXIT)
                       + [p + s for p in ("mob_", "rmb_") for s in PETSC_SUFFIXES])
         for name, value in left:
-            if name in self._warned or name in READ_AT_EXIT or (not final and "view" in name):
+            if (name in self._warned or name in READ_AT_EXIT or name.startswith("-")   # --flags: argv
+                    or (not final and "view" in name)):
                 continue
             self._warned.add(name)
             shown = f"-{name}" + (f" {value}" if value else "")
@@ -146,23 +162,49 @@ def _agreed(comm, seconds):
     return False
 
 
+def _exit(code):
+    """sys.exit, except after a failed write: HDF5 can crash (SIGSEGV) when it closes a file it
+    failed to write, so PETSc and MPI are finalised here and the process ends without the
+    interpreter's clean-up."""
+    if not WriteError.happened:
+        sys.exit(code)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    PETSc._finalize()
+    os._exit(code)
+
+
 def _fail(text, code, error_comm):
     """Print the error once and exit: cleanly on every rank if every rank failed together,
     else abort the MPI job from this rank."""
     if error_comm is None or error_comm.size == 1:
         print(text, file=sys.stderr, flush=True)
-        sys.exit(code)
+        _exit(code)
     if _agreed(error_comm, ERROR_AGREEMENT_SECONDS):
         if error_comm.rank == 0:
             print(text, file=sys.stderr, flush=True)
-        sys.exit(code)
+        _exit(code)
     print(text, file=sys.stderr, flush=True)
     error_comm.Abort(code)
+
+
+def _hdf5_write_failure(etype, value):
+    """An HDF5 write failure raised where h5py cannot pass it on (the destructor of a handle,
+    which flushes its cache): noted for the writer to report (WriteError.take_pending), not
+    printed.  Cython prints such errors through sys.excepthook, then the unraisable hook."""
+    return issubclass(etype, (RuntimeError, OSError)) and WriteError.note_hdf5(str(value))
+
+
+def _unraisablehook(info):
+    if not _hdf5_write_failure(info.exc_type, info.exc_value):
+        sys.__unraisablehook__(info)
 
 
 def _excepthook(etype, value, tb):
     import traceback
     from mpi4py import MPI
+    if (tb is None or tb.tb_next is None) and _hdf5_write_failure(etype, value):
+        return                            # a destructor's echo (Cython prints it this way)
     text = "".join(traceback.format_exception(etype, value, tb))
     print(f"[rank {MPI.COMM_WORLD.rank}] uncaught exception, aborting the MPI job:\n{text}",
           file=sys.stderr, flush=True)
@@ -181,6 +223,7 @@ def _one_line_warnings(command, rank):
 def run_command(command, argv, usage):
     from .saddle import SolverError
     sys.excepthook = _excepthook
+    sys.unraisablehook = _unraisablehook
     error_comm = PETSc.COMM_WORLD.tompi4py().Dup()    # only the error agreement uses it
     _one_line_warnings(command, error_comm.rank)
     try:

@@ -12,12 +12,42 @@ class UserError(Exception):
 class WriteError(UserError):
     """A file could not be written: ``cannot write PATH: REASON``."""
 
+    #: Set once a write failed: HDF5 then fails again on every flush of the open file, down to
+    #: the clean-up of its handles, and those echoes are not reported (see pyrmb.app).
+    happened = False
+    #: (path, reason) of a write failure that HDF5 reported from a destructor (h5py cannot raise
+    #: it there); the writer checks it after each write (take_pending).
+    pending = None
+
     def __init__(self, path, exc):
         self.path, self.reason = str(path), reason(exc)
+        WriteError.happened = True
         super().__init__(f"cannot write {self.path}: {self.reason}")
+
+    @classmethod
+    def note_hdf5(cls, text):
+        """Record a write failure from HDF5's message text ('file write failed: ... filename =
+        'P', ... error message = 'R''); True if the text is one."""
+        if _H5_WRITE_FAILED not in text:
+            return False
+        path = _H5_FILE.search(text)
+        if cls.pending is None:
+            cls.pending = (path.group(1) if path else "an HDF5 file", reason(RuntimeError(text)))
+        cls.happened = True
+        return True
+
+    @classmethod
+    def take_pending(cls):
+        """Raise the WriteError of a failure noted by note_hdf5, if any."""
+        if cls.pending is not None:
+            path, why = cls.pending
+            cls.pending = None
+            raise cls(path, OSError(0, why))
 
 
 _H5_REASON = re.compile(r"error message = '([^']*)'")
+_H5_FILE = re.compile(r"filename = '([^']*)'")
+_H5_WRITE_FAILED = "file write failed"
 
 
 def reason(exc):
@@ -36,4 +66,8 @@ def writing(path):
     except WriteError:
         raise
     except OSError as exc:
+        raise WriteError(getattr(exc, "filename", None) or path, exc) from None
+    except RuntimeError as exc:          # h5py's flush reports a failed write this way
+        if _H5_WRITE_FAILED not in str(exc):
+            raise
         raise WriteError(path, exc) from None

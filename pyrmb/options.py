@@ -284,4 +284,6 @@ def restart_changes(old, new):
 
 
 def _show(v):
-    return ",".join(f"{x:g}" for x in v) if isinstance(v, tuple) else str(v)
+    if isinstance(v, tuple):
+        return ",".join(f"{x:g}" for x in v)
+    return f"{v:g}" if isinstance(v, float) else str(v)

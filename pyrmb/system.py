@@ -10,7 +10,7 @@ from .layout import BodyLayout
 from .saddle import MobilityProblem
 
 __all__ = ["box_side", "make_backend", "make_problem", "external_loads", "BACKENDS",
-           "isolated_velocity"]
+           "isolated_velocity", "reference_speeds"]
 
 
 def box_side(config, shapes, counts, recorded=0.0):
@@ -102,3 +102,25 @@ def isolated_velocity(config, shape, L, force=(0.0, 0.0, -1.0)):
     info = dict(problem.last)
     problem.destroy()
     return U, info
+
+
+def reference_speeds(config, shapes, L):
+    """[(U0, U_St)] per species for the run's own external force F = -rmb_force.
+
+    U0 is the speed along F of one body of the species alone in the run's box (its own backend:
+    periodic or unbounded), U_St = F.N_tt.F/|F| that of the same body in unbounded fluid (N_tt
+    the free-space body mobility, body frame).  Both are linear in F, so t_s = R/U0 (R = 1)
+    scales as 1/|F|.  A zero force has no reference speed: UserError.
+    """
+    F = np.asarray(config.force, dtype=float)
+    size = float(np.linalg.norm(F))
+    if size == 0.0:
+        raise UserError(f"-rmb_force {','.join(f'{x:g}' for x in F)}: the reference speed U0 and "
+                        "the time unit t_s = R/U0 are defined by the external force, which must "
+                        "not be zero")
+    e = F / size
+    refs = []
+    for s in shapes:
+        U = isolated_velocity(config, s, L, force=F)[0]
+        refs.append((float(U[:3] @ e), float(F @ s.body_mobility[:3, :3] @ e)))
+    return refs

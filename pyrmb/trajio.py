@@ -11,6 +11,10 @@ Public API
     ``TrajectoryWriter.reopen(path, truncate_to_frames=n)`` continues after a restart.
 ``write_checkpoint(folder, state)`` / ``load_checkpoint(folder)``
     atomic checkpoints with the previous one kept as a fallback.
+``run_files(folder)``
+    the files of a run present in a folder (the "holds a run already" guard).
+``TrajectoryWriter.add_segment(...)`` / ``read_segments(path)``
+    the segments of a run: the fresh start and every restart, with the options it changed.
 ``read_trajectory(path)`` -> ``Trajectory``
     lazy, read-only view of a trajectory file.
 ``write_xdmf(h5path)``
@@ -21,7 +25,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
-import logging
 import math
 import os
 import warnings
@@ -31,16 +34,14 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from pyrmb.errors import UserError
+from pyrmb.errors import UserError, writing
 
 __all__ = [
     "TRAJECTORY_FORMAT", "CHECKPOINT_FORMAT", "FORMAT_VERSION", "FRAME_CONVENTION",
     "TRAJECTORY_NAME", "CHECKPOINT_NAME", "CHECKPOINT_PREV_NAME", "XDMF_NAME",
     "TrajectoryWriter", "Trajectory", "read_trajectory", "write_xdmf",
-    "write_checkpoint", "load_checkpoint",
+    "write_checkpoint", "load_checkpoint", "run_files", "read_segments", "RUN_FILE_PREFIXES",
 ]
-
-log = logging.getLogger(__name__)
 
 TRAJECTORY_FORMAT = "pyrmb-trajectory"
 CHECKPOINT_FORMAT = "pyrmb-checkpoint"
@@ -51,6 +52,12 @@ XDMF_NAME = "trajectory.xdmf"
 CHECKPOINT_NAME = "checkpoint.h5"
 CHECKPOINT_PREV_NAME = "checkpoint.prev.h5"
 CHECKPOINT_TMP_NAME = "checkpoint.h5.tmp"
+#: Every file a run writes in its folder starts with one of these (trajectory.h5, its XDMF and
+#: other companions, checkpoint.h5, checkpoint.prev.h5, temporary files).
+RUN_FILE_PREFIXES = ("trajectory.", "checkpoint.")
+#: /segments datasets: name -> dtype (one row per fresh start or restart, see docs/formats.md).
+_SEGMENT_FIELDS = {"step": np.int64, "time": np.float64, "frame": np.int64,
+                   "options": h5py.string_dtype(), "changed": h5py.string_dtype()}
 
 #: Root attributes the caller must supply (``format``, ``format_version``, ``species_names``,
 #: ``n_bodies`` and ``frame`` are filled in by the writer when absent).
@@ -205,6 +212,9 @@ class TrajectoryWriter:
     def _init_open(self, path: Path, f: h5py.File) -> None:
         self.path = path
         self._f = f
+        # the frame datasets stay open: closing a handle flushes its chunks, and after a failed
+        # write (full disk) HDF5 can crash there; a flush of the file raises the error instead
+        self._frames = {name: f["frames"][name] for name in _FRAME_FIELDS}
         self.n_bodies = int(f.attrs["n_bodies"])
         self.n_frames = int(f["frames/step"].shape[0])
 
@@ -245,6 +255,23 @@ class TrajectoryWriter:
         self.flush()
         return self
 
+    def add_segment(self, step, time, options, changed=None) -> None:
+        """Record that a run segment starts at ``step``/``time`` with the options string
+        ``options`` and ``changed`` = {flag: [old, new]} against the checkpoint it continues
+        ({} for a fresh start).  Segments at or after ``step`` (from an earlier attempt to
+        continue the same checkpoint) are replaced."""
+        g = self._f.require_group("segments")
+        if "step" not in g:
+            for name, dtype in _SEGMENT_FIELDS.items():
+                g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype)
+        keep = int(np.searchsorted(g["step"][:], step, side="left"))
+        row = dict(step=step, time=time, frame=self.n_frames, options=options,
+                   changed=json.dumps(changed or {}, sort_keys=True))
+        for name in _SEGMENT_FIELDS:
+            g[name].resize(keep + 1, axis=0)
+            g[name][keep] = row[name]
+        self._f.flush()
+
     def append(self, step, time, q, theta, u, omega, iterations, residual) -> None:
         """Append one frame (arrays of all M bodies in global body order)."""
         self.extend(np.asarray(step)[None], np.asarray(time)[None], np.asarray(q)[None],
@@ -264,9 +291,8 @@ class TrajectoryWriter:
             if values[name].shape != (k,) + tail(m):
                 raise ValueError(f"append: {name} has shape {values[name].shape[1:]}, expected {tail(m)}")
         n = self.n_frames
-        fr = self._f["frames"]
         for name in _FRAME_FIELDS:
-            d = fr[name]
+            d = self._frames[name]
             d.resize(n + k, axis=0)
             d[n:n + k] = values[name]
         self.n_frames = n + k
@@ -284,6 +310,7 @@ class TrajectoryWriter:
         if self._f is None:
             return
         self.flush()
+        self._frames = None
         self._f.close()
         self._f = None
 
@@ -520,6 +547,37 @@ def read_trajectory(path) -> Trajectory:
     return traj
 
 
+def read_segments(path) -> list:
+    """Segments of a run (``trajectory.h5`` or its folder): list of dicts with ``step, time,
+    frame`` (index of its first frame), ``options`` and ``changed`` ({flag: [old, new]}).
+    A trajectory written before segments were recorded is one segment from step 0."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / TRAJECTORY_NAME
+    _check_trajectory_file(path)
+    with _open_read(path) as f:
+        if "segments" not in f:
+            return [dict(step=0, time=0.0, frame=0, options=_decode(f.attrs.get("options", "")),
+                         changed={})]
+        g = f["segments"]
+        cols = {k: g[k][:] for k in _SEGMENT_FIELDS}
+    rows = []
+    for i in range(len(cols["step"])):
+        opts, changed = (_decode(cols[k][i]) for k in ("options", "changed"))
+        rows.append(dict(step=int(cols["step"][i]), time=float(cols["time"][i]),
+                         frame=int(cols["frame"][i]), options=opts, changed=json.loads(changed)))
+    return rows
+
+
+def run_files(folder) -> list:
+    """Names of the files in ``folder`` that a run writes (RUN_FILE_PREFIXES), sorted."""
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return []
+    return sorted(n for n in names if n.startswith(RUN_FILE_PREFIXES))
+
+
 # ----------------------------------------------------------------------------------------------
 # Checkpoints
 # ----------------------------------------------------------------------------------------------
@@ -553,20 +611,26 @@ def write_checkpoint(folder, state: dict) -> Path:
     rng = state["rng_state"]
     rng = rng if isinstance(rng, str) else json.dumps(rng)
     tmp = folder / CHECKPOINT_TMP_NAME
-    with h5py.File(tmp, "w") as f:
-        f.attrs["format"] = CHECKPOINT_FORMAT
-        f.attrs["format_version"] = FORMAT_VERSION
-        for k in CHECKPOINT_ATTRS:
-            f.attrs[k] = rng if k == "rng_state" else state[k]
-        for k, a in arrays.items():
-            f.create_dataset(k, data=a)
-        f.attrs["checksum"] = _checksum(arrays)
-        f.flush()
-    _fsync(tmp)
+    with writing(tmp):
+        try:
+            with h5py.File(tmp, "w") as f:
+                f.attrs["format"] = CHECKPOINT_FORMAT
+                f.attrs["format_version"] = FORMAT_VERSION
+                for k in CHECKPOINT_ATTRS:
+                    f.attrs[k] = rng if k == "rng_state" else state[k]
+                for k, a in arrays.items():
+                    f.create_dataset(k, data=a)
+                f.attrs["checksum"] = _checksum(arrays)
+                f.flush()
+            _fsync(tmp)
+        except OSError:
+            tmp.unlink(missing_ok=True)       # the good checkpoints stay as they are
+            raise
     new, prev = folder / CHECKPOINT_NAME, folder / CHECKPOINT_PREV_NAME
-    if new.exists():
-        os.replace(new, prev)
-    os.replace(tmp, new)
+    with writing(new):
+        if new.exists():
+            os.replace(new, prev)
+        os.replace(tmp, new)
     _fsync_dir(folder)
     return new
 
@@ -604,6 +668,11 @@ def _load_one(path: Path) -> dict:
         out[k] = int(out[k])
     for k in ("time", "dt", "L"):
         out[k] = float(out[k])
+        if not math.isfinite(out[k]):
+            raise UserError(f"{path}: checkpoint attribute {k!r} = {out[k]} is not finite")
+    for k in ("q", "theta", "lambda_guess", "U_guess"):
+        if k in out and not np.all(np.isfinite(out[k])):
+            raise UserError(f"{path}: checkpoint dataset {k!r} holds non-finite numbers")
     if out["q"].shape != (out["n_bodies"], 3) or out["theta"].shape != (out["n_bodies"], 4):
         raise UserError(f"{path}: q/theta shapes do not match n_bodies = {out['n_bodies']}")
     out["path"] = str(path)
@@ -644,10 +713,9 @@ def _load_newest(folder: Path) -> dict:
         except UserError as e:
             errors.append(str(e))
             continue
-        if i > 0:
+        if i > 0:     # one warning (the commands print it as one line)
             msg = (f"newest checkpoint not loadable ({errors[0]}); "
                    f"falling back to the previous one {p} (step {ck['step']})")
-            log.warning(msg)
             warnings.warn(msg, RuntimeWarning, stacklevel=3)
         return ck
     raise UserError(f"-rmb_restart: no loadable checkpoint in {folder} ({'; '.join(errors)})")

@@ -6,14 +6,18 @@ writes out/init/initial.txt (shape x y z qw qx qy qz per line), usable with -rmb
 import os
 
 from ..configuration import write_text_configuration
+from ..errors import writing
 from ..initial import initial_configuration
 
 
 def main(app):
     conf, L, report = initial_configuration(app.config)
     path = os.path.join(app.config.output, "initial.txt")
-    if app.rank == 0:
-        os.makedirs(app.config.output, exist_ok=True)
+
+    def write():
+        with writing(app.config.output):
+            os.makedirs(app.config.output, exist_ok=True)
         write_text_configuration(path, conf)
+    app.rank0(write)
     app.say(f"# {report}\n# box side L = {L:.10g}; wrote {path} (use it with -rmb_config {path} -rmb_L {L:.10g})")
     return 0

@@ -8,15 +8,17 @@ import json
 import os
 import signal
 import time
+import warnings
 
 import numpy as np
 from petsc4py import PETSc
 
 from .. import __version__
 from ..dynamics import Sedimentation, pack_state
-from ..errors import UserError
+from ..errors import UserError, WriteError, writing
 from ..initial import initial_configuration
-from ..system import external_loads, isolated_velocity, make_problem
+from ..options import parse_options_string, restart_changes
+from ..system import external_loads, reference_speeds, make_problem
 from .. import trajio
 
 #: Defaults of the time stepper (overridden by -rmb_ts_* options): rk 2a, fixed step.
@@ -39,32 +41,29 @@ def main(app):
         if not opts.hasName("rmb_" + k):
             opts.setValue("rmb_" + k, v)
     out = c.output
-    restart = None
-    if c.restart:
-        restart = trajio.load_checkpoint(out) if app.rank == 0 else None
-        restart = app.comm.bcast(restart)
-    else:
-        _check_fresh_output(app, out)
+    restart = app.rank0(lambda: prepare_output(out, c.restart))
+    if restart is not None and restart.get("note"):
+        app.warn(restart.pop("note"))
+        restart = None
     conf, L, report = initial_configuration(c)
     counts = np.bincount(conf.species, minlength=len(conf.shapes))
     case = case_string(conf.shapes, counts, L, c.mobility)
+    changed = {}
     if restart is not None:
         if restart["case"] != case:
             raise UserError(f"-rmb_restart: the checkpoint in {out} is of case '{restart['case']}', "
                             f"these options give '{case}' (shapes, body count, L and mobility must match)")
+        changed = check_restart_options(restart, app.opts.getAll())
         conf = dataclasses.replace(conf, q=np.asarray(restart["q"]), theta=np.asarray(restart["theta"]),
                                    species=np.asarray(restart["species"]))
         report = f"restart from {restart['path']} at step {restart['step']}"
+        if changed:
+            report += "; changed: " + ", ".join(f"{k} {a} -> {b}" for k, (a, b) in changed.items())
     app.say(f"# pyrmb run: {report}")
     box = L if c.mobility == "periodic" else 0.0
-    # reference speeds of one body of each species: same box (U0) and unbounded fluid (U_St)
-    refs = []
-    for s in conf.shapes:
-        U0 = -isolated_velocity(c, s, box)[0][2]
-        U_St = float(s.body_mobility[2, 2])
-        refs.append((U0, U_St))
+    refs = reference_speeds(c, conf.shapes, box)
     U0 = refs[0][0]
-    t_s = 1.0 / U0                       # t_s = R / U0 with R = 1
+    t_s = 1.0 / U0                       # t_s = R / U0 with R = 1 (species 0)
     app.say(f"# {conf.n_bodies} bodies ({case}), U0 = {U0:.6g}, U_St = {refs[0][1]:.6g}, t_s = {t_s:.6g}"
             f"; {app.size} rank(s)")
     problem = make_problem(app.comm, c, conf.shapes, conf.species, box, q=conf.q, theta=conf.theta)
@@ -77,7 +76,7 @@ def main(app):
     Y = PETSc.Vec().createMPI((7 * lay.n_local_bodies, 7 * lay.n_bodies), comm=problem.comm)
     Y.getArray()[:] = pack_state(lay.local(conf.q), lay.local(conf.theta))
     ts.setRHSFunction(sed.rhs, Y.duplicate())
-    writer = RunOutput(app, sed, conf, out, case, L, box, refs, t_s, restart)
+    writer = RunOutput(app, sed, conf, out, case, L, box, refs, t_s, restart, changed)
 
     def post_step(ts):
         sed.post_step(ts)
@@ -88,6 +87,8 @@ def main(app):
     if c.t_end > 0 and c.t_end * t_s <= t0 * (1 + 1e-12):
         raise UserError(f"-rmb_t_end {c.t_end}: the run is already at t = {t0 / t_s:.6g} t_s")
     t_end = c.t_end * t_s if c.t_end > 0 else (c.steps * c.dt * t_s)
+    if c.t_end <= 0 and "-rmb_dt" in changed:       # -rmb_steps counts steps of the new dt
+        t_end = t0 + max(c.steps - step0, 0) * c.dt * t_s
     ts.setMaxTime(t_end)
     # TS max_steps is absolute; with an end time the time decides (adaptive steps may be many)
     ts.setMaxSteps(max(c.steps, step0) if c.t_end <= 0 else MAX_STEPS_WITH_END_TIME)
@@ -108,6 +109,8 @@ def main(app):
         stage.pop()
         writer.restore_signals()
     writer.finish(ts, Y)
+    if writer.failed:
+        raise UserError(writer.failed)
     if writer.interrupted:
         raise_interrupt(app, writer)
     problem.destroy()
@@ -121,33 +124,69 @@ def raise_interrupt(app, writer):
     raise SystemExit(EXIT_INTERRUPTED)
 
 
-def _check_fresh_output(app, out):
-    problem = None
-    if app.rank == 0:
+def prepare_output(out, restart):
+    """Check the run folder (rank 0).  Returns the checkpoint to continue (restart), None (a
+    fresh run in a folder without run files) or {'note': ...} (a fresh run replacing the files
+    of a run that has no loadable checkpoint).  UserError if the folder cannot be written, or
+    holds a run that a fresh start would overwrite, or a restart finds nothing to continue."""
+    probe = os.path.join(out, ".pyrmb_write_test")
+    try:
+        os.makedirs(out, exist_ok=True)
+        with open(probe, "w"):
+            pass
+        os.remove(probe)
+    except OSError as exc:
+        err = WriteError(getattr(exc, "filename", None) or out, exc)
+        raise UserError(f"{err} (-rmb_output)") from None
+    files = trajio.run_files(out)
+    if restart:
         try:
-            os.makedirs(out, exist_ok=True)
-            probe = os.path.join(out, ".pyrmb_write_test")
-            with open(probe, "w"):
-                pass
-            os.remove(probe)
-            if os.path.exists(os.path.join(out, trajio.TRAJECTORY_NAME)):
-                problem = (f"-rmb_output {out}: holds a run already (continue it with -rmb_restart, "
-                           "or choose another folder); nothing was overwritten")
-        except OSError as exc:
-            problem = f"-rmb_output {out}: cannot write there ({exc.strerror})"
-    problem = app.comm.bcast(problem)
-    if problem:
-        raise UserError(problem)
+            return trajio.load_checkpoint(out)
+        except UserError as exc:
+            if not files:
+                raise
+            raise UserError(f"{exc}; run without -rmb_restart to start afresh (the files "
+                            f"{', '.join(files)} are then replaced)") from None
+    if not files:
+        return None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ck = trajio.load_checkpoint(out)
+    except UserError as exc:
+        for name in files:
+            with writing(os.path.join(out, name)):
+                os.remove(os.path.join(out, name))
+        return {"note": f"-rmb_output {out}: the run there has no loadable checkpoint ({exc}); "
+                        f"starting afresh, replacing {', '.join(files)}"}
+    raise UserError(f"-rmb_output {out}: holds a run already ({', '.join(files)}; last checkpoint "
+                    f"at step {ck['step']}): continue it with -rmb_restart, or choose another "
+                    "folder; nothing was overwritten")
+
+
+def check_restart_options(restart, options):
+    """{flag: [old, new]} of the numerics options a restart changes; UserError naming every
+    changed physics option with its old and new value."""
+    physics, numerics = restart_changes(parse_options_string(restart["options"]), options)
+    if physics:
+        raise UserError("-rmb_restart: these options change the physics of the run in "
+                        f"{os.path.dirname(restart['path'])}: "
+                        + "; ".join(f"{k} {a} in the checkpoint, {b} now" for k, a, b in physics)
+                        + " (start a new run to change them)")
+    return {k: [a, b] for k, a, b in numerics}
 
 
 class RunOutput:
     """Frames, checkpoints and progress of a run: the TS monitor (rank 0 writes)."""
 
-    def __init__(self, app, sed, conf, out, case, L, box, refs, t_s, restart):
+    def __init__(self, app, sed, conf, out, case, L, box, refs, t_s, restart, changed):
         self.app, self.sed, self.layout, self.c = app, sed, sed.layout, app.config
         self.out, self.t_s = out, t_s
         self.pending = None
         self.interrupted = None
+        self.failed = None              # the error line of a failed write (all ranks)
+        self.fresh = restart is None
+        self.last_checkpoint = restart["step"] if restart else None
         self.stop_requested = False
         self.last_step = 0
         self.wall_last_ckpt = time.time()
@@ -159,19 +198,43 @@ class RunOutput:
         self.case, self.L = case, L
         self.writer = None
         self.event_io = PETSc.Log.Event("rmb_io")
-        if app.rank == 0:
-            path = os.path.join(out, trajio.TRAJECTORY_NAME)
-            if restart is not None:
-                self.writer = trajio.TrajectoryWriter.reopen(path, truncate_to_frames=restart["frames_written"])
-            else:
+        path = os.path.join(out, trajio.TRAJECTORY_NAME)
+
+        def open_writer():
+            with writing(path):
+                if restart is not None:
+                    w = trajio.TrajectoryWriter.reopen(path, truncate_to_frames=restart["frames_written"])
+                    w.add_segment(restart["step"], restart["time"], app.options_string(), changed)
+                    return w
                 attrs = dict(code_version=__version__, n_ranks=app.size, L=box, phi=_phi(conf, L), eta=self.c.eta,
-                             gravity=-self.c.force[2], U0=refs[0][0], U_St=refs[0][1],
+                             gravity=-self.c.force[2], force=self.c.force, torque=self.c.torque,
+                             U0=refs[0][0], U_St=refs[0][1],
                              options=app.options_string(), seed=self.c.seed, dt=self.c.dt * t_s,
                              ts_type=PETSc.Options().getString("rmb_ts_type", "rk"),
                              mobility=self.c.mobility, case=case, t_s=t_s, box_L=L)
                 shapes = [dict(name=s.name, a=s.a, volume=s.volume, U0=u0, U_St=ust, r_ref=s.r_ref)
                           for s, (u0, ust) in zip(conf.shapes, refs)]
-                self.writer = trajio.TrajectoryWriter(path, attrs, shapes, conf.species)
+                w = trajio.TrajectoryWriter(path, attrs, shapes, conf.species)
+                w.add_segment(0, 0.0, app.options_string())
+                return w
+        self.writer = app.rank0(open_writer, broadcast=False)
+
+    def _io(self, fn):
+        """fn() on rank 0 (the writer); a failed write is known to every rank afterwards
+        (self.failed: the error line, with the step of the last good checkpoint)."""
+        problem = None
+        if self.writer is not None and not self.failed:
+            try:
+                fn()
+                WriteError.take_pending()        # a failure HDF5 could only report meanwhile
+            except WriteError as exc:
+                last = (f"the last good checkpoint is at step {self.last_checkpoint} (continue with "
+                        "-rmb_restart once the cause is fixed)" if self.last_checkpoint is not None
+                        else "no checkpoint was written")
+                problem = f"{exc}; {last}"
+        problem = self.app.comm.bcast(problem)
+        if problem and not self.failed:
+            self.failed = problem
 
     def install_signals(self):
         """First SIGTERM/SIGINT: finish the step, checkpoint, stop.  The handler then gives the
@@ -190,14 +253,18 @@ class RunOutput:
 
     # -------------------------------------------------------------- frames
     def monitor(self, ts, step, t, Y):
+        if self.failed:
+            return
         self.last_step = step
         y = Y.getArray(readonly=True).copy()
         if step % self.c.frame_every == 0:
             self.pending = (step, t, y)
+        if step == self.step_start + 1:
+            self.app.warn_unused(final=False)     # after the first step's solves
         stop = self.stop_requested
         due = step > self.step_start and (step % self.c.checkpoint_every == 0
                                           or time.time() - self.wall_last_ckpt > 60 * self.c.checkpoint_minutes)
-        due = self.app.comm.bcast(due)
+        due = self.app.comm.bcast(due or (self.fresh and step == 0))   # step 0: restartable at once
         final = step >= ts.getMaxSteps() or t >= ts.getMaxTime() * (1 - 1e-12)
         if due or stop or final:
             self.checkpoint(ts, step, t, y)
@@ -207,6 +274,9 @@ class RunOutput:
     def post_step(self, ts):
         """All ranks agree on a signal received by any of them; the TS stops after this step
         (a reason set here ends TSSolve; its final monitor call writes the checkpoint)."""
+        if self.failed:
+            ts.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
+            return
         if self.app.comm.allreduce(1 if self.interrupted else 0):
             self.stop_requested = True
             if not self.interrupted:
@@ -223,20 +293,28 @@ class RunOutput:
         lay = self.layout
         state = lay.allgather_bodies(np.asarray(y).reshape(-1, 7))
         Ug = lay.allgather_bodies(U)
-        if self.writer is not None:
-            self.event_io.begin()
-            last = self.sed.problem.last
-            self.writer.append(step, t, state[:, :3], state[:, 3:], Ug[:, :3], Ug[:, 3:],
-                               last["iterations"], last["residual"])
-            self.writer.flush()
-            self.event_io.end()
+        last = self.sed.problem.last
+
+        def append():
+            with writing(self.writer.path):
+                self.writer.append(step, t, state[:, :3], state[:, 3:], Ug[:, :3], Ug[:, 3:],
+                                   last["iterations"], last["residual"])
+                self.writer.flush()
+        self.event_io.begin()
+        self._io(append)
+        self.event_io.end()
 
     def finish(self, ts, Y):
-        if self.pending is not None and self.pending[0] == ts.getStepNumber():
+        if not self.failed and self.pending is not None and self.pending[0] == ts.getStepNumber():
             U, _ = self.sed.velocities(self.pending[2])   # velocities of the final frame
             self.write_frame(U)
-        if self.writer is not None:
-            self.writer.close()
+
+        def close():
+            with writing(self.writer.path):
+                self.writer.close()
+        self._io(close)
+        if self.failed:     # the file stays open: HDF5 can crash closing a file it failed to write
+            return
         self.app.say(f"# done: step {ts.getStepNumber()}, t = {ts.getTime() / self.t_s:.6g} t_s, "
                      f"{self.sed.n_solves} solves, {self.sed.iterations} GMRES iterations, "
                      f"wall {time.time() - self.t_start:.1f} s; output in {self.out}")
@@ -249,15 +327,14 @@ class RunOutput:
         lam, U = self.sed.problem.split(x, readonly=True)
         lam_g = lay.allgather_blobs(lam)
         U_g = lay.allgather_bodies(U)
-        if self.writer is None:
-            return
         self.event_io.begin()
-        frames = self.writer.n_frames
-        trajio.write_checkpoint(self.out, dict(
+        self._io(lambda: trajio.write_checkpoint(self.out, dict(
             step=step, time=t, dt=ts.getTimeStep(), ts_type=ts.getType(), options=self.app.options_string(),
             case=self.case, n_bodies=lay.n_bodies, L=self.L, rng_state=json.dumps({"seed": self.c.seed}),
-            frames_written=frames, q=state[:, :3], theta=state[:, 3:], species=self.species,
-            lambda_guess=lam_g, U_guess=U_g))
+            frames_written=self.writer.n_frames, q=state[:, :3], theta=state[:, 3:], species=self.species,
+            lambda_guess=lam_g, U_guess=U_g)))
+        if not self.failed:
+            self.last_checkpoint = step
         self.wall_last_ckpt = time.time()
         self.event_io.end()
 

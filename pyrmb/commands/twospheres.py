@@ -8,9 +8,11 @@ import os
 
 import numpy as np
 
+from ..configuration import write_atomically
+from ..errors import UserError, writing
 from ..options import OPTIONS
 from ..shapes import load_shape
-from ..system import isolated_velocity, make_problem
+from ..system import make_problem, reference_speeds
 
 #: Separations r/R (centre distance) at which the pair is solved.
 SEPARATIONS = (2.01, 2.1, 2.5, 3.0, 4.0, 6.0, 10.0)
@@ -28,7 +30,8 @@ def far_field(r, orientation):
 
 
 def pair_velocities(comm, config, shape, r, orientation):
-    """(U_z mean of the pair, Omega_y of body 0, iterations) for centre distance r."""
+    """(mean speed of the pair along the force, Omega_y of body 0 (sign for a downward force),
+    iterations) for centre distance r, under the vertical force -rmb_force on each sphere."""
     axis = 2 if orientation == "vertical" else 0
     q = np.zeros((2, 3))
     q[0, axis], q[1, axis] = -0.5 * r, 0.5 * r
@@ -37,17 +40,22 @@ def pair_velocities(comm, config, shape, r, orientation):
     lay = problem.layout
     problem.update(lay.local(q), lay.local(theta))
     F = np.zeros((2, 6))
-    F[:, 2] = -1.0
+    F[:, :3] = config.force
+    down = -np.sign(config.force[2])
     U = lay.allgather_bodies(problem.solve(lay.local(F)))
     its = problem.last["iterations"]
     problem.destroy()
-    return -U[:, 2].mean(), U[0, 4], its
+    return down * U[:, 2].mean(), down * U[0, 4], its
 
 
 def compute(comm, config, separations=SEPARATIONS):
     config = dataclasses.replace(config, mobility="free")
+    fx, fy, fz = config.force
+    if fx != 0 or fy != 0 or fz == 0:
+        raise UserError(f"-rmb_force {fx:g},{fy:g},{fz:g}: twospheres needs a vertical non-zero "
+                        "force (its lines of centres are vertical and horizontal)")
     shape = load_shape("sphere42", eta=config.eta)
-    U0 = -isolated_velocity(config, shape, 0.0)[0][2]
+    U0 = reference_speeds(config, [shape], 0.0)[0][0]
     rows = []
     for orientation in ("horizontal", "vertical"):
         for r in separations:
@@ -61,22 +69,24 @@ def main(app):
     c = app.config
     out = c.output if c.output != _default("output") else DEFAULT_OUTPUT
     U0, rows = compute(app.comm, c)
-    app.say(f"# Two sphere42 bodies settling in free space (f = 1 each), U0 = {U0:.7f} (isolated sphere)")
+    app.say(f"# Two sphere42 bodies settling in free space (f = {abs(c.force[2]):g} each), U0 = {U0:.7g} "
+            "(isolated sphere)")
     app.say(f"# {'orientation':>11s} {'r/R':>6s} {'U/U0':>10s} {'far field':>10s} {'exact':>10s} "
             f"{'Omega_y R/U0':>13s} {'its':>4s}")
     for o, r, u, ff, ex, w, its in rows:
         app.say(f"  {o:>11s} {r:6.2f} {u:10.6f} {ff:10.6f} {ex:10.6f} {w:13.6f} {its:4d}")
-    if app.rank == 0:
-        os.makedirs(out, exist_ok=True)
-        csv = os.path.join(out, "twospheres.csv")
-        with open(csv, "w") as fh:
-            fh.write("orientation,r_over_R,U_over_U0,batchelor_far_field,exact,Omega_y_R_over_U0,iterations\n")
-            for row in rows:
-                fh.write(",".join(str(v) for v in row) + "\n")
-        png = os.path.join(out, "twospheres.png")
+    csv, png = os.path.join(out, "twospheres.csv"), os.path.join(out, "twospheres.png")
+
+    def write():
+        with writing(out):
+            os.makedirs(out, exist_ok=True)
+        write_atomically(csv, "orientation,r_over_R,U_over_U0,batchelor_far_field,exact,Omega_y_R_over_U0,"
+                         "iterations\n" + "".join(",".join(str(v) for v in row) + "\n" for row in rows))
         if c.plots:
-            _plot(rows, png)
-        app.say(f"# wrote {csv}" + (f" and {png}" if c.plots else ""))
+            with writing(png):
+                _plot(rows, png)
+    app.rank0(write)
+    app.say(f"# wrote {csv}" + (f" and {png}" if c.plots else ""))
     return 0
 
 
@@ -102,5 +112,11 @@ def _plot(rows, path):
     ax.set_title("Two spheres settling in unbounded fluid")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    tmp = f"{path}.tmp"                # renamed into place: never a half-written PNG
+    try:
+        fig.savefig(tmp, dpi=120, format="png")
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.remove(tmp)
