@@ -163,14 +163,16 @@ def _agreed(comm, seconds):
 
 
 def _exit(code):
-    """sys.exit, except after a failed write: HDF5 can crash (SIGSEGV) when it closes a file it
-    failed to write, so PETSc and MPI are finalised here and the process ends without the
-    interpreter's clean-up."""
-    if not WriteError.happened:
+    """sys.exit, except after a failed HDF5 write: HDF5 can crash (SIGSEGV) when it closes a file it
+    failed to write, so MPI is finalised here and the process ends without the interpreter's
+    clean-up (PETSc's finalisation would collect the file's handles)."""
+    if not WriteError.hdf5:
         sys.exit(code)
+    from mpi4py import MPI
     sys.stdout.flush()
     sys.stderr.flush()
-    PETSc._finalize()
+    if not MPI.Is_finalized():
+        MPI.Finalize()
     os._exit(code)
 
 

@@ -15,6 +15,8 @@ class WriteError(UserError):
     #: Set once a write failed: HDF5 then fails again on every flush of the open file, down to
     #: the clean-up of its handles, and those echoes are not reported (see pyrmb.app).
     happened = False
+    #: Set once HDF5 failed to write: closing that file can then crash HDF5 (see pyrmb.app).
+    hdf5 = False
     #: (path, reason) of a write failure that HDF5 reported from a destructor (h5py cannot raise
     #: it there); the writer checks it after each write (take_pending).
     pending = None
@@ -33,7 +35,7 @@ class WriteError(UserError):
         path = _H5_FILE.search(text)
         if cls.pending is None:
             cls.pending = (path.group(1) if path else "an HDF5 file", reason(RuntimeError(text)))
-        cls.happened = True
+        cls.happened = cls.hdf5 = True
         return True
 
     @classmethod
@@ -70,4 +72,5 @@ def writing(path):
     except RuntimeError as exc:          # h5py's flush reports a failed write this way
         if _H5_WRITE_FAILED not in str(exc):
             raise
+        WriteError.hdf5 = True
         raise WriteError(path, exc) from None
