@@ -27,6 +27,7 @@ import functools
 import json
 import math
 import os
+import re
 import warnings
 import zlib
 from pathlib import Path
@@ -227,6 +228,7 @@ class TrajectoryWriter:
         so the continued run appends exactly where the checkpoint left off.
         """
         path = Path(path)
+        _extend_truncated(path)
         _check_trajectory_file(path)
         f = h5py.File(path, "r+")
         try:
@@ -394,6 +396,24 @@ def _open_read(path) -> h5py.File:
         return h5py.File(path, "r", locking=False)
     except TypeError:  # h5py without the locking keyword
         return h5py.File(path, "r")
+
+
+_TRUNCATED = re.compile(r"truncated file: eof = (\d+), sblock->base_addr = \d+, stored_eof = (\d+)")
+
+
+def _extend_truncated(path: Path) -> None:
+    """A write that failed for want of space (full disk) can leave the file shorter than the end
+    its superblock records, and HDF5 then refuses to open it.  The missing tail only held space
+    allocated for frames that were never written (a checkpoint's frames were flushed before it),
+    so the file is extended with zeros to the recorded end; the restart truncates to the
+    checkpoint's frames."""
+    try:
+        _open_read(path).close()
+    except OSError as e:
+        m = _TRUNCATED.search(str(e))
+        if m and int(m.group(2)) > int(m.group(1)) == path.stat().st_size:
+            with writing(path):
+                os.truncate(path, int(m.group(2)))
 
 
 def _check_trajectory_file(path: Path) -> None:
