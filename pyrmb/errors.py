@@ -1,5 +1,76 @@
-"""User-facing errors and the MPI-safe failure path."""
+"""User-facing errors: bad options and files, failed writes (one line each, exit status 2)."""
+from contextlib import contextmanager
+import re
+
+__all__ = ["UserError", "WriteError", "reason", "writing"]
 
 
 class UserError(Exception):
     """An error the user can fix (bad option, bad file).  Printed on one line, exit status 2."""
+
+
+class WriteError(UserError):
+    """A file could not be written: ``cannot write PATH: REASON``."""
+
+    #: Set once a write failed: HDF5 then fails again on every flush of the open file, down to
+    #: the clean-up of its handles, and those echoes are not reported (see pyrmb.app).
+    happened = False
+    #: Set once HDF5 failed to write: closing that file can then crash HDF5 (see pyrmb.app).
+    hdf5 = False
+    #: (path, reason) of a write failure that HDF5 reported from a destructor (h5py cannot raise
+    #: it there); the writer checks it after each write (take_pending).
+    pending = None
+
+    def __init__(self, path, exc):
+        self.path, self.reason = str(path), reason(exc)
+        WriteError.happened = True
+        super().__init__(f"cannot write {self.path}: {self.reason}")
+
+    @classmethod
+    def note_hdf5(cls, text):
+        """Record a write failure from HDF5's message text ('file write failed: ... filename =
+        'P', ... error message = 'R''); True if the text is one."""
+        if _H5_WRITE_FAILED not in text:
+            return False
+        path = _H5_FILE.search(text)
+        if cls.pending is None:
+            cls.pending = (path.group(1) if path else "an HDF5 file", reason(RuntimeError(text)))
+        cls.happened = cls.hdf5 = True
+        return True
+
+    @classmethod
+    def take_pending(cls):
+        """Raise the WriteError of a failure noted by note_hdf5, if any."""
+        if cls.pending is not None:
+            path, why = cls.pending
+            cls.pending = None
+            raise cls(path, OSError(0, why))
+
+
+_H5_REASON = re.compile(r"error message = '([^']*)'")
+_H5_FILE = re.compile(r"filename = '([^']*)'")
+_H5_WRITE_FAILED = "file write failed"
+
+
+def reason(exc):
+    """The operating system's reason of an OSError, also when h5py wrapped it in its own text."""
+    if getattr(exc, "strerror", None):
+        return exc.strerror
+    m = _H5_REASON.search(str(exc))
+    return m.group(1) if m else str(exc)
+
+
+@contextmanager
+def writing(path):
+    """Turn an OSError raised while writing `path` into a WriteError naming it."""
+    try:
+        yield
+    except WriteError:
+        raise
+    except OSError as exc:
+        raise WriteError(getattr(exc, "filename", None) or path, exc) from None
+    except RuntimeError as exc:          # h5py's flush reports a failed write this way
+        if _H5_WRITE_FAILED not in str(exc):
+            raise
+        WriteError.hdf5 = True
+        raise WriteError(path, exc) from None

@@ -98,6 +98,9 @@ def check_type(kind, value):
     if kind == "list of str":
         return (isinstance(value, np.ndarray) and value.ndim == 1
                 and all(isinstance(x, (str, bytes)) for x in value.tolist()))
+    if kind == "list of float":
+        return (isinstance(value, np.ndarray) and value.ndim == 1
+                and np.issubdtype(value.dtype, np.floating))
     raise AssertionError(f"docs/formats.md: unknown attribute type {kind!r}")
 
 

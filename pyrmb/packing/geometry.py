@@ -12,7 +12,8 @@ from .. import quaternion
 from ..shapes import CUBE_SIDE
 from .kernels import _KINDS, _overlap_pairs_brute
 
-__all__ = ["HardShape", "box_side", "overlaps", "particle_arrays", "cell_grid", "CUBE_SIDE"]
+__all__ = ["HardShape", "box_side", "overlaps", "overlap_depths", "particle_arrays", "cell_grid",
+           "CUBE_SIDE", "UNBOUNDED_L"]
 
 
 @dataclass(frozen=True)
@@ -82,9 +83,20 @@ def cell_grid(L, circ, half, n):
 def overlaps(q, theta, species, shapes, L):
     """Exact all-pairs overlap check (minimum image): list of overlapping pairs (i, j), i < j.
     Touching (zero gap) counts as overlap."""
+    return [(i, j) for i, j, _ in overlap_depths(q, theta, species, shapes, L)]
+
+
+#: Box side standing for unbounded space in the overlap check (L = 0): the minimum-image shift
+#: L * floor(d / L + 1/2) is then 0 for every finite offset d.
+UNBOUNDED_L = 1e300
+
+
+def overlap_depths(q, theta, species, shapes, L):
+    """Overlapping pairs (i, j, depth), i < j, depth = -gap >= 0 (the separating-axis bound for
+    cube pairs): minimum image in a periodic box of side L, unbounded space if L = 0."""
     species = np.asarray(species, dtype=np.int64)
     kind, half, circ = particle_arrays(shapes, species)
     R = np.ascontiguousarray(quaternion.rotation_matrix(np.asarray(theta, dtype=float)))
     pairs, _ = _overlap_pairs_brute(np.ascontiguousarray(q, dtype=float), R, kind, half, circ,
-                                    float(L))
-    return [(int(i), int(j)) for i, j in pairs]
+                                    float(L) if L > 0 else UNBOUNDED_L)
+    return [(int(i), int(j), -float(g)) for i, j, g in pairs]

@@ -134,7 +134,8 @@ def _pair_gap(i, j, q, R, kind, half, circ, L, exact, d, t, C, Ca):
 
 @numba.njit(cache=True)
 def _overlap_pairs_brute(q, R, kind, half, circ, L):
-    """All overlapping pairs by an all-pairs loop (the final exact check), and the min gap."""
+    """All overlapping pairs (i, j, gap) by an all-pairs loop (the final exact check), and the min
+    gap."""
     n = q.shape[0]
     out = []
     gmin = 1e300
@@ -143,7 +144,7 @@ def _overlap_pairs_brute(q, R, kind, half, circ, L):
         for j in range(i + 1, n):
             g = _pair_gap(i, j, q, R, kind, half, circ, L, True, d, t, C, Ca)
             if g <= 0.0:
-                out.append((i, j))
+                out.append((i, j, g))
             gmin = min(gmin, g)
     return out, gmin
 
