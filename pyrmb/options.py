@@ -55,6 +55,10 @@ OPTIONS = [
            check=_nonneg),
     Option("eta", "real", 1.0, "fluid viscosity", check=_positive),
     Option("force", "vec3", (0.0, 0.0, -1.0), "external force on every body, fx,fy,fz"),
+    Option("force_per", "choice", "body", "what -rmb_force acts on: 'body' (the paper's f = 1 per "
+           "particle) or 'blob' (RigidMultiblobsWall's g * blob_mass on every blob: a body of n "
+           "blobs carries n x -rmb_force); docs/reproduction.md#which-reading-of-psi0-b-and-f",
+           choices=("body", "blob")),
     Option("torque", "vec3", (0.0, 0.0, 0.0), "external torque on every body, tx,ty,tz"),
     Option("allow_overlaps", "bool", False, "accept a configuration whose bodies overlap (judged by "
            "the Monte Carlo hard-particle geometry); a warning names the pairs"),
@@ -224,7 +228,7 @@ def suggestion(name, candidates):
 #: is refused, since the trajectory's attributes and frames would no longer describe one run.
 #: Every other option (dt, TS type, tolerances, output cadence, run length) only changes the
 #: numerics, and a restart records its changes as a segment (docs/formats.md).
-PHYSICS_OPTIONS = ("shapes", "blob_radius", "eta", "force", "torque", "mobility", "L", "phi",
+PHYSICS_OPTIONS = ("shapes", "blob_radius", "eta", "force", "force_per", "torque", "mobility", "L", "phi",
                    "psi0", "steric_b", "seed", "mc_sweeps", "config", "frame", "allow_overlaps")
 #: Options that say how a run is invoked, not what it computes: never a restart change.
 INVOCATION_OPTIONS = ("rmb_restart", "rmb_output", "rmb_quiet", "rmb_progress_every", "rmb_plots",

@@ -10,7 +10,7 @@ from .layout import BodyLayout
 from .saddle import MobilityProblem
 
 __all__ = ["box_side", "make_backend", "make_problem", "external_loads", "BACKENDS",
-           "isolated_velocity", "reference_speeds"]
+           "isolated_velocity", "reference_speeds", "body_force"]
 
 
 def box_side(config, shapes, counts, recorded=0.0):
@@ -77,10 +77,23 @@ def _tune_and_view(layout, config, L, backend, q, theta):
     return backend
 
 
-def external_loads(config, n, extra=None):
-    """Force and torque per body from -rmb_force/-rmb_torque plus per-body extra loads: (n, 6)."""
+def body_force(config, shape):
+    """External force (3,) on one body of `shape`: -rmb_force, times the blob count of the shape
+    when -rmb_force_per is 'blob' (docs/reproduction.md#which-reading-of-psi0-b-and-f)."""
+    F = np.asarray(config.force, dtype=float)
+    return F * len(shape.r_ref) if config.force_per == "blob" else F
+
+
+def external_loads(config, n, extra=None, shapes=None, species=None):
+    """Force and torque per body, (n, 6): -rmb_force (per body, or per blob with -rmb_force_per
+    blob, which needs `shapes` and `species` (n,)) and -rmb_torque, plus per-body extra loads."""
     F = np.zeros((n, 6))
-    F[:, :3] = config.force
+    if config.force_per == "blob":
+        if shapes is None or species is None:
+            raise ValueError("-rmb_force_per blob needs the shapes and species of the bodies")
+        F[:, :3] = np.array([body_force(config, s) for s in shapes])[np.asarray(species)]
+    else:
+        F[:, :3] = config.force
     F[:, 3:] = config.torque
     if extra is not None:
         F += extra
@@ -105,7 +118,8 @@ def isolated_velocity(config, shape, L, force=(0.0, 0.0, -1.0)):
 
 
 def reference_speeds(config, shapes, L):
-    """[(U0, U_St)] per species for the run's own external force F = -rmb_force.
+    """[(U0, U_St)] per species for the run's own external force F (body_force: -rmb_force, per
+    body or per blob).
 
     U0 is the speed along F of one body of the species alone in the run's box (its own backend:
     periodic or unbounded), U_St = F.N_tt.F/|F| that of the same body in unbounded fluid (N_tt
@@ -113,14 +127,14 @@ def reference_speeds(config, shapes, L):
     scales as 1/|F|.  A zero force has no reference speed: UserError.
     """
     F = np.asarray(config.force, dtype=float)
-    size = float(np.linalg.norm(F))
-    if size == 0.0:
+    if float(np.linalg.norm(F)) == 0.0:
         raise UserError(f"-rmb_force {','.join(f'{x:g}' for x in F)}: the reference speed U0 and "
                         "the time unit t_s = R/U0 are defined by the external force, which must "
                         "not be zero")
-    e = F / size
     refs = []
     for s in shapes:
+        F = body_force(config, s)
+        e = F / float(np.linalg.norm(F))
         U = isolated_velocity(config, s, L, force=F)[0]
         refs.append((float(U[:3] @ e), float(F @ s.body_mobility[:3, :3] @ e)))
     return refs

@@ -158,7 +158,7 @@ def tune_rows(comm, conf, L, cases, repeats=3, step=0.0, mob_options=(), prefix_
     """
     layout = BodyLayout(comm, conf.shapes, conf.species)
     base = cases[0].config
-    F = layout.local(external_loads(base, conf.n_bodies, conf.loads))
+    F = layout.local(external_loads(base, conf.n_bodies, conf.loads, conf.shapes, conf.species))
     q, theta = layout.local(conf.q), layout.local(conf.theta)
     backends, rows, prefixes = {}, [], []
     try:

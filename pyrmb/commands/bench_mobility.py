@@ -21,7 +21,8 @@ def main(app, extra):
     for shapes, phi in PERIODIC_CASES:
         for tol in TOLERANCES:
             c, conf, L, problem = periodic_case(app, shapes, phi, tol)
-            F = problem.layout.local(external_loads(c, conf.n_bodies))
+            loads = external_loads(c, conf.n_bodies, None, conf.shapes, conf.species)
+            F = problem.layout.local(loads)
             problem.solve(F, zero_guess=True)             # warm-up (numba, FFTW plans)
             app.comm.Barrier()
             t0 = time.perf_counter()

@@ -43,7 +43,7 @@ def main(app):
         app.say(f"\n## {count} x {name} = {lay.n_blobs} blobs: {ms:.1f} ms per mobility product")
         app.say(f"  {'preset':<22s} {'its':>5s} {'s/solve':>9s} {'ms/it':>8s}")
         problem.destroy()
-        F = external_loads(config, count)
+        F = external_loads(config, count, None, [shape], species)
         for k, path in enumerate(p for p in list_presets() if os.path.basename(p) not in SKIP):
             prefix = f"bench{k}_"
             insert_preset(PETSc.Options(), path, prefix)

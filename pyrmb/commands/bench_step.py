@@ -33,7 +33,7 @@ from pyrmb.commands.bench import peak_memory_mb
 from pyrmb.dynamics import Sedimentation, pack_state, unpack_state
 from pyrmb.errors import UserError
 from pyrmb.options import _BY_NAME, _parse
-from pyrmb.system import external_loads, isolated_velocity, make_problem
+from pyrmb.system import external_loads, make_problem, reference_speeds
 
 #: (label, run file, phi) of the benchmark cases (issue 9).
 CASES = (("sphere0.1", "spheres.opts", 0.1), ("sphere0.4", "spheres.opts", 0.4),
@@ -152,11 +152,12 @@ def time_case(app, c, warmup, steps):
     """ms per step and its parts, products and iterations per solve, backend phases per step."""
     from pyrmb.initial import initial_configuration
     conf, L, _ = initial_configuration(c)
-    U0 = -isolated_velocity(c, conf.shapes[0], L)[0][2]
+    U0 = reference_speeds(c, conf.shapes[:1], L)[0][0]   # of the run's own force
     dt = c.dt / U0                                   # dt t_s, t_s = R/U0 with R = 1
     problem = make_problem(app.comm, c, conf.shapes, conf.species, L)
     lay = problem.layout
-    sed = Sedimentation(problem, lay.local(external_loads(c, conf.n_bodies)), L, c.psi0, c.steric_b)
+    loads = external_loads(c, conf.n_bodies, None, conf.shapes, conf.species)
+    sed = Sedimentation(problem, lay.local(loads), L, c.psi0, c.steric_b)
     y = pack_state(lay.local(conf.q), lay.local(conf.theta))
     clock = np.zeros(6)
     _time_preconditioner(problem, clock)

@@ -68,7 +68,8 @@ def main(app):
             f"; {app.size} rank(s)")
     problem = make_problem(app.comm, c, conf.shapes, conf.species, box, q=conf.q, theta=conf.theta)
     lay = problem.layout
-    sed = Sedimentation(problem, lay.local(external_loads(c, conf.n_bodies, conf.loads)), box, c.psi0, c.steric_b)
+    loads = external_loads(c, conf.n_bodies, conf.loads, conf.shapes, conf.species)
+    sed = Sedimentation(problem, lay.local(loads), box, c.psi0, c.steric_b)
 
     ts = PETSc.TS().create(comm=problem.comm)
     ts.setOptionsPrefix("rmb_")

@@ -21,7 +21,8 @@ def main(app):
     problem = make_problem(app.comm, c, conf.shapes, conf.species, L, q=conf.q, theta=conf.theta)
     lay = problem.layout
     problem.update(lay.local(conf.q), lay.local(conf.theta))
-    U = problem.solve(lay.local(external_loads(c, conf.n_bodies, conf.loads)))
+    loads = external_loads(c, conf.n_bodies, conf.loads, conf.shapes, conf.species)
+    U = problem.solve(lay.local(loads))
     U = lay.allgather_bodies(U)
     info = problem.last
     if app.rank == 0:
