@@ -42,7 +42,7 @@ __all__ = [
     "TRAJECTORY_FORMAT", "CHECKPOINT_FORMAT", "FORMAT_VERSION", "FRAME_CONVENTION",
     "TRAJECTORY_NAME", "CHECKPOINT_NAME", "CHECKPOINT_PREV_NAME", "XDMF_NAME",
     "TrajectoryWriter", "Trajectory", "read_trajectory", "write_xdmf",
-    "write_checkpoint", "load_checkpoint", "run_files", "read_segments", "RUN_FILE_PREFIXES",
+    "write_checkpoint", "load_checkpoint", "run_files", "set_aside", "read_segments", "RUN_FILE_PREFIXES",
 ]
 
 TRAJECTORY_FORMAT = "pyrmb-trajectory"
@@ -56,7 +56,7 @@ CHECKPOINT_PREV_NAME = "checkpoint.prev.h5"
 CHECKPOINT_TMP_NAME = "checkpoint.h5.tmp"
 #: Every file a run writes in its folder starts with one of these (trajectory.h5, its XDMF and
 #: other companions, checkpoint.h5, checkpoint.prev.h5, temporary files).
-RUN_FILE_PREFIXES = ("trajectory.", "checkpoint.")
+RUN_FILE_PREFIXES = ("trajectory.", "trajectory_", "checkpoint.")   # trajectory_shapes*, trajectory_box.xdmf: pyrmb.xdmf
 #: /segments datasets: name -> dtype (one row per fresh start or restart, see docs/formats.md).
 _SEGMENT_FIELDS = {"step": np.int64, "time": np.float64, "frame": np.int64,
                    "options": h5py.string_dtype(), "changed": h5py.string_dtype()}
@@ -527,12 +527,29 @@ def read_segments(path) -> list:
 
 
 def run_files(folder) -> list:
-    """Names of the files in ``folder`` that a run writes (RUN_FILE_PREFIXES), sorted."""
+    """Names of the files in ``folder`` that a run writes (RUN_FILE_PREFIXES), sorted; files set
+    aside as ``<name>.partial<k>`` (see :func:`set_aside`) are not counted."""
     try:
         names = os.listdir(folder)
     except OSError:
         return []
-    return sorted(n for n in names if n.startswith(RUN_FILE_PREFIXES))
+    return sorted(n for n in names if n.startswith(RUN_FILE_PREFIXES) and PARTIAL not in n)
+
+
+#: Infix of the names of run files set aside by a fresh start (``trajectory.h5.partial1``).
+PARTIAL = ".partial"
+
+
+def set_aside(folder, names) -> int:
+    """Rename the files ``names`` of ``folder`` to ``<name>.partial<k>``, with the smallest k that
+    no file uses yet, so that a fresh start loses nothing.  Returns k."""
+    taken = os.listdir(folder)
+    k = 1
+    while any(f"{PARTIAL}{k}" in n for n in taken):
+        k += 1
+    for name in names:
+        os.replace(os.path.join(folder, name), os.path.join(folder, f"{name}{PARTIAL}{k}"))
+    return k
 
 
 # ----------------------------------------------------------------------------------------------

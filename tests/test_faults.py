@@ -232,6 +232,9 @@ def test_no_loadable_checkpoint_fresh_start_allowed(reference_runs, tmp_path, n)
     proc = run_pyrmb(RUN + ["-rmb_output", str(run), "-rmb_steps", "4"], n=n, timeout=180)
     assert proc.returncode == 0, proc.stderr
     assert "starting afresh" in proc.stderr
+    # nothing lost: the unloadable files are set aside, not deleted
+    assert (run / "checkpoint.h5.partial1").read_bytes() == b"killed while writing"
+    assert (run / "trajectory.h5.partial1").is_file()
     ref, got = frames(reference_runs[n]), frames(run)
     assert all(np.array_equal(ref[k], got[k]) for k in ref)
 
@@ -242,7 +245,7 @@ def test_guard_sees_every_run_file(reference_runs, tmp_path, n, keep="checkpoint
     run = copy_run(reference_runs, n, tmp_path)
     for name in trajio.run_files(run):
         if name != keep:
-            os.remove(run / name)
+            shutil.rmtree(run / name) if (run / name).is_dir() else os.remove(run / name)
     before = (run / keep).read_bytes()
     proc = run_pyrmb(RUN + ["-rmb_output", str(run), "-rmb_steps", "4"], n=n, timeout=180)
     assert_clean_error(proc, "run", f"holds a run already ({keep};")

@@ -147,7 +147,7 @@ def prepare_output(out, restart):
             if not files:
                 raise
             raise UserError(f"{exc}; run without -rmb_restart to start afresh (the files "
-                            f"{', '.join(files)} are then replaced)") from None
+                            f"{', '.join(files)} are then kept as *{trajio.PARTIAL}<k>)") from None
     if not files:
         return None
     try:
@@ -155,11 +155,10 @@ def prepare_output(out, restart):
             warnings.simplefilter("ignore")
             ck = trajio.load_checkpoint(out)
     except UserError as exc:
-        for name in files:
-            with writing(os.path.join(out, name)):
-                os.remove(os.path.join(out, name))
+        with writing(out):
+            k = trajio.set_aside(out, files)
         return {"note": f"-rmb_output {out}: the run there has no loadable checkpoint ({exc}); "
-                        f"starting afresh, replacing {', '.join(files)}"}
+                        f"starting afresh, its files {', '.join(files)} kept as *{trajio.PARTIAL}{k}"}
     raise UserError(f"-rmb_output {out}: holds a run already ({', '.join(files)}; last checkpoint "
                     f"at step {ck['step']}): continue it with -rmb_restart, or choose another "
                     "folder; nothing was overwritten")
