@@ -10,6 +10,7 @@ Commands:
     init        write an equilibrium hard-particle initial configuration (text)
     solve       solve the mobility problem of one configuration (-rmb_config FILE) and print U
     tune        one configuration under several solver presets / option sweeps: iterations, times
+    sample      static ensembles: U_sed/U0 of equilibrium configurations over phi, seeds, M (CSV)
     twospheres  two spheres settling in free space: U/U0 against r/R (CSV + PNG)
     analyze     observables of runs (no PETSc): python -m pyrmb analyze RUN_DIR... [-o OUT]
     plot        the paper's figures from runs: python -m pyrmb plot RUN_DIR... [-o OUT]
@@ -21,7 +22,7 @@ Options files compose as in PETSc: -options_file runs/x.opts -options_file solve
 import os
 import sys
 
-PETSC_COMMANDS = ("main", "solve", "twospheres", "bench", "help", "run", "init", "tune")
+PETSC_COMMANDS = ("main", "solve", "twospheres", "bench", "help", "run", "init", "tune", "sample")
 PLAIN_COMMANDS = ("analyze", "plot")
 
 

@@ -102,6 +102,13 @@ OPTIONS = [
     Option("progress_every", "int", 10, "print a progress line every N steps", check=_positive),
     Option("quiet", "bool", False, "no progress lines"),
     Option("plots", "bool", True, "main job: draw the plots"),
+    # --- sample: static ensembles
+    Option("sample_phi", "str", "0.1", "sample: volume fractions, comma-separated, each in (0, 0.55]"),
+    Option("sample_seeds", "str", "1:5", "sample: Monte Carlo seeds, a range first:last or a list a,b,c"),
+    Option("sample_M", "str", "", "sample: body numbers M, comma-separated (species in the "
+           "proportions of -rmb_shapes); empty = the counts of -rmb_shapes"),
+    Option("sample_output", "str", "out/sample", "sample: output folder (samples.csv is appended "
+           "and a re-invocation skips its rows)"),
 ]
 _BY_NAME = {o.name: o for o in OPTIONS}
 #: Prefixes under -rmb_ that belong to PETSc objects: the TS uses the options prefix rmb_

@@ -1,5 +1,5 @@
 """Subcommands of python -m pyrmb: name -> function(app) -> exit status."""
-from . import bench, init, mainjob, run, solve, tune, twospheres
+from . import bench, init, mainjob, run, sample, solve, tune, twospheres
 
 COMMANDS = {
     "main": mainjob.main,
@@ -9,4 +9,5 @@ COMMANDS = {
     "twospheres": twospheres.main,
     "bench": bench.main,
     "tune": tune.main,
+    "sample": sample.main,
 }

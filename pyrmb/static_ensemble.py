@@ -1,0 +1,351 @@
+"""Static ensembles: the instantaneous settling speed of equilibrium hard-particle suspensions.
+
+For every volume fraction phi, body number M and seed s, the Monte Carlo of the initial
+configurations (:func:`pyrmb.packing.equilibrium_configuration`, the same call as ``run``, so
+seed s is the t = 0 state of ``run -rmb_seed s``) gives one configuration, and one mobility solve
+gives its body velocities under the external force.  As in the run and its analysis
+(``pyrmb.analysis.observables``), the velocities of the periodic solver are in the zero-volume-flux
+frame (the k = 0 Fourier mode is dropped, docs/formats.md), and
+
+    U_sed = (1/M) sum_p (-u_pz)                                         (all bodies)
+
+normalised by U0, the isolated first species in the same periodic box (the paper's and pyrmb's
+convention), and by U_St, the same body in unbounded fluid.  The sample mean over seeds carries
+the standard error std(ddof=1)/sqrt(n).
+
+Theories (over U_St, infinite system; values collected in docs/validation.md, 'Hindered settling'):
+
+- Batchelor (1972), dilute random spheres:  U/U_St = 1 - 6.55 phi;
+- Hayakawa & Ichiki (1995):  U/U_St = (1-phi)^3 / (1 + 2 phi + 1.492 phi (1-phi)^3);
+- Richardson & Zaki, with the paper's fitted exponents:  U/U_St = (1-phi)^n, n = 5.9 (spheres),
+  n = 6.2 (cubes);
+- finite periodic box of N bodies (Phillips, Brady & Bossis 1988; Ladd 1990):
+  U_N = U_inf - FINITE_BOX_COEFFICIENT U_St (phi/N)^(1/3)  (the factor eta0/eta_eff is set to 1,
+  the dilute limit).
+
+The infinite system is reached by a straight-line fit of U against x = M^(-1/3) per phi,
+U(M) = U_inf + b x (weighted by the standard errors when every point has one); its intercept is
+U_inf and the finite-box theory predicts the slope b = -1.76 phi^(1/3) for U/U_St.
+"""
+from dataclasses import dataclass
+import math
+import os
+
+import numpy as np
+
+from .analysis.observables import batchelor, hayakawa_ichiki, richardson_zaki
+
+__all__ = ["SampleRow", "parse_real_list", "parse_int_list", "parse_seeds", "scaled_counts",
+           "StaticSampler", "summarise", "extrapolate", "fit_line", "finite_box_shift",
+           "theory_columns", "RZ_EXPONENT", "FINITE_BOX_COEFFICIENT", "SAMPLE_FIELDS",
+           "SUMMARY_FIELDS", "EXTRAPOLATION_FIELDS", "read_samples", "append_sample",
+           "write_table"]
+
+#: Richardson-Zaki exponents fitted by the paper (docs/validation.md): shape kind -> n.
+RZ_EXPONENT = {"sphere": 5.9, "cube": 6.2}
+#: Finite-box coefficient c of U_N = U_inf - c U_St (phi/N)^(1/3) (Phillips, Brady & Bossis
+#: 1988; Ladd 1990; docs/validation.md).  c (phi/N)^(1/3) = 2.837 R/L for spheres: Hasimoto's
+#: first-order correction of one body in a periodic box.
+FINITE_BOX_COEFFICIENT = 1.76
+
+#: Columns of the per-seed file (one row per finished configuration).
+SAMPLE_FIELDS = ("phi", "M", "seed", "L", "U0", "U_St", "U_sed", "U_over_U0", "U_over_USt",
+                 "iterations", "residual", "seconds")
+#: Columns of the per-(phi, M) summary.
+SUMMARY_FIELDS = ("phi", "M", "seeds", "U_over_U0", "U_over_U0_err", "U_over_USt", "U_over_USt_err",
+                  "U0_over_USt", "batchelor", "hayakawa_ichiki", "richardson_zaki",
+                  "batchelor_box", "hayakawa_ichiki_box", "finite_box_shift")
+#: Columns of the per-phi extrapolation to M -> infinity.
+EXTRAPOLATION_FIELDS = ("phi", "M_values", "U_over_U0_inf", "U_over_U0_inf_err", "U_over_USt_inf",
+                        "U_over_USt_inf_err", "slope_USt", "slope_USt_err", "slope_theory",
+                        "batchelor", "hayakawa_ichiki", "richardson_zaki")
+
+
+# ------------------------------------------------------------------------------ sweep parsing
+def parse_real_list(text):
+    """'0.05,0.1' -> [0.05, 0.1] (ValueError on an empty item or a non-number)."""
+    items = [t.strip() for t in str(text).split(",")]
+    if not items or any(not t for t in items):
+        raise ValueError(f"'{text}' is not a comma-separated list of numbers")
+    values = [float(t) for t in items]
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f"'{text}' holds a non-finite number")
+    return values
+
+
+def parse_int_list(text):
+    """'27,64,125' -> [27, 64, 125]."""
+    items = [t.strip() for t in str(text).split(",")]
+    if not items or any(not t for t in items):
+        raise ValueError(f"'{text}' is not a comma-separated list of integers")
+    return [int(t) for t in items]
+
+
+def parse_seeds(text):
+    """Seeds as a range 'a:b' (inclusive, a <= b) or a list 'a,b,c' -> sorted unique list."""
+    text = str(text).strip()
+    if ":" in text:
+        a, sep, b = text.partition(":")
+        lo, hi = int(a), int(b)
+        if lo > hi:
+            raise ValueError(f"range '{text}' is empty (first {lo} > last {hi})")
+        seeds = list(range(lo, hi + 1))
+    else:
+        seeds = parse_int_list(text)
+    if any(s < 0 for s in seeds):
+        raise ValueError(f"'{text}': seeds must be >= 0")
+    return sorted(set(seeds))
+
+
+def scaled_counts(counts, M):
+    """Species counts with total M in the proportions of `counts` (largest remainders).
+
+    counts (S,) ints >= 1; M int >= 1 -> list of S ints summing to M.
+    """
+    counts = np.asarray(counts, dtype=float)
+    if M < 1:
+        raise ValueError(f"body number {M} must be >= 1")
+    exact = M * counts / counts.sum()
+    out = np.floor(exact).astype(int)
+    order = np.argsort(-(exact - out), kind="stable")
+    out[order[:M - out.sum()]] += 1
+    return out.tolist()
+
+
+# ------------------------------------------------------------------------------ theories
+def finite_box_shift(phi, M):
+    """FINITE_BOX_COEFFICIENT (phi/M)^(1/3): U_inf/U_St - U_M/U_St of the finite box."""
+    return FINITE_BOX_COEFFICIENT * (np.asarray(phi, dtype=float) / np.asarray(M, dtype=float)) ** (1 / 3)
+
+
+def theory_columns(phi, kind):
+    """Batchelor, Hayakawa-Ichiki and Richardson-Zaki (exponent of `kind`, NaN for other kinds)
+    at phi, all over U_St, infinite system -> dict."""
+    n = RZ_EXPONENT.get(kind)
+    return {"batchelor": float(batchelor(phi)), "hayakawa_ichiki": float(hayakawa_ichiki(phi)),
+            "richardson_zaki": float(richardson_zaki(phi, n)) if n else float("nan")}
+
+
+# ------------------------------------------------------------------------------ statistics
+def _mean_err(x):
+    x = np.asarray(x, dtype=float)
+    err = float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else float("nan")
+    return float(x.mean()), err
+
+
+def summarise(rows, kind):
+    """Per-(phi, M) means over seeds with standard errors and the theory columns -> list of dicts
+    (keys SUMMARY_FIELDS), sorted by phi then M.  rows: dicts with keys SAMPLE_FIELDS."""
+    groups = {}
+    for r in rows:
+        groups.setdefault((float(r["phi"]), int(r["M"])), []).append(r)
+    out = []
+    for (phi, M), rs in sorted(groups.items()):
+        u0, e0 = _mean_err([r["U_over_U0"] for r in rs])
+        us, es = _mean_err([r["U_over_USt"] for r in rs])
+        th = theory_columns(phi, kind)
+        shift = float(finite_box_shift(phi, M))
+        out.append(dict(phi=phi, M=M, seeds=len(rs), U_over_U0=u0, U_over_U0_err=e0, U_over_USt=us,
+                        U_over_USt_err=es, U0_over_USt=float(np.mean([r["U0"] / r["U_St"] for r in rs])),
+                        batchelor_box=th["batchelor"] - shift,
+                        hayakawa_ichiki_box=th["hayakawa_ichiki"] - shift, finite_box_shift=shift, **th))
+    return out
+
+
+def fit_line(x, y, err=None):
+    """Least-squares line y = a + b x -> (a, b, a_err, b_err).
+
+    With errors (all finite and > 0) the points are weighted by 1/err^2 and the parameter errors
+    are those of the covariance (X^T W X)^-1, scaled by max(1, sqrt(chi^2/dof)) when dof > 0;
+    without, the errors come from the residual scatter (NaN when there are only two points).
+    """
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if x.size < 2 or np.unique(x).size < 2:
+        raise ValueError(f"a line needs two distinct x values, got {x.tolist()}")
+    weighted = err is not None and np.all(np.isfinite(err)) and np.all(np.asarray(err) > 0)
+    w = 1.0 / np.asarray(err, dtype=float) ** 2 if weighted else np.ones_like(x)
+    X = np.stack([np.ones_like(x), x], axis=1)
+    A = X.T @ (w[:, None] * X)
+    coef = np.linalg.solve(A, X.T @ (w * y))
+    dof = x.size - 2
+    chi2 = float(np.sum(w * (y - X @ coef) ** 2))
+    cov = np.linalg.inv(A)
+    if weighted:
+        cov = cov * (max(1.0, chi2 / dof) if dof > 0 else 1.0)
+    else:
+        cov = cov * (chi2 / dof if dof > 0 else float("nan"))
+    a, b = coef
+    return float(a), float(b), float(math.sqrt(cov[0, 0])), float(math.sqrt(cov[1, 1]))
+
+
+def extrapolate(summary, kind):
+    """Per phi with at least two body numbers: the fit U(M) = U_inf + b M^(-1/3) of U/U0 and of
+    U/U_St -> list of dicts (keys EXTRAPOLATION_FIELDS)."""
+    out = []
+    for phi in sorted({s["phi"] for s in summary}):
+        ss = [s for s in summary if s["phi"] == phi]
+        if len({s["M"] for s in ss}) < 2:
+            continue
+        x = np.array([s["M"] for s in ss], dtype=float) ** (-1 / 3)
+        a0, _, e0, _ = fit_line(x, [s["U_over_U0"] for s in ss], [s["U_over_U0_err"] for s in ss])
+        a1, b1, e1, eb1 = fit_line(x, [s["U_over_USt"] for s in ss], [s["U_over_USt_err"] for s in ss])
+        out.append(dict(phi=phi, M_values=" ".join(str(s["M"]) for s in ss), U_over_U0_inf=a0,
+                        U_over_U0_inf_err=e0, U_over_USt_inf=a1, U_over_USt_inf_err=e1,
+                        slope_USt=b1, slope_USt_err=eb1,
+                        slope_theory=-FINITE_BOX_COEFFICIENT * phi ** (1 / 3), **theory_columns(phi, kind)))
+    return out
+
+
+# ------------------------------------------------------------------------------ files
+def _fmt(v):
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return f"{float(v):.10g}"
+    return str(v)
+
+
+def write_table(path, fields, rows, header=""):
+    """CSV with a '# header' line, the field names, then one line per row (dicts)."""
+    tmp = path + ".tmp"
+    with open(tmp, "w") as fh:
+        if header:
+            fh.write(f"# {header}\n")
+        fh.write(",".join(fields) + "\n")
+        for r in rows:
+            fh.write(",".join(_fmt(r[k]) for k in fields) + "\n")
+    os.replace(tmp, path)
+
+
+def read_samples(path):
+    """(header, rows) of a per-seed file written by append_sample; (None, []) if absent.
+
+    A last line cut short by an interruption is dropped (it is recomputed)."""
+    if not os.path.exists(path):
+        return None, []
+    with open(path) as fh:
+        lines = fh.read().split("\n")
+    header = lines[0][2:] if lines and lines[0].startswith("# ") else None
+    body = [ln for ln in lines[1:] if ln and not ln.startswith("#")]
+    if not body or body[0].split(",") != list(SAMPLE_FIELDS):
+        raise ValueError(f"{path}: not a pyrmb sample file (expected the columns {','.join(SAMPLE_FIELDS)})")
+    rows = []
+    for ln in body[1:]:
+        parts = ln.split(",")
+        if len(parts) != len(SAMPLE_FIELDS):
+            continue
+        r = dict(zip(SAMPLE_FIELDS, parts))
+        rows.append({k: (int(v) if k in ("M", "seed", "iterations") else float(v)) for k, v in r.items()})
+    return header, rows
+
+
+def append_sample(path, row, header):
+    """Append one per-seed row (creating the file with its header and columns)."""
+    new = not os.path.exists(path)
+    with open(path, "a") as fh:
+        if new:
+            fh.write(f"# {header}\n" + ",".join(SAMPLE_FIELDS) + "\n")
+        fh.write(",".join(_fmt(row[k]) for k in SAMPLE_FIELDS) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+# ------------------------------------------------------------------------------ the solves
+@dataclass
+class SampleRow:
+    """One configuration's result (see SAMPLE_FIELDS)."""
+    phi: float
+    M: int
+    seed: int
+    L: float
+    U0: float
+    U_St: float
+    U_sed: float
+    iterations: int
+    residual: float
+    seconds: float
+
+    def as_dict(self):
+        return dict(phi=self.phi, M=self.M, seed=self.seed, L=self.L, U0=self.U0, U_St=self.U_St,
+                    U_sed=self.U_sed, U_over_U0=self.U_sed / self.U0, U_over_USt=self.U_sed / self.U_St,
+                    iterations=self.iterations, residual=self.residual, seconds=self.seconds)
+
+
+class StaticSampler:
+    """Equilibrium configurations and their mobility solves for one species mix.
+
+    comm: mpi4py communicator of the solves; config: frozen Config (mobility periodic; its
+    force, torque, Ewald tolerance and mc_sweeps are used); shapes: list of Shape; counts: the
+    species proportions.  sample(phi, M, seed) -> SampleRow (identical on every rank).
+    The mobility problem and the reference speeds are built once per (phi, M) and reused over
+    seeds (rebuilt when the species order of a mixture changes); every solve starts from a zero
+    guess, so a row does not depend on which rows ran before it.
+    """
+
+    def __init__(self, comm, config, shapes, counts):
+        if config.mobility != "periodic":
+            raise ValueError(f"static ensembles need the periodic mobility, got '{config.mobility}'")
+        self.comm, self.config, self.shapes, self.counts = comm, config, list(shapes), list(counts)
+        self._problem, self._key, self._refs = None, None, {}
+        force = np.asarray(config.force, dtype=float)
+        if not force[2] < 0:
+            raise ValueError(f"the force {tuple(force)} must have a negative z component (gravity along -z)")
+        self.force = force
+
+    def box_side(self, phi, M):
+        """L = (sum_s N_s V_s / phi)^(1/3) for M bodies."""
+        c = scaled_counts(self.counts, M)
+        return (sum(s.volume * n for s, n in zip(self.shapes, c)) / phi) ** (1 / 3)
+
+    def references(self, L):
+        """(U0, U_St) of the first species: -u_z alone in the box of side L and in free space."""
+        if L not in self._refs:
+            from dataclasses import replace
+            from .system import isolated_velocity
+            shape = self.shapes[0]
+            cfg = replace(self.config, ewald_tune=False, ewald_view=False)
+            U, _ = isolated_velocity(cfg, shape, L, force=tuple(self.force))
+            U_St = -float((shape.body_mobility[:3, :3] @ self.force)[2])
+            self._refs[L] = (-float(U[2]), U_St)
+        return self._refs[L]
+
+    def configuration(self, phi, M, seed):
+        """(Packing, L) of the Monte Carlo, exactly as `run` makes its initial state."""
+        from .initial import hard_shape
+        from .packing import equilibrium_configuration
+        L = self.box_side(phi, M)
+        packing = equilibrium_configuration([hard_shape(s) for s in self.shapes], scaled_counts(self.counts, M),
+                                            L, seed, sweeps=self.config.mc_sweeps, phi_option="-rmb_sample_phi")
+        return packing, L
+
+    def _problem_for(self, L, species, q, theta):
+        from .system import make_problem
+        key = (L, tuple(int(s) for s in species))
+        if key != self._key:
+            if self._problem is not None:
+                self._problem.destroy()
+            self._problem = make_problem(self.comm, self.config, self.shapes, np.asarray(species), L, q=q, theta=theta)
+            self._key = key
+        return self._problem
+
+    def sample(self, phi, M, seed):
+        """SampleRow of configuration `seed` at (phi, M)."""
+        import time
+        from .system import external_loads
+        t0 = time.perf_counter()
+        packing, L = self.configuration(phi, M, seed)
+        U0, U_St = self.references(L)
+        problem = self._problem_for(L, packing.species, packing.q, packing.theta)
+        lay = problem.layout
+        problem.update(lay.local(packing.q), lay.local(packing.theta))
+        U = problem.solve(lay.local(external_loads(self.config, M)), zero_guess=True)
+        U = lay.allgather_bodies(U)
+        info = problem.last
+        seconds = self.comm.bcast(time.perf_counter() - t0)
+        return SampleRow(phi=phi, M=M, seed=seed, L=L, U0=U0, U_St=U_St, U_sed=float(np.mean(-U[:, 2])),
+                         iterations=int(info["iterations"]), residual=float(info["residual"]), seconds=seconds)
+
+    def destroy(self):
+        if self._problem is not None:
+            self._problem.destroy()
+            self._problem, self._key = None, None
