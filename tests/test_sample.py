@@ -175,13 +175,14 @@ def test_dilute_static_settling_follows_the_pair_sum(tmp_path):
     """At phi = 0.01 and N = 8, the O(phi) pair sum in the periodic box gives
     U_N/U_St = U0/U_St + k phi (N-1)/N with k = -6.55: each of the N-1 partners takes the share
     phi/N of Batchelor's excluded-volume average, and U0 holds the finite-box shift
-    1.76 (phi/N)^(1/3).  The mean over 60 seeds must match within 3 standard errors plus the
-    model allowance on k; a mean in the wrong frame, or normalised by U_St instead of U0, misses
-    by more than 0.1."""
+    1.76 (phi/N)^(1/3).  The mean over 200 seeds must match within 3 standard errors plus the
+    model allowance on k, and 3 standard errors must resolve the hindrance to half of it (the
+    seed-to-seed spread, about 1.35 R/L, comes from the box's lowest density modes).  A mean
+    normalised by U_St instead of U0 misses by 0.2, no hindrance at all by 0.07."""
     phi, N = 0.01, 8
     out = tmp_path / "dilute"
     run_pyrmb(["sample", "-rmb_shapes", "sphere42:1", "-rmb_ewald_tol", "1e-5", "-rmb_sample_phi", str(phi),
-               "-rmb_sample_M", str(N), "-rmb_sample_seeds", "1:60", "-rmb_sample_output", str(out)],
+               "-rmb_sample_M", str(N), "-rmb_sample_seeds", "1:200", "-rmb_sample_output", str(out)],
               check=True, timeout=3000)
     rows = read_csv(out / "samples.csv")
     u = np.array([float(r["U_over_U0"]) for r in rows])
@@ -190,4 +191,4 @@ def test_dilute_static_settling_follows_the_pair_sum(tmp_path):
     pair = phi * (N - 1) / N / ratio
     predicted = 1.0 + BATCHELOR_COEFFICIENT * pair
     assert abs(mean - predicted) < 3 * err + MODEL_COEFFICIENT_ALLOWANCE * pair, (mean, err, predicted)
-    assert 3 * err < 0.01
+    assert 3 * err < 0.5 * abs(BATCHELOR_COEFFICIENT) * pair
