@@ -137,6 +137,26 @@ def test_two_ranks_and_resumption_agree_with_one_uninterrupted_rank(tmp_path):
     assert [float(r["phi"]) for r in ex] == [0.05, 0.1]
 
 
+def test_seed_is_the_t0_state_of_run(tmp_path):
+    """Seed s of sample is frame 0 of `run -rmb_seed s` (steric forces off): same L, U0, U_St,
+    and U_sed as the analysis computes it from the trajectory."""
+    from pyrmb.analysis.observables import frame_moments, group_masks
+    from pyrmb.trajio import read_trajectory
+    opts = [*FAST, "-rmb_mc_sweeps", "50"]
+    run_pyrmb(["run", *opts, "-rmb_shapes", "sphere42:6", "-rmb_phi", "0.05", "-rmb_seed", "3", "-rmb_psi0", "0",
+               "-rmb_steps", "1", "-rmb_quiet", "-rmb_output", str(tmp_path / "run")], check=True)
+    run_pyrmb(["sample", *opts, "-rmb_sample_phi", "0.05", "-rmb_sample_M", "6", "-rmb_sample_seeds", "3",
+               "-rmb_sample_output", str(tmp_path / "s")], check=True)
+    (row,) = read_csv(tmp_path / "s" / "samples.csv")
+    traj = read_trajectory(str(tmp_path / "run" / "trajectory.h5"))
+    groups, mask = group_masks(traj.species, traj.species_names)
+    mom = frame_moments(traj, groups, mask)
+    assert float(row["U0"]) == pytest.approx(float(traj.attrs["U0"]), rel=1e-9)
+    assert float(row["U_St"]) == pytest.approx(float(traj.attrs["U_St"]), rel=1e-12)
+    assert float(row["L"]) == pytest.approx(float(traj.attrs["L"]), rel=1e-9)
+    assert float(row["U_over_U0"]) == pytest.approx(mom.used[0, 0], rel=1e-8)
+
+
 @pytest.mark.parametrize("args, flag", [
     (["-rmb_sample_phi", "0.7"], "-rmb_sample_phi 0.7"),
     (["-rmb_sample_phi", "0.1,x"], "-rmb_sample_phi 0.1,x"),
