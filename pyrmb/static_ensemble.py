@@ -39,7 +39,7 @@ __all__ = ["SampleRow", "parse_real_list", "parse_int_list", "parse_seeds", "sca
            "StaticSampler", "summarise", "extrapolate", "fit_line", "finite_box_shift",
            "theory_columns", "RZ_EXPONENT", "FINITE_BOX_COEFFICIENT", "SAMPLE_FIELDS",
            "SUMMARY_FIELDS", "EXTRAPOLATION_FIELDS", "read_samples", "append_sample",
-           "write_table"]
+           "write_table", "low_mode_oseen_sum"]
 
 #: Richardson-Zaki exponents fitted by the paper (docs/validation.md): shape kind -> n.
 RZ_EXPONENT = {"sphere": 5.9, "cube": 6.2}
@@ -124,6 +124,27 @@ def theory_columns(phi, kind):
     n = RZ_EXPONENT.get(kind)
     return {"batchelor": float(batchelor(phi)), "hayakawa_ichiki": float(hayakawa_ichiki(phi)),
             "richardson_zaki": float(richardson_zaki(phi, n)) if n else float("nan")}
+
+
+# ------------------------------------------------------------------------------ low density modes
+def low_mode_oseen_sum(q, L, n2_max=3):
+    """Point-force (Oseen) settling speed of the lowest density modes of a periodic box, / U_St.
+
+    X = (6 pi R / (M L^3)) sum_{0 < |n|^2 <= n2_max} (1 - k_z^2/k^2) / k^2 |rho_k|^2,
+    k = 2 pi n / L, rho_k = sum_p exp(i k . q_p); R = 1 (lengths in units of R).  It is the mean
+    over bodies of the far-field velocity, under unit forces along -z, carried by those modes
+    (DESIGN section 3: the k = 0 mode is dropped).  q (M, 3), L box side -> float.
+    """
+    q = np.asarray(q, dtype=float)
+    r = int(math.isqrt(int(n2_max)))
+    g = np.arange(-r, r + 1)
+    n = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    n2 = (n * n).sum(axis=1)
+    n = n[(n2 > 0) & (n2 <= n2_max)]
+    k = (2.0 * math.pi / L) * n
+    k2 = (k * k).sum(axis=1)
+    rho = np.exp(1j * (q @ k.T)).sum(axis=0)
+    return float(6.0 * math.pi / (len(q) * L ** 3) * np.sum((1.0 - k[:, 2] ** 2 / k2) / k2 * np.abs(rho) ** 2))
 
 
 # ------------------------------------------------------------------------------ statistics

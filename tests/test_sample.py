@@ -85,6 +85,21 @@ def test_sweep_parsing_and_counts():
     assert sum(se.scaled_counts([3, 2, 2], 10)) == 10
 
 
+def test_low_mode_oseen_sum_against_a_pair_double_sum():
+    rng = np.random.default_rng(5)
+    L, q = 9.0, rng.uniform(0, 9.0, (7, 3))
+    n = [(a, b, c) for a in range(-1, 2) for b in range(-1, 2) for c in range(-1, 2) if 0 < a * a + b * b + c * c <= 2]
+    ref = 0.0
+    for v in n:
+        k = 2 * math.pi / L * np.array(v, dtype=float)
+        pair = sum(math.cos(k @ (qi - qj)) for qi in q for qj in q)      # |rho_k|^2
+        ref += (1 - k[2] ** 2 / (k @ k)) / (k @ k) * pair
+    ref *= 6 * math.pi / (len(q) * L ** 3)
+    assert se.low_mode_oseen_sum(q, L, 2) == pytest.approx(ref, rel=1e-12)
+    # periodic and translation invariant
+    assert se.low_mode_oseen_sum((q + [1.3, -7.0, L]) % L, L, 2) == pytest.approx(ref, rel=1e-12)
+
+
 def test_summary_mean_and_standard_error():
     rows = [dict(phi=0.1, M=27, seed=s, U0=0.04, U_St=0.05, U_over_U0=v, U_over_USt=0.8 * v)
             for s, v in enumerate([0.5, 0.6, 0.7])]
