@@ -132,6 +132,13 @@ OPTIONS = [
     Option("campaign_task", "int", -1, "campaign: carry out run number N of -rmb_output's "
            "campaign.json (the command of a SLURM array task)"),
     Option("campaign_status", "bool", False, "campaign: print every run's status and exit"),
+    # --- sample: static ensembles
+    Option("sample_phi", "str", "0.1", "sample: volume fractions, comma-separated, each in (0, 0.55]"),
+    Option("sample_seeds", "str", "1:5", "sample: Monte Carlo seeds, a range first:last or a list a,b,c"),
+    Option("sample_M", "str", "", "sample: body numbers M, comma-separated (species in the "
+           "proportions of -rmb_shapes); empty = the counts of -rmb_shapes"),
+    Option("sample_output", "str", "out/sample", "sample: output folder (samples.csv is appended "
+           "and a re-invocation skips its rows)"),
 ]
 _BY_NAME = {o.name: o for o in OPTIONS}
 #: Prefixes under -rmb_ that belong to PETSc objects: the TS uses the options prefix rmb_
