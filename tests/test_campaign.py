@@ -157,8 +157,13 @@ def start_and_interrupt(args, logs):
     return out, err, proc.returncode
 
 
+#: Steps of the interrupted runs: long enough that a tiny free-space run is still stepping when
+#: the signal arrives on a quiet machine (30 steps could finish first).
+LONG_STEPS = 400
+
+
 def test_sigterm_stops_runs_and_next_invocation_continues(tmp_path):
-    case = case_file(tmp_path, "long", steps=30, checkpoint_every=1000, progress_every=2)
+    case = case_file(tmp_path, "long", steps=LONG_STEPS, checkpoint_every=1000, progress_every=2)
     d = tmp_path / "c"
     args = [case, "-rmb_campaign_phi", "0.05", "-rmb_campaign_seeds", "1,2", "-rmb_campaign_jobs", "2",
             "-rmb_output", d]
@@ -168,20 +173,20 @@ def test_sigterm_stops_runs_and_next_invocation_continues(tmp_path):
     for r in st["runs"]:
         assert r["status"] == "pending" and r["interrupted"] and r["exit_status"] == 4, r
         assert (d / r["folder"] / "checkpoint.h5").is_file()        # written on the signal
-        assert 0 < steps_of(d / r["folder"])[0][-1] < 30
+        assert 0 < steps_of(d / r["folder"])[0][-1] < LONG_STEPS
     again = campaign(args)
     assert again.returncode == DONE, again.stdout + again.stderr
     for r in state(d)["runs"]:
         assert r["status"] == "done" and r["attempts"] == 2 and r["failures"] == []
         assert "restart from" in (d / r["folder"] / "run.2.log").read_text()
         steps = steps_of(d / r["folder"])[0]
-        assert steps.tolist() == list(range(31))                 # continued, no gap, no repeat
+        assert steps.tolist() == list(range(LONG_STEPS + 1))     # continued, no gap, no repeat
 
 
 @pytest.mark.slow
 def test_sigterm_reaches_the_ranks_of_an_mpirun_run(tmp_path):
     """Two ranks under the real mpirun: the campaign signals the rank processes."""
-    case = case_file(tmp_path, "long", steps=40, checkpoint_every=1000, progress_every=2)
+    case = case_file(tmp_path, "long", steps=LONG_STEPS, checkpoint_every=1000, progress_every=2)
     d = tmp_path / "c"
     args = [case, "-rmb_campaign_phi", "0.05", "-rmb_campaign_seeds", "1,2", "-rmb_campaign_jobs", "1",
             "-rmb_campaign_ranks", "2", "-rmb_campaign_oversubscribe", "-rmb_output", d]
@@ -195,7 +200,7 @@ def test_sigterm_reaches_the_ranks_of_an_mpirun_run(tmp_path):
     assert again.returncode == DONE, again.stdout + again.stderr
     for r in state(d)["runs"]:
         assert r["status"] == "done"
-        assert steps_of(d / r["folder"])[0].tolist() == list(range(41))
+        assert steps_of(d / r["folder"])[0].tolist() == list(range(LONG_STEPS + 1))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -432,7 +437,7 @@ def test_slurm_signal_before_the_time_limit_then_resubmission_continues(tmp_path
     task records the run as interrupted, and the same script submitted again continues it."""
     d = tmp_path / "c"
     script = tmp_path / "job.sh"
-    case = case_file(tmp_path, "long", steps=30, checkpoint_every=1000, progress_every=2)
+    case = case_file(tmp_path, "long", steps=LONG_STEPS, checkpoint_every=1000, progress_every=2)
     assert cli.main([case, "-rmb_campaign_phi", "0.05", "-rmb_campaign_seeds", "1", "-rmb_output",
                      str(d), "-rmb_campaign_slurm", str(script)]) == 0
     bindir = tmp_path / "bin"
@@ -457,4 +462,4 @@ def test_slurm_signal_before_the_time_limit_then_resubmission_continues(tmp_path
     (r,) = state(d)["runs"]
     assert r["status"] == "done" and r["attempts"] == 2
     assert "restart from" in (d / r["folder"] / "run.2.log").read_text()
-    assert steps_of(d / r["folder"])[0].tolist() == list(range(31))
+    assert steps_of(d / r["folder"])[0].tolist() == list(range(LONG_STEPS + 1))

@@ -177,6 +177,15 @@ def reference_runs(tmp_path_factory):
     return out
 
 
+def run_file_bytes(run):
+    """{relative path: bytes} of every file a run wrote (the ParaView folders included)."""
+    out = {}
+    for name in trajio.run_files(run):
+        paths = sorted((run / name).rglob("*")) if (run / name).is_dir() else [run / name]
+        out.update({str(p.relative_to(run)): p.read_bytes() for p in paths if p.is_file()})
+    return out
+
+
 def copy_run(reference_runs, n, tmp_path):
     dst = tmp_path / "run"
     shutil.copytree(reference_runs[n], dst)
@@ -261,14 +270,14 @@ PHYSICS_CHANGES = [("-rmb_force", "0,0,-1", "0,0,-2"), ("-rmb_torque", "0,0,0", 
 def test_restart_refuses_physics_change(reference_runs, tmp_path, n):
     """All five changes at once: the one error line names each with its old and new value."""
     run = copy_run(reference_runs, n, tmp_path)
-    before = {name: (run / name).read_bytes() for name in trajio.run_files(run)}
+    before = run_file_bytes(run)
     extra = [w for option, _, new in PHYSICS_CHANGES for w in (option, new)]
     proc = run_pyrmb(RUN + ["-rmb_output", str(run), "-rmb_steps", "6", "-rmb_restart", *extra],
                      n=n, timeout=180)
     assert_clean_error(proc, "run", "these options change the physics")
     for option, old, new in PHYSICS_CHANGES:
         assert f"{option} {old} in the checkpoint, {new} now" in error_lines(proc, "run")[0]
-    assert before == {name: (run / name).read_bytes() for name in trajio.run_files(run)}
+    assert before == run_file_bytes(run)
 
 
 @pytest.mark.parametrize("n", RANKS)

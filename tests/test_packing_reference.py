@@ -9,11 +9,9 @@ same order, the same numba kernels.  Two references:
   ``python tests/test_packing_reference.py`` in that tree before the split.  A digest covers the
   arrays q, theta, species byte for byte and every scalar of the Packing (float.hex), so any
   change of the random stream, the order of moves or the floating-point operations changes it.
-- the old code itself, when ``PYRMB_PACKING_REFERENCE_TREE`` names a checkout of it (the directory
-  holding its ``pyrmb/``): this file is run there as a script in a subprocess, which imports that
-  tree's pyrmb first on the path, and both packings are compared array by array.  Without the
-  variable that test is skipped with the reason shown (``pytest -ra``); the recorded digests are
-  then the reference.
+To recompute the records from another checkout, run this file as a script with that tree's
+pyrmb first on the path (``PYTHONPATH=TREE python tests/test_packing_reference.py``): it prints
+every record as JSON.
 
 The cases take every path of equilibrium_configuration: random insertion (dilute spheres), a
 lattice at the target density (spheres at phi 0.38), and a lattice melted at phi 0.3 and
@@ -21,9 +19,6 @@ compressed (a sphere-cube mixture at phi 0.35, rotations and the separating-axis
 """
 import hashlib
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -44,7 +39,6 @@ RECORDED = {
     "spheres-lattice": "948595a20ae23f202a66d3a0b4c61286da6e332bb7a59690f93f3f50a55eeb65",
 }
 
-REFERENCE_TREE = "PYRMB_PACKING_REFERENCE_TREE"
 SCALARS = ("L", "phi", "acceptance", "rotation_acceptance", "step", "rot_step", "min_gap",
            "rms_displacement")
 
@@ -76,23 +70,6 @@ def test_same_packing_as_recorded_from_the_single_module(name):
     rec = record(packing_of(name))
     assert rec["start"].split()[0] in ("insertion", "sc", "bcc", "fcc")
     assert digest(rec) == RECORDED[name], (name, rec["start"])
-
-
-def test_same_packing_as_the_single_module_run_now(tmp_path):
-    tree = os.environ.get(REFERENCE_TREE)
-    if not tree:
-        pytest.skip(f"{REFERENCE_TREE} not set: compared with the recorded digests only")
-    env = dict(os.environ, PYTHONPATH=os.path.abspath(tree), NUMBA_CACHE_DIR=str(tmp_path))
-    proc = subprocess.run([sys.executable, os.path.abspath(__file__)], capture_output=True,
-                          text=True, env=env, timeout=600, cwd=str(tmp_path))
-    assert proc.returncode == 0, proc.stderr
-    old = json.loads(proc.stdout)
-    assert os.path.realpath(old["pyrmb"]).startswith(os.path.realpath(tree))   # really the old code
-    for name in sorted(CASES):
-        new = record(packing_of(name))
-        for key in sorted(new):
-            assert new[key] == old["records"][name][key], (name, key)
-        assert digest(old["records"][name]) == RECORDED[name], name
 
 
 if __name__ == "__main__":

@@ -45,7 +45,7 @@ def pair_velocities(comm, config, shape, r, orientation):
     U = lay.allgather_bodies(problem.solve(lay.local(F)))
     its = problem.last["iterations"]
     problem.destroy()
-    return down * U[:, 2].mean(), down * U[0, 4], its
+    return -down * U[:, 2].mean(), down * U[0, 4], its        # speed along F; Omega_y as if F were down
 
 
 def compute(comm, config, separations=SEPARATIONS):

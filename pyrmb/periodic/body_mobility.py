@@ -4,7 +4,7 @@ The coarse level of ``pyrmb.preconditioners.CoarseBodyPC``: each body is one RPY
 hydrodynamic radius at its centre, and the 3M x 3M translational mobility of these M spheres in
 the periodic box (k = 0 dropped, as in ``PeriodicRPY``) is built densely once per configuration.
 
-With the same positively split kernel as ``PeriodicRPY`` (docs/periodic.md), for spheres i, j
+With the same positively split kernel as ``PeriodicRPY`` (docs/numerics.md#split), for spheres i, j
 at minimum-image separation r (|r| < r_c = L/2, so at most one image is inside r_c):
 
     M_ij = [F_R(r) - F_W(r)] (I - r^ r^) + [G_R(r) - G_W(r)] r^ r^           (real part)
