@@ -33,17 +33,27 @@ def load(path):
 
 
 def long_wave(q, L, eta, U0, n2_max=None):
-    """U_k/U0 per frame for unit force per body; q (T, M, 3).  pyrmb.static_ensemble's
+    """U_k/U0 per frame for a unit force per body (scale by the force); q (T, M, 3).  pyrmb.static_ensemble's
     low_mode_oseen_sum is in units of U_St = 1/(6 pi eta R) (R = 1)."""
     U_St = 1.0 / (6 * np.pi * eta)
     return np.array([low_mode_oseen_sum(x, L, n2_max or N2_MAX) for x in q]) * U_St / U0
+
+
+def body_force(path, a):
+    """|F| on one body of the first species: -rmb_force, times its blob count with
+    -rmb_force_per blob."""
+    F = float(np.linalg.norm(a.get("force", (0.0, 0.0, -a["gravity"]))))
+    if "-rmb_force_per blob" in a["options"]:
+        with h5py.File(f"{path}/trajectory.h5", "r") as f:
+            F *= f[f"shapes/{a['species_names'][0]}/r_ref"].shape[0]
+    return F
 
 
 def windows(path, width):
     a, t, u, q = load(path)
     L, U0, M = a["L"], a["U0"], q.shape[1]
     uz = u[:, :, 2] / U0
-    Uk = long_wave(q, L, a["eta"], U0, N2_MAX)
+    Uk = long_wave(q, L, a["eta"], U0, N2_MAX) * body_force(path, a)
     shell = 4 / 3 * np.pi * (CLOSE[1] ** 3 - CLOSE[0] ** 3) * M * (M - 1) / 2 / L ** 3
     iu = np.triu_indices(M, 1)
     rows = []
