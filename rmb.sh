@@ -3,7 +3,7 @@
 # packages, the .venv and the editable install exist (idempotent, about a second when done).
 #
 #   ./rmb.sh main     set up, then run the main job (small default sedimentation run + plots)
-#   ./rmb.sh test     set up, then run the default test suite (fast; includes the MPI tests)
+#   ./rmb.sh test     set up, then ruff (lint) and the default test suite (fast; includes the MPI tests)
 #   ./rmb.sh slow     set up, then run the slow physics checks (pytest -m slow)
 #   ./rmb.sh bench    set up, then run the benchmarks (python -m pyrmb bench all)
 #   ./rmb.sh setup    only the set-up
@@ -17,6 +17,7 @@ DEBIAN_PACKAGES="python3-petsc4py python3-petsc4py-real python3-mpi4py python3-h
  python3-matplotlib"
 PETSC_PY=/usr/lib/petscdir/petsc3.18/x86_64-linux-gnu-real/lib/python3/dist-packages
 VENV="$here/.venv"
+RUFF_VERSION=0.17.7
 
 setup_debian() {
     local missing=""
@@ -39,6 +40,11 @@ setup_venv() {
     # Debian's petsc4py lives outside sys.path unless PETSC_DIR is set: a .pth file adds it.
     [ -f "$site/debian-petsc4py.pth" ] || echo "$PETSC_PY" > "$site/debian-petsc4py.pth"
     # Checked from / so that the source tree itself does not answer the import.
+    # ruff (the linter of the test command), from PyPI, pinned
+    if [ ! -x "$VENV/bin/ruff" ] || [ "$("$VENV/bin/ruff" --version 2>/dev/null)" != "ruff $RUFF_VERSION" ]; then
+        echo "rmb.sh: pip install ruff==$RUFF_VERSION" >&2
+        "$VENV/bin/pip" install -q "ruff==$RUFF_VERSION" >/dev/null
+    fi
     if [ "$(cd / && "$VENV/bin/python" -c 'import pyrmb, os; print(os.path.dirname(os.path.dirname(pyrmb.__file__)))' 2>/dev/null)" != "$here" ]; then
         echo "rmb.sh: pip install -e ." >&2
         "$VENV/bin/pip" install -q --no-deps --no-build-isolation -e . >/dev/null
@@ -63,7 +69,7 @@ cmd="${1:-}"; [ $# -gt 0 ] && shift
 case "$cmd" in
     setup) setup ;;
     main)  setup; exec python -m pyrmb main "$@" ;;
-    test)  setup; python -m pytest -q -m "not slow" "$@"; ;;
+    test)  setup; ruff check --quiet . && python -m pytest -q -m "not slow" "$@"; ;;
     slow)  setup; DEBIAN_PACKAGES="paraview xvfb" setup_debian; exec python -m pytest -q -m slow "$@" ;;
     bench) setup; exec python -m pyrmb bench all "$@" ;;
     env)   setup; exec "$@" ;;

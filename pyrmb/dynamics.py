@@ -1,4 +1,5 @@
-"""Sedimentation dynamics: the PETSc TS right-hand side and post-step (DESIGN section 5).
+"""Sedimentation dynamics: the PETSc TS right-hand side and post-step
+(docs/numerics.md#time-stepping).
 
 State Y, 7 per local body: (q, theta).  RHS: forces (gravity + steric) -> mobility solve ->
 dq/dt = u, dtheta/dt = 1/2 (0, omega) (x) theta.  Post-step: renormalise quaternions, wrap centres.

@@ -12,7 +12,8 @@ __all__ = ["hard_shape", "initial_configuration", "check_overlaps"]
 
 
 def hard_shape(shape):
-    """The hard-particle geometry of a body model for the Monte Carlo (DESIGN section 7)."""
+    """The hard-particle geometry of a body model for the Monte Carlo
+    (docs/numerics.md#monte-carlo-initial-states)."""
     if shape.kind == "cube":
         return HardShape.cube(shape.size)
     return HardShape.sphere(shape.size)

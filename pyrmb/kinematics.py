@@ -1,8 +1,8 @@
 """Rigid-body kinematics K (blob velocities from body velocities) in CSR form.
 
 K_p U_p = u_p + omega_p x d_i with d_i = r_i - q_p = R(theta_p) r_i^ref; K^T sums blob forces into
-force and torque.  The saddle matrix stores -K and -K^T (DESIGN section 3), built here as CSR
-arrays with a pattern fixed by the layout, values refreshed for every configuration.
+force and torque.  The saddle matrix stores -K and -K^T (docs/numerics.md#the-saddle-system), built
+here as CSR arrays with a pattern fixed by the layout, values refreshed for every configuration.
 """
 import numpy as np
 

@@ -7,7 +7,7 @@ live under PETSc's own prefixes: ``-mob_`` (mobility KSP/PC) and ``-rmb_ts_`` (t
 Unknown ``-rmb_*`` names (other than ``-rmb_ts_*``, which belong to the PETSc TS) and values out
 of range raise UserError naming the option.
 """
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 import difflib
 import math
 import os

@@ -1,4 +1,5 @@
-"""The mobility problem of rigid multiblobs (paper, eq. linear_system; DESIGN section 3):
+"""The mobility problem of rigid multiblobs (paper, eq. linear_system;
+docs/numerics.md#the-saddle-system):
 
     [ M   -K ] [lambda]   [ 0 ]
     [-K^T  0 ] [  U   ] = [-F ]

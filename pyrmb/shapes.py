@@ -1,12 +1,13 @@
 """Body models: blob positions in the body frame and the per-shape factors of the preconditioner.
 
-Built-in shapes (DESIGN section 2; lengths in units of R, the volume-equivalent sphere radius):
+Built-in shapes (docs/numerics.md#built-in-body-models; lengths in units of R, the volume-equivalent
+sphere radius):
   sphere42   icosahedron refined once (42 vertices on a sphere of radius RG_SPHERE42), a = s/2
   cube125    5x5x5 filled lattice, spacing 2a, a = A_CUBE125 (the paper's table 1)
   cube125h5  5x5x5 filled lattice, spacing h/5, a = A_CUBE125 (the other reading of the paper)
 Any other name is a vertex file (first line ``N [s]``, then N lines ``x y z``; the RMB format).
 """
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 import os
 
@@ -97,7 +98,7 @@ class Shape:
 
     @cached_property
     def factors(self):
-        """Body-frame factors of the free-space self-mobility (DESIGN section 2).
+        """Body-frame factors of the free-space self-mobility (docs/numerics.md#per-shape-factors).
 
         Minv = M_ref^-1 (3n,3n) from its Cholesky factor; W = Minv K_ref (3n,6);
         N_ref = (K_ref^T Minv K_ref)^-1 (6,6), the free-space body mobility.

@@ -133,7 +133,7 @@ def low_mode_oseen_sum(q, L, n2_max=3):
     X = (6 pi R / (M L^3)) sum_{0 < |n|^2 <= n2_max} (1 - k_z^2/k^2) / k^2 |rho_k|^2,
     k = 2 pi n / L, rho_k = sum_p exp(i k . q_p); R = 1 (lengths in units of R).  It is the mean
     over bodies of the far-field velocity, under unit forces along -z, carried by those modes
-    (DESIGN section 3: the k = 0 mode is dropped).  q (M, 3), L box side -> float.
+    (docs/numerics.md#the-saddle-system: the k = 0 mode is dropped).  q (M, 3), L box side -> float.
     """
     q = np.asarray(q, dtype=float)
     r = int(math.isqrt(int(n2_max)))

@@ -1,4 +1,4 @@
-"""Steric blob-blob repulsion between blobs of different bodies (DESIGN section 1).
+"""Steric blob-blob repulsion between blobs of different bodies (docs/numerics.md#steric-repulsion).
 
 The pair potential of the paper, for blobs i and j of *different* bodies at distance r,
 

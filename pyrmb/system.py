@@ -1,6 +1,6 @@
 """Assembling a simulated system from the config: box, backend, mobility problem, loads.
 
-The one place where option values become physics objects (DESIGN section 1).
+The one place where option values become physics objects (docs/architecture.md#data-flow).
 """
 import numpy as np
 

@@ -1,4 +1,5 @@
-"""Analysis on synthetic data with known answers (pyrmb.analysis; issue 5)."""
+"""Analysis on synthetic data with known answers (pyrmb.analysis;
+docs/numerics.md#analysis-definitions)."""
 import math
 import time
 

@@ -1,7 +1,6 @@
 """``analyze`` and ``plot`` over a campaign folder: synthetic runs in the folders of a real
 campaign.json, with U_sed/U0 = (1 - phi)^n known per case."""
 import csv
-import json
 import math
 from pathlib import Path
 

@@ -26,10 +26,10 @@ def run_config(tmp_path, text, name, *args):
 
 
 def test_side_by_side_pair_settles_at_pair_velocity(tmp_path):
-    # horizontal pair at r = 3R: U/U0 = 1.266802 (VALIDATION.md exact two-sphere value; the
-    # 42-blob model is within 0.1% there); rigid spheres keep their separation (reversibility),
-    # the rotating 42-blob shells only up to their discretisation: a drift of 2e-5 R per t_s
-    # was seen, so the bound is 1e-4 R per t_s of run
+    # horizontal pair at r = 3R: U/U0 = 1.266802 (docs/validation.md#two-spheres: exact two-sphere
+    # value; the 42-blob model is within 0.1% there); rigid spheres keep their separation
+    # (reversibility), the rotating 42-blob shells only up to their discretisation: a drift of 2e-5
+    # R per t_s was seen, so the bound is 1e-4 R per t_s of run
     fr, attrs = run_config(tmp_path, "sphere42 -1.5 0 0 1 0 0 0\nsphere42 1.5 0 0 1 0 0 0\n", "pair",
                            "-rmb_dt", "0.5", "-rmb_steps", "8", "-mob_ksp_rtol", "1e-10", "-rmb_psi0", "0")
     U0 = attrs["U0"]

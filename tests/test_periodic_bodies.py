@@ -1,8 +1,6 @@
 """Periodic mobility of bodies through the full saddle solve: large-box limit and Hasimoto."""
-import dataclasses
 
 import numpy as np
-import pytest
 from mpi4py import MPI
 from petsc4py import PETSc
 
@@ -11,7 +9,8 @@ from pyrmb.quaternion import random_unit
 from pyrmb.shapes import load_shape
 from pyrmb.system import make_problem
 
-#: Hasimoto (1959) lattice constant of the leading finite-box correction (VALIDATION.md).
+#: Hasimoto (1959) lattice constant of the leading finite-box correction
+#: (docs/validation.md#periodic-arrays).
 HASIMOTO_C1 = 2.837297479480619
 
 

@@ -1,4 +1,4 @@
-"""Exact identities of the periodic RPY backend (VALIDATION.md, "Exact identities")."""
+"""Exact identities of the periodic RPY backend (docs/validation.md#exact-identities)."""
 import math
 
 import numpy as np
@@ -15,7 +15,8 @@ HASIMOTO = 2.837297479480619
 @pytest.mark.parametrize("tol", [1e-3, 1e-6, 1e-9])
 @pytest.mark.parametrize("aL", [0.01, 0.1, 0.25, 0.4])
 def test_hasimoto_one_blob(tol, aL):
-    """VALIDATION 'One RPY blob in a cubic periodic box': U = mu0 [1 - 2.8373 a/L + 4pi/3 (a/L)^3] F."""
+    """U = mu0 [1 - 2.8373 a/L + 4pi/3 (a/L)^3] F for one blob in a periodic box
+    (docs/validation.md#exact-identities)."""
     L = 3.0
     a = aL * L
     b = PeriodicRPY(MPI.COMM_WORLD, L, [a], tol=tol)
@@ -27,7 +28,7 @@ def test_hasimoto_one_blob(tol, aL):
 
 
 def test_self_value_closed_form():
-    """mu0 - F_W(0) equals the closed-form PSE self term of DESIGN section 4."""
+    """mu0 - F_W(0) equals the closed-form PSE self term of docs/numerics.md#real-space."""
     for a, xi in [(0.2435531, 1.7), (0.1746, 3.0), (1.0, 0.5)]:
         F, G = screened_FG([0.0], a, a, xi)
         mu0 = 1 / (6 * math.pi * a)
@@ -38,7 +39,8 @@ def test_self_value_closed_form():
 
 
 def test_real_kernel_decays_and_rpy_limits():
-    """The real kernel vanishes far away; RPY coefficients match VALIDATION's equal-radius form."""
+    """The real kernel vanishes far away; RPY coefficients match the equal-radius form of
+    docs/validation.md#exact-identities."""
     a, xi = 0.25, 2.0
     F, G = real_kernel_FG(np.array([4.0, 6.0]), a, a, xi)
     assert np.all(np.abs(F) < 1e-12) and np.all(np.abs(G) < 1e-12)
@@ -66,7 +68,7 @@ def _sphere42():
 @pytest.mark.parametrize("L", [6.0, pytest.param(12.0, marks=pytest.mark.slow),
                                pytest.param(20.0, marks=pytest.mark.slow)])
 def test_sphere42_follows_hasimoto_series(L):
-    """VALIDATION 'Periodic arrays': U/U0 = 1 - 2.8373 R/L + 4.19 (R/L)^3 - 27.4 (R/L)^6 with
+    """docs/validation.md#periodic-arrays: U/U0 = 1 - 2.8373 R/L + 4.19 (R/L)^3 - 27.4 (R/L)^6 with
     R = R_h = 1.0000 of sphere42 (U0 its free-space speed 1/(6 pi R_h)); the 42-blob model is
     not a rigid sphere; measured deviation 2-4e-5 (R_h = 1.0000 is given to 4 digits)."""
     a = 0.2435531

@@ -102,7 +102,7 @@ def test_large_box_pair_approaches_free_space():
             d = x[i] - x[j]
             r = np.linalg.norm(d)
             e = d / r
-            if r >= 2 * a:        # VALIDATION "Free-space RPY"
+            if r >= 2 * a:        # docs/validation.md#exact-identities
                 M = (np.eye(3) * (1 + 2 * a * a / (3 * r * r)) + np.outer(e, e) * (1 - 2 * a * a / (r * r))) / (8 * math.pi * r)
             else:
                 M = mu0 * ((1 - 9 * r / (32 * a)) * np.eye(3) + 3 * r / (32 * a) * np.outer(e, e))

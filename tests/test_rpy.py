@@ -1,4 +1,4 @@
-"""Free-space RPY kernel against the closed forms of VALIDATION.md, "Exact identities"."""
+"""Free-space RPY kernel against the closed forms of docs/validation.md#exact-identities."""
 import numpy as np
 import pytest
 
@@ -6,7 +6,7 @@ from pyrmb.rpy import rpy_apply, rpy_matrix
 
 
 def closed_form_equal(r, a):
-    """VALIDATION.md: equal radii, eta = 1."""
+    """docs/validation.md#exact-identities: equal radii, eta = 1."""
     d = np.linalg.norm(r)
     if d == 0:
         return np.eye(3) / (6 * np.pi * a)

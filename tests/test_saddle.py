@@ -126,6 +126,6 @@ def test_two_spheres_paper_and_batchelor():
     assert got[("horizontal", 2.01)] == pytest.approx(1.41, abs=0.01)          # the paper's value
     assert got[("horizontal", 10.0)] == pytest.approx(1 + 3 / 40 + 1 / 2000, abs=1e-3)   # Batchelor
     assert got[("vertical", 10.0)] == pytest.approx(1 + 3 / 20 - 1 / 1000, abs=1e-3)
-    # VALIDATION.md: a 42-blob sphere is within 0.4% of the exact pair values at 2.01
+    # docs/validation.md#two-spheres: 42-blob spheres are within 0.4% of the exact values at 2.01
     assert got[("horizontal", 2.01)] == pytest.approx(1.403397, rel=4e-3)
     assert got[("vertical", 2.01)] == pytest.approx(1.548654, rel=4e-3)

@@ -6,7 +6,6 @@ resumption equal to an uninterrupted sweep, and (slow) the dilute pair-sum predi
 """
 import csv
 import math
-import os
 
 import numpy as np
 import pytest

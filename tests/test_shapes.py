@@ -1,4 +1,4 @@
-"""Body models against VALIDATION.md, "Body models"; quaternion identities."""
+"""Body models against docs/validation.md#body-models; quaternion identities."""
 import numpy as np
 import pytest
 
@@ -12,14 +12,17 @@ def test_sphere42_geometry_and_radii():
     assert s.n_blobs == 42
     assert np.allclose(np.linalg.norm(s.r_ref, axis=1), 0.8912656)
     assert s.a == pytest.approx(0.2435531, abs=1e-7)
-    assert s.translational_radius == pytest.approx(1.0000, abs=2e-4)     # VALIDATION: R_h = 1.0000
-    assert s.rotational_radius == pytest.approx(0.982, abs=2e-3)         # VALIDATION: 0.982
+    # docs/validation.md#body-models: R_h = 1.0000
+    assert s.translational_radius == pytest.approx(1.0000, abs=2e-4)
+    # docs/validation.md#body-models: 0.982
+    assert s.rotational_radius == pytest.approx(0.982, abs=2e-3)
 
 
 def test_cube125_radius_and_isotropy():
     s = load_shape("cube125")
     assert s.n_blobs == 125
-    assert s.translational_radius / CUBE_SIDE == pytest.approx(0.6655, rel=1e-2)  # VALIDATION
+    # docs/validation.md#body-models
+    assert s.translational_radius / CUBE_SIDE == pytest.approx(0.6655, rel=1e-2)
     N = s.body_mobility
     assert np.allclose(N[:3, :3], N[0, 0] * np.eye(3), rtol=1e-10, atol=1e-14)     # isotropic
     assert np.abs(N[:3, 3:]).max() < 1e-12 * N[0, 0]                               # no coupling

@@ -1,6 +1,6 @@
 """The paper's observables, computed with numpy from trajectory arrays.
 
-Conventions (see ``docs/formats.md`` and DESIGN section 8):
+Conventions (see ``docs/formats.md`` and ``docs/numerics.md#analysis-definitions``):
 
 - Gravity points along -z, so the settling velocity of body i is ``w_i = -u_iz`` (positive when
   falling) and a body moves *against* gravity when ``u_iz > 0``.

@@ -423,8 +423,9 @@ def plot_bidisperse(results, out_dir, stem="bidisperse"):
     return paths
 
 
-#: Exact U/U0 of two rigid spheres at r/R = 2.01, 2.1, 3, 6, 10 (VALIDATION.md: Stimson & Jeffery
-#: 1926 for the vertical line of centres, the torque-free two-sphere solution for horizontal).
+#: Exact U/U0 of two rigid spheres at r/R = 2.01, 2.1, 3, 6, 10 (docs/validation.md#two-spheres:
+#: Stimson & Jeffery 1926 for the vertical line of centres, the torque-free two-sphere solution for
+#: horizontal).
 PAIR_EXACT_R = (2.01, 2.1, 3.0, 6.0, 10.0)
 PAIR_EXACT = {"vertical": (1.548654, 1.536334, 1.432040, 1.242666, 1.148632),
               "horizontal": (1.403397, 1.391738, 1.266802, 1.127291, 1.075499)}
@@ -433,7 +434,7 @@ PAIR_EXACT = {"vertical": (1.548654, 1.536334, 1.432040, 1.242666, 1.148632),
 def plot_pairs(results, out_dir, stem="pairs"):
     """Two bodies settling in unbounded fluid: U/U0 against the centre distance r/R, vertical
     and horizontal lines of centres, with the far-field series of Batchelor (1972) and the exact
-    rigid-sphere values of VALIDATION.md."""
+    rigid-sphere values of docs/validation.md#two-spheres."""
     pts = [p for r in results for p in r.pairs]
     if not pts:
         raise NotApplicable("no two-body run in free space (L = 0) among the runs")

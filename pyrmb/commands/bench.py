@@ -11,7 +11,7 @@ import resource
 
 from ..errors import UserError
 
-#: The periodic benchmark cases of issues 3 and 4: (species, phi).
+#: The periodic benchmark cases (docs/architecture.md#benchmarks): (species, phi).
 PERIODIC_CASES = [("sphere42:125", 0.1), ("sphere42:125", 0.4), ("cube125:125", 0.1), ("cube125:125", 0.4)]
 
 

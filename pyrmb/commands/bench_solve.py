@@ -7,7 +7,6 @@ import dataclasses
 import os
 import time
 
-import numpy as np
 from petsc4py import PETSc
 
 from ..clusters import random_cluster

@@ -1,7 +1,7 @@
 """python -m pyrmb run: a sedimentation run with PETSc TS, HDF5 frames, checkpoints, restart.
 
 Thin driver: initial configuration -> mobility problem -> Sedimentation callbacks -> TS ->
-RunOutput monitor.  See DESIGN sections 5-6.
+RunOutput monitor.  See docs/numerics.md#time-stepping and docs/formats.md.
 """
 import dataclasses
 import json

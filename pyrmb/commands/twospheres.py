@@ -1,7 +1,8 @@
 """Two spheres settling in unbounded fluid (paper, section "Sedimentation of two spheres").
 
 U/U0 against r/R for horizontal and vertical lines of centres, next to the exact two-sphere values
-and Batchelor's far field (VALIDATION.md).  Writes twospheres.csv and twospheres.png.
+and Batchelor's far field (docs/validation.md#two-spheres).  Writes twospheres.csv and
+twospheres.png.
 """
 import dataclasses
 import os
@@ -16,7 +17,8 @@ from ..system import make_problem, reference_speeds
 
 #: Separations r/R (centre distance) at which the pair is solved.
 SEPARATIONS = (2.01, 2.1, 2.5, 3.0, 4.0, 6.0, 10.0)
-#: Exact U/U0 of rigid sphere pairs (VALIDATION.md: Stimson & Jeffery 1926; two-sphere multipoles).
+#: Exact U/U0 of rigid sphere pairs (docs/validation.md#two-spheres: Stimson & Jeffery 1926;
+#: two-sphere multipoles).
 EXACT = {"vertical": {2.01: 1.548654, 2.1: 1.536334, 3.0: 1.432040, 6.0: 1.242666, 10.0: 1.148632},
          "horizontal": {2.01: 1.403397, 2.1: 1.391738, 3.0: 1.266802, 6.0: 1.127291, 10.0: 1.075499}}
 DEFAULT_OUTPUT = "out/twospheres"

@@ -1,4 +1,5 @@
-"""Equilibrium hard-particle configurations by Metropolis Monte Carlo (DESIGN section 7).
+"""Equilibrium hard-particle configurations by Metropolis Monte Carlo
+(docs/numerics.md#monte-carlo-initial-states).
 
 Hard spheres (radius R), hard cubes (side h, any orientation) and mixtures of them in a periodic
 cube of side L, minimum image.  A generic body is packed as the hard sphere of a given radius.

@@ -1,4 +1,4 @@
-"""Spectral Ewald parameters from one tolerance (DESIGN section 4).
+"""Spectral Ewald parameters from one tolerance (docs/numerics.md#parameters-from-one-tolerance).
 
 Given the relative tolerance eps of M F:
 

@@ -23,8 +23,8 @@ W is smooth and even in r (phi decays like a Gaussian), so it is computed once p
 composite Gauss-Legendre quadrature (to below 1e-15 relative) and tabulated on a uniform grid in r;
 pair kernels use cubic Lagrange interpolation of the table (error ~ 1e-13 mu0) plus the closed-form
 RPY.  This route is used for equal radii as well (no closed form of Fiore et al. 2017 is coded);
-tests check the self value mu0 - F_W(0) against the closed form of DESIGN section 4 and the whole
-sum against an independent Beenakker-split Ewald sum.
+tests check the self value mu0 - F_W(0) against the closed form of docs/numerics.md#real-space and
+the whole sum against an independent Beenakker-split Ewald sum.
 
 Pairs closer than r_c are found with cell lists (cells of side >= r_c/2 searched two cells
 around, minimum image; r_c <= L/3) or, in small boxes, by a direct loop over all pairs and all
