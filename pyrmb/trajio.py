@@ -567,7 +567,7 @@ def write_checkpoint(folder, state: dict) -> Path:
     """Write ``folder/checkpoint.h5`` atomically, keeping the previous one as ``checkpoint.prev.h5``.
 
     ``state`` holds the attributes ``step, time, dt, ts_type, options, case, n_bodies, L,
-    rng_state`` (dict or JSON string of ``numpy.random.Generator.bit_generator.state``),
+    rng_state`` (dict or JSON string; runs write ``{"seed": S}``, docs/formats.md),
     ``frames_written`` and the arrays ``q (M,3), theta (M,4), species (M,)``, optionally
     ``lambda_guess``, ``U_guess``.  The new file is written as ``checkpoint.h5.tmp``, flushed and
     fsynced, the old ``checkpoint.h5`` is renamed to ``checkpoint.prev.h5`` and the new one renamed
@@ -656,7 +656,7 @@ def _load_one(path: Path) -> dict:
 def load_checkpoint(folder, expect: dict | None = None) -> dict:
     """The newest loadable checkpoint of ``folder`` as a dict (the keys of ``write_checkpoint``).
 
-    ``rng_state`` is returned parsed (a dict for ``bit_generator.state``), ``path`` says which
+    ``rng_state`` is returned parsed (a dict, ``{"seed": S}`` for runs), ``path`` says which
     file was loaded.  If ``checkpoint.h5`` is missing, truncated or corrupt, ``checkpoint.prev.h5``
     is used with a warning; if neither loads: UserError.
 

@@ -10,10 +10,10 @@ import shutil
 from petsc4py import PETSc
 
 from ..options import read_config
-from ..presets import read_preset, solvers_dir
+from ..presets import read_preset, run_definition
 from . import run
 
-DEMO_OPTIONS = os.path.join(os.path.dirname(solvers_dir()), "runs", "demo.opts")
+DEMO_OPTIONS = run_definition("demo")   # runs/demo.opts, shipped as package data
 
 
 def main(app):
