@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, run_pyrmb
+from pyrmb.campaign.local import children   # rank processes of an mpirun (from /proc)
 
 #: A small periodic case: 8 spheres at phi = 0.1, loose Ewald tolerance, 12 rk2a steps.
 BASE = ["run", "-rmb_shapes", "sphere42:8", "-rmb_phi", "0.1", "-rmb_seed", "3",
@@ -64,21 +65,6 @@ def start_and_wait(folder, n, checkpoint_every, min_frames):
             return proc
     proc.kill()
     raise AssertionError("the background run did not write its frames in time")
-
-
-def children(pid):
-    """Process ids whose parent is pid (from /proc; no procps needed)."""
-    out = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                with open(f"/proc/{entry}/stat") as fh:
-                    fields = fh.read().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == pid:
-                out.append(int(entry))
-    return out
 
 
 def signal_ranks(proc, n, signum):

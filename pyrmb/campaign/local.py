@@ -39,7 +39,7 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
-def _children(pid: int) -> list:
+def children(pid: int) -> list:
     """Process ids whose parent is ``pid`` (from /proc)."""
     out = []
     for entry in os.listdir("/proc"):
@@ -175,7 +175,7 @@ class LocalRunner:
 
     def _signal_runs(self, signum):
         for proc, _, _ in self.running.values():
-            pids = [proc.pid] if self.ranks == 1 else (_children(proc.pid) or [proc.pid])
+            pids = [proc.pid] if self.ranks == 1 else (children(proc.pid) or [proc.pid])
             if signum == signal.SIGKILL and proc.pid not in pids:
                 pids.append(proc.pid)
             for pid in pids:
