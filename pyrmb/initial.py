@@ -5,7 +5,7 @@ import numpy as np
 
 from .configuration import Configuration, read_configuration
 from .errors import UserError
-from .packing import HardShape, equilibrium_configuration, overlap_depths
+from .packing import PackingError, HardShape, equilibrium_configuration, overlap_depths
 from .shapes import parse_species
 
 __all__ = ["hard_shape", "initial_configuration", "check_overlaps"]
@@ -43,8 +43,11 @@ def initial_configuration(config):
     vol = sum(s.volume * c for s, c in zip(shapes, counts))
     L = config.L if config.L > 0 else (vol / config.phi) ** (1 / 3)
     option = "-rmb_L" if config.L > 0 else "-rmb_phi"
-    packing = equilibrium_configuration([hard_shape(s) for s in shapes], counts, L, config.seed,
-                                        sweeps=config.mc_sweeps, phi_option=option)
+    try:
+        packing = equilibrium_configuration([hard_shape(s) for s in shapes], counts, L, config.seed,
+                                            sweeps=config.mc_sweeps)
+    except PackingError as exc:
+        raise UserError(f"{option} {exc}") from None
     conf = Configuration(shapes, packing.species, packing.q, packing.theta)
     return conf, L, "Monte Carlo: " + packing.summary()
 

@@ -336,7 +336,7 @@ class StaticSampler:
         from .packing import equilibrium_configuration
         L = self.box_side(phi, M)
         packing = equilibrium_configuration([hard_shape(s) for s in self.shapes], scaled_counts(self.counts, M),
-                                            L, seed, sweeps=self.config.mc_sweeps, phi_option="-rmb_sample_phi")
+                                            L, seed, sweeps=self.config.mc_sweeps)
         return packing, L
 
     def _problem_for(self, L, species, q, theta):

@@ -8,8 +8,7 @@ from scipy.optimize import linprog
 from scipy.spatial import cKDTree
 
 from pyrmb import quaternion
-from pyrmb.errors import UserError
-from pyrmb.packing import (CUBE_SIDE, HardParticleMC, HardShape, box_side,
+from pyrmb.packing import (CUBE_SIDE, HardParticleMC, HardShape, PackingError, box_side,
                            equilibrium_configuration, overlaps)
 
 SPHERE = HardShape.sphere()
@@ -266,20 +265,21 @@ def test_same_seed_same_configuration():
 
 
 def test_phi_out_of_range_is_a_user_error():
+    """The library names the value; the option layer adds the flag (tests/test_run.py)."""
     L = box_side([SPHERE], [125], 0.7)
-    with pytest.raises(UserError, match=r"-rmb_phi 0\.7: .*\(0, 0\.55\]"):
+    with pytest.raises(PackingError, match=r"^0\.7: .*\(0, 0\.55\]"):
         equilibrium_configuration([SPHERE], [125], L, seed=1)
 
 
 def test_box_too_small_is_a_user_error():
     L = box_side([CUBE], [2], 0.3)
-    with pytest.raises(UserError, match="-rmb_phi 0.3: box side"):
+    with pytest.raises(PackingError, match="^0.3: box side"):
         equilibrium_configuration([CUBE], [2], L, seed=1)
 
 
 def test_unreachable_state_is_a_user_error():
     L = box_side([CUBE], [125], 0.55)
-    with pytest.raises(UserError, match="beyond what MC reaches for 125 cubes"):
+    with pytest.raises(PackingError, match="beyond what MC reaches for 125 cubes"):
         equilibrium_configuration([CUBE], [125], L, seed=1, max_compression_sweeps=10)
 
 

@@ -13,6 +13,7 @@ import os
 import numpy as np
 
 from ..errors import UserError
+from ..packing import PackingError
 from ..shapes import parse_species
 from .. import static_ensemble as se
 
@@ -46,6 +47,10 @@ def main(app):
     c = app.config
     if c.mobility != "periodic":
         raise UserError(f"-rmb_mobility {c.mobility}: sample needs the periodic box (U0 is the isolated body in it)")
+    if c.force_per != "body":
+        raise UserError(f"-rmb_force_per {c.force_per}: sample takes the force per body (a static "
+                        "solve has no steric forces, so the reading of the force does not change "
+                        "U/U0 of one species)")
     phis, Ms, seeds, shapes, counts = _sweep(c)
     try:
         sampler = se.StaticSampler(app.comm, c, shapes, counts)
@@ -78,7 +83,10 @@ def main(app):
     app.say(f"# {'phi':>6s} {'M':>5s} {'seed':>5s} {'L':>8s} {'U/U0':>9s} {'U/U_St':>9s} {'its':>4s} {'s':>6s}  done  ETA")
     wall = 0.0
     for k, (phi, M, s) in enumerate(todo, 1):
-        r = sampler.sample(phi, M, s).as_dict()
+        try:
+            r = sampler.sample(phi, M, s).as_dict()
+        except PackingError as exc:
+            raise UserError(f"-rmb_sample_phi {exc}") from None
         if app.rank == 0:
             se.append_sample(path, r, header)
         rows.append(r)

@@ -11,15 +11,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import quaternion
-from ..errors import UserError
 from .kernels import _overlap_pairs_brute
 from .montecarlo import HardParticleMC
 from .starts import insertion_state, lattice_state
 
-__all__ = ["Packing", "equilibrium_configuration", "PHI_MAX", "LATTICE_PHI", "MELT_PHI",
+__all__ = ["Packing", "PackingError", "equilibrium_configuration", "PHI_MAX", "LATTICE_PHI", "MELT_PHI",
            "MELT_SWEEPS", "MIN_IMAGE_FACTOR"]
 
-#: Allowed volume fractions (0, PHI_MAX]; a denser state than MC reaches is also a UserError.
+#: Allowed volume fractions (0, PHI_MAX]; a denser state than MC reaches is a PackingError too.
 PHI_MAX = 0.55
 #: Above this phi the MC starts from a lattice instead of random insertion.
 LATTICE_PHI = 0.3
@@ -70,15 +69,25 @@ def _describe(shapes, counts):
     return " + ".join(f"{c} {s.kind}s" for s, c in zip(shapes, counts) if c)
 
 
-def equilibrium_configuration(shapes, counts, L, seed, sweeps=300, max_compression_sweeps=20000,
-                              phi_option="-rmb_phi"):
+class PackingError(ValueError):
+    """A state the Monte Carlo cannot make, with the volume fraction ``phi`` it was asked for.
+
+    ``str(exc)`` reads ``"<phi>: <reason>"``; the option layer puts the flag that set phi in
+    front of it."""
+
+    def __init__(self, phi, reason):
+        super().__init__(f"{phi:.4g}: {reason}")
+        self.phi, self.reason = phi, reason
+
+
+def equilibrium_configuration(shapes, counts, L, seed, sweeps=300, max_compression_sweeps=20000):
     """Equilibrium configuration of counts[k] hard particles shapes[k] in a periodic box of side L.
 
     shapes: list of HardShape; counts: list of ints (same length); L: box side; seed: int;
     sweeps: MC sweeps at the target density (half adapting the steps, half with frozen steps);
     max_compression_sweeps: budget of the compression of dense states (see HardParticleMC.compress).
-    Returns a Packing.  Raises UserError (naming `phi_option`) if phi is outside (0, PHI_MAX], if
-    the box is too small for the minimum image, or if the MC cannot reach the state.
+    Returns a Packing.  Raises PackingError if phi is outside (0, PHI_MAX], if the box is too
+    small for the minimum image, or if the MC cannot reach the state.
     """
     shapes = tuple(shapes)
     counts = [int(c) for c in counts]
@@ -89,14 +98,14 @@ def equilibrium_configuration(shapes, counts, L, seed, sweeps=300, max_compressi
     phi = vol / L ** 3 if L > 0 else math.inf
     what = _describe(shapes, counts)
     if not (0.0 < phi <= PHI_MAX * (1 + 1e-9)):
-        raise UserError(f"{phi_option} {phi:.4g}: volume fraction of {what} outside the allowed "
-                        f"range (0, {PHI_MAX}]")
+        raise PackingError(phi, f"volume fraction of {what} outside the allowed range "
+                                f"(0, {PHI_MAX}]")
     circ_max = max(s.circumradius for s, c in zip(shapes, counts) if c)
     M = sum(counts)
     if L <= MIN_IMAGE_FACTOR * circ_max:
-        raise UserError(f"{phi_option} {phi:.4g}: box side L = {L:.4g} for {what} is too small "
-                        f"(the minimum image needs L > {MIN_IMAGE_FACTOR:g} x circumradius = "
-                        f"{MIN_IMAGE_FACTOR * circ_max:.4g}); use more bodies or a lower phi")
+        raise PackingError(phi, f"box side L = {L:.4g} for {what} is too small (the minimum image "
+                                f"needs L > {MIN_IMAGE_FACTOR:g} x circumradius = "
+                                f"{MIN_IMAGE_FACTOR * circ_max:.4g}); use more bodies or a lower phi")
     rng = np.random.default_rng(seed)
     species = rng.permutation(np.repeat(np.arange(len(shapes)), counts))
     has_cubes = any(shapes[s].kind == "cube" for s in set(species.tolist()))
@@ -125,8 +134,8 @@ def equilibrium_configuration(shapes, counts, L, seed, sweeps=300, max_compressi
             compression += mc.compress(L, max_cycles=max_compression_sweeps)
         except RuntimeError:
             phi_got = vol / mc.L ** 3
-            raise UserError(f"{phi_option} {phi:.4g}: beyond what MC reaches for {what} "
-                            f"(compression stalled at phi = {phi_got:.4g})") from None
+            raise PackingError(phi, f"beyond what MC reaches for {what} (compression stalled at "
+                                    f"phi = {phi_got:.4g})") from None
     n_adapt = sweeps // 2
     mc.disp[:] = 0.0
     mc.adapt(n_adapt)
