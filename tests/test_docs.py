@@ -13,7 +13,7 @@ from conftest import ROOT
 
 DOCS = os.path.join(ROOT, "docs")
 #: Where citations live: the package, the tests, the options files and the README.
-SOURCES = ("pyrmb", "tests", "solvers", "runs", "README.md", "docs")
+SOURCES = ("pyrmb", "tests", "solvers", "runs", "studies", "README.md", "docs")
 CITATION = re.compile(r"docs/(\w+)\.md(?:#([\w-]+))?")
 PAGE_LINK = re.compile(r"\]\((\w+)\.md(?:#([\w-]+))?\)")
 
