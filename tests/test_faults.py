@@ -1,4 +1,4 @@
-"""Bad inputs and faults (issue 11), each on 1 and 2 ranks: one error line, exit status 2, no
+"""Bad inputs and faults, each on 1 and 2 ranks: one error line, exit status 2, no
 traceback, no MPI_ABORT banner; nothing lost or overwritten; restarts only where they are sound.
 
 Tiny problems: 2-4 sphere42 bodies, free space or a small periodic box, a few steps.

@@ -1,4 +1,4 @@
-"""bench step times exactly the run definitions (issue 9): its reading of runs/*.opts."""
+"""bench step times exactly the run definitions: its reading of runs/*.opts."""
 import dataclasses
 
 import pytest

@@ -1,4 +1,4 @@
-"""Coarse body-level preconditioner (issue 9): its dense body mobility and its solves."""
+"""Coarse body-level preconditioner: its dense body mobility and its solves."""
 import json
 import math
 

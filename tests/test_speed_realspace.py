@@ -1,4 +1,4 @@
-"""Real-space neighbour list (issue 9: cells beyond r_c pruned per target) against brute force."""
+"""Real-space neighbour list (cells beyond r_c pruned per target) against brute force."""
 import numpy as np
 import pytest
 

@@ -35,7 +35,7 @@ from pyrmb.errors import UserError
 from pyrmb.options import _BY_NAME, _parse
 from pyrmb.system import external_loads, make_problem, reference_speeds
 
-#: (label, run file, phi) of the benchmark cases (issue 9).
+#: (label, run file, phi) of the benchmark cases (README, Performance).
 CASES = (("sphere0.1", "spheres.opts", 0.1), ("sphere0.4", "spheres.opts", 0.4),
          ("cube0.1", "cubes.opts", 0.1), ("cube0.4", "cubes.opts", 0.4))
 WARMUP = 10
