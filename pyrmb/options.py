@@ -14,6 +14,7 @@ import os
 import re
 
 from .errors import UserError
+from .packing import PHI_MAX   # the volume fractions the Monte Carlo makes: (0, PHI_MAX]
 
 __all__ = ["OPTIONS", "Config", "read_config", "help_table", "Option", "PHYSICS_OPTIONS",
            "suggestion", "options_file_problem", "parse_options_string", "restart_changes"]
@@ -42,7 +43,7 @@ def _ewald_tol(v):
 
 
 def _phi(v):
-    return None if 0 <= v <= 0.55 else "allowed range is (0, 0.55] (0 = take L from -rmb_L)"
+    return None if 0 <= v <= PHI_MAX else f"allowed range is (0, {PHI_MAX}] (0 = take L from -rmb_L)"
 
 
 OPTIONS = [
@@ -133,7 +134,7 @@ OPTIONS = [
            "campaign.json (the command of a SLURM array task)"),
     Option("campaign_status", "bool", False, "campaign: print every run's status and exit"),
     # --- sample: static ensembles
-    Option("sample_phi", "str", "0.1", "sample: volume fractions, comma-separated, each in (0, 0.55]"),
+    Option("sample_phi", "str", "0.1", f"sample: volume fractions, comma-separated, each in (0, {PHI_MAX}]"),
     Option("sample_seeds", "str", "1:5", "sample: Monte Carlo seeds, a range first:last or a list a,b,c"),
     Option("sample_M", "str", "", "sample: body numbers M, comma-separated (species in the "
            "proportions of -rmb_shapes); empty = the counts of -rmb_shapes"),

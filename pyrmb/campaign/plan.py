@@ -22,6 +22,7 @@ from pathlib import Path
 
 from pyrmb.errors import UserError
 from pyrmb.options import read_config
+from pyrmb.packing import PHI_MAX   # largest volume fraction the Monte Carlo makes
 
 __all__ = ["Case", "Run", "Plan", "Invocation", "parse_options", "read_options_file",
            "parse_command_line", "parse_phi_list", "parse_seeds", "build_plan", "run_folder",
@@ -30,8 +31,6 @@ __all__ = ["Case", "Run", "Plan", "Invocation", "parse_options", "read_options_f
 CAMPAIGN_PREFIX = "rmb_campaign_"
 #: Options the campaign sets itself for every run (never passed on from the cases).
 RUN_CONTROLLED = ("rmb_output", "rmb_restart", "rmb_phi", "rmb_seed", "options_file", "help", "h")
-#: Largest volume fraction of a campaign (that of -rmb_phi, pyrmb.options).
-PHI_MAX = 0.55
 #: Nesting depth of -options_file inside options files beyond which a cycle is assumed.
 MAX_INCLUDE_DEPTH = 10
 _NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")

@@ -13,7 +13,7 @@ import os
 import numpy as np
 
 from ..errors import UserError
-from ..packing import PackingError
+from ..packing import PHI_MAX, PackingError
 from ..shapes import parse_species
 from .. import static_ensemble as se
 
@@ -23,9 +23,9 @@ def _sweep(c):
         phis = se.parse_real_list(c.sample_phi)
     except ValueError as exc:
         raise UserError(f"-rmb_sample_phi {c.sample_phi}: {exc}")
-    bad = [p for p in phis if not 0 < p <= 0.55]
+    bad = [p for p in phis if not 0 < p <= PHI_MAX]
     if bad:
-        raise UserError(f"-rmb_sample_phi {c.sample_phi}: {bad[0]} is outside the allowed range (0, 0.55]")
+        raise UserError(f"-rmb_sample_phi {c.sample_phi}: {bad[0]} is outside the allowed range (0, {PHI_MAX}]")
     try:
         seeds = se.parse_seeds(c.sample_seeds)
     except ValueError as exc:
