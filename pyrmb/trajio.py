@@ -540,13 +540,14 @@ def run_files(folder) -> list:
 PARTIAL = ".partial"
 
 
-def set_aside(folder, names) -> int:
-    """Rename the files ``names`` of ``folder`` to ``<name>.partial<k>``, with the smallest k that
-    no file uses yet, so that a fresh start loses nothing.  Returns k."""
-    taken = os.listdir(folder)
-    k = 1
-    while any(f"{PARTIAL}{k}" in n for n in taken):
-        k += 1
+def set_aside(folder, names, k=None) -> int:
+    """Rename the files ``names`` of ``folder`` to ``<name>.partial<k>`` so that a fresh start
+    loses nothing; by default k is the smallest that no file uses yet.  Returns k."""
+    if k is None:
+        taken = os.listdir(folder)
+        k = 1
+        while any(f"{PARTIAL}{k}" in n for n in taken):
+            k += 1
     for name in names:
         os.replace(os.path.join(folder, name), os.path.join(folder, f"{name}{PARTIAL}{k}"))
     return k

@@ -22,9 +22,6 @@ __all__ = ["EXIT_INTERRUPTED", "run_argv", "prepare", "record_complete", "record
 #: Exit status of an interrupted run (pyrmb.commands.run.EXIT_INTERRUPTED; not imported, since
 #: that module imports petsc4py).
 EXIT_INTERRUPTED = 4
-#: Files of a run folder that an attempt without a loadable checkpoint leaves behind.
-PARTIAL_FILES = (trajio.TRAJECTORY_NAME, trajio.XDMF_NAME, trajio.CHECKPOINT_NAME,
-                 trajio.CHECKPOINT_PREV_NAME, "checkpoint.h5.tmp")
 #: Relative slack when comparing a checkpoint's time with the end time.
 END_TIME_RTOL = 1e-9
 #: Bytes read from the end of a log for the newest progress line.
@@ -81,12 +78,9 @@ def prepare(d, rec) -> tuple:
         argv.append("-rmb_restart")
         note = f"restart from step {ck['step']}"
     else:
-        moved = []
-        for name in PARTIAL_FILES:
-            p = folder / name
-            if p.exists():
-                p.rename(folder / f"{name}.partial{attempt}")
-                moved.append(name)
+        moved = trajio.run_files(folder)      # every file a run writes, as the run guard sees them
+        if moved:
+            trajio.set_aside(folder, moved, k=attempt)
         note = "fresh start" + (f" (no loadable checkpoint; {', '.join(moved)} renamed "
                                 f"*.partial{attempt})" if moved else "")
     return argv, f"{rec['folder']}/run.{attempt}.log", note
