@@ -12,6 +12,13 @@ DR = 0.02          # bin width of g(r), units of R
 R_MAX = 4.0
 
 
+def pair_distances(x, L):
+    """Minimum-image centre distances of all pairs i < j of the bodies x (M, 3) in a box of side L."""
+    d = x[:, None] - x[None]
+    d -= L * np.round(d / L)
+    return np.sqrt((d ** 2).sum(-1))[np.triu_indices(len(x), 1)]
+
+
 def contact(path, t0):
     with h5py.File(f"{path}/trajectory.h5", "r") as f:
         U0, L = f.attrs["U0"], f.attrs["L"]
@@ -19,14 +26,11 @@ def contact(path, t0):
         t = f["frames/time"][:n] * U0
         q = f["frames/q"][:n][t >= t0]
     M = q.shape[1]
-    iu = np.triu_indices(M, 1)
     edges = np.arange(0.0, R_MAX + DR / 2, DR)
     hist = np.zeros(len(edges) - 1)
     rmin = np.inf
     for x in q:
-        d = x[:, None] - x[None]
-        d -= L * np.round(d / L)
-        r = np.sqrt((d ** 2).sum(-1))[iu]
+        r = pair_distances(x, L)
         hist += np.histogram(r, edges)[0]
         rmin = min(rmin, r.min())
     shell = 4 / 3 * np.pi * (edges[1:] ** 3 - edges[:-1] ** 3)

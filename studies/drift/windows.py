@@ -19,6 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from contact import pair_distances
 from pyrmb.static_ensemble import low_mode_oseen_sum
 
 N2_MAX = 12          # box modes k = 2 pi n / L with 0 < |n|^2 <= N2_MAX in U_k
@@ -32,11 +33,11 @@ def load(path):
         return a, f["frames/time"][:n] * a["U0"], f["frames/u"][:n], f["frames/q"][:n]
 
 
-def long_wave(q, L, eta, U0, n2_max=None):
+def long_wave(q, L, eta, U0, n2_max):
     """U_k/U0 per frame for a unit force per body (scale by the force); q (T, M, 3).  pyrmb.static_ensemble's
     low_mode_oseen_sum is in units of U_St = 1/(6 pi eta R) (R = 1)."""
     U_St = 1.0 / (6 * np.pi * eta)
-    return np.array([low_mode_oseen_sum(x, L, n2_max or N2_MAX) for x in q]) * U_St / U0
+    return np.array([low_mode_oseen_sum(x, L, n2_max) for x in q]) * U_St / U0
 
 
 def body_force(path, a):
@@ -55,7 +56,6 @@ def windows(path, width):
     uz = u[:, :, 2] / U0
     Uk = long_wave(q, L, a["eta"], U0, N2_MAX) * body_force(path, a)
     shell = 4 / 3 * np.pi * (CLOSE[1] ** 3 - CLOSE[0] ** 3) * M * (M - 1) / 2 / L ** 3
-    iu = np.triu_indices(M, 1)
     rows = []
     for lo in np.arange(0.0, t[-1] + 1e-9, width):
         s = np.where((t >= lo) & (t < lo + width))[0]
@@ -64,9 +64,7 @@ def windows(path, width):
         U = -uz[s].mean()
         close, dmin = [], []
         for i in s:
-            d = q[i][:, None] - q[i][None]
-            d -= L * np.round(d / L)
-            r = np.sqrt((d ** 2).sum(-1))[iu]
+            r = pair_distances(q[i], L)
             close.append(np.count_nonzero((r > CLOSE[0]) & (r < CLOSE[1])))
             dmin.append(r.min())
         rows.append((lo, lo + width, U, np.sqrt(np.mean((uz[s] + U) ** 2)) / U,
