@@ -20,17 +20,36 @@ Commands:
 
 Options files compose as in PETSc: -options_file runs/x.opts -options_file solvers/y.opts.
 """
+import logging
 import os
 import sys
+
+from .log import configure
 
 PETSC_COMMANDS = ("main", "solve", "twospheres", "bench", "help", "run", "init", "tune", "sample")
 PLAIN_COMMANDS = ("analyze", "plot", "campaign")
 
 
+_log = logging.getLogger("pyrmb.__main__")   # __name__ is "__main__" under -m
+
+
 def main(argv=None):
+    """Dispatch ``python -m pyrmb COMMAND ...`` to the command.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The command line (default ``sys.argv``): program name, command, options.
+
+    Returns
+    -------
+    int
+        The exit status.
+    """
     argv = list(sys.argv if argv is None else argv)
+    configure(argv[1] if len(argv) >= 2 and not argv[1].startswith("-") else "")
     if len(argv) < 2 or argv[1] in ("-h", "--help", "-help"):
-        print(__doc__)
+        _log.info(__doc__)
         return 0 if len(argv) >= 2 else 2
     command, rest = argv[1], argv[2:]
     if command == "campaign":            # never through pyrmb.commands: no PETSc/MPI here
@@ -40,16 +59,15 @@ def main(argv=None):
         from .commands import plain
         return plain.main(command, rest)
     if command not in PETSC_COMMANDS:
-        print(f"pyrmb: unknown command '{command}'; commands: {', '.join(PETSC_COMMANDS + PLAIN_COMMANDS)}",
-              file=sys.stderr)
+        _log.error(f"pyrmb: unknown command '{command}'; commands: "
+                   f"{', '.join(PETSC_COMMANDS + PLAIN_COMMANDS)}")
         return 2
     if command == "help" or "-help" in rest or "-h" in rest:
         return _help(argv[0], rest)
     from .options import options_file_problem
     problem = options_file_problem(rest, os.environ.get("PETSC_OPTIONS", ""))
     if problem:
-        if _rank() == 0:
-            print(f"pyrmb {command}: error: {problem}", file=sys.stderr)
+        _log.error(f"pyrmb {command}: error: {problem}")
         return 2
     _one_numba_thread_per_rank()
     import petsc4py
@@ -58,19 +76,26 @@ def main(argv=None):
     return run_command(command, rest, __doc__)
 
 
-def _rank():
-    """This process's MPI rank from the launcher's environment (before MPI is initialised)."""
-    return int(os.environ.get("OMPI_COMM_WORLD_RANK") or os.environ.get("PMI_RANK") or 0)
-
-
 def _help(argv0, rest):
-    """Our usage and -rmb_* option table first; PETSc's generic help only with -help petsc."""
+    """Print the usage and the -rmb_* option table; PETSc's generic help only with -help petsc.
+
+    Parameters
+    ----------
+    argv0 : str
+        The program name (PETSc's argv[0]).
+    rest : list of str
+        The options after the command.
+
+    Returns
+    -------
+    int
+        The exit status, 0.
+    """
     from .options import help_table
-    if _rank() == 0:
-        print(__doc__)
-        print(help_table())
-        print("\nPETSc's own options (-mob_* for the mobility KSP/PC, -rmb_ts_* for the TS): "
-              "add 'petsc' (-help petsc) for PETSc's generic help after this text.", flush=True)
+    _log.info(__doc__)
+    _log.info(help_table())
+    _log.info("\nPETSc's own options (-mob_* for the mobility KSP/PC, -rmb_ts_* for the TS): "
+              "add 'petsc' (-help petsc) for PETSc's generic help after this text.")
     words = rest[rest.index("-help") + 1:] if "-help" in rest else []
     if words[:1] == ["petsc"]:
         import petsc4py

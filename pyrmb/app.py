@@ -6,6 +6,7 @@ exit status.  An error raised on every rank together (option and input checks) e
 cleanly with that status; an error that only some ranks know about aborts the MPI job (never a
 hang).  Options that nothing used are warned about once, with a spelling suggestion.
 """
+import logging
 import math
 import os
 import sys
@@ -15,9 +16,12 @@ import warnings
 from petsc4py import PETSc
 
 from .errors import UserError, WriteError
+from .log import ALL_RANKS, configure
 from .options import OPTIONS, read_config, suggestion
 
 __all__ = ["App", "run_command"]
+
+_log = logging.getLogger(__name__)
 
 EXIT_USER_ERROR = 2
 EXIT_SOLVER_ERROR = 3
@@ -105,14 +109,27 @@ class App:
         self.started = time.time()
         self._warned = set()
 
-    def say(self, *args, **kw):
-        if self.rank == 0:
-            print(*args, **kw, flush=True)
+    def say(self, *args, sep=" "):
+        """One message on rank 0 (stdout), through the ``pyrmb`` logger.
+
+        Parameters
+        ----------
+        *args : object
+            Joined with `sep` as ``print`` joins them.
+        sep : str
+            Separator of the arguments.
+        """
+        _log.info(sep.join(str(a) for a in args))
 
     def warn(self, text):
-        """One warning line on rank 0 (stderr)."""
-        if self.rank == 0:
-            print(f"pyrmb {self.command}: warning: {text}", file=sys.stderr, flush=True)
+        """One warning line on rank 0 (stderr: ``pyrmb COMMAND: warning: TEXT``).
+
+        Parameters
+        ----------
+        text : str
+            The warning, without the prefix.
+        """
+        _log.warning(text)
 
     def rank0(self, fn, broadcast=True):
         """fn() on rank 0, its result broadcast (or None on the other ranks); a UserError it
@@ -179,14 +196,10 @@ def _exit(code):
 def _fail(text, code, error_comm):
     """Print the error once and exit: cleanly on every rank if every rank failed together,
     else abort the MPI job from this rank."""
-    if error_comm is None or error_comm.size == 1:
-        print(text, file=sys.stderr, flush=True)
+    if error_comm is None or error_comm.size == 1 or _agreed(error_comm, ERROR_AGREEMENT_SECONDS):
+        _log.error(text)                  # rank 0 speaks for all
         _exit(code)
-    if _agreed(error_comm, ERROR_AGREEMENT_SECONDS):
-        if error_comm.rank == 0:
-            print(text, file=sys.stderr, flush=True)
-        _exit(code)
-    print(text, file=sys.stderr, flush=True)
+    _log.error(text, extra=ALL_RANKS)     # only this rank knows
     error_comm.Abort(code)
 
 
@@ -208,17 +221,17 @@ def _excepthook(etype, value, tb):
     if (tb is None or tb.tb_next is None) and _hdf5_write_failure(etype, value):
         return                            # a destructor's echo (Cython prints it this way)
     text = "".join(traceback.format_exception(etype, value, tb))
-    print(f"[rank {MPI.COMM_WORLD.rank}] uncaught exception, aborting the MPI job:\n{text}",
-          file=sys.stderr, flush=True)
+    _log.critical(f"[rank {MPI.COMM_WORLD.rank}] uncaught exception, aborting the MPI job:\n{text}",
+                  extra=ALL_RANKS)
     if MPI.COMM_WORLD.size > 1:
         MPI.COMM_WORLD.Abort(1)
 
 
-def _one_line_warnings(command, rank):
-    """Python warnings as one line on rank 0 ('pyrmb CMD: warning: ...'), no source line."""
+def _one_line_warnings():
+    """Python warnings as one warning of the logger on rank 0 ('pyrmb CMD: warning: ...'),
+    without the source line."""
     def show(message, category, filename, lineno, file=None, line=None):
-        if rank == 0:
-            print(f"pyrmb {command}: warning: {message}", file=sys.stderr, flush=True)
+        _log.warning(str(message))
     warnings.showwarning = show
 
 
@@ -227,13 +240,13 @@ def run_command(command, argv, usage):
     sys.excepthook = _excepthook
     sys.unraisablehook = _unraisablehook
     error_comm = PETSc.COMM_WORLD.tompi4py().Dup()    # only the error agreement uses it
-    _one_line_warnings(command, error_comm.rank)
+    configure(command, error_comm.rank)
+    _one_line_warnings()
     try:
         if command == "help":
             from .options import help_table
-            if error_comm.rank == 0:
-                print(usage)
-                print(help_table())
+            _log.info(usage)
+            _log.info(help_table())
             return 0
         app = App(argv, command)
         from . import commands

@@ -17,14 +17,17 @@ from __future__ import annotations
 
 import argparse
 import csv
-import sys
+import logging
 from pathlib import Path
 
 import numpy as np
 
 from pyrmb.errors import UserError
+from pyrmb.log import configure
 
 __all__ = ["main_analyze", "main_plot", "write_tables", "format_table"]
+
+_log = logging.getLogger(__name__)
 
 
 def _parser(prog, out_default):
@@ -64,7 +67,7 @@ def _run_analysis(a):
                               rdf_frames=a.rdf_frames, pair=not a.no_pair,
                               include_unfinished=a.include_unfinished, notes=notes)
     for n in notes:
-        print(n)
+        _log.info(n)
     return results
 
 
@@ -173,22 +176,23 @@ def write_tables(results, out_dir) -> list[Path]:
 
 
 def _fail(prog, e):
-    print(f"{prog}: error: {e}", file=sys.stderr)
+    _log.error(f"{prog}: error: {e}")
     return 2
 
 
 def main_analyze(argv=None) -> int:
     """``python -m pyrmb analyze``; returns the exit status (0, or 2 on a user error)."""
     prog = "python -m pyrmb analyze"
+    configure("analyze")
     a = _parser(prog, "analysis").parse_args(argv)
     try:
         results = _run_analysis(a)
         paths = write_tables(results, a.output)
     except UserError as e:
         return _fail(prog, e)
-    print(format_table(results))
-    print(f"wrote {len(paths)} tables to {a.output}/ (summary.csv, sweep.csv, "
-          "richardson_zaki.csv, per case _used_t, _pdf, _rdf, _gzr)")
+    _log.info(format_table(results))
+    _log.info(f"wrote {len(paths)} tables to {a.output}/ (summary.csv, sweep.csv, "
+              "richardson_zaki.csv, per case _used_t, _pdf, _rdf, _gzr)")
     return 0
 
 
@@ -196,6 +200,7 @@ def main_plot(argv=None) -> int:
     """``python -m pyrmb plot``; returns the exit status (0, or 2 on a user error)."""
     from pyrmb.analysis.plots import FIGURES, NotApplicable
     prog = "python -m pyrmb plot"
+    configure("plot")
     p = _parser(prog, "figures")
     p.add_argument("--figure", action="append", default=None, metavar="NAME",
                    help=f"figure to draw: {', '.join(FIGURES)}, snapshot or all (default all = all "
@@ -225,12 +230,12 @@ def main_plot(argv=None) -> int:
             except NotApplicable as e:
                 if explicit:
                     raise
-                print(f"{n:<11} skipped: {e}")
+                _log.info(f"{n:<11} skipped: {e}")
                 continue
             written += paths
-            print(f"{n:<11} " + ", ".join(str(x) for x in paths if x.suffix == ".png"))
+            _log.info(f"{n:<11} " + ", ".join(str(x) for x in paths if x.suffix == ".png"))
     except UserError as e:
         return _fail(prog, e)
-    print(f"wrote {len(written)} files to {a.output}/ (PNG, PDF and CSV per figure)")
+    _log.info(f"wrote {len(written)} files to {a.output}/ (PNG, PDF and CSV per figure)")
     return 0
 

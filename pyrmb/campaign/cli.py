@@ -19,32 +19,54 @@ environment) exits with status 1 and no output (Open MPI 4.1 here).  So ``python
 campaign`` comes here without importing pyrmb.commands, whose modules import petsc4py, and the
 runs get the environment of ``os.environ``.
 """
+import logging
 import os
 import shlex
 import shutil
-import sys
 from pathlib import Path
 
 from pyrmb.errors import UserError
+from pyrmb.log import configure
 from pyrmb.options import OPTIONS
 
 PROG = "pyrmb campaign"
 
+_log = logging.getLogger(__name__)
+
 
 def _usage():
+    """The module's usage text and the table of the campaign options.
+
+    Returns
+    -------
+    str
+    """
     rows = [f"  -rmb_{o.name:<24s} {o.kind:<5s} default {str(o.default)!r:<24s} {o.help}"
             for o in OPTIONS if o.name.startswith("campaign_")]
     return __doc__ + "\nCampaign options:\n" + "\n".join(rows)
 
 
 def main(argv) -> int:
+    """``python -m pyrmb campaign``: this process is rank 0 (no MPI here).
+
+    Parameters
+    ----------
+    argv : list of str
+        The options after ``campaign``.
+
+    Returns
+    -------
+    int
+        The exit status (0 all runs done, 1 runs failed, 2 bad input, 4 stopped by a signal).
+    """
+    configure("campaign")
     if any(a in ("-help", "-h", "--help") for a in argv):
-        print(_usage())
+        _log.info(_usage())
         return 0
     try:
         return _main(list(argv))
     except UserError as e:
-        print(f"{PROG}: error: {e}", file=sys.stderr, flush=True)
+        _log.error(f"{PROG}: error: {e}")
         return 2
 
 
@@ -67,7 +89,7 @@ def _main(argv) -> int:
         st = state.load_state(d)
         if st is None:
             raise UserError(f"-rmb_output {d}: no campaign.json there")
-        print(state.status_table(st))
+        _log.info(state.status_table(st))
         return 0
     if os.environ.get("OMPI_COMM_WORLD_SIZE") or os.environ.get("PMI_SIZE"):
         raise UserError("run the campaign command without mpirun/srun; it starts the runs' "
@@ -92,10 +114,10 @@ def _main(argv) -> int:
         if s.campaign_slurm:
             path = slurm.write_script(s.campaign_slurm, d, st, ranks, s.campaign_jobs,
                                       s.campaign_time, s.campaign_signal)
-            print(f"wrote {path}: {len(st['runs'])} array tasks of {ranks} rank(s); submit with "
-                  f"'sbatch {path}' (again to continue), follow with 'python -m pyrmb campaign "
-                  f"-rmb_output {d} -rmb_campaign_status'")
+            _log.info(f"wrote {path}: {len(st['runs'])} array tasks of {ranks} rank(s); submit with "
+                      f"'sbatch {path}' (again to continue), follow with 'python -m pyrmb campaign "
+                      f"-rmb_output {d} -rmb_campaign_status'")
             return 0
         runner = local.LocalRunner(d, st, jobs, ranks, s.campaign_retries, s.campaign_launcher,
-                                   s.campaign_oversubscribe, say=lambda *a: print(*a, flush=True))
+                                   s.campaign_oversubscribe)
         return runner.run()

@@ -11,6 +11,7 @@ second signal kills the runs at once (they continue from their last checkpoint n
 """
 from __future__ import annotations
 
+import logging
 import os
 import shlex
 import signal
@@ -30,6 +31,8 @@ EXIT_RUNS_FAILED = 1
 POLL_SECONDS = 0.2
 #: Seconds between reads of the running runs' logs (step counts for the ETA).
 LOG_POLL_SECONDS = 5.0
+
+_log = logging.getLogger(__name__)
 
 
 def available_cores() -> int:
@@ -86,12 +89,11 @@ def _duration(s: float) -> str:
 class LocalRunner:
     """Runs the eligible runs of ``state`` in folder ``d``; :meth:`run` returns the exit status."""
 
-    def __init__(self, d, state, jobs, ranks, retries, launcher, oversubscribe, say=print):
+    def __init__(self, d, state, jobs, ranks, retries, launcher, oversubscribe):
         self.d, self.state = Path(d), state
         self.jobs, self.ranks, self.retries = jobs, ranks, retries
         self.launcher = shlex.split(launcher)
         self.oversubscribe = oversubscribe
-        self.say = say
         self.running = {}        # index -> (Popen, log file handle, t0)
         self.stop_signal = None
         self.killed = False
@@ -117,7 +119,7 @@ class LocalRunner:
         if argv is None:
             attempt.record_complete(rec)
             save_state(self.d, self.state)
-            self.say(f"[{_stamp()}] done   {rec['id']}: {note}")
+            _log.info(f"[{_stamp()}] done   {rec['id']}: {note}")
             return
         cmd = self._command(argv)
         fh = open(self.d / log, "w")
@@ -129,8 +131,8 @@ class LocalRunner:
         attempt.record_start(rec, log, proc.pid)
         self.running[i] = (proc, fh, time.monotonic())
         save_state(self.d, self.state)
-        self.say(f"[{_stamp()}] start  {rec['id']} (attempt {rec['attempts']}, {self.ranks} "
-                 f"rank(s), {note}); log {self.d / log}")
+        _log.info(f"[{_stamp()}] start  {rec['id']} (attempt {rec['attempts']}, {self.ranks} "
+                  f"rank(s), {note}); log {self.d / log}")
 
     def _finish(self, i, rc):
         proc, fh, t0 = self.running.pop(i)
@@ -142,16 +144,16 @@ class LocalRunner:
         save_state(self.d, self.state)
         log = self.d / rec["log"]
         if outcome == "done":
-            self.say(f"[{_stamp()}] done   {rec['id']} in {_duration(wall)} | {self._progress()}")
+            _log.info(f"[{_stamp()}] done   {rec['id']} in {_duration(wall)} | {self._progress()}")
         elif outcome == "interrupted":
-            self.say(f"[{_stamp()}] stopped {rec['id']} at step {rec['step']} (exit {rc}); it "
-                     f"continues from its checkpoint next time")
+            _log.info(f"[{_stamp()}] stopped {rec['id']} at step {rec['step']} (exit {rc}); it "
+                      f"continues from its checkpoint next time")
         else:
             f = rec["failures"][-1]
             more = (f"retry {len(rec['failures'])} of {self.retries}" if outcome == "retry"
                     else f"no retries left (-rmb_campaign_retries {self.retries})")
-            self.say(f"[{_stamp()}] FAILED {rec['id']} exit {rc} (attempt {rec['attempts']}; "
-                     f"{more}): {f['message']} | log {log} | {self._progress()}")
+            _log.info(f"[{_stamp()}] FAILED {rec['id']} exit {rc} (attempt {rec['attempts']}; "
+                      f"{more}): {f['message']} | log {log} | {self._progress()}")
         return outcome
 
     # -------------------------------------------------------------- signals
@@ -165,12 +167,12 @@ class LocalRunner:
     def _deliver(self):
         if self.stop_signal is not None and not self.signalled:
             self.signalled = True
-            self.say(f"[{_stamp()}] signal {self.stop_signal}: stopping {len(self.running)} "
-                     "run(s), each checkpoints; a second signal kills them")
+            _log.info(f"[{_stamp()}] signal {self.stop_signal}: stopping {len(self.running)} "
+                      "run(s), each checkpoints; a second signal kills them")
             self._signal_runs(signal.SIGTERM)
         if self.killed and not self.kill_sent:
             self.kill_sent = True
-            self.say(f"[{_stamp()}] second signal: killing {len(self.running)} run(s)")
+            _log.info(f"[{_stamp()}] second signal: killing {len(self.running)} run(s)")
             self._signal_runs(signal.SIGKILL)
 
     def _signal_runs(self, signum):
@@ -234,9 +236,9 @@ class LocalRunner:
         save_state(self.d, self.state)
         queue = [i for i, r in enumerate(runs) if attempt.eligible(r, self.retries)]
         c = counts(self.state)
-        self.say(f"[{_stamp()}] campaign {self.d}: {len(runs)} runs, {c['done']} done, "
-                 f"{len(queue)} to run, {c['failed']} failed; {self.jobs} at once on "
-                 f"{self.ranks} rank(s) each")
+        _log.info(f"[{_stamp()}] campaign {self.d}: {len(runs)} runs, {c['done']} done, "
+                  f"{len(queue)} to run, {c['failed']} failed; {self.jobs} at once on "
+                  f"{self.ranks} rank(s) each")
         old = {s: signal.signal(s, self._handler) for s in (signal.SIGTERM, signal.SIGINT)}
         try:
             while (queue and self.stop_signal is None) or self.running:
@@ -256,12 +258,12 @@ class LocalRunner:
                 signal.signal(s, h)
         c = counts(self.state)
         if self.stop_signal is not None:
-            self.say(f"[{_stamp()}] campaign stopped by signal {self.stop_signal}: {c['done']} "
-                     f"done, {c['pending']} pending, {c['failed']} failed; repeat the same "
-                     "command to continue")
+            _log.info(f"[{_stamp()}] campaign stopped by signal {self.stop_signal}: {c['done']} "
+                      f"done, {c['pending']} pending, {c['failed']} failed; repeat the same "
+                      "command to continue")
             return attempt.EXIT_INTERRUPTED
-        self.say(f"[{_stamp()}] campaign {self.d}: {c['done']} of {len(runs)} runs done, "
-                 f"{c['failed']} failed")
+        _log.info(f"[{_stamp()}] campaign {self.d}: {c['done']} of {len(runs)} runs done, "
+                  f"{c['failed']} failed")
         if c["failed"]:
             return EXIT_RUNS_FAILED
         return attempt.EXIT_INTERRUPTED if c["pending"] else 0

@@ -10,6 +10,7 @@ submission, at most ``-rmb_campaign_retries`` times in all.
 """
 from __future__ import annotations
 
+import logging
 import os
 import re
 import shlex
@@ -28,6 +29,8 @@ __all__ = ["check_time", "write_script", "run_task", "SLURM_LOG_DIR"]
 
 #: Folder of DIR that receives SLURM's own output of each array task.
 SLURM_LOG_DIR = "slurm"
+
+_log = logging.getLogger(__name__)
 _TIME = re.compile(r"^(\d+-)?\d{1,3}(:\d{2}){0,2}$")
 
 
@@ -72,7 +75,7 @@ def write_script(path, d, state, ranks, jobs, time_limit, signal_seconds) -> Pat
     return path
 
 
-def run_task(d, index, ranks=None, say=print) -> int:
+def run_task(d, index, ranks=None) -> int:
     """Carry out run ``index`` of the campaign in ``d`` under ``srun``; the exit status is 0 for
     a run that is (now) done, 4 if it was interrupted, else the run's own."""
     state = load_state(d)
@@ -91,16 +94,16 @@ def run_task(d, index, ranks=None, say=print) -> int:
         with update_state(d) as st:
             rec = st["runs"][index]
             if rec["status"] == "done":
-                say(f"run {index} {rec['id']}: done; nothing to do")
+                _log.info(f"run {index} {rec['id']}: done; nothing to do")
                 return 0
             if not attempt.eligible(rec, retries):
-                say(f"run {index} {rec['id']}: failed {len(rec['failures'])} times "
-                    f"(-rmb_campaign_retries {retries}); last: {rec['failures'][-1]['message']}")
+                _log.info(f"run {index} {rec['id']}: failed {len(rec['failures'])} times "
+                          f"(-rmb_campaign_retries {retries}); last: {rec['failures'][-1]['message']}")
                 return 1
             argv, log, note = attempt.prepare(d, rec)
             if argv is None:
                 attempt.record_complete(rec)
-                say(f"run {index} {rec['id']}: done ({note})")
+                _log.info(f"run {index} {rec['id']}: done ({note})")
                 return 0
             cmd = ["srun", f"--ntasks={ranks}", "--kill-on-bad-exit=1"] + argv
             fh = open(Path(d) / log, "w")
@@ -110,7 +113,7 @@ def run_task(d, index, ranks=None, say=print) -> int:
             proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
             attempt.record_start(rec, log, proc.pid)
             rec["slurm_job"] = os.environ.get("SLURM_JOB_ID")
-        say(f"run {index} {rec['id']}: started ({note}); log {Path(d) / log}")
+        _log.info(f"run {index} {rec['id']}: started ({note}); log {Path(d) / log}")
         stopped = []
         # SLURM signals the ranks itself; a signal to this task only waits for them
         old = {s: signal.signal(s, lambda signum, frame: stopped.append(signum))
@@ -126,6 +129,6 @@ def run_task(d, index, ranks=None, say=print) -> int:
             rec = st["runs"][index]
             outcome = attempt.record_end(rec, rc, bool(stopped), retries, Path(d) / log,
                                          time.monotonic() - t0)
-        say(f"run {index} {rec['id']}: {outcome} (exit {rc})"
-            + (f": {rec['failures'][-1]['message']}" if outcome in ("retry", "failed") else ""))
+        _log.info(f"run {index} {rec['id']}: {outcome} (exit {rc})"
+                  + (f": {rec['failures'][-1]['message']}" if outcome in ("retry", "failed") else ""))
         return 0 if outcome == "done" else (attempt.EXIT_INTERRUPTED if outcome == "interrupted" else rc)

@@ -1,0 +1,145 @@
+"""The rank-aware logger of pyrmb: messages on rank 0, warnings and errors on stderr.
+
+Library modules log through ``logging.getLogger(__name__)`` (a child of the ``pyrmb``
+logger); the entry points (``pyrmb.__main__``, ``pyrmb.app.run_command``, the ``campaign``,
+``analyze`` and ``plot`` commands) call :func:`configure` once at start-up.
+
+- ``INFO`` (and ``DEBUG``) records go to stdout as the plain message (``%(message)s``): a
+  logged line is byte for byte what ``print`` wrote, so the tables, CSV and JSON that the
+  commands print stay machine-readable.
+- ``WARNING`` records go to stderr as ``pyrmb COMMAND: warning: MESSAGE``.
+- ``ERROR`` and ``CRITICAL`` records go to stderr as the plain message (the caller writes the
+  whole line, ``pyrmb COMMAND: error: ...``).
+- Only rank 0 writes, unless a record carries ``extra=ALL_RANKS`` (an error that only this rank
+  knows about, an uncaught exception).  Without MPI (``campaign``, ``analyze``, ``plot``) the
+  process is rank 0; under a launcher before MPI is initialised, the rank is the launcher's
+  (``OMPI_COMM_WORLD_RANK``, ``PMI_RANK``).
+
+Both handlers write to the ``sys.stdout`` / ``sys.stderr`` of the moment of each record (as
+``print`` does), so a redirected stream (pytest's ``capsys``) receives the messages.
+"""
+import logging
+import os
+import sys
+
+__all__ = ["ALL_RANKS", "LOGGER_NAME", "configure", "launcher_rank", "get_logger"]
+
+#: Name of the package's logger; every module's ``logging.getLogger(__name__)`` is a child.
+LOGGER_NAME = "pyrmb"
+#: ``extra`` of a record that every rank writes: ``log.error(text, extra=ALL_RANKS)``.
+ALL_RANKS = {"all_ranks": True}
+#: Environment variables holding the process's rank under mpirun (Open MPI) or srun/hydra (PMI).
+RANK_VARIABLES = ("OMPI_COMM_WORLD_RANK", "PMI_RANK")
+
+
+def launcher_rank():
+    """This process's MPI rank as the launcher's environment gives it.
+
+    Returns
+    -------
+    int
+        The rank; 0 outside a launcher.  Valid before MPI is initialised.
+    """
+    for name in RANK_VARIABLES:
+        if os.environ.get(name):
+            return int(os.environ[name])
+    return 0
+
+
+def get_logger(name=LOGGER_NAME):
+    """The logger ``name`` (a module's ``__name__``; default the package's logger).
+
+    Parameters
+    ----------
+    name : str
+        Dotted logger name under ``pyrmb``.
+
+    Returns
+    -------
+    logging.Logger
+    """
+    return logging.getLogger(name)
+
+
+class _CurrentStream(logging.StreamHandler):
+    """A StreamHandler on ``sys.<name>`` as it is when a record is written."""
+
+    def __init__(self, name):
+        self._stream_name = name
+        super().__init__()
+
+    @property
+    def stream(self):
+        return getattr(sys, self._stream_name)
+
+    @stream.setter
+    def stream(self, value):        # StreamHandler.__init__ sets it; the property decides
+        pass
+
+
+class _RankFilter(logging.Filter):
+    """Pass records on rank 0, and records marked with ``ALL_RANKS`` on every rank."""
+
+    def __init__(self, rank):
+        super().__init__()
+        self.rank = rank
+
+    def filter(self, record):
+        return self.rank == 0 or getattr(record, "all_ranks", False)
+
+
+class _LevelRange(logging.Filter):
+    """Pass records with ``low <= levelno < high``."""
+
+    def __init__(self, low, high):
+        super().__init__()
+        self.low, self.high = low, high
+
+    def filter(self, record):
+        return self.low <= record.levelno < self.high
+
+
+class _Formatter(logging.Formatter):
+    """The plain message; warnings prefixed ``pyrmb COMMAND: warning: ``."""
+
+    def __init__(self, command):
+        super().__init__("%(message)s")
+        self.warning_prefix = f"pyrmb {command}: warning: " if command else "pyrmb: warning: "
+
+    def format(self, record):
+        text = super().format(record)
+        return self.warning_prefix + text if record.levelno == logging.WARNING else text
+
+
+def configure(command="", rank=None):
+    """Set up the ``pyrmb`` logger of this process (again: replaces the earlier set-up).
+
+    Parameters
+    ----------
+    command : str
+        The command name shown in warnings (``pyrmb COMMAND: warning: ...``).
+    rank : int, optional
+        This process's rank in ``MPI.COMM_WORLD``; default :func:`launcher_rank`.
+
+    Returns
+    -------
+    logging.Logger
+        The ``pyrmb`` logger.
+    """
+    logger = logging.getLogger(LOGGER_NAME)
+    for handler in list(logger.handlers):
+        if getattr(handler, "_pyrmb", False):
+            logger.removeHandler(handler)
+    ranks = _RankFilter(launcher_rank() if rank is None else rank)
+    formatter = _Formatter(command)
+    for stream, low, high in (("stdout", logging.NOTSET, logging.WARNING),
+                              ("stderr", logging.WARNING, logging.CRITICAL + 1)):
+        handler = _CurrentStream(stream)
+        handler._pyrmb = True
+        handler.addFilter(ranks)
+        handler.addFilter(_LevelRange(low, high))
+        handler.setFormatter(formatter)
+        logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    logger.propagate = False
+    return logger
