@@ -105,9 +105,11 @@ def _help(argv0, rest):
 
 
 def _one_numba_thread_per_rank():
-    """Under mpirun with several ranks, numba kernels use one thread per rank
-    (docs/architecture.md#mpi-layout: the ranks already fill the cores), unless NUMBA_NUM_THREADS is
-    set.  Must run before numba is imported."""
+    """Use one numba thread per rank under mpirun with several ranks.
+
+    Unless NUMBA_NUM_THREADS is set (docs/architecture.md#mpi-layout: the ranks already fill the
+    cores).  Must run before numba is imported.
+    """
     size = os.environ.get("OMPI_COMM_WORLD_SIZE") or os.environ.get("PMI_SIZE")
     if size and int(size) > 1 and "NUMBA_NUM_THREADS" not in os.environ:
         os.environ["NUMBA_NUM_THREADS"] = "1"

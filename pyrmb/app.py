@@ -4,7 +4,8 @@ run_command() reads the options once into a frozen Config, checks the PETSc opti
 names, finite reals), and turns UserError/SolverError into one-line messages with a non-zero
 exit status.  An error raised on every rank together (option and input checks) ends every rank
 cleanly with that status; an error that only some ranks know about aborts the MPI job (never a
-hang).  Options that nothing used are warned about once, with a spelling suggestion.
+hang).  Options that nothing used are warned about once, with a spelling suggestion.  Messages
+go through the rank-aware logger of :mod:`pyrmb.log`.
 """
 import logging
 import math
@@ -47,6 +48,7 @@ PETSC_SUFFIXES = (
 
 
 def _type_names(cls):
+    """The type names a petsc4py ``Type`` class lists, sorted."""
     return sorted({v for k, v in vars(cls).items() if not k.startswith("_") and isinstance(v, str)})
 
 
@@ -63,8 +65,20 @@ def _registered(cls, name):
 
 
 def check_petsc_options(options):
-    """UserError for an unknown KSP/PC/TS type or a non-finite real in the PETSc options
-    (every prefix: -mob_, -rmb_ts_, fieldsplit sub-solvers, tune presets)."""
+    """Check the KSP/PC/TS type names and the real numbers of the PETSc options.
+
+    Every prefix is checked: -mob_, -rmb_ts_, fieldsplit sub-solvers, tune presets.
+
+    Parameters
+    ----------
+    options : dict
+        The PETSc options database (``PETSc.Options().getAll()``).
+
+    Raises
+    ------
+    UserError
+        For an unknown type (with a spelling suggestion) or a real that is not a finite number.
+    """
     for key, raw in sorted(options.items()):
         value = "" if raw is None else str(raw)
         kind = None
@@ -92,7 +106,28 @@ def check_petsc_options(options):
 
 
 class App:
-    """What every command gets: comm (mpi4py), config (frozen options), say() on rank 0."""
+    """What every command gets: the communicator, the frozen options, messages on rank 0.
+
+    Parameters
+    ----------
+    argv : list of str
+        The options after the command.
+    command : str
+        The command name.
+
+    Attributes
+    ----------
+    comm : mpi4py.MPI.Comm
+        ``PETSc.COMM_WORLD`` as an mpi4py communicator.
+    rank, size : int
+    config : pyrmb.options.Config
+        The ``-rmb_*`` options, read once.
+
+    Raises
+    ------
+    UserError
+        For an unknown or invalid option.
+    """
 
     def __init__(self, argv, command=""):
         self.comm = PETSc.COMM_WORLD.tompi4py()
@@ -132,8 +167,25 @@ class App:
         _log.warning(text)
 
     def rank0(self, fn, broadcast=True):
-        """fn() on rank 0, its result broadcast (or None on the other ranks); a UserError it
-        raises (a failed write, say) is raised on every rank: a clean exit 2 everywhere."""
+        """Run fn() on rank 0 and broadcast its result.
+
+        Parameters
+        ----------
+        fn : callable
+            Called without arguments on rank 0 only.
+        broadcast : bool
+            Broadcast the result to every rank (else the other ranks get None).
+
+        Returns
+        -------
+        object
+            fn's result.
+
+        Raises
+        ------
+        UserError
+            On every rank, if fn raised one on rank 0 (a failed write, say): a clean exit 2 everywhere.
+        """
         result, problem = None, None
         if self.rank == 0:
             try:
@@ -146,11 +198,18 @@ class App:
         return self.comm.bcast(result) if broadcast else result
 
     def options_string(self):
+        """The PETSc options database as one command-line string, sorted by name."""
         return " ".join(f"-{k} {v}" if v else f"-{k}" for k, v in sorted(self.opts.getAll().items()))
 
     def warn_unused(self, final=True):
-        """Warn once per option that nothing used (PETSc's -options_left list).  Before the end
-        (final=False) the *_view options are skipped: PETSc reads them after its solves."""
+        """Warn once per option that nothing used (PETSc's -options_left list).
+
+        Parameters
+        ----------
+        final : bool
+            False before the end of the command: the *_view options are skipped then (PETSc reads
+            them after its solves).
+        """
         from .commands.tune import options_left
         left = options_left(("",)) or []
         candidates = (["rmb_" + n for n in _RMB_NAMES] + list(READ_AT_EXIT)
@@ -169,7 +228,7 @@ _RMB_NAMES = {o.name for o in OPTIONS}
 
 
 def _agreed(comm, seconds):
-    """True if every rank of comm reaches this point within `seconds` (all failed together)."""
+    """Whether every rank of comm reaches this point within `seconds` (all failed together)."""
     request = comm.Ibarrier()
     deadline = time.time() + seconds
     while time.time() < deadline:
@@ -180,9 +239,11 @@ def _agreed(comm, seconds):
 
 
 def _exit(code):
-    """sys.exit, except after a failed HDF5 write: HDF5 can crash (SIGSEGV) when it closes a file it
-    failed to write, so MPI is finalised here and the process ends without the interpreter's
-    clean-up (PETSc's finalisation would collect the file's handles)."""
+    """Exit with `code`, without the interpreter's clean-up after a failed HDF5 write.
+
+    HDF5 can crash (SIGSEGV) when it closes a file it failed to write, so MPI is finalised here
+    and the process ends at once (PETSc's finalisation would collect the file's handles).
+    """
     if not WriteError.hdf5:
         sys.exit(code)
     from mpi4py import MPI
@@ -194,8 +255,11 @@ def _exit(code):
 
 
 def _fail(text, code, error_comm):
-    """Print the error once and exit: cleanly on every rank if every rank failed together,
-    else abort the MPI job from this rank."""
+    """Report an error once and exit.
+
+    Cleanly on every rank if every rank failed together (rank 0 reports), else this rank reports
+    and aborts the MPI job.
+    """
     if error_comm is None or error_comm.size == 1 or _agreed(error_comm, ERROR_AGREEMENT_SECONDS):
         _log.error(text)                  # rank 0 speaks for all
         _exit(code)
@@ -204,18 +268,23 @@ def _fail(text, code, error_comm):
 
 
 def _hdf5_write_failure(etype, value):
-    """An HDF5 write failure raised where h5py cannot pass it on (the destructor of a handle,
-    which flushes its cache): noted for the writer to report (WriteError.take_pending), not
-    printed.  Cython prints such errors through sys.excepthook, then the unraisable hook."""
+    """Note an HDF5 write failure raised where h5py cannot pass it on.
+
+    Such a failure comes from the destructor of a handle, which flushes its cache; it is noted
+    for the writer to report (WriteError.take_pending), not printed.  Cython prints such errors
+    through sys.excepthook, then the unraisable hook.
+    """
     return issubclass(etype, (RuntimeError, OSError)) and WriteError.note_hdf5(str(value))
 
 
 def _unraisablehook(info):
+    """The unraisable hook: HDF5 write failures are noted, everything else reported as usual."""
     if not _hdf5_write_failure(info.exc_type, info.exc_value):
         sys.__unraisablehook__(info)
 
 
 def _excepthook(etype, value, tb):
+    """The exception hook: an uncaught exception on any rank is logged and aborts the MPI job."""
     import traceback
     from mpi4py import MPI
     if (tb is None or tb.tb_next is None) and _hdf5_write_failure(etype, value):
@@ -228,14 +297,32 @@ def _excepthook(etype, value, tb):
 
 
 def _one_line_warnings():
-    """Python warnings as one warning of the logger on rank 0 ('pyrmb CMD: warning: ...'),
-    without the source line."""
+    """Show Python warnings as warnings of the logger (``pyrmb CMD: warning: ...``) on rank 0.
+
+    No source line is shown.
+    """
     def show(message, category, filename, lineno, file=None, line=None):
         _log.warning(str(message))
     warnings.showwarning = show
 
 
 def run_command(command, argv, usage):
+    """Run a PETSc command: options, the command, errors as one line and an exit status.
+
+    Parameters
+    ----------
+    command : str
+        A name of ``pyrmb.commands.COMMANDS``, or ``help``.
+    argv : list of str
+        The options after the command.
+    usage : str
+        The usage text that ``help`` prints.
+
+    Returns
+    -------
+    int
+        The exit status (on errors the process exits here: 2 user error, 3 solver error).
+    """
     from .saddle import SolverError
     sys.excepthook = _excepthook
     sys.unraisablehook = _unraisablehook

@@ -16,7 +16,33 @@ MAX_ATTEMPTS = 20000
 
 
 def random_cluster(shapes, counts, phi, seed):
-    """(q (M,3), theta (M,4), species (M,)) of a random cluster at local volume fraction phi."""
+    """A random non-overlapping cluster of bodies at a local volume fraction.
+
+    Parameters
+    ----------
+    shapes : sequence of pyrmb.shapes.Shape
+        The species.
+    counts : sequence of int
+        Bodies of each species.
+    phi : float
+        Volume fraction of the bodies in the cube they are placed in.
+    seed : int
+        Seed of the random generator.
+
+    Returns
+    -------
+    q : ndarray, shape (M, 3)
+        Centres, in units of R, with their mean at the origin.
+    theta : ndarray, shape (M, 4)
+        Uniformly random unit quaternions.
+    species : ndarray, shape (M,)
+        Species index of each body (shuffled).
+
+    Raises
+    ------
+    UserError
+        If a body cannot be placed within ``MAX_ATTEMPTS`` attempts.
+    """
     rng = np.random.default_rng(seed)
     species = np.repeat(np.arange(len(shapes)), counts)
     rng.shuffle(species)

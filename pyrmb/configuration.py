@@ -20,10 +20,26 @@ __all__ = ["Configuration", "read_configuration", "write_text_configuration", "w
 
 @dataclass(frozen=True, eq=False)
 class Configuration:
-    """shapes: list of Shape; species (M,) int; q (M,3); theta (M,4) unit (w,x,y,z);
-    L: box side recorded in the file (0 if none: text files and free-space runs);
-    loads: (M,6) extra force/torque per body (None = none);
-    where: (M,) where each body comes from, e.g. 'cfg.txt:3' (None = generated)."""
+    """Bodies of one configuration.
+
+    Parameters
+    ----------
+    shapes : list of pyrmb.shapes.Shape
+        The species.
+    species : ndarray of int, shape (M,)
+        Species index of each body.
+    q : ndarray, shape (M, 3)
+        Centres, in units of R.
+    theta : ndarray, shape (M, 4)
+        Unit quaternions (w, x, y, z).
+    L : float
+        Box side recorded in the file, in units of R (0 if none: text files, free-space runs).
+    loads : ndarray, shape (M, 6), optional
+        Extra force and torque per body (None: none).
+    where : tuple of str, shape (M,), optional
+        Where each body comes from, e.g. ``'cfg.txt:3'`` (None: generated).
+    """
+
     shapes: list
     species: np.ndarray
     q: np.ndarray
@@ -34,11 +50,34 @@ class Configuration:
 
     @property
     def n_bodies(self):
+        """Number of bodies M."""
         return len(self.species)
 
 
 def read_configuration(path, blob_radius=0.0, eta=1.0, frame=-1):
-    """Read a text configuration or the frame of a pyrmb .h5 trajectory/checkpoint."""
+    """Read a text configuration, or a frame of a pyrmb trajectory or a checkpoint.
+
+    Parameters
+    ----------
+    path : str
+        A text file (``shape x y z qw qx qy qz [fx fy fz tx ty tz]`` per line) or ``.h5``/``.hdf5``.
+    blob_radius : float
+        Blob radius of vertex-file shapes (see :func:`pyrmb.shapes.load_shape`).
+    eta : float
+        Viscosity.
+    frame : int
+        Frame of a trajectory (negative: from the end).
+
+    Returns
+    -------
+    Configuration
+        Quaternions normalised.
+
+    Raises
+    ------
+    UserError
+        Naming the file and line (or body) of a missing, malformed or non-finite value.
+    """
     if not path:
         raise UserError("no configuration: give -rmb_config FILE")
     if not os.path.isfile(path):
@@ -96,8 +135,10 @@ _FIELDS = ("x", "y", "z", "qw", "qx", "qy", "qz", "fx", "fy", "fz", "tx", "ty", 
 
 
 def _read_h5(path, blob_radius, eta, frame):
-    """A frame of a pyrmb trajectory, or the state of a checkpoint (whose run folder has the
-    trajectory with the shapes)."""
+    """A frame of a pyrmb trajectory, or the state of a checkpoint.
+
+    A checkpoint's shapes come from the trajectory of its run folder.
+    """
     import h5py
     from . import trajio  # h5py only when needed
     try:
@@ -136,7 +177,7 @@ def _read_h5(path, blob_radius, eta, frame):
 
 
 def _shape_from_file(s, eta):
-    """A Shape from the r_ref and a stored in a trajectory (kind from the built-in name)."""
+    """A Shape from the r_ref and a stored in a trajectory (the built-in one if they match)."""
     from .shapes import BUILTIN_SHAPES, Shape
     if s.name in BUILTIN_SHAPES:
         ref = BUILTIN_SHAPES[s.name](eta)
@@ -147,8 +188,21 @@ def _shape_from_file(s, eta):
 
 
 def write_text_configuration(path, config):
-    """Write the text format (names of built-in shapes, or vertex-file paths).  The file is
-    written as PATH.tmp and renamed into place: a failed write never replaces a good file."""
+    """Write a configuration in the text format.
+
+    Shapes are written by name if built-in, else by the path of their vertex file.  The file is
+    written as PATH.tmp and renamed into place: a failed write never replaces a good file.
+
+    Parameters
+    ----------
+    path : str
+    config : Configuration
+
+    Raises
+    ------
+    WriteError
+        If the file cannot be written.
+    """
     lines = ["# shape x y z qw qx qy qz\n"]
     for s, q, t in zip(config.species, config.q, config.theta):
         name = config.shapes[s].name if config.shapes[s].source == "builtin" else config.shapes[s].source
@@ -157,7 +211,18 @@ def write_text_configuration(path, config):
 
 
 def write_atomically(path, text):
-    """Write text to PATH.tmp, then rename it to PATH; WriteError naming PATH on failure."""
+    """Write text to PATH.tmp, then rename it to PATH.
+
+    Parameters
+    ----------
+    path : str
+    text : str
+
+    Raises
+    ------
+    WriteError
+        Naming PATH, on failure (the temporary file is removed).
+    """
     tmp = f"{path}.tmp"
     with writing(path):
         try:

@@ -10,7 +10,15 @@ class UserError(Exception):
 
 
 class WriteError(UserError):
-    """A file could not be written: ``cannot write PATH: REASON``."""
+    """A file could not be written: ``cannot write PATH: REASON``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    exc : Exception
+        The failure; its reason is taken by :func:`reason`.
+    """
 
     #: Set once a write failed: HDF5 then fails again on every flush of the open file, down to
     #: the clean-up of its handles, and those echoes are not reported (see pyrmb.app).
@@ -28,8 +36,18 @@ class WriteError(UserError):
 
     @classmethod
     def note_hdf5(cls, text):
-        """Record a write failure from HDF5's message text ('file write failed: ... filename =
-        'P', ... error message = 'R''); True if the text is one."""
+        """Record a write failure from the text of an HDF5 message.
+
+        Parameters
+        ----------
+        text : str
+            HDF5's message ('file write failed: ... filename = 'P', ... error message = 'R'').
+
+        Returns
+        -------
+        bool
+            Whether the text reports a write failure.
+        """
         if _H5_WRITE_FAILED not in text:
             return False
         path = _H5_FILE.search(text)
@@ -40,7 +58,7 @@ class WriteError(UserError):
 
     @classmethod
     def take_pending(cls):
-        """Raise the WriteError of a failure noted by note_hdf5, if any."""
+        """Raise the WriteError of a failure noted by :meth:`note_hdf5`, if any."""
         if cls.pending is not None:
             path, why = cls.pending
             cls.pending = None
@@ -53,7 +71,16 @@ _H5_WRITE_FAILED = "file write failed"
 
 
 def reason(exc):
-    """The operating system's reason of an OSError, also when h5py wrapped it in its own text."""
+    """The operating system's reason of an OSError, also when h5py wrapped it in its own text.
+
+    Parameters
+    ----------
+    exc : Exception
+
+    Returns
+    -------
+    str
+    """
     if getattr(exc, "strerror", None):
         return exc.strerror
     m = _H5_REASON.search(str(exc))
@@ -62,7 +89,13 @@ def reason(exc):
 
 @contextmanager
 def writing(path):
-    """Turn an OSError raised while writing `path` into a WriteError naming it."""
+    """Turn an OSError raised while writing into a WriteError naming the file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file named when the error carries no file name.
+    """
     try:
         yield
     except WriteError:

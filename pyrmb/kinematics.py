@@ -10,7 +10,16 @@ __all__ = ["KinematicsCSR", "cross_matrix"]
 
 
 def cross_matrix(d):
-    """[d]_x with [d]_x v = d x v, d (..., 3) -> (..., 3, 3)."""
+    """Cross-product matrices [d]_x, with [d]_x v = d x v.
+
+    Parameters
+    ----------
+    d : ndarray, shape (..., 3)
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+    """
     X = np.zeros(d.shape[:-1] + (3, 3))
     X[..., 0, 1], X[..., 0, 2] = -d[..., 2], d[..., 1]
     X[..., 1, 0], X[..., 1, 2] = d[..., 2], -d[..., 0]
@@ -19,7 +28,15 @@ def cross_matrix(d):
 
 
 class KinematicsCSR:
-    """CSR patterns of -K (3n_local x 6M) and -K^T (6m_local x 3N) for the local rows."""
+    """CSR patterns of -K and -K^T for the rows this rank owns.
+
+    -K has 3 n_local rows and 6 M columns, -K^T has 6 m_local rows and 3 N columns (n, N: local
+    and global blobs; m, M: local and global bodies).  The patterns are fixed by the layout.
+
+    Parameters
+    ----------
+    layout : pyrmb.layout.BodyLayout
+    """
 
     def __init__(self, layout):
         self.layout = layout
@@ -49,7 +66,20 @@ class KinematicsCSR:
                        + 3 * blob_in_body[:, None, None] + np.arange(3)[None, :, None])  # (n,3,6)
 
     def values(self, d):
-        """CSR values of -K and -K^T for blob offsets d = r_i - q_p (n_local, 3)."""
+        """CSR values of -K and -K^T for one configuration.
+
+        Parameters
+        ----------
+        d : ndarray, shape (n_local, 3)
+            Blob offsets d = r_i - q_p from the owning body's centre, in units of R.
+
+        Returns
+        -------
+        negK : ndarray, shape (18 n_local,)
+            Values of -K in the order of ``K_indices``.
+        KT : ndarray, shape (18 n_local,)
+            Values of -K^T in the order of ``KT_indices``.
+        """
         n = len(d)
         negK = np.zeros((n, 3, 6))
         negK[:, :, :3] = -np.eye(3)
@@ -60,5 +90,11 @@ class KinematicsCSR:
 
 
 def PETSC_INT():
+    """PETSc's integer type (petsc4py imported here, after the entry point initialised it).
+
+    Returns
+    -------
+    numpy.dtype
+    """
     from petsc4py import PETSc
     return PETSc.IntType

@@ -13,10 +13,34 @@ __all__ = ["BodyLayout"]
 class BodyLayout:
     """Which bodies and blobs this rank owns.
 
-    Parameters: comm (mpi4py communicator), shapes (list of Shape), species (M,) int indices.
-    Attributes: body_range (b0, b1) owned bodies; blob_range (i0, i1) owned blobs (global);
-    body_counts, blob_counts per rank; blob_body (n_local_blobs,) local body index of each
-    local blob; blob_ref (n_local_blobs, 3) body-frame offsets; blob_radius (n_local_blobs,).
+    Parameters
+    ----------
+    comm : mpi4py.MPI.Comm
+        The communicator whose ranks share the bodies (at most one rank per body).
+    shapes : list of pyrmb.shapes.Shape
+        The species.
+    species : array_like of int, shape (M,)
+        Species index of each body.
+
+    Attributes
+    ----------
+    body_range, blob_range : tuple of int
+        Global index ranges (start, stop) of this rank's bodies and blobs.
+    body_counts, blob_counts : ndarray, shape (P,)
+        Bodies and blobs of every rank.
+    blob_body : ndarray, shape (n_local_blobs,)
+        Local body index of each local blob.
+    blob_ref : ndarray, shape (n_local_blobs, 3)
+        Body-frame offsets of the local blobs, in units of R.
+    blob_radius : ndarray, shape (n_local_blobs,)
+        Blob radii, in units of R.
+    groups : list of tuple
+        Per species with local bodies: (shape, local body indices (B,), local blob indices (B, n)).
+
+    Raises
+    ------
+    UserError
+        For zero bodies, or more ranks than bodies.
     """
 
     def __init__(self, comm, shapes, species):
@@ -67,26 +91,79 @@ class BodyLayout:
             self.groups.append((shape, bodies, blob_index))
 
     def local(self, a):
-        """Rows of a global per-body array owned by this rank."""
+        """Rows of a global per-body array that this rank owns.
+
+        Parameters
+        ----------
+        a : ndarray, shape (M, ...)
+
+        Returns
+        -------
+        ndarray, shape (m_local, ...)
+            A view.
+        """
         return a[self.body_range[0]:self.body_range[1]]
 
     def blob_offsets(self, R):
-        """d_i = R_p r_i^ref = r_i - q_p of the local blobs; R (m,3,3) local rotations."""
+        """Lab-frame offsets d_i = R_p r_i^ref = r_i - q_p of the local blobs.
+
+        Parameters
+        ----------
+        R : ndarray, shape (m_local, 3, 3)
+            Rotation matrices of the local bodies.
+
+        Returns
+        -------
+        ndarray, shape (n_local_blobs, 3)
+        """
         return np.einsum("nij,nj->ni", R[self.blob_body], self.blob_ref)
 
     def blob_positions(self, q, R):
-        """Lab-frame positions of local blobs: r_i = q_p + R_p r_i^ref; q (m,3), R (m,3,3) local."""
+        """Lab-frame positions r_i = q_p + R_p r_i^ref of the local blobs.
+
+        Parameters
+        ----------
+        q : ndarray, shape (m_local, 3)
+            Centres of the local bodies.
+        R : ndarray, shape (m_local, 3, 3)
+            Rotation matrices of the local bodies.
+
+        Returns
+        -------
+        ndarray, shape (n_local_blobs, 3)
+        """
         return q[self.blob_body] + self.blob_offsets(R)
 
     def allgather_bodies(self, a):
-        """Global per-body array from the local rows a (m, ...) on every rank."""
+        """The global per-body array on every rank (collective).
+
+        Parameters
+        ----------
+        a : array_like, shape (m_local, ...)
+            This rank's rows.
+
+        Returns
+        -------
+        ndarray of float, shape (M, ...)
+        """
         return self._allgather(a, self.n_bodies, self.body_counts, self.body_starts)
 
     def allgather_blobs(self, a):
-        """Global per-blob array from the local rows a (n, ...) on every rank."""
+        """The global per-blob array on every rank (collective).
+
+        Parameters
+        ----------
+        a : array_like, shape (n_local_blobs, ...)
+            This rank's rows.
+
+        Returns
+        -------
+        ndarray of float, shape (N, ...)
+        """
         return self._allgather(a, self.n_blobs, self.blob_counts, self.blob_starts)
 
     def _allgather(self, a, total, counts, starts):
+        """Allgatherv of contiguous row blocks (counts and starts per rank, in rows)."""
         a = np.ascontiguousarray(a, dtype=float)
         width = int(np.prod(a.shape[1:]))
         out = np.empty((total,) + a.shape[1:])
@@ -95,5 +172,6 @@ class BodyLayout:
 
 
 def MPI_DOUBLE():
+    """mpi4py's MPI.DOUBLE (mpi4py imported on first use)."""
     from mpi4py import MPI
     return MPI.DOUBLE

@@ -33,7 +33,7 @@ RANK_VARIABLES = ("OMPI_COMM_WORLD_RANK", "PMI_RANK")
 
 
 def launcher_rank():
-    """This process's MPI rank as the launcher's environment gives it.
+    """The MPI rank of this process as the launcher's environment gives it.
 
     Returns
     -------

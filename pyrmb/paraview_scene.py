@@ -1,4 +1,4 @@
-"""Render the bodies of a run with ParaView: ``pvpython pyrmb/paraview_scene.py RUN_DIR [options]``.
+r"""Render the bodies of a run with ParaView: ``pvpython pyrmb/paraview_scene.py RUN_DIR [options]``.
 
 A script for ParaView's own Python (``pvpython``, Debian package ``paraview``; headless with
 ``xvfb-run -a pvpython ...`` or ``pvpython --force-offscreen-rendering ...``).  It does what the
@@ -13,7 +13,7 @@ README's "ParaView" steps do in the GUI, and writes one PNG:
 
 It imports nothing from pyrmb (pvpython has its own Python environment).
 
-    pvpython pyrmb/paraview_scene.py out/demo -o out/demo/paraview.png --frame -1 \\
+    pvpython pyrmb/paraview_scene.py out/demo -o out/demo/paraview.png --frame -1 \
         --size 1600 1200 --view iso
 """
 import argparse
@@ -29,7 +29,7 @@ VIEWS = {"iso": ((1.0, -1.6, 0.9), (0.0, 0.0, 1.0)),
 
 
 def open_run(run_dir):
-    """(trajectory reader, shapes reader, box reader or None) of a run folder."""
+    """The readers of a run folder: (trajectory, shapes, box or None)."""
     traj = pv.OpenDataFile(os.path.join(run_dir, "trajectory.xdmf"))
     shapes = pv.OpenDataFile(os.path.join(run_dir, "trajectory_shapes.vtm"))
     box_file = os.path.join(run_dir, "trajectory_box.xdmf")
@@ -38,7 +38,13 @@ def open_run(run_dir):
 
 
 def show_bodies(view, traj, shapes):
-    """The trajectory as oriented, per-species body glyphs coloured by u_z; returns the display."""
+    """Show the trajectory as oriented, per-species body glyphs coloured by u_z.
+
+    Returns
+    -------
+    object
+        The glyph's display (representation) in the view.
+    """
     d = pv.Show(traj, view)
     d.SetRepresentationType("3D Glyphs")
     d.GlyphType = "Pipeline Connection"
@@ -61,8 +67,23 @@ def show_bodies(view, traj, shapes):
 
 
 def render(run_dir, output, frame=-1, size=(1600, 1200), view_name="iso", u_range=None):
-    """Write ``output`` (PNG, ``size`` pixels) of frame ``frame`` (index among the listed
-    frames, negative from the end).  ``u_range`` = (lo, hi) fixes the colour scale of u_z."""
+    """Write a PNG of one frame of a run.
+
+    Parameters
+    ----------
+    run_dir : str
+        The run folder (with trajectory.xdmf).
+    output : str
+        The PNG file.
+    frame : int
+        Index among the listed frames (negative: from the end).
+    size : tuple of int
+        Width and height in pixels.
+    view_name : str
+        A key of ``VIEWS``.
+    u_range : tuple of float, optional
+        (lo, hi) of the colour scale of u_z (default symmetric about 0).
+    """
     traj, shapes, box = open_run(run_dir)
     times = traj.TimestepValues                       # a float when there is one frame
     times = list(times) if hasattr(times, "__len__") else [times]
@@ -108,6 +129,7 @@ def render(run_dir, output, frame=-1, size=(1600, 1200), view_name="iso", u_rang
 
 
 def main(argv=None):
+    """``pvpython pyrmb/paraview_scene.py RUN_DIR [options]``: parse the options and render."""
     p = argparse.ArgumentParser(prog="pvpython pyrmb/paraview_scene.py", description=__doc__.split("\n\n")[0])
     p.add_argument("run", metavar="RUN_DIR", help="run folder with trajectory.xdmf")
     p.add_argument("-o", "--output", default=None, help="PNG file (default RUN_DIR/paraview.png)")

@@ -14,7 +14,18 @@ NORM_TOLERANCE = 1e-3
 
 
 def product(p, q):
-    """Hamilton product p (x) q, shapes (..., 4) -> (..., 4)."""
+    """Hamilton product of two quaternions.
+
+    Parameters
+    ----------
+    p, q : array_like, shape (..., 4)
+        Quaternions (w, x, y, z); the leading axes broadcast.
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        p (x) q.
+    """
     p = np.asarray(p, dtype=float)
     q = np.asarray(q, dtype=float)
     pw, pv = p[..., :1], p[..., 1:]
@@ -25,7 +36,18 @@ def product(p, q):
 
 
 def rotation_matrix(theta):
-    """R(theta) for unit quaternions, shape (..., 4) -> (..., 3, 3)."""
+    """Rotation matrices of unit quaternions.
+
+    Parameters
+    ----------
+    theta : array_like, shape (..., 4)
+        Unit quaternions (w, x, y, z).
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        R(theta), mapping body-frame vectors to the lab frame.
+    """
     t = np.asarray(theta, dtype=float)
     w, x, y, z = t[..., 0], t[..., 1], t[..., 2], t[..., 3]
     R = np.empty(t.shape[:-1] + (3, 3))
@@ -42,7 +64,19 @@ def rotation_matrix(theta):
 
 
 def from_axis_angle(axis, angle):
-    """Unit quaternion of a rotation by `angle` (rad) about `axis` (..., 3)."""
+    """Unit quaternion of a rotation about an axis.
+
+    Parameters
+    ----------
+    axis : array_like, shape (..., 3)
+        Rotation axis (any non-zero length; normalised here).
+    angle : array_like, shape (...)
+        Rotation angle in radians.
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+    """
     axis = np.asarray(axis, dtype=float)
     n = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
     half = 0.5 * np.asarray(angle, dtype=float)[..., None]
@@ -50,14 +84,37 @@ def from_axis_angle(axis, angle):
 
 
 def normalise(theta):
-    """theta / |theta| with the sign fixed so that w >= 0 (theta and -theta are one rotation)."""
+    """Scale quaternions to unit norm, sign fixed so that w >= 0.
+
+    theta and -theta are one rotation; the sign makes the representation unique.
+
+    Parameters
+    ----------
+    theta : array_like, shape (..., 4)
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+    """
     t = np.asarray(theta, dtype=float)
     t = t / np.linalg.norm(t, axis=-1, keepdims=True)
     return np.where(t[..., :1] < 0, -t, t)
 
 
 def random_unit(rng, n):
-    """n uniformly distributed rotations (Shoemake 1992), shape (n, 4)."""
+    """Uniformly distributed random rotations (Shoemake 1992).
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    n : int
+        Number of rotations.
+
+    Returns
+    -------
+    ndarray, shape (n, 4)
+        Unit quaternions with w >= 0.
+    """
     u1, u2, u3 = rng.random((3, n))
     a, b = np.sqrt(1 - u1), np.sqrt(u1)
     t = np.stack([a * np.sin(2 * np.pi * u2), a * np.cos(2 * np.pi * u2),

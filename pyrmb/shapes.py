@@ -30,7 +30,19 @@ UNIT_VOLUME = 4.0 * np.pi / 3.0
 
 
 def icosphere42(radius):
-    """42 points: icosahedron vertices plus its 30 edge midpoints, projected to the sphere."""
+    """The 42 points of an icosahedron refined once, on a sphere.
+
+    The 12 icosahedron vertices plus its 30 edge midpoints, projected onto the sphere.
+
+    Parameters
+    ----------
+    radius : float
+        Sphere radius, in units of R.
+
+    Returns
+    -------
+    ndarray, shape (42, 3)
+    """
     g = (1.0 + np.sqrt(5.0)) / 2.0
     v = []
     for s1 in (-1.0, 1.0):
@@ -47,19 +59,52 @@ def icosphere42(radius):
 
 
 def cube_lattice(n, spacing):
-    """n^3 filled cubic lattice with the given spacing, centred at 0."""
+    """A filled cubic lattice centred at the origin.
+
+    Parameters
+    ----------
+    n : int
+        Points per edge.
+    spacing : float
+        Lattice spacing, in units of R.
+
+    Returns
+    -------
+    ndarray, shape (n**3, 3)
+    """
     x = (np.arange(n) - (n - 1) / 2.0) * spacing
     X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
     return np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
 
 
 def min_distance(r):
+    """Smallest distance between two distinct points.
+
+    Parameters
+    ----------
+    r : ndarray, shape (n, 3), n >= 2
+
+    Returns
+    -------
+    float
+    """
     d = np.linalg.norm(r[:, None] - r[None], axis=-1)
     return d[~np.eye(len(r), dtype=bool)].min()
 
 
 def body_kinematics(r):
-    """K of a body with blob offsets r (n,3): K U = u + omega x r per blob, shape (3n, 6)."""
+    """Kinematic matrix K of one body: K U = u + omega x r for every blob.
+
+    Parameters
+    ----------
+    r : ndarray, shape (n, 3)
+        Blob offsets from the body's centre.
+
+    Returns
+    -------
+    ndarray, shape (3n, 6)
+        Rows blob by blob (x, y, z), columns (u, omega).
+    """
     n = len(r)
     K = np.zeros((n, 3, 6))
     K[:, :, :3] = np.eye(3)
@@ -72,12 +117,28 @@ def body_kinematics(r):
 
 @dataclass(frozen=True, eq=False)
 class Shape:
-    """A rigid multiblob body model in its body frame (centroid at 0).
+    """A rigid multiblob body model in its body frame (centroid at the origin).
 
-    name: shape name; r_ref (n,3) blob offsets; a: blob radius; volume: body volume (MC, phi);
-    kind: 'sphere', 'cube' or 'generic' (hard-particle geometry used by the Monte Carlo);
-    size: radius (sphere), side (cube) or circumradius + a (generic); eta: viscosity.
+    Parameters
+    ----------
+    name : str
+        Shape name (built-in name, or the vertex file's stem).
+    r_ref : ndarray, shape (n, 3)
+        Blob offsets in the body frame, in units of R.
+    a : float
+        Blob radius, in units of R.
+    volume : float
+        Body volume (used by the Monte Carlo and for phi), in units of R^3.
+    kind : {'sphere', 'cube', 'generic'}
+        The hard-particle geometry of the Monte Carlo.
+    size : float
+        Radius (sphere), side (cube) or circumradius + a (generic), in units of R.
+    eta : float
+        Viscosity.
+    source : str
+        ``'builtin'``, ``'h5'`` or the vertex file's absolute path.
     """
+
     name: str
     r_ref: np.ndarray
     a: float
@@ -89,19 +150,24 @@ class Shape:
 
     @property
     def n_blobs(self):
+        """Number of blobs n."""
         return len(self.r_ref)
 
     @cached_property
     def K_ref(self):
-        """(3n, 6) body-frame kinematic matrix."""
+        """Body-frame kinematic matrix, shape (3n, 6)."""
         return body_kinematics(self.r_ref)
 
     @cached_property
     def factors(self):
         """Body-frame factors of the free-space self-mobility (docs/numerics.md#per-shape-factors).
 
-        Minv = M_ref^-1 (3n,3n) from its Cholesky factor; W = Minv K_ref (3n,6);
-        N_ref = (K_ref^T Minv K_ref)^-1 (6,6), the free-space body mobility.
+        Returns
+        -------
+        dict
+            ``Minv`` = M_ref^-1 (3n, 3n) from its Cholesky factor; ``W`` = Minv K_ref (3n, 6);
+            ``Ninv`` = K_ref^T Minv K_ref (6, 6); ``N`` = Ninv^-1 (6, 6), the free-space body
+            mobility.  The matrices are symmetrised.
         """
         M = rpy_matrix(self.r_ref, self.a, self.eta)
         chol = scipy.linalg.cho_factor(M)
@@ -114,35 +180,39 @@ class Shape:
 
     @property
     def body_mobility(self):
-        """(6,6) free-space mobility N_ref of the lone body (body frame)."""
+        """Free-space mobility N_ref of the lone body in its body frame, shape (6, 6)."""
         return self.factors["N"]
 
     @property
     def translational_radius(self):
-        """R_h = 1 / (6 pi eta <N_tt>), <.> the mean of the diagonal."""
+        """Translational hydrodynamic radius R_h = 1 / (6 pi eta <N_tt>), <.> the diagonal's mean."""
         return 1.0 / (6.0 * np.pi * self.eta * np.trace(self.body_mobility[:3, :3]) / 3.0)
 
     @property
     def rotational_radius(self):
-        """R_r = (8 pi eta <N_rr>)^(-1/3)."""
+        """Rotational hydrodynamic radius R_r = (8 pi eta <N_rr>)^(-1/3)."""
         return (8.0 * np.pi * self.eta * np.trace(self.body_mobility[3:, 3:]) / 3.0) ** (-1.0 / 3.0)
 
     def describe(self):
+        """The shape's name, blob count, blob radius, volume, kind and source as a dict."""
         return dict(name=self.name, n_blobs=self.n_blobs, a=self.a, volume=self.volume,
                     kind=self.kind, source=self.source)
 
 
 def _sphere42(eta):
+    """The built-in sphere42 (blob radius half the smallest blob distance)."""
     r = icosphere42(RG_SPHERE42)
     return Shape("sphere42", r, 0.5 * min_distance(r), UNIT_VOLUME, "sphere", 1.0, eta)
 
 
 def _cube125(eta):
+    """The built-in cube125 (spacing 2a, a = A_CUBE125)."""
     r = cube_lattice(5, 2.0 * A_CUBE125)
     return Shape("cube125", r, A_CUBE125, UNIT_VOLUME, "cube", CUBE_SIDE, eta)
 
 
 def _cube125h5(eta):
+    """The built-in cube125h5 (spacing CUBE_SIDE / 5, a = A_CUBE125)."""
     r = cube_lattice(5, CUBE_SIDE / 5.0)
     return Shape("cube125h5", r, A_CUBE125, UNIT_VOLUME, "cube", CUBE_SIDE, eta)
 
@@ -151,10 +221,31 @@ BUILTIN_SHAPES = {"sphere42": _sphere42, "cube125": _cube125, "cube125h5": _cube
 
 
 def read_vertex_file(path, blob_radius=0.0, eta=1.0, volume=UNIT_VOLUME):
-    """Shape from a vertex file: line 1 ``N [s]``, then N lines ``x y z`` (body frame).
+    """Read a shape from a vertex file: line 1 ``N [s]``, then N lines ``x y z`` (body frame).
 
-    The blob radius is `blob_radius` if > 0, else s/2, else half the minimum blob distance.
     The offsets are re-centred on their centroid.
+
+    Parameters
+    ----------
+    path : str
+        The vertex file.
+    blob_radius : float
+        Blob radius in units of R if > 0; else s/2 from the header, else half the smallest blob
+        distance.
+    eta : float
+        Viscosity.
+    volume : float
+        Body volume, in units of R^3.
+
+    Returns
+    -------
+    Shape
+        Of kind ``'generic'``.
+
+    Raises
+    ------
+    UserError
+        For a missing, unreadable or malformed file, or no way to find the blob radius.
     """
     if not os.path.isfile(path):
         raise UserError(f"vertex file '{path}' does not exist (shapes are one of "
@@ -190,7 +281,28 @@ def read_vertex_file(path, blob_radius=0.0, eta=1.0, volume=UNIT_VOLUME):
 
 
 def load_shape(name, blob_radius=0.0, eta=1.0, base_dir="."):
-    """A built-in shape by name, or a vertex file path (relative to base_dir)."""
+    """A built-in shape by name, or a shape from a vertex file.
+
+    Parameters
+    ----------
+    name : str
+        A name of ``BUILTIN_SHAPES`` or a vertex file path.
+    blob_radius : float
+        Blob radius of a vertex file (see :func:`read_vertex_file`).
+    eta : float
+        Viscosity.
+    base_dir : str
+        Folder that a relative vertex file path is relative to.
+
+    Returns
+    -------
+    Shape
+
+    Raises
+    ------
+    UserError
+        For an unknown name that is no vertex file.
+    """
     if name in BUILTIN_SHAPES:
         return BUILTIN_SHAPES[name](eta)
     if not (name.endswith(".vertex") or os.sep in name or os.path.exists(os.path.join(base_dir, name))):
@@ -200,7 +312,26 @@ def load_shape(name, blob_radius=0.0, eta=1.0, base_dir="."):
 
 
 def parse_species(spec, blob_radius=0.0, eta=1.0):
-    """'-rmb_shapes sphere42:75,cube125:75' -> ([Shape...], [count...])."""
+    """Parse ``-rmb_shapes``, e.g. ``sphere42:75,cube125:75``.
+
+    Parameters
+    ----------
+    spec : str
+        Comma-separated ``SHAPE:COUNT`` items.
+    blob_radius, eta : float
+        As for :func:`load_shape`.
+
+    Returns
+    -------
+    shapes : list of Shape
+    counts : list of int
+        Bodies of each shape, each >= 1.
+
+    Raises
+    ------
+    UserError
+        For a malformed item or count.
+    """
     shapes, counts = [], []
     for item in spec.split(","):
         item = item.strip()

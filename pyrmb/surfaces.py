@@ -26,12 +26,20 @@ COPLANAR_TOL = 1e-6
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Surface:
-    """A closed convex polyhedron in the body frame (lengths in R).
+    """A closed convex polyhedron in the body frame (lengths in units of R).
 
-    vertices : (n, 3) float; faces : tuple of int arrays (vertex indices, counter-clockwise seen
-    from outside); normals : (f, 3) outward unit normals; faceted : True when the faces are few
-    planar polygons (cube-like: edges are worth drawing), False for a tessellated round body.
+    Parameters
+    ----------
+    vertices : ndarray, shape (n, 3)
+    faces : tuple of ndarray of int
+        Vertex indices of each face, counter-clockwise seen from outside.
+    normals : ndarray, shape (f, 3)
+        Outward unit normals.
+    faceted : bool
+        True when the faces are few planar polygons (cube-like: edges are worth drawing), False
+        for a tessellated round body.
     """
+
     vertices: np.ndarray
     faces: tuple
     normals: np.ndarray
@@ -39,7 +47,7 @@ class Surface:
 
     @property
     def volume(self) -> float:
-        """Enclosed volume, sum over faces of (centroid . normal) area / 3."""
+        """Enclosed volume: the sum over faces of (centroid . normal) area / 3."""
         v = 0.0
         for f, n in zip(self.faces, self.normals):
             p = self.vertices[f]
@@ -49,7 +57,7 @@ class Surface:
 
 
 def _hull_polygons(points: np.ndarray):
-    """Convex hull of ``points`` -> (vertices, faces, normals) with coplanar triangles merged."""
+    """Convex hull of ``points`` as (vertices, faces, normals), coplanar triangles merged."""
     hull = ConvexHull(points)
     eq = hull.equations                     # (t, 4): n . x + c = 0, n outward
     used = np.zeros(len(eq), dtype=bool)
@@ -73,9 +81,20 @@ def _hull_polygons(points: np.ndarray):
 
 
 def body_surface(r_ref, volume: float) -> Surface:
-    """The surface drawn for a shape with blob offsets ``r_ref`` (n, 3) and body volume V.
+    """The surface drawn for a shape: the convex hull of its blobs, scaled to the body volume.
 
-    The hull of ``r_ref`` is scaled by (V / V_hull)^(1/3); unused interior blobs are dropped.
+    The hull of `r_ref` is scaled by (V / V_hull)^(1/3); interior blobs are dropped.
+
+    Parameters
+    ----------
+    r_ref : array_like, shape (n, 3)
+        Blob offsets in the body frame, in units of R.
+    volume : float
+        Body volume V, in units of R^3.
+
+    Returns
+    -------
+    Surface
     """
     r = np.asarray(r_ref, dtype=float).reshape(-1, 3)
     r = r - r.mean(axis=0)
@@ -95,8 +114,19 @@ def body_surface(r_ref, volume: float) -> Surface:
 
 
 def vtp_text(surface: Surface) -> str:
-    """``surface`` as a VTK XML PolyData file (ASCII): points and polygons (no normals: ParaView
-    shades each face flat from its geometry, which stays right after the glyph rotation)."""
+    """A surface as a VTK XML PolyData file (ASCII): points and polygons.
+
+    No normals: ParaView shades each face flat from its geometry, which stays right after the
+    glyph rotation.
+
+    Parameters
+    ----------
+    surface : Surface
+
+    Returns
+    -------
+    str
+    """
     conn = np.concatenate(surface.faces)
     offsets = np.cumsum([len(f) for f in surface.faces])
 

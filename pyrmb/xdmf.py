@@ -51,16 +51,19 @@ _TAIL = '  </Domain>\n</Xdmf>\n'
 
 
 def shapes_path(h5path) -> Path:
+    """The per-species surfaces file ``<stem>_shapes.vtm`` beside a trajectory."""
     p = Path(h5path)
     return p.with_name(p.stem + SHAPES_SUFFIX + ".vtm")
 
 
 def box_path(h5path) -> Path:
+    """The box file ``<stem>_box.xdmf`` beside a trajectory."""
     p = Path(h5path)
     return p.with_name(p.stem + BOX_SUFFIX + ".xdmf")
 
 
 def _replace(path: Path, text: str) -> None:
+    """Write text to PATH.tmp, then rename it to PATH."""
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(text)
     os.replace(tmp, path)
@@ -73,6 +76,7 @@ def _slab(fname: str, name: str, k: int, t: int, m: int, ncomp: int) -> str:
 
 
 def _inline(values, number_type="Float", precision=8) -> str:
+    """An array as an inline XML DataItem."""
     a = np.asarray(values)
     dims = " ".join(str(n) for n in a.shape)
     fmt = "{:.10g}" if number_type == "Float" else "{:d}"
@@ -82,6 +86,7 @@ def _inline(values, number_type="Float", precision=8) -> str:
 
 
 def _trajectory_text(fname: str, m: int, times: np.ndarray, max_frames: int) -> str:
+    """The XDMF text of the temporal collection of frames (every k-th frame, at most max_frames)."""
     t = times.size
     stride = max(1, -(-t // max_frames))
     # every frame lists its cells (one vertex per body): without connectivity the reader makes
@@ -110,8 +115,11 @@ def _trajectory_text(fname: str, m: int, times: np.ndarray, max_frames: int) -> 
 
 
 def _write_shapes(vtm: Path, shapes) -> None:
-    """``<stem>_shapes.vtm``: a multiblock of one surface per species (name, r_ref, volume), in
-    species order, each block a ``.vtp`` file in the folder ``<stem>_shapes/``."""
+    """Write ``<stem>_shapes.vtm``: a multiblock of one surface per species, in species order.
+
+    Each block is a ``.vtp`` file in the folder ``<stem>_shapes/``; the shapes carry name, r_ref
+    and volume.
+    """
     folder = vtm.with_suffix("")
     folder.mkdir(exist_ok=True)
     blocks = []
@@ -126,6 +134,7 @@ def _write_shapes(vtm: Path, shapes) -> None:
 
 
 def _box_text(L: float) -> str:
+    """The XDMF text of the edges of the box [0, L]^3."""
     corners = L * np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], float)
     edges = np.array([(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1])
     return "".join([_HEAD, '    <Grid Name="periodic box" GridType="Uniform">\n',
@@ -135,11 +144,21 @@ def _box_text(L: float) -> str:
 
 
 def write_xdmf(h5path, _file: h5py.File | None = None, max_frames: int = XDMF_MAX_FRAMES) -> Path:
-    """Write ``trajectory.xdmf`` (and, when missing, the shapes and box files) for ``h5path``.
+    """Write ``trajectory.xdmf`` for a trajectory (and, when missing, the shapes and box files).
 
-    At most ``max_frames`` frames are listed (every k-th, k = ceil(T / max_frames)).  ``_file``
-    is the writer's open h5py file (else ``h5path`` is opened read-only).  Returns the path of
-    the trajectory XDMF file.
+    Parameters
+    ----------
+    h5path : str or os.PathLike
+        The HDF5 trajectory.
+    _file : h5py.File, optional
+        The writer's open file (else `h5path` is opened read-only).
+    max_frames : int
+        At most this many frames are listed (every k-th, k = ceil(T / max_frames)).
+
+    Returns
+    -------
+    pathlib.Path
+        The trajectory's XDMF file.
     """
     h5path = Path(h5path)
     if _file is None:

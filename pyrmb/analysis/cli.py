@@ -31,6 +31,7 @@ _log = logging.getLogger(__name__)
 
 
 def _parser(prog, out_default):
+    """The argparse parser shared by ``analyze`` and ``plot``."""
     p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders, trajectory files, "
                    "folders of run folders, or campaign folders")
@@ -51,6 +52,7 @@ def _parser(prog, out_default):
 
 
 def _run_analysis(a):
+    """Check the analysis options and analyse the runs; the campaign notes are logged."""
     from pyrmb.analysis.ensemble import analyze_folders
     if a.bins < 2:
         raise UserError(f"--bins {a.bins}: need at least 2")
@@ -72,6 +74,7 @@ def _run_analysis(a):
 
 
 def _pm(v, e, digits=4):
+    """``value±error`` with `digits` significant digits ('-' for a non-finite value)."""
     if not np.isfinite(v):
         return "-"
     if not np.isfinite(e):
@@ -80,7 +83,17 @@ def _pm(v, e, digits=4):
 
 
 def format_table(results) -> str:
-    """The per-case, per-group table that ``analyze`` prints."""
+    """The per-case, per-group table that ``analyze`` prints.
+
+    Parameters
+    ----------
+    results : list of pyrmb.analysis.ensemble.CaseResult
+
+    Returns
+    -------
+    str
+        The table, its legend and the Richardson-Zaki fits of sweeps over two or more phi.
+    """
     from pyrmb.analysis.ensemble import richardson_zaki_rows
     head = ("case", "runs", "t0/t_s", "t_end/t_s", "group", "U_sed/U0", "sigma_par", "sigma_perp",
             "Gamma", "N_Uz %")
@@ -111,6 +124,7 @@ def format_table(results) -> str:
 
 
 def _write_csv(path, header, rows):
+    """Write a CSV file (floats with 8 significant digits); returns its path."""
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(header)
@@ -120,8 +134,21 @@ def _write_csv(path, header, rows):
 
 
 def write_tables(results, out_dir) -> list[Path]:
-    """summary.csv, sweep.csv, richardson_zaki.csv and per case <tag>_used_t.csv, _pdf.csv,
-    _rdf.csv, _gzr.csv."""
+    """Write the CSV tables of ``analyze``.
+
+    summary.csv, sweep.csv, richardson_zaki.csv and per case ``<tag>_used_t.csv``, ``_pdf.csv``
+    and, with pair statistics, ``_rdf.csv`` and ``_gzr.csv``.
+
+    Parameters
+    ----------
+    results : list of pyrmb.analysis.ensemble.CaseResult
+    out_dir : str or os.PathLike
+        Created if missing.
+
+    Returns
+    -------
+    list of pathlib.Path
+    """
     from pyrmb.analysis.ensemble import richardson_zaki_rows, sweep_table
     from pyrmb.analysis.observables import STAT_NAMES
     out = Path(out_dir)
@@ -176,12 +203,24 @@ def write_tables(results, out_dir) -> list[Path]:
 
 
 def _fail(prog, e):
+    """Log ``PROG: error: E`` on stderr; returns the exit status 2."""
     _log.error(f"{prog}: error: {e}")
     return 2
 
 
 def main_analyze(argv=None) -> int:
-    """``python -m pyrmb analyze``; returns the exit status (0, or 2 on a user error)."""
+    """``python -m pyrmb analyze``.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``analyze`` (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status (0, or 2 on a user error).
+    """
     prog = "python -m pyrmb analyze"
     configure("analyze")
     a = _parser(prog, "analysis").parse_args(argv)
@@ -197,7 +236,18 @@ def main_analyze(argv=None) -> int:
 
 
 def main_plot(argv=None) -> int:
-    """``python -m pyrmb plot``; returns the exit status (0, or 2 on a user error)."""
+    """``python -m pyrmb plot``.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``plot`` (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status (0, or 2 on a user error).
+    """
     from pyrmb.analysis.plots import FIGURES, NotApplicable
     prog = "python -m pyrmb plot"
     configure("plot")

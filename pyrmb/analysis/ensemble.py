@@ -29,8 +29,23 @@ COMPARED_ATTRS = (("case", None), ("n_bodies", None), ("species_names", None), (
 
 
 def find_runs(paths) -> list[Path]:
-    """Trajectory files for the given paths: a trajectory file, a run folder with
-    ``trajectory.h5``, or a folder with run folders anywhere below it."""
+    """The trajectory files of the given paths.
+
+    Parameters
+    ----------
+    paths : iterable of str or os.PathLike
+        Trajectory files, run folders with ``trajectory.h5``, or folders with run folders anywhere
+        below them.
+
+    Returns
+    -------
+    list of pathlib.Path
+
+    Raises
+    ------
+    UserError
+        For a path that is none of these.
+    """
     out = []
     for p in map(Path, paths):
         if p.is_file():
@@ -50,17 +65,29 @@ def find_runs(paths) -> list[Path]:
 
 
 def _species_counts(traj: Trajectory) -> tuple:
+    """((species name, body count), ...) of a trajectory."""
     counts = np.bincount(traj.species, minlength=len(traj.shapes))
     return tuple(zip(traj.species_names, counts.tolist()))
 
 
 def family_of(traj: Trajectory) -> str:
-    """Composition label without phi: ``sphere42:125`` or ``sphere42:75+cube125:75``
-    (a phi sweep is a family; the domain-size study compares families)."""
+    """Composition label without phi: ``sphere42:125`` or ``sphere42:75+cube125:75``.
+
+    A phi sweep is a family; the domain-size study compares families.
+
+    Parameters
+    ----------
+    traj : pyrmb.trajio.Trajectory
+
+    Returns
+    -------
+    str
+    """
     return "+".join(f"{n}:{k}" for n, k in _species_counts(traj) if k > 0)
 
 
 def _same(a, b, rtol) -> bool:
+    """Equality of two attribute values, to the relative tolerance rtol (exact if None)."""
     if rtol is None:
         if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
             return np.array_equal(np.asarray(a), np.asarray(b))
@@ -69,7 +96,17 @@ def _same(a, b, rtol) -> bool:
 
 
 def check_same_case(trajs) -> None:
-    """UserError naming the first attribute in which a run differs from the first run."""
+    """Check that runs are one case (the attributes of ``COMPARED_ATTRS`` agree).
+
+    Parameters
+    ----------
+    trajs : sequence of pyrmb.trajio.Trajectory
+
+    Raises
+    ------
+    UserError
+        Naming the first attribute in which a run differs from the first run.
+    """
     ref = trajs[0]
     for t in trajs[1:]:
         for name, rtol in COMPARED_ATTRS:
@@ -84,43 +121,71 @@ def check_same_case(trajs) -> None:
 
 @dataclasses.dataclass(frozen=True)
 class Ensemble:
-    """Runs of one case."""
+    """Runs of one case (seeds).
+
+    Parameters
+    ----------
+    runs : tuple of pyrmb.trajio.Trajectory
+    """
+
     runs: tuple
 
     @property
     def first(self) -> Trajectory:
+        """The first run."""
         return self.runs[0]
 
     @property
     def case(self) -> str:
+        """The runs' ``case`` attribute."""
         return str(self.first.attrs["case"])
 
     @property
     def family(self) -> str:
+        """Composition label of the runs (see :func:`family_of`)."""
         return family_of(self.first)
 
     @property
     def phi(self) -> float:
+        """Volume fraction of the runs."""
         return float(self.first.attrs["phi"])
 
     @property
     def L(self) -> float:
+        """Box side of the runs, in units of R."""
         return float(self.first.attrs["L"])
 
     @property
     def n_runs(self) -> int:
+        """Number of runs."""
         return len(self.runs)
 
 
 def load_ensemble(paths) -> Ensemble:
-    """Load runs (see :func:`find_runs`) that must all be the same case."""
+    """Load runs that must all be one case.
+
+    Parameters
+    ----------
+    paths : iterable of str or os.PathLike
+        As for :func:`find_runs`.
+
+    Returns
+    -------
+    Ensemble
+    """
     trajs = [read_trajectory(p) for p in find_runs(paths)]
     check_same_case(trajs)
     return Ensemble(tuple(trajs))
 
 
 def group_by_case(paths) -> list[Ensemble]:
-    """Load runs of possibly several cases -> one Ensemble per case, sorted by family and phi."""
+    """Load runs of possibly several cases (`paths` as for :func:`find_runs`).
+
+    Returns
+    -------
+    list of Ensemble
+        One per case, sorted by family and phi.
+    """
     groups: dict[str, list] = {}
     for p in find_runs(paths):
         t = read_trajectory(p)
@@ -137,8 +202,10 @@ class CaseResult:
     """Everything computed for one case (ensemble), ready for tables and plots.
 
     Arrays over groups have the group axis first (``groups[0] == "all"``).  ``*_se`` are
-    standard errors (over runs, or over time batches for a single run).  Times are in t_s.
+    standard errors (over runs, or over time batches for a single run).  Times are in units of
+    t_s.  The fields are described where they are declared.
     """
+
     case: str
     family: str
     phi: float
@@ -169,10 +236,12 @@ class CaseResult:
         return re.sub(r"[^A-Za-z0-9.+-]+", "_", self.case).strip("_") or "case"
 
     def group_label(self, g: int) -> str:
+        """The label of group g in plots ('whole suspension' for 'all')."""
         return "whole suspension" if self.groups[g] == "all" else self.groups[g]
 
 
 def _rdf_frames(n_after: int, max_frames: int) -> np.ndarray:
+    """Indices of at most max_frames evenly spaced frames among n_after."""
     if n_after <= max_frames:
         return np.arange(n_after)
     return np.unique(np.linspace(0, n_after - 1, max_frames).round().astype(np.int64))
@@ -183,10 +252,32 @@ def analyze_ensemble(ens: Ensemble, transient: float | None = None, bins: int = 
                      pair: bool = True) -> CaseResult:
     """All observables of one case.
 
-    ``transient`` (t_s) discards t < transient; None detects it (MSER on the ensemble-mean
-    U_sed(t) of the whole suspension).  ``bins``: PDF bins; ``dr``: g(r) bin width (units of R);
-    ``rdf_frames``: at most this many evenly spaced frames per run after the transient for the
-    pair statistics; ``pair=False`` skips them.
+    Parameters
+    ----------
+    ens : Ensemble
+    transient : float, optional
+        Discard t < transient (units of t_s); None detects it (MSER on the ensemble-mean U_sed(t)
+        of the whole suspension).
+    bins : int
+        Bins of the PDF of U_z / U_sed.
+    dr : float
+        Bin width of g(r), in units of R.
+    rdf_frames : int
+        At most this many evenly spaced frames per run after the transient for the pair
+        statistics.
+    gzr_bins : tuple of int
+        Bins (z, r) of g(z, r).
+    pair : bool
+        Compute the pair statistics (g(r), g(z, r)).
+
+    Returns
+    -------
+    CaseResult
+
+    Raises
+    ------
+    UserError
+        For a transient < 0 or beyond the end of the shortest run.
     """
     trajs = ens.runs
     groups, mask = obs.group_masks(trajs[0].species, trajs[0].species_names)
@@ -289,18 +380,29 @@ def analyze_ensemble(ens: Ensemble, transient: float | None = None, bins: int = 
 
 
 def is_campaign(path) -> bool:
-    """A campaign folder: it holds ``campaign.json`` (python -m pyrmb campaign)."""
+    """Whether a path is a campaign folder: it holds ``campaign.json`` (python -m pyrmb campaign)."""
     from pyrmb.campaign.state import STATE_NAME
     return (Path(path) / STATE_NAME).is_file()
 
 
 def campaign_ensembles(folder, include_unfinished: bool = False) -> tuple[list, str]:
-    """The ensembles of a campaign folder: ([(case name, Ensemble), ...], summary line).
+    """The ensembles of a campaign folder.
 
-    One ensemble per campaign case and volume fraction, over its seeds.  The runs are those
-    of ``campaign.json``; only finished ones (status done) unless ``include_unfinished``, which
-    adds every other run that has a trajectory.  Cases are told apart by their campaign name,
-    so two cases of one composition (say two steric ranges) are never mixed.
+    One ensemble per campaign case and volume fraction, over its seeds.  The runs are those of
+    ``campaign.json``; only finished ones (status done) unless `include_unfinished`, which adds
+    every other run that has a trajectory.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+    include_unfinished : bool
+
+    Returns
+    -------
+    ensembles : list of tuple
+        (case name, Ensemble) pairs.
+    summary : str
+        One line on the runs used.
     """
     from pyrmb.campaign.state import counts, load_state
     st = load_state(folder)
@@ -330,11 +432,24 @@ def campaign_ensembles(folder, include_unfinished: bool = False) -> tuple[list, 
 
 def analyze_folders(paths, include_unfinished: bool = False, notes: list | None = None,
                     **kw) -> list[CaseResult]:
-    """Analyse every case of ``paths`` (keywords of :func:`analyze_ensemble`).
+    """Analyse every case of the given paths.
 
     Campaign folders (:func:`is_campaign`) give one result per campaign case and phi, labelled
-    ``<composition> (<case>)``; other paths are grouped by their ``case`` attribute.  The
-    summary line of each campaign is appended to ``notes``.
+    ``<composition> (<case>)``; other paths are grouped by their ``case`` attribute.
+
+    Parameters
+    ----------
+    paths : iterable of str or os.PathLike
+    include_unfinished : bool
+        Campaign folders: also the runs that are not done but have a trajectory.
+    notes : list, optional
+        The summary line of each campaign is appended to it.
+    **kw
+        Keywords of :func:`analyze_ensemble`.
+
+    Returns
+    -------
+    list of CaseResult
     """
     results, plain = [], []
     for p in paths:
@@ -353,10 +468,21 @@ def analyze_folders(paths, include_unfinished: bool = False, notes: list | None 
 
 
 def sweep_table(results: list, group: str = "all") -> dict:
-    """phi sweeps -> {family: dict of arrays (phi, U_sed, U_sed_se, ..., n_RZ)}.
+    """The phi sweeps of one group, per family.
 
-    For each family (periodic runs only) with results of ``group`` the arrays are sorted by phi, and the
-    Richardson-Zaki exponent (fitted to U_sed/U0 vs phi) is included with its error.
+    For each family (periodic runs only) with results of `group` the arrays are sorted by phi,
+    and the Richardson-Zaki exponent (fitted to U_sed/U0 against phi) is included with its error.
+
+    Parameters
+    ----------
+    results : list of CaseResult
+    group : str
+        A group name ('all' or a species).
+
+    Returns
+    -------
+    dict
+        {family: dict of arrays (phi, U_sed, U_sed_se, ..., n_RZ, n_RZ_se)}.
     """
     fam: dict[str, list] = {}
     for r in results:
@@ -380,8 +506,19 @@ def sweep_table(results: list, group: str = "all") -> dict:
 
 
 def richardson_zaki_rows(results) -> list[tuple]:
-    """(family, group, n, n_se, number of phi, phi_min, phi_max) of every phi sweep: the
-    Richardson-Zaki exponent of U_sed/U0 = (1 - phi)^n per shape (family) and per species."""
+    """The Richardson-Zaki exponent of every phi sweep, U_sed/U0 = (1 - phi)^n.
+
+    Per shape (family) and per species.
+
+    Parameters
+    ----------
+    results : list of CaseResult
+
+    Returns
+    -------
+    list of tuple
+        (family, group, n, n_se, number of phi, phi_min, phi_max).
+    """
     rows = []
     for g in sorted({g for r in results for g in r.groups}, key=lambda g: (g != "all", g)):
         for fam, d in sweep_table(results, g).items():

@@ -36,8 +36,18 @@ MARK_SHADE = 0.35
 
 @dataclasses.dataclass(frozen=True)
 class View:
-    """Orthographic view from azimuth ``azim`` and elevation ``elev`` (degrees, as matplotlib's
-    3D axes: the camera sits at (cos e cos a, cos e sin a, sin e) from the scene)."""
+    """An orthographic view, as matplotlib's 3D axes define it.
+
+    The camera sits at (cos e cos a, cos e sin a, sin e) from the scene.
+
+    Parameters
+    ----------
+    azim, elev : float
+        Azimuth a and elevation e, in degrees.
+    xlabel, ylabel : str
+        Labels of the screen axes.
+    """
+
     azim: float
     elev: float
     xlabel: str = ""
@@ -49,7 +59,17 @@ VIEWS = {"oblique": View(-58.0, 22.0),
 
 
 def view_basis(view: View):
-    """(e1, e2, d): screen right, screen up and towards-the-viewer unit vectors, (3,) each."""
+    """Screen basis of a view.
+
+    Parameters
+    ----------
+    view : View
+
+    Returns
+    -------
+    e1, e2, d : ndarray, shape (3,)
+        Screen right, screen up and towards-the-viewer unit vectors.
+    """
     a, e = np.deg2rad(view.azim), np.deg2rad(view.elev)
     d = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
     e1 = np.array([-np.sin(a), np.cos(a), 0.0])
@@ -65,9 +85,23 @@ def _padded(faces, k):
 def project_bodies(q, theta, species, surfaces, view: View):
     """The visible faces of all bodies, far to near.
 
-    Returns dict with ``polygons`` (n, k, 2) screen coordinates, ``depth`` (n,), ``body`` (n,)
-    index, ``normal`` (n, 3) lab-frame outward normal, ``marked`` (n,) bool (round bodies'
-    +x axis spot) and ``faceted`` (n,) bool.
+    Parameters
+    ----------
+    q : ndarray, shape (M, 3)
+        Centres.
+    theta : ndarray, shape (M, 4)
+        Unit quaternions.
+    species : ndarray of int, shape (M,)
+    surfaces : sequence of pyrmb.surfaces.Surface
+        One per species.
+    view : View
+
+    Returns
+    -------
+    dict
+        ``polygons`` (n, k, 2) screen coordinates, ``depth`` (n,), ``body`` (n,) index, ``normal``
+        (n, 3) lab-frame outward normal, ``marked`` (n,) bool (round bodies' +x axis spot) and
+        ``faceted`` (n,) bool.
     """
     e1, e2, d = view_basis(view)
     P = np.stack([e1, e2], axis=1)                       # (3, 2)
@@ -113,7 +147,25 @@ def _box_edges(L):
 
 
 def draw_bodies(ax, q, theta, u_z, species, surfaces, L, view: View, norm, cmap):
-    """Draw the bodies (and the box when L > 0) into ``ax``; returns the face data drawn."""
+    """Draw the bodies, and the box when L > 0, into a matplotlib axis.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    q, theta, species, surfaces, view
+        As for :func:`project_bodies`.
+    u_z : ndarray, shape (M,)
+        Vertical velocities, the colour of each body.
+    L : float
+        Box side (0: no box).
+    norm : matplotlib.colors.Normalize
+    cmap : matplotlib.colors.Colormap
+
+    Returns
+    -------
+    dict
+        The face data drawn (see :func:`project_bodies`).
+    """
     from matplotlib.collections import LineCollection, PolyCollection
     e1, e2, d = view_basis(view)
     P = np.stack([e1, e2], axis=1)
@@ -158,7 +210,23 @@ def _axis_triad(ax, view: View):
 
 
 def frame_indices(n_frames: int, frames) -> list[int]:
-    """Frame indices (negative counts from the end) -> sorted unique indices in [0, n)."""
+    """Sorted unique frame indices in [0, n_frames) from indices that may count from the end.
+
+    Parameters
+    ----------
+    n_frames : int
+    frames : iterable of int
+        Negative values count from the end.
+
+    Returns
+    -------
+    list of int
+
+    Raises
+    ------
+    UserError
+        For an index out of range (the option is --frame).
+    """
     out = []
     for k in frames:
         j = int(k) + n_frames if int(k) < 0 else int(k)
@@ -170,9 +238,23 @@ def frame_indices(n_frames: int, frames) -> list[int]:
 
 
 def plot_snapshots(runs, out_dir, frames=(-1,), stem="snapshot"):
-    """For each run (trajectory path or folder) and each frame index: the two-panel snapshot.
+    """The two-panel snapshot of each run and frame.
 
-    Returns the written paths (PNG, PDF, CSV per frame)."""
+    Parameters
+    ----------
+    runs : iterable of str or os.PathLike
+        Trajectory paths or folders (see :func:`pyrmb.analysis.ensemble.find_runs`).
+    out_dir : str or os.PathLike
+    frames : iterable of int
+        Frame indices (negative: from the end).
+    stem : str
+        File name stem.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written (PNG, PDF, CSV per frame).
+    """
     from matplotlib.colors import TwoSlopeNorm
     from pyrmb.analysis.ensemble import find_runs
     paths = []

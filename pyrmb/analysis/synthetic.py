@@ -25,13 +25,46 @@ SPHERE_VOLUME = 4.0 * np.pi / 3.0
 
 
 def toy_shape(name="sphere42", a=0.2435531, U0=1.0, U_St=1.2):
-    """A species record for TrajectoryWriter (an octahedron of 6 blobs as r_ref)."""
+    """A species record for TrajectoryWriter: an octahedron of 6 blobs as r_ref.
+
+    Parameters
+    ----------
+    name : str
+    a : float
+        Blob radius, in units of R.
+    U0, U_St : float
+        The species' reference speeds.
+
+    Returns
+    -------
+    dict
+    """
     r = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
     return {"name": name, "a": a, "volume": SPHERE_VOLUME, "U0": U0, "U_St": U_St, "r_ref": 0.89 * r}
 
 
 def synthetic_attrs(M, L, phi=None, case=None, U0=1.0, dt=0.1, seed=0, shapes_label=None):
-    """Root attributes for a synthetic run (``case`` from shapes, phi and L unless given)."""
+    """Root attributes of a synthetic run.
+
+    Parameters
+    ----------
+    M : int
+        Number of bodies.
+    L : float
+        Box side (0: free space).
+    phi : float, optional
+        Default M V_sphere / L^3.
+    case : str, optional
+        Default from `shapes_label`, phi and L.
+    U0, dt : float
+    seed : int
+    shapes_label : str, optional
+        Default ``sphere42:M``.
+
+    Returns
+    -------
+    dict
+    """
     shapes_label = shapes_label or f"sphere42:{M}"
     phi = M * SPHERE_VOLUME / L ** 3 if phi is None and L > 0 else (phi or 0.0)
     case = case or f"{shapes_label} phi={phi:.4g} L={L:.4g}"
@@ -42,6 +75,12 @@ def synthetic_attrs(M, L, phi=None, case=None, U0=1.0, dt=0.1, seed=0, shapes_la
 
 
 def lattice_positions(n, spacing):
+    """Centres of a simple cubic lattice of n^3 sites with the given spacing, offset by spacing/2.
+
+    Returns
+    -------
+    ndarray, shape (n**3, 3)
+    """
     g = np.arange(n) * spacing + 0.5 * spacing
     x, y, z = np.meshgrid(g, g, g, indexing="ij")
     return np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
@@ -53,9 +92,36 @@ def write_synthetic_run(folder, M=27, T=200, L=12.0, mean=1.0, sd_par=0.3, sd_pe
                         block=2000) -> Path:
     """Write ``folder/trajectory.h5`` with the statistics described in the module docstring.
 
-    ``mean``, ``sd_par``, ``sd_perp`` may be per-species sequences; ``species`` (M,) defaults to
-    all zeros; ``positions`` is ``"uniform"``, ``"lattice"`` (M must be a cube, spacing L/n) or
-    an (M, 3) array of fixed positions.
+    Parameters
+    ----------
+    folder : str or os.PathLike
+    M, T : int
+        Bodies and frames.
+    L : float
+        Box side.
+    mean, sd_par, sd_perp : float or sequence of float
+        Mean settling speed and spreads, per species if sequences.
+    dt : float
+        Time between frames.
+    seed : int
+    U0 : float
+    species : array_like of int, shape (M,), optional
+        Default all zeros.
+    shapes : list of dict, optional
+        Species records (see :func:`toy_shape`).
+    positions : {'uniform', 'lattice'} or array_like, shape (M, 3)
+        Ideal gas, a lattice (M must be a cube, spacing L/n), or fixed positions.
+    transient_amp, transient_tau : float
+        The mean speed is multiplied by 1 + transient_amp exp(-t / transient_tau).
+    case, phi : optional
+        As for :func:`synthetic_attrs`.
+    block : int
+        Frames written per call of the writer.
+
+    Returns
+    -------
+    pathlib.Path
+        The trajectory file.
     """
     folder = Path(folder)
     rng = np.random.default_rng(seed)

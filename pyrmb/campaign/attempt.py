@@ -30,12 +30,15 @@ _STEP = re.compile(r"^step\s+(\d+)\b.*?([0-9.]+)\s*ms/step", re.M)
 
 
 def eligible(rec, retries) -> bool:
-    """A run to launch: not done and with at most ``retries`` failures so far."""
+    """Whether a run is to be launched: not done and with at most ``retries`` failures so far."""
     return rec["status"] != "done" and len(rec["failures"]) <= retries
 
 
 def run_argv(d, rec) -> list:
-    """``python -m pyrmb run`` with the run's options, phi, seed and folder (no restart flag)."""
+    """The ``python -m pyrmb run`` argument list of a run: its options, phi, seed and folder.
+
+    No restart flag (see :func:`prepare`).
+    """
     argv = [sys.executable, "-m", "pyrmb", "run"]
     for name, value in rec["options"]:
         argv.append("-" + name)
@@ -65,8 +68,24 @@ def _reaches_end(folder: Path, ck, rec) -> bool:
 
 
 def prepare(d, rec) -> tuple:
-    """(argv, log path relative to d, note) of the next attempt, or (None, None, note) when the
-    folder's checkpoint shows the run finished."""
+    """The next attempt of a run: fresh, from its checkpoint, or none.
+
+    Parameters
+    ----------
+    d : str or os.PathLike
+        The campaign folder.
+    rec : dict
+        The run's record.
+
+    Returns
+    -------
+    argv : list of str or None
+        None when the folder's checkpoint shows the run finished.
+    log : str or None
+        The attempt's log path relative to d.
+    note : str
+        What the attempt does, in words.
+    """
     folder = Path(d) / rec["folder"]
     folder.mkdir(parents=True, exist_ok=True)
     attempt = rec["attempts"] + 1
@@ -87,19 +106,39 @@ def prepare(d, rec) -> tuple:
 
 
 def record_complete(rec) -> None:
-    """The run's checkpoint reaches its end (see :func:`prepare`): done without a launch."""
+    """Mark a run done without a launch: its checkpoint reaches its end (see :func:`prepare`)."""
     rec.update(status="done", interrupted=False, step=rec["steps_total"], pid=None)
 
 
 def record_start(rec, log, pid) -> None:
+    """Mark a run running: attempt count, log, process id, host and start time."""
     rec.update(status="running", attempts=rec["attempts"] + 1, log=log, pid=pid,
                host=this_host(), started=now(), interrupted=False)
 
 
 def record_end(rec, rc, stopped: bool, retries: int, log_file, wall: float) -> str:
-    """Store the result of an attempt; returns 'done', 'interrupted', 'retry' or 'failed'.
+    """Store the result of an attempt in the run's record.
 
-    ``stopped``: the campaign signalled the run (any exit status then means interrupted)."""
+    Parameters
+    ----------
+    rec : dict
+        The run's record.
+    rc : int
+        The exit status.
+    stopped : bool
+        The campaign signalled the run (any exit status then means interrupted).
+    retries : int
+        Failures allowed before the run counts as failed.
+    log_file : str or os.PathLike
+        The attempt's log (progress and error lines).
+    wall : float
+        Wall time of the attempt, in seconds.
+
+    Returns
+    -------
+    str
+        'done', 'interrupted', 'retry' or 'failed'.
+    """
     rec["exit_status"] = rc
     rec["pid"] = None
     rec["ended"] = now()
@@ -122,6 +161,7 @@ def record_end(rec, rc, stopped: bool, retries: int, log_file, wall: float) -> s
 
 
 def _tail(log_file) -> str:
+    """The last ``LOG_TAIL_BYTES`` of a log file as text ('' if unreadable)."""
     try:
         with open(log_file, "rb") as fh:
             fh.seek(0, 2)
@@ -132,8 +172,17 @@ def _tail(log_file) -> str:
 
 
 def read_progress(log_file) -> tuple:
-    """(step, seconds per step) of the newest progress line ``step N ... X ms/step`` of a run's
-    log, or (None, None)."""
+    """Step and seconds per step of the newest progress line of a run's log.
+
+    Parameters
+    ----------
+    log_file : str or os.PathLike
+
+    Returns
+    -------
+    tuple
+        (step, seconds per step) from ``step N ... X ms/step``, or (None, None).
+    """
     m = list(_STEP.finditer(_tail(log_file)))
     if not m:
         return None, None

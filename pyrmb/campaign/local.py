@@ -36,6 +36,7 @@ _log = logging.getLogger(__name__)
 
 
 def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity)."""
     try:
         return len(os.sched_getaffinity(0))
     except AttributeError:       # pragma: no cover - not Linux
@@ -59,8 +60,15 @@ def children(pid: int) -> list:
 
 
 def _check_not_alive(d, rec):
-    """UserError if the run recorded as running is still alive here (an orphan of a killed
-    campaign process); a record of a dead process is stale."""
+    """Refuse to restart a run recorded as running whose process is still alive here.
+
+    A record of a dead process is stale and passes.
+
+    Raises
+    ------
+    UserError
+        If the process (an orphan of a killed campaign process) still runs the run's folder.
+    """
     pid = rec.get("pid")
     if not pid or rec.get("host") != this_host():
         return
@@ -75,10 +83,12 @@ def _check_not_alive(d, rec):
 
 
 def _stamp() -> str:
+    """The wall-clock time as HH:MM:SS, for the progress lines."""
     return time.strftime("%H:%M:%S")
 
 
 def _duration(s: float) -> str:
+    """A duration in seconds as text in s, min or h."""
     if s < 120:
         return f"{s:.0f} s"
     if s < 7200:
@@ -87,7 +97,27 @@ def _duration(s: float) -> str:
 
 
 class LocalRunner:
-    """Runs the eligible runs of ``state`` in folder ``d``; :meth:`run` returns the exit status."""
+    """Run the eligible runs of a campaign as subprocesses, K at once on P ranks each.
+
+    Progress lines go to the ``pyrmb.campaign.local`` logger.
+
+    Parameters
+    ----------
+    d : str or os.PathLike
+        The campaign folder.
+    state : dict
+        The campaign's state (updated and saved as the runs progress).
+    jobs : int
+        Runs at once (K).
+    ranks : int
+        Ranks per run (P).
+    retries : int
+        Failures allowed per run.
+    launcher : str
+        The MPI launcher command line (``-n P`` is appended).
+    oversubscribe : bool
+        Pass ``--oversubscribe`` to the launcher.
+    """
 
     def __init__(self, d, state, jobs, ranks, retries, launcher, oversubscribe):
         self.d, self.state = Path(d), state
@@ -158,7 +188,7 @@ class LocalRunner:
 
     # -------------------------------------------------------------- signals
     def _handler(self, signum, frame):
-        """Only flags: the main loop signals the runs (no I/O inside a signal handler)."""
+        """Signal handler: only sets flags; the main loop signals the runs (no I/O inside a handler)."""
         if self.stop_signal is None:
             self.stop_signal = signum
         else:
@@ -195,9 +225,16 @@ class LocalRunner:
                 rec["step"], rec["s_per_step"] = step, sps
 
     def eta_seconds(self):
-        """Remaining steps of the unfinished runs times the measured seconds per step (of the
-        same case, else of any case), shared over the concurrent jobs; None before any
-        measurement."""
+        """Estimated seconds until the campaign ends.
+
+        Remaining steps of the unfinished runs times the measured seconds per step (of the same case,
+        else of any case), shared over the concurrent jobs.
+
+        Returns
+        -------
+        float or None
+            None before any measurement.
+        """
         runs = self.state["runs"]
         by_case, every = {}, []
         for r in runs:
@@ -226,6 +263,13 @@ class LocalRunner:
 
     # -------------------------------------------------------------- main loop
     def run(self) -> int:
+        """Run the campaign until every eligible run ended, or a signal stopped it.
+
+        Returns
+        -------
+        int
+            The exit status: 0 all done, 1 runs failed, 4 stopped (or runs still pending).
+        """
         runs = self.state["runs"]
         for r in runs:                        # a 'running' record of a dead process, or a
             if r["status"] == "running":     # failed run given more retries

@@ -35,14 +35,46 @@ _TIME = re.compile(r"^(\d+-)?\d{1,3}(:\d{2}){0,2}$")
 
 
 def check_time(time_limit) -> None:
-    """UserError unless ``time_limit`` is a SLURM time: minutes, or [days-]hours:minutes:seconds."""
+    """Check a SLURM time limit: minutes, or [days-]hours:minutes:seconds.
+
+    Parameters
+    ----------
+    time_limit : str
+
+    Raises
+    ------
+    UserError
+        If it is not one.
+    """
     if not _TIME.match(time_limit):
         raise UserError(f"-rmb_campaign_time {time_limit}: not a SLURM time (minutes, "
                         "[days-]hours:minutes:seconds)")
 
 
 def write_script(path, d, state, ranks, jobs, time_limit, signal_seconds) -> Path:
-    """Write the job-array script ``path`` for the campaign in ``d``."""
+    """Write the job-array script of a campaign, one array task per run.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The script to write (atomically, executable).
+    d : str or os.PathLike
+        The campaign folder.
+    state : dict
+        The campaign's state.
+    ranks : int
+        Ranks per run (``--ntasks``).
+    jobs : int
+        Array tasks at once (``%jobs``; 0: no limit).
+    time_limit : str
+        ``--time`` of each task.
+    signal_seconds : int
+        Seconds before the time limit at which SLURM sends SIGTERM to the ranks.
+
+    Returns
+    -------
+    pathlib.Path
+    """
     check_time(time_limit)
     d = Path(d).resolve()
     n = len(state["runs"])
@@ -76,8 +108,23 @@ def write_script(path, d, state, ranks, jobs, time_limit, signal_seconds) -> Pat
 
 
 def run_task(d, index, ranks=None) -> int:
-    """Carry out run ``index`` of the campaign in ``d`` under ``srun``; the exit status is 0 for
-    a run that is (now) done, 4 if it was interrupted, else the run's own."""
+    """Carry out one run of the campaign under ``srun`` (the command of an array task).
+
+    Parameters
+    ----------
+    d : str or os.PathLike
+        The campaign folder.
+    index : int
+        The run's index in campaign.json.
+    ranks : int, optional
+        Ranks of the run (default: the campaign's).
+
+    Returns
+    -------
+    int
+        0 for a run that is (now) done, 4 if it was interrupted, else the run's own exit status
+        (1 for a run with no retries left).
+    """
     state = load_state(d)
     if state is None:
         raise UserError(f"-rmb_output {d}: no campaign.json (write the campaign first)")

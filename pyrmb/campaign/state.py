@@ -40,15 +40,33 @@ RUN_KEYS = ("id", "case", "phi", "seed", "folder", "options", "steps_total", "t_
 
 
 def now() -> str:
+    """The local time as ISO 8601 text with its UTC offset."""
     return time.strftime("%Y-%m-%dT%H:%M:%S%z")
 
 
 def run_path(d, rec, key="folder") -> Path:
+    """The path of a run's ``folder`` (or another path key, e.g. ``log``) below the campaign folder d."""
     return Path(d) / rec[key]
 
 
 def load_state(d) -> dict | None:
-    """The campaign of folder ``d`` (None if it has no campaign.json); UserError if corrupt."""
+    """Read the campaign of a folder.
+
+    Parameters
+    ----------
+    d : str or os.PathLike
+        The campaign folder.
+
+    Returns
+    -------
+    dict or None
+        The state, or None if the folder has no campaign.json.
+
+    Raises
+    ------
+    UserError
+        If campaign.json is corrupt.
+    """
     path = Path(d) / STATE_NAME
     if not path.exists():
         return None
@@ -84,7 +102,18 @@ def _check(state) -> str | None:
 
 
 def save_state(d, state) -> Path:
-    """Write ``d/campaign.json`` atomically (temporary file, fsync, rename)."""
+    """Write ``d/campaign.json`` atomically (temporary file, fsync, rename).
+
+    Parameters
+    ----------
+    d : str or os.PathLike
+    state : dict
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+    """
     d = Path(d)
     state["updated"] = now()
     path = d / STATE_NAME
@@ -104,11 +133,26 @@ def save_state(d, state) -> Path:
 
 
 def _settings(s) -> dict:
+    """The campaign's own settings (jobs, ranks, retries, oversubscribe, launcher) as a dict."""
     return {"jobs": s.campaign_jobs, "ranks": s.campaign_ranks, "retries": s.campaign_retries,
             "oversubscribe": s.campaign_oversubscribe, "launcher": s.campaign_launcher}
 
 
 def new_state(plan, settings, argv) -> dict:
+    """A new campaign state: every run of the plan pending.
+
+    Parameters
+    ----------
+    plan : pyrmb.campaign.plan.Plan
+    settings : pyrmb.options.Config
+        The campaign options.
+    argv : list of str
+        The command line, recorded.
+
+    Returns
+    -------
+    dict
+    """
     cases = {c.name: c for c in plan.cases}
     runs = []
     for r in plan.runs:
@@ -143,10 +187,26 @@ def _first_difference(old: dict, new: dict) -> str:
 
 
 def open_campaign(d, plan, settings, argv) -> dict:
-    """The state of folder ``d`` for this plan: loaded (same campaign) or new (empty folder).
+    """The state of a folder for this plan: loaded (same campaign) or new (empty folder).
 
-    UserError, with nothing changed, for a different campaign, a corrupt campaign.json or a
-    folder that holds other files."""
+    Parameters
+    ----------
+    d : str or os.PathLike
+        The campaign folder (created if missing).
+    plan : pyrmb.campaign.plan.Plan
+    settings : pyrmb.options.Config
+    argv : list of str
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    UserError
+        With nothing changed, for a different campaign, a corrupt campaign.json or a folder that
+        holds other files.
+    """
     d = Path(d)
     state = load_state(d)
     expansion = json.loads(json.dumps(plan.expansion()))
@@ -166,8 +226,19 @@ def open_campaign(d, plan, settings, argv) -> dict:
 
 @contextlib.contextmanager
 def session_lock(d, shared=False):
-    """Hold ``d/.campaign.lock``: exclusive for a local campaign process, shared for SLURM
-    array tasks (many at once).  UserError if another campaign process holds it."""
+    """Hold ``d/.campaign.lock`` while the block runs.
+
+    Parameters
+    ----------
+    d : str or os.PathLike
+    shared : bool
+        Shared (SLURM array tasks, many at once) rather than exclusive (a local campaign process).
+
+    Raises
+    ------
+    UserError
+        If another campaign process holds it.
+    """
     fh = open(Path(d) / LOCK_NAME, "a+")
     try:
         try:
@@ -182,7 +253,13 @@ def session_lock(d, shared=False):
 
 @contextlib.contextmanager
 def update_state(d):
-    """Read-modify-write of campaign.json under ``d/.campaign.json.lock`` (SLURM tasks)."""
+    """Read-modify-write of campaign.json under ``d/.campaign.json.lock`` (SLURM tasks).
+
+    Yields
+    ------
+    dict
+        The state, saved when the block ends.
+    """
     with open(Path(d) / UPDATE_LOCK_NAME, "a+") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX)
         state = load_state(d)
@@ -193,6 +270,17 @@ def update_state(d):
 
 
 def counts(state) -> dict:
+    """Runs per status.
+
+    Parameters
+    ----------
+    state : dict
+
+    Returns
+    -------
+    dict
+        {status: count} for every name of ``STATUSES``.
+    """
     c = {s: 0 for s in STATUSES}
     for r in state["runs"]:
         c[r["status"]] += 1
@@ -200,7 +288,17 @@ def counts(state) -> dict:
 
 
 def status_table(state) -> str:
-    """One line per run: index, id, status, attempts, exit status, step, log."""
+    """The status table: one line per run (index, id, status, attempts, exit status, step, log).
+
+    Parameters
+    ----------
+    state : dict
+
+    Returns
+    -------
+    str
+        The table and a line of counts.
+    """
     rows = [("#", "run", "status", "attempts", "exit", "step", "log")]
     for i, r in enumerate(state["runs"]):
         st = r["status"] + (" (interrupted)" if r["interrupted"] and r["status"] == "pending" else "")
@@ -215,4 +313,5 @@ def status_table(state) -> str:
 
 
 def this_host() -> str:
+    """The host name of this machine."""
     return socket.gethostname()

@@ -2,5 +2,18 @@
 
 
 def main(command, argv):
+    """Run ``analyze`` or ``plot``.
+
+    Parameters
+    ----------
+    command : {'analyze', 'plot'}
+    argv : list of str
+        The arguments after the command.
+
+    Returns
+    -------
+    int
+        The exit status.
+    """
     from ..analysis import cli
     return {"analyze": cli.main_analyze, "plot": cli.main_plot}[command](argv)

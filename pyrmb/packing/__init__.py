@@ -1,5 +1,6 @@
-"""Equilibrium hard-particle configurations by Metropolis Monte Carlo
-(docs/numerics.md#monte-carlo-initial-states).
+"""Equilibrium hard-particle configurations by Metropolis Monte Carlo.
+
+The method is described in docs/numerics.md#monte-carlo-initial-states.
 
 Hard spheres (radius R), hard cubes (side h, any orientation) and mixtures of them in a periodic
 cube of side L, minimum image.  A generic body is packed as the hard sphere of a given radius.

@@ -33,8 +33,34 @@ MIN_IMAGE_FACTOR = 4.0
 
 @dataclass(frozen=True, eq=False)
 class Packing:
-    """An equilibrated configuration.  q (M, 3) in [0, L)^3, theta (M, 4) unit (w, x, y, z)
-    (uniformly random for spheres), species (M,) indices into `shapes`."""
+    """An equilibrated configuration, the result of :func:`equilibrium_configuration`.
+
+    Parameters
+    ----------
+    q : ndarray, shape (M, 3)
+        Centres in [0, L)^3.
+    theta : ndarray, shape (M, 4)
+        Unit quaternions (w, x, y, z); uniformly random for spheres.
+    species : ndarray of int, shape (M,)
+        Indices into `shapes`.
+    shapes : tuple of HardShape
+    L, phi : float
+        Box side and volume fraction.
+    seed : int
+    start : str
+        How the state started: 'insertion', 'sc lattice', 'fcc lattice at phi 0.3 + compression'.
+    sweeps, compression_sweeps : int
+        MC sweeps at the target density, and spent melting and compressing (0 if none).
+    acceptance, rotation_acceptance : float
+        Translation acceptance of the frozen-step part; rotation acceptance (nan without cubes).
+    step, rot_step : float
+        Final translation step (half-side of the proposal cube) and rotation step (rad).
+    min_gap : float
+        Smallest separation over the pairs (a lower bound for cube pairs).
+    rms_displacement : float
+        Root-mean-square displacement of the centres over the target-density sweeps.
+    """
+
     q: np.ndarray
     theta: np.ndarray
     species: np.ndarray
@@ -54,9 +80,11 @@ class Packing:
 
     @property
     def n(self):
+        """Number of particles M."""
         return len(self.q)
 
     def summary(self):
+        """One line describing the state and how it was reached."""
         rot = "" if math.isnan(self.rotation_acceptance) else \
             f", rotation acceptance {self.rotation_acceptance:.2f} (step {self.rot_step:.3g} rad)"
         return (f"{self.n} bodies, phi = {self.phi:.4f}, L = {self.L:.4f}, start: {self.start}, "
@@ -66,14 +94,23 @@ class Packing:
 
 
 def _describe(shapes, counts):
+    """The mixture in words, e.g. ``'10 spheres + 5 cubes'``."""
     return " + ".join(f"{c} {s.kind}s" for s, c in zip(shapes, counts) if c)
 
 
 class PackingError(ValueError):
-    """A state the Monte Carlo cannot make, with the volume fraction ``phi`` it was asked for.
+    """A state the Monte Carlo cannot make, with the volume fraction it was asked for.
 
     ``str(exc)`` reads ``"<phi>: <reason>"``; the option layer puts the flag that set phi in
-    front of it."""
+    front of it.
+
+    Parameters
+    ----------
+    phi : float
+        The volume fraction asked for.
+    reason : str
+        Why the state cannot be made.
+    """
 
     def __init__(self, phi, reason):
         super().__init__(f"{phi:.4g}: {reason}")
@@ -81,13 +118,33 @@ class PackingError(ValueError):
 
 
 def equilibrium_configuration(shapes, counts, L, seed, sweeps=300, max_compression_sweeps=20000):
-    """Equilibrium configuration of counts[k] hard particles shapes[k] in a periodic box of side L.
+    """Equilibrium configuration of hard particles in a periodic box.
 
-    shapes: list of HardShape; counts: list of ints (same length); L: box side; seed: int;
-    sweeps: MC sweeps at the target density (half adapting the steps, half with frozen steps);
-    max_compression_sweeps: budget of the compression of dense states (see HardParticleMC.compress).
-    Returns a Packing.  Raises PackingError if phi is outside (0, PHI_MAX], if the box is too
-    small for the minimum image, or if the MC cannot reach the state.
+    Parameters
+    ----------
+    shapes : sequence of HardShape
+    counts : sequence of int
+        Particles of each shape (same length, >= 0, sum >= 1).
+    L : float
+        Box side, in units of R.
+    seed : int
+        Seed of the random generator.
+    sweeps : int
+        MC sweeps at the target density (half adapting the steps, half with frozen steps).
+    max_compression_sweeps : int
+        Budget of the compression of dense states (see :meth:`HardParticleMC.compress`).
+
+    Returns
+    -------
+    Packing
+
+    Raises
+    ------
+    PackingError
+        If phi is outside (0, PHI_MAX], if the box is too small for the minimum image, or if the
+        MC cannot reach the state.
+    ValueError
+        For inconsistent shapes and counts.
     """
     shapes = tuple(shapes)
     counts = [int(c) for c in counts]

@@ -23,6 +23,7 @@ _EPS = 1e-12            # added to |R_ij| in the separating-axis test (parallel 
 
 @numba.njit(cache=True)
 def _rot_from_quat(t, R):
+    """Rotation matrix of the unit quaternion t (4,) into R (3, 3), in place."""
     w, x, y, z = t[0], t[1], t[2], t[3]
     R[0, 0] = 1 - 2 * (y * y + z * z)
     R[0, 1] = 2 * (x * y - w * z)
@@ -48,11 +49,26 @@ def _relative_frame(d, R, ia, ib, C, Ca, t):
 
 @numba.njit(cache=True)
 def _sat_separation(d, R, ia, ib, ea, eb, C, Ca, t):
-    """Separating-axis test of two cubes (half-sides ea, eb, rotation matrices A = R[ia],
-    B = R[ib] whose columns are the body axes, centre offset d = c_B - c_A).  Returns the largest
-    separation of the projections over the 15 axes, normalised by the axis length: > 0 means
-    disjoint (and is a lower bound of the distance), <= 0 means overlapping.  C, Ca (3, 3) and
-    t (3) are work arrays."""
+    """Separating-axis test of two cubes.
+
+    Parameters
+    ----------
+    d : ndarray, shape (3,)
+        Centre offset c_B - c_A.
+    R : ndarray, shape (M, 3, 3)
+        Rotation matrices; A = R[ia], B = R[ib], columns the body axes.
+    ia, ib : int
+    ea, eb : float
+        Half-sides.
+    C, Ca, t : ndarray, shapes (3, 3), (3, 3), (3,)
+        Work arrays.
+
+    Returns
+    -------
+    float
+        The largest separation of the projections over the 15 axes, normalised by the axis
+        length: > 0 means disjoint (and is a lower bound of the distance), <= 0 overlapping.
+    """
     _relative_frame(d, R, ia, ib, C, Ca, t)
     best = -1e300
     for k in range(3):                                       # faces of A
@@ -79,8 +95,23 @@ def _sat_separation(d, R, ia, ib, ea, eb, C, Ca, t):
 
 @numba.njit(cache=True)
 def _sphere_cube_gap(d, R, ib, r, e):
-    """Distance from a sphere (radius r) to a cube (half-side e, axes R[ib]) minus r, where d is the
-    sphere centre minus the cube centre (negative: overlap; inside the cube: -r - depth)."""
+    """Distance from a sphere to a cube minus the sphere's radius.
+
+    Parameters
+    ----------
+    d : ndarray, shape (3,)
+        Sphere centre minus cube centre.
+    R : ndarray, shape (M, 3, 3)
+    ib : int
+        The cube's index (axes R[ib]).
+    r, e : float
+        Sphere radius, cube half-side.
+
+    Returns
+    -------
+    float
+        Negative for an overlap; for a centre inside the cube, -r - depth.
+    """
     dist2 = 0.0
     inside = 1e300
     for m in range(3):
@@ -102,9 +133,12 @@ def _work():
 
 @numba.njit(cache=True)
 def _pair_gap(i, j, q, R, kind, half, circ, L, exact, d, t, C, Ca):
-    """Separation of particles i and j (minimum image): > 0 disjoint, <= 0 overlapping.  Pairs
-    farther apart than the sum of circumradii return the centre-distance bound unless `exact`.
-    d, t, C, Ca are work arrays (from _work)."""
+    """Separation of particles i and j (minimum image): > 0 disjoint, <= 0 overlapping.
+
+    Pairs farther apart than the sum of circumradii return the centre-distance bound unless
+    `exact`.  d, t, C, Ca are work arrays (from :func:`_work`); the other arrays as in the module
+    docstring.
+    """
     dx = q[j, 0] - q[i, 0]
     dy = q[j, 1] - q[i, 1]
     dz = q[j, 2] - q[i, 2]
@@ -134,8 +168,15 @@ def _pair_gap(i, j, q, R, kind, half, circ, L, exact, d, t, C, Ca):
 
 @numba.njit(cache=True)
 def _overlap_pairs_brute(q, R, kind, half, circ, L):
-    """All overlapping pairs (i, j, gap) by an all-pairs loop (the final exact check), and the min
-    gap."""
+    """All overlapping pairs by an all-pairs loop (the final exact check).
+
+    Returns
+    -------
+    pairs : list of tuple
+        (i, j, gap) of each overlapping pair, i < j.
+    min_gap : float
+        Smallest gap over all pairs.
+    """
     n = q.shape[0]
     out = []
     gmin = 1e300
@@ -169,8 +210,11 @@ def _sphere_cube_critical(d, R, ib, r, e):
 
 @numba.njit(cache=True)
 def _cube_cube_critical(d, R, ia, ib, ea, eb, C, Ca, t):
-    """Largest s with cubes at centre offset s d overlapping, orientations fixed: along each of
-    the 15 axes n the projections separate iff s |d.n| > r_n, so it is min_n r_n / |d.n|."""
+    """Largest s with cubes at centre offset s d overlapping, orientations fixed.
+
+    Along each of the 15 axes n the projections separate iff s |d.n| > r_n, so s is
+    min_n r_n / |d.n|.
+    """
     _relative_frame(d, R, ia, ib, C, Ca, t)
     best = 1e300
     for k in range(3):
@@ -198,8 +242,10 @@ def _cube_cube_critical(d, R, ia, ib, ea, eb, C, Ca, t):
 
 @numba.njit(cache=True)
 def _critical_scale(q, R, kind, half, circ, L, s_min):
-    """Largest factor s >= s_min at which rescaling all centres (and L) by s makes some pair
-    overlap (all pairs, orientations fixed); s_min if no pair overlaps down to s_min."""
+    """Largest factor s >= s_min at which rescaling all centres (and L) by s makes a pair overlap.
+
+    All pairs, orientations fixed; s_min if no pair overlaps down to s_min.
+    """
     n = q.shape[0]
     d = np.empty(3)
     t = np.empty(3)
@@ -236,6 +282,7 @@ def _critical_scale(q, R, kind, half, circ, L, s_min):
 
 @numba.njit(cache=True)
 def _cell_index(x, L, nc):
+    """Flat index of the cell of position x (3,), wrapped into the box."""
     idx = 0
     for k in range(3):
         y = x[k] - L * math.floor(x[k] / L)
@@ -248,8 +295,15 @@ def _cell_index(x, L, nc):
 
 @numba.njit(cache=True)
 def _build_cells(q, L, nc, cap):
-    """Fixed-capacity cell lists; returns (members (nc^3, cap), count, cell_of) or count[0] = -1
-    if a cell overflows."""
+    """Fixed-capacity cell lists.
+
+    Returns
+    -------
+    members : ndarray of int64, shape (nc**3, cap)
+    count : ndarray of int64, shape (nc**3,)
+        Particles per cell; count[0] = -1 if a cell overflows.
+    cell_of : ndarray of int64, shape (M,)
+    """
     n = q.shape[0]
     members = np.empty((nc * nc * nc, cap), dtype=np.int64)
     count = np.zeros(nc * nc * nc, dtype=np.int64)
@@ -296,6 +350,7 @@ def _collides(i, q, R, kind, half, circ, L, nc, members, count, d, t, C, Ca):
 
 @numba.njit(cache=True)
 def _any_overlap_cells(q, R, kind, half, circ, L, nc, cap):
+    """Whether any pair overlaps, with cell lists (True also if a cell overflows)."""
     members, count, cell_of = _build_cells(q, L, nc, cap)
     if count[0] < 0:
         return True
@@ -309,9 +364,19 @@ def _any_overlap_cells(q, R, kind, half, circ, L, nc, cap):
 @numba.njit(cache=True)
 def _mc_moves(q, theta, R, disp, kind, half, circ, L, nc, members, count, cell_of,
               pick, u, step, rot_step, tally):
-    """Metropolis trial moves for hard particles; pick (T,) particle indices, u (T, 5) uniforms.
-    tally = [translations tried, accepted, rotations tried, accepted] (updated in place);
-    disp accumulates the unwrapped displacement of each centre."""
+    """Metropolis trial moves of hard particles, in place.
+
+    Parameters
+    ----------
+    pick : ndarray of int64, shape (T,)
+        Particle of each trial move.
+    u : ndarray, shape (T, 5)
+        Uniform random numbers of each move.
+    tally : ndarray of int64, shape (4,)
+        Translations tried, accepted, rotations tried, accepted (updated in place).
+    disp : ndarray, shape (M, 3)
+        Accumulates the unwrapped displacement of each centre.
+    """
     old_q = np.empty(3)
     old_t = np.empty(4)
     old_R = np.empty((3, 3))
@@ -377,8 +442,18 @@ def _mc_moves(q, theta, R, disp, kind, half, circ, L, nc, members, count, cell_o
 
 @numba.njit(cache=True)
 def _first_free(i, cand, q, R, kind, half, circ, L, nc, members, count):
-    """Index k of the first candidate centre cand[k] (K, 3) at which particle i overlaps none of
-    the particles in the cell lists (q[i] is left at it), or -1 (q[i] overwritten)."""
+    """First candidate centre at which particle i overlaps none of the particles in the cell lists.
+
+    Parameters
+    ----------
+    cand : ndarray, shape (K, 3)
+        Candidate centres.
+
+    Returns
+    -------
+    int
+        Index k of that candidate (q[i] is left at it), or -1 (q[i] overwritten).
+    """
     d, t, C, Ca = _work()
     for k in range(cand.shape[0]):
         q[i] = cand[k]

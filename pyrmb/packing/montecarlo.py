@@ -21,10 +21,24 @@ TARGET_ACCEPTANCE = 0.4
 
 
 class HardParticleMC:
-    """Metropolis MC of hard spheres and cubes in a periodic box (state is mutated in place).
+    """Metropolis MC of hard spheres and cubes in a periodic box (the state is mutated in place).
 
-    shapes: list of HardShape; species (M,) indices into shapes; q (M, 3); theta (M, 4); L; rng a
-    numpy Generator.  The configuration given must be free of overlaps.
+    Parameters
+    ----------
+    shapes : sequence of HardShape
+    species : array_like of int, shape (M,)
+        Indices into `shapes`.
+    q : array_like, shape (M, 3)
+        Centres, free of overlaps.
+    theta : array_like, shape (M, 4)
+        Unit quaternions.
+    L : float
+        Box side.
+    rng : numpy.random.Generator
+    step : float
+        Translation step (half-side of the proposal cube).
+    rot_step : float
+        Largest rotation angle of a proposal (rad).
     """
 
     def __init__(self, shapes, species, q, theta, L, rng, step=0.2, rot_step=0.2):
@@ -42,10 +56,24 @@ class HardParticleMC:
 
     @property
     def n(self):
+        """Number of particles M."""
         return len(self.species)
 
     def set_box(self, q, L):
-        """New centres q and box side L (rebuilds the cell list)."""
+        """Set new centres and box side (rebuilds the cell list).
+
+        Parameters
+        ----------
+        q : array_like, shape (M, 3)
+            Centres (wrapped into the box).
+        L : float
+            Box side.
+
+        Raises
+        ------
+        RuntimeError
+            If a cell overflows (the configuration has overlapping particles).
+        """
         self.L = float(L)
         self.q = np.ascontiguousarray(np.mod(q, self.L), dtype=float)
         self.nc, self.cap = cell_grid(self.L, self.circ, self.half, self.n)
@@ -54,8 +82,17 @@ class HardParticleMC:
             raise RuntimeError("cell overflow: the configuration has overlapping particles")
 
     def sweeps(self, n_sweeps):
-        """n_sweeps * M trial moves with the current step sizes; returns the tally of this call
-        [translations tried, accepted, rotations tried, accepted]."""
+        """Run sweeps of M trial moves each with the current step sizes.
+
+        Parameters
+        ----------
+        n_sweeps : int
+
+        Returns
+        -------
+        ndarray of int64, shape (4,)
+            Tally of this call: translations tried, accepted, rotations tried, accepted.
+        """
         before = self.tally.copy()
         chunk = max(1, 20000 // max(self.n, 1))
         done = 0
@@ -71,7 +108,16 @@ class HardParticleMC:
         return self.tally - before
 
     def adapt(self, n_sweeps, block=5, target=TARGET_ACCEPTANCE):
-        """n_sweeps sweeps, rescaling the step sizes every `block` sweeps toward `target`."""
+        """Run sweeps, rescaling the step sizes toward a target acceptance.
+
+        Parameters
+        ----------
+        n_sweeps : int
+        block : int
+            Sweeps between rescalings.
+        target : float
+            Target acceptance ratio.
+        """
         done = 0
         while done < n_sweeps:
             k = min(block, n_sweeps - done)
@@ -84,18 +130,52 @@ class HardParticleMC:
             done += k
 
     def any_overlap(self, q=None, L=None):
-        """Overlap test of the whole configuration via cell lists (q, L default to the state)."""
+        """Overlap test of the whole configuration with cell lists.
+
+        Parameters
+        ----------
+        q : array_like, shape (M, 3), optional
+            Centres (default: the state's).
+        L : float, optional
+            Box side (default: the state's).
+
+        Returns
+        -------
+        bool
+        """
         q = self.q if q is None else np.ascontiguousarray(np.mod(q, L), dtype=float)
         L = self.L if L is None else float(L)
         nc, cap = cell_grid(L, self.circ, self.half, self.n)
         return _any_overlap_cells(q, self.R, self.kind, self.half, self.circ, L, nc, cap)
 
     def compress(self, L_target, max_cycles=20000, margin=0.7, window=500, min_progress=1e-4):
-        """Shrink the box to L_target: each cycle rescales the centres uniformly by the largest
-        factor that keeps the fraction `margin` of the tightest pair's room (the exact critical
-        scale of every pair, `_critical_scale`), then runs one adapting MC sweep.  Returns the
-        number of sweeps used; RuntimeError if L_target is not reached after max_cycles or if L
-        shrank by less than the fraction min_progress over the last `window` cycles (jammed)."""
+        """Shrink the box to a target side.
+
+        Each cycle rescales the centres uniformly by the largest factor that keeps the fraction
+        `margin` of the tightest pair's room (the exact critical scale of every pair), then runs one
+        adapting MC sweep.
+
+        Parameters
+        ----------
+        L_target : float
+            Target box side.
+        max_cycles : int
+            Largest number of cycles.
+        margin : float
+            Fraction of the critical scale used per cycle.
+        window, min_progress : int, float
+            Jammed if L shrank by less than the fraction `min_progress` over the last `window` cycles.
+
+        Returns
+        -------
+        int
+            Sweeps used.
+
+        Raises
+        ------
+        RuntimeError
+            If L_target is not reached after `max_cycles` cycles, or the state jammed.
+        """
         used = 0
         history = []
         for _ in range(max_cycles):
@@ -118,5 +198,6 @@ class HardParticleMC:
 
 
 def _factor(acc, target):
+    """Step rescaling factor from an acceptance ratio, clipped to [0.5, 1.5]."""
     return min(1.5, max(0.5, acc / target)) if acc > 0 else 0.5
 

@@ -32,9 +32,30 @@ def _lattices(n_sites_min):
 
 
 def lattice_state(shapes, species, L, rng):
-    """Lattice sites filled to the count, species shuffled; cubes get random orientations where
-    they fit (tried in site order), else stay aligned.  Returns (q, theta) of the best-fitting
-    lattice and the factor by which L must grow for it to be overlap free (1.0 if it fits)."""
+    """A lattice filled to the count, species shuffled over randomly chosen sites.
+
+    Of sc, bcc and fcc the lattice that needs the least room is used.  Cubes get random
+    orientations where they fit (tried in site order), else stay aligned.
+
+    Parameters
+    ----------
+    shapes : sequence of HardShape
+    species : ndarray of int, shape (M,)
+        Indices into `shapes`.
+    L : float
+        Box side.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    q : ndarray, shape (M, 3)
+        Centres in the grown box.
+    theta : ndarray, shape (M, 4)
+    grow : float
+        Factor by which L must grow for the lattice to be free of overlaps (1.0 if it fits).
+    name : str
+        'sc', 'bcc' or 'fcc'.
+    """
     M = len(species)
     kind, half, circ = particle_arrays(shapes, species)
     best = None
@@ -87,7 +108,20 @@ def _fit_factor(frac, kind, half, circ, L, theta):
 
 
 def insertion_state(shapes, species, L, rng, attempts=20000):
-    """Random sequential insertion (largest circumradius first); None if a particle fails."""
+    """Random sequential insertion, largest circumradius first.
+
+    Parameters
+    ----------
+    shapes, species, L, rng
+        As for :func:`lattice_state`.
+    attempts : int
+        Trial centres per particle (tried in batches of 256).
+
+    Returns
+    -------
+    tuple or None
+        (q (M, 3), theta (M, 4)), or None if a particle could not be placed.
+    """
     M = len(species)
     kind, half, circ = particle_arrays(shapes, species)
     q = np.full((M, 3), np.nan)
