@@ -111,8 +111,8 @@ class _Formatter(logging.Formatter):
         return self.warning_prefix + text if record.levelno == logging.WARNING else text
 
 
-def configure(command="", rank=None):
-    """Set up the ``pyrmb`` logger of this process (again: replaces the earlier set-up).
+def configure(command="", rank=None, replace=True):
+    """Set up the ``pyrmb`` logger of this process.
 
     Parameters
     ----------
@@ -120,6 +120,9 @@ def configure(command="", rank=None):
         The command name shown in warnings (``pyrmb COMMAND: warning: ...``).
     rank : int, optional
         This process's rank in ``MPI.COMM_WORLD``; default :func:`launcher_rank`.
+    replace : bool
+        Replace an earlier set-up (the entry points); False keeps it, for a command that another
+        command runs in its own process (``main`` runs ``analyze`` and ``plot`` on rank 0).
 
     Returns
     -------
@@ -127,9 +130,11 @@ def configure(command="", rank=None):
         The ``pyrmb`` logger.
     """
     logger = logging.getLogger(LOGGER_NAME)
-    for handler in list(logger.handlers):
-        if getattr(handler, "_pyrmb", False):
-            logger.removeHandler(handler)
+    ours = [h for h in logger.handlers if getattr(h, "_pyrmb", False)]
+    if ours and not replace:
+        return logger
+    for handler in ours:
+        logger.removeHandler(handler)
     ranks = _RankFilter(launcher_rank() if rank is None else rank)
     formatter = _Formatter(command)
     for stream, low, high in (("stdout", logging.NOTSET, logging.WARNING),

@@ -4,7 +4,9 @@ import os
 import subprocess
 import sys
 
-from pyrmb.log import ALL_RANKS, configure
+import pytest
+
+from pyrmb.log import ALL_RANKS, LOGGER_NAME, configure
 
 #: A script run under mpirun -n 2: a library module's message, a warning, an all-ranks line.
 SCRIPT = """
@@ -18,6 +20,17 @@ log.info("library message")
 log.warning("careful")
 log.info(f"rank {rank} speaks", extra=ALL_RANKS)
 """
+
+
+@pytest.fixture(autouse=True)
+def _restore_logger():
+    """Each test's set-up of the pyrmb logger is undone after it (tests share the process)."""
+    logger = logging.getLogger(LOGGER_NAME)
+    before = list(logger.handlers), logger.level, logger.propagate
+    yield
+    logger.handlers[:] = before[0]
+    logger.setLevel(before[1])
+    logger.propagate = before[2]
 
 
 def _tagged(cmd, tmp_path):
@@ -91,3 +104,16 @@ def test_launcher_rank_silences_other_ranks(capsys, monkeypatch):
     configure("campaign", rank=0)                             # an explicit rank wins
     log.info("rank 0")
     assert capsys.readouterr().out == "rank 0\n"
+
+
+def test_a_command_run_by_another_keeps_its_set_up(capsys, monkeypatch):
+    """The command main runs analyze and plot in its process: its warnings still name main."""
+    monkeypatch.delenv("OMPI_COMM_WORLD_RANK", raising=False)
+    monkeypatch.delenv("PMI_RANK", raising=False)
+    configure("main", rank=0)
+    configure("analyze", replace=False)
+    logging.getLogger("pyrmb.app").warning("option -x was not used by 'main'")
+    assert capsys.readouterr().err == "pyrmb main: warning: option -x was not used by 'main'\n"
+    configure("analyze")                                      # the entry point's set-up replaces
+    logging.getLogger("pyrmb.app").warning("w")
+    assert capsys.readouterr().err == "pyrmb analyze: warning: w\n"

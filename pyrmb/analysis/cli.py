@@ -222,7 +222,7 @@ def main_analyze(argv=None) -> int:
         The exit status (0, or 2 on a user error).
     """
     prog = "python -m pyrmb analyze"
-    configure("analyze")
+    configure("analyze", replace=False)      # main runs analyze and plot itself
     a = _parser(prog, "analysis").parse_args(argv)
     try:
         results = _run_analysis(a)
@@ -250,7 +250,7 @@ def main_plot(argv=None) -> int:
     """
     from pyrmb.analysis.plots import FIGURES, NotApplicable
     prog = "python -m pyrmb plot"
-    configure("plot")
+    configure("plot", replace=False)
     p = _parser(prog, "figures")
     p.add_argument("--figure", action="append", default=None, metavar="NAME",
                    help=f"figure to draw: {', '.join(FIGURES)}, snapshot or all (default all = all "

@@ -59,7 +59,7 @@ def main(argv) -> int:
     int
         The exit status (0 all runs done, 1 runs failed, 2 bad input, 4 stopped by a signal).
     """
-    configure("campaign")
+    configure("campaign", replace=False)     # python -m pyrmb configured it
     if any(a in ("-help", "-h", "--help") for a in argv):
         _log.info(_usage())
         return 0
