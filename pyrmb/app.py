@@ -144,7 +144,7 @@ class App:
         self.started = time.time()
         self._warned = set()
 
-    def say(self, *args, sep=" "):
+    def say(self, *args, sep=" ", flush=True):
         """One message on rank 0 (stdout), through the ``pyrmb`` logger.
 
         Parameters
@@ -153,6 +153,8 @@ class App:
             Joined with `sep` as ``print`` joins them.
         sep : str
             Separator of the arguments.
+        flush : bool
+            Accepted as ``print`` accepts it; every record is flushed anyway.
         """
         _log.info(sep.join(str(a) for a in args))
 
