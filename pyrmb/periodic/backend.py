@@ -14,11 +14,15 @@ Layouts (``grid=``):
   and every rank transforms the whole grid (the test oracle).
 
 Real space: in the distributed layout each rank sums the pairs of the blobs of its slab, with
-copies (halos) of the blobs within r_c of the slab from the other ranks (``decomposition.Halo``),
-positions once per configuration and forces at every product; the velocities go back to the
-owners with the wave part.  When a halo would cover the whole box (few planes per rank, or the
-direct all-images sum of small boxes) and in the replicated layout, every rank gathers all
-positions and forces (Allgatherv) instead.
+copies (halos) of the blobs within r_c + skin of the slab from the other ranks
+(``decomposition.Halo``), positions once per configuration and forces at every product; the
+velocities go back to the owners.  When a halo would cover the whole box (few planes per rank, or
+the direct all-images sum of small boxes) and in the replicated layout, every rank sums its own
+blobs and gathers all positions and forces (Allgatherv) instead.  The candidate pair list (within
+r_c + skin) and this real-space layout are kept from one configuration to the next until some
+blob has moved by half the skin (Verlet list, docs/numerics.md#real-space-pair-lists); every
+configuration selects the pairs within r_c again, so a kept list gives exactly the pairs and sums
+of a fresh build.
 """
 import time
 
@@ -29,10 +33,11 @@ from pyrmb.errors import UserError
 from pyrmb.periodic import gridding
 from pyrmb.periodic.decomposition import GhostExchange, Halo, Migration, halo_rows
 from pyrmb.periodic.parameters import choose_parameters
-from pyrmb.periodic.realspace import NeighbourList, RealSpaceTable
+from pyrmb.periodic.realspace import SKIN_OVER_RC, NeighbourList, RealSpaceTable
 from pyrmb.periodic.wavespace import WaveSpace
 
 __all__ = ["PeriodicRPY"]
+
 
 _PHASES = ("real", "spread", "fft", "scale", "interp", "comm")
 
@@ -75,10 +80,13 @@ class PeriodicRPY:
     grid : "distributed" or "replicated".
     n_blobs : total blob count, if known (parameters are otherwise chosen at the first update).
     threads : FFTW threads (default 1: two FFTW threads were slower on the 2-core machine).
+    params : EwaldParameters to use as they are (None: chosen from tol).
+    skin_over_rc : Verlet skin of the real-space pair list over r_c (None: SKIN_OVER_RC; 0 builds
+        the list at every configuration).
     """
 
     def __init__(self, comm, L, radii, eta=1.0, tol=1e-6, xi=None, grid="distributed",
-                 n_blobs=None, threads=None, params=None):
+                 n_blobs=None, threads=None, params=None, skin_over_rc=None):
         if grid not in ("distributed", "replicated"):
             raise UserError(f"unknown Ewald grid layout {grid!r}: distributed or replicated")
         if not (0.0 < tol <= 0.1):
@@ -90,6 +98,8 @@ class PeriodicRPY:
         self.params = None
         self.events = _Events()
         self._ready = False
+        self.skin_over_rc = SKIN_OVER_RC if skin_over_rc is None else float(skin_over_rc)
+        self.list_builds = self.list_refreshes = 0
         self._fixed = params
         if params is not None:
             self._build(params)
@@ -114,7 +124,10 @@ class PeriodicRPY:
         rep = self.layout == "replicated"
         self.params = p
         table = RealSpaceTable(self.radii, p.xi, p.r_c * 1.001 + 1e-12, self.eta)
-        self.nlist = NeighbourList(table, self.L, p.r_c, self.eta)
+        self.nlist = NeighbourList(table, self.L, p.r_c, self.eta,
+                                   skin=self.skin_over_rc * p.r_c)
+        self._list_at = None                     # (positions, counts) of the last list build
+        self.halo = self.rmig = None
         if getattr(self, "wave", None) is not None:
             self.wave.destroy()
         wcomm = MPI.COMM_SELF if rep else self.comm
@@ -192,31 +205,80 @@ class PeriodicRPY:
             self.order, self.bstart = gridding.colour_blocks(
                 loc, self.wave.nx, p.P, gridding.node_key(self.idx, p.P))
             ev.end("spread")
-        # real space: halos of the slab (distributed) or all blobs (replicated, small boxes)
-        self.halo = None
-        send = None
-        if self.layout == "distributed" and self.nlist.nc >= 3:
-            send = halo_rows(xt, self.slabs, p.h, p.r_c, L, self.comm.rank)
-        use_halo = self.comm.allreduce(send is not None, op=MPI.LAND) if \
-            self.layout == "distributed" else False
-        ev.begin("comm")
-        if use_halo:
-            self.halo = Halo(self.comm, send)
-            xs = np.concatenate([xt, self.halo.forward(xt)])
-            ss = np.concatenate([st, self.halo.forward(st)])
-            gt = np.arange(xt.shape[0], dtype=np.int64)
-        else:
-            self.counts_t = self.comm.allgather(xt.shape[0])
-            xs = self._allgather(xt, self.counts_t)
-            ss = self._allgather(st, self.counts_t)
-            off = int(sum(self.counts_t[:self.comm.rank]))
-            gt = off + np.arange(xt.shape[0], dtype=np.int64)
-        ev.end("comm")
-        ev.begin("real")
-        self.nlist.build(xt, gt, st, xs, ss)
-        ev.end("real")
+        self._real_space(xw, sp, xt, st)
         self._pairs_total = int(self.comm.allreduce(self.nlist.n_pairs))
         self._ready = True
+
+    def _real_space(self, xw, sp, xt, st):
+        """Real-space pair list of the new configuration: a fresh build, or a refresh of the
+        candidate list when no blob has moved by skin/2 since its build (same blobs on the same
+        ranks: the real-space layout is the one of the build, docs/numerics.md#real-space-pair-lists).
+
+        In the distributed layout each rank sums the pairs of the blobs of its slab (at the
+        build), with halos of the blobs within r_c + skin of the slab; when a halo would cover
+        the whole box, and in the replicated layout, each rank sums its own blobs with all blobs
+        gathered.
+
+        Parameters
+        ----------
+        xw : (n_local, 3) float array, own blob positions wrapped into [0, L).
+        sp : (n_local,) int array, their radius species.
+        xt, st : positions (n_t, 3) and species (n_t,) of the blobs migrated to this rank's slab
+            (distributed layout; the replicated layout passes xw, sp).
+        """
+        ev, L, nl, p = self.events, self.L, self.nlist, self.params
+        ref = self._list_at
+        reuse = False
+        if ref is not None and ref[1] == self.counts:
+            d = xw - ref[0]
+            d -= L * np.rint(d / L)                   # displacement at its minimum image
+            moved = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d), initial=0.0)))
+            reuse = 2.0 * self.comm.allreduce(moved, op=MPI.MAX) < nl.skin
+        ev.begin("comm")
+        if reuse and self.halo is not None:
+            xr = self.rmig.forward(xw) if self.rmig is not None else xw
+            xs = np.concatenate([xr, self.halo.forward(xr)])
+        elif reuse:
+            xr = xw
+            xs = self._allgather(xw, self.counts)
+        else:
+            gid = int(sum(self.counts[:self.comm.rank])) + np.arange(xw.shape[0], dtype=np.int64)
+            self.halo = self.rmig = None
+            send = None
+            reusable = nl.skin > 0.0
+            if self.layout == "distributed" and nl.nc >= 3:
+                send = halo_rows(xt, self.slabs, p.h, nl.r_list, L, self.comm.rank)
+                if send is None:                      # the skin's halo would cover the box
+                    send = halo_rows(xt, self.slabs, p.h, p.r_c, L, self.comm.rank)
+                    reusable = False
+            use_halo = self.comm.allreduce(send is not None, op=MPI.LAND) \
+                if self.layout == "distributed" else False
+            reusable = self.comm.allreduce(reusable, op=MPI.LAND)
+            if use_halo:
+                self.halo = Halo(self.comm, send)
+                self.rmig = self.mig
+                gr = self.mig.forward(gid)
+                xr, sr = xt, st
+                xs = np.concatenate([xt, self.halo.forward(xt)])
+                ss = np.concatenate([st, self.halo.forward(st)])
+                skey = np.concatenate([gr, self.halo.forward(gr)])
+                gt = np.arange(xt.shape[0], dtype=np.int64)
+            else:
+                xr, sr = xw, sp
+                xs = self._allgather(xw, self.counts)
+                ss = self._allgather(sp, self.counts)
+                skey = None                           # the sources are in global order
+                gt = gid
+        ev.end("comm")
+        ev.begin("real")
+        if reuse:
+            nl.refresh(xr, xs)
+            self.list_refreshes += 1
+        else:
+            nl.build(xr, gt, sr, xs, ss, skey)
+            self._list_at = (xw.copy(), list(self.counts)) if reusable else None
+            self.list_builds += 1
+        ev.end("real")
 
     def apply(self, f):
         """u = M f for the blobs of this rank: f (n_local, 3) -> u (n_local, 3)."""
@@ -228,12 +290,14 @@ class PeriodicRPY:
         ev.begin("comm")
         fm = f if rep else self.mig.forward(f)
         if self.halo is not None:
-            fs = np.concatenate([fm, self.halo.forward(fm)])
+            fr = fm if self.rmig is self.mig else self.rmig.forward(f)
+            fs = np.concatenate([fr, self.halo.forward(fr)])
         else:
-            fs = self._allgather(fm, self.counts_t)
+            fr = f
+            fs = self._allgather(f, self.counts)
         ev.end("comm")
         ev.begin("real")
-        u = self.nlist.apply(fm, fs)
+        u = self.nlist.apply(fr, fs)
         ev.end("real")
         ev.begin("spread")
         grid = self.grid
@@ -263,12 +327,22 @@ class PeriodicRPY:
             self.ghosts.fill(grid)
             ev.end("comm")
         ev.begin("interp")
-        u += gridding.interpolate(self.order, self.w, self.idx, self.wsp, grid, p.h)
+        uw = gridding.interpolate(self.order, self.w, self.idx, self.wsp, grid, p.h)
         ev.end("interp")
-        if not rep:
+        if rep:
+            u += uw
+        elif self.halo is not None and self.rmig is self.mig:
+            u += uw                                   # real and wave parts on the same blobs
             ev.begin("comm")
             u = self.mig.backward(u)
             ev.end("comm")
+        else:
+            ev.begin("comm")
+            if self.halo is not None:
+                u = self.rmig.backward(u)
+            uw = self.mig.backward(uw)
+            ev.end("comm")
+            u += uw
         ev.n_apply += 1
         return u
 

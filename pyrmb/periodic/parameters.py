@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from scipy.special import erfcinv
 
 from pyrmb.errors import UserError
-from pyrmb.periodic.realspace import cutoff_radius
+from pyrmb.periodic.realspace import SKIN_OVER_RC, SLOT_BYTES, cutoff_radius
 
 __all__ = ["EwaldParameters", "choose_parameters", "next_smooth", "check_box"]
 
@@ -193,7 +193,9 @@ def choose_parameters(L, radii, tol, n_blobs, eta=1.0, xi=None, nranks=1, replic
                 best = q
         p = best
     limit = _memory_limit() if memory_limit is None else memory_limit
-    need = grid_bytes(p.M, ns, p.P, nranks, replicated) + p.n_pairs / nranks * 23.0
+    # real-space candidate slots: (1 + skin/r_c)^3 per pair (docs/numerics.md#real-space-pair-lists)
+    need = grid_bytes(p.M, ns, p.P, nranks, replicated) \
+        + p.n_pairs / nranks * SLOT_BYTES * (1.0 + SKIN_OVER_RC) ** 3
     if need > limit:
         raise UserError(f"the Ewald grid {p.M}^3 and {p.n_pairs:.3g} real-space pairs need "
                         f"{need / 1e9:.3g} GB per rank (limit {limit / 1e9:.3g} GB): loosen "

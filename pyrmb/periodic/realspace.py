@@ -38,6 +38,13 @@ import math
 import numpy as np
 from numba import njit, prange
 
+#: Verlet skin of the real-space candidate list, as a fraction of r_c
+#: (docs/numerics.md#real-space-pair-lists): the list holds the pairs within (1 + SKIN_OVER_RC) r_c
+#: and is rebuilt only when some blob has moved by half the skin since the last build.
+SKIN_OVER_RC = 0.15
+#: Bytes per candidate slot: source index and shift, and the pair's index, shift, F, (G - F)/r^2.
+SLOT_BYTES = 4 + 3 + 4 + 3 + 16
+
 __all__ = ["rpy_FG", "screened_FG", "RealSpaceTable", "real_kernel_FG", "cutoff_radius",
            "NeighbourList"]
 
@@ -193,14 +200,14 @@ def _cell_gap(x, k, w, slack):
 
 
 @njit(parallel=True, cache=True)
-def _build(xt, gt, st, xs, ss, L, rc, nc, span, cstart, corder, radii, Ftab, Gtab, inv_dr, eta,
-           start, nbr, shift, cF, cD, fill):
-    """Count (fill=False) or fill (fill=True) the neighbour list of the targets xt.
+def _build(xt, gt, xs, L, rc, nc, span, cstart, corder, start, nbr, shift, fill):
+    """Count (fill=False) or fill (fill=True) the candidate list of the targets xt (pairs < rc).
 
     Cells of side L/nc >= rc/span; the (2 span + 1)^3 cells around a target's cell are searched
-    (nc >= 2 span + 1, so they are distinct), except those whose box is r_c or more from the
-    target (a pair within r_c lies in the cell copy at its minimum image, which is kept, so the
+    (nc >= 2 span + 1, so they are distinct), except those whose box is rc or more from the
+    target (a pair within rc lies in the cell copy at its minimum image, which is kept, so the
     list and its order are those of the full search); nc = 1 means all pairs and images.
+    Here rc is the list radius r_c + skin; ``_activate`` keeps the pairs within r_c.
     """
     nt = xt.shape[0]
     rc2 = rc * rc
@@ -223,44 +230,20 @@ def _build(xt, gt, st, xs, ss, L, rc, nc, span, cstart, corder, radii, Ftab, Gta
                     for dz in range(-span, span + 1):
                         gz = _cell_gap(z0, cz + dz, w, slack)
                         if gx * gx + gy * gy + gz * gz >= rc2:
-                            continue               # the whole cell is beyond r_c
+                            continue               # the whole cell is beyond rc
                         c = (((cx + dx) % nc) * nc + (cy + dy) % nc) * nc + (cz + dz) % nc
                         for e in range(cstart[c], cstart[c + 1]):
                             j = corder[e]
                             if j == gt[t]:
                                 continue
-                            rx = x0 - xs[j, 0]
-                            ry = y0 - xs[j, 1]
-                            rz = z0 - xs[j, 2]
-                            sx = 0
-                            sy = 0
-                            sz = 0
-                            if rx > hL:
-                                sx = -1
-                            elif rx < -hL:
-                                sx = 1
-                            if ry > hL:
-                                sy = -1
-                            elif ry < -hL:
-                                sy = 1
-                            if rz > hL:
-                                sz = -1
-                            elif rz < -hL:
-                                sz = 1
-                            rx += sx * L
-                            ry += sy * L
-                            rz += sz * L
-                            r2 = rx * rx + ry * ry + rz * rz
+                            sx, sy, sz, r2 = _min_image(x0, y0, z0, xs[j, 0], xs[j, 1],
+                                                        xs[j, 2], L, hL)
                             if r2 < rc2:
                                 if fill:
                                     nbr[pos + n] = j
                                     shift[pos + n, 0] = sx
                                     shift[pos + n, 1] = sy
                                     shift[pos + n, 2] = sz
-                                    F, D = _pair_coef(math.sqrt(r2), st[t], ss[j], radii, Ftab,
-                                                      Gtab, inv_dr, eta)
-                                    cF[pos + n] = F
-                                    cD[pos + n] = D / r2 if r2 > 0.0 else 0.0
                                 n += 1
         else:
             for j in range(xs.shape[0]):
@@ -279,24 +262,108 @@ def _build(xt, gt, st, xs, ss, L, rc, nc, span, cstart, corder, radii, Ftab, Gta
                                     shift[pos + n, 0] = sx
                                     shift[pos + n, 1] = sy
                                     shift[pos + n, 2] = sz
-                                    F, D = _pair_coef(math.sqrt(r2), st[t], ss[j], radii, Ftab,
-                                                      Gtab, inv_dr, eta)
-                                    cF[pos + n] = F
-                                    cD[pos + n] = D / r2 if r2 > 0.0 else 0.0
                                 n += 1
         if not fill:
             start[t + 1] = n
 
 
+@njit(cache=True, inline="always")
+def _min_image(x0, y0, z0, x1, y1, z1, L, hL):
+    """Image shift (sx, sy, sz) and squared distance of x0 - x1 at its minimum image (positions
+    in [0, L))."""
+    rx = x0 - x1
+    ry = y0 - y1
+    rz = z0 - z1
+    sx = 0
+    sy = 0
+    sz = 0
+    if rx > hL:
+        sx = -1
+    elif rx < -hL:
+        sx = 1
+    if ry > hL:
+        sy = -1
+    elif ry < -hL:
+        sy = 1
+    if rz > hL:
+        sz = -1
+    elif rz < -hL:
+        sz = 1
+    rx += sx * L
+    ry += sy * L
+    rz += sz * L
+    return sx, sy, sz, rx * rx + ry * ry + rz * rz
+
+
 @njit(parallel=True, cache=True)
-def _apply(xt, st, selfv, src, L, start, nbr, shift, cF, cD, ft, u):
-    """src (n_s, 6): source positions and forces side by side (one cache line per source)."""
+def _canonical_order(start, nbr, shift, skey):
+    """Sort every target's candidates by the caller's source index skey[nbr] (then by shift):
+    the summation order of a target no longer depends on the cell order of the build."""
+    for t in prange(start.size - 1):
+        a, b = start[t], start[t + 1]
+        if b - a < 2:
+            continue
+        key = np.empty(b - a, dtype=np.int64)
+        for e in range(a, b):
+            key[e - a] = (skey[nbr[e]] * 3 + shift[e, 0] + 1) * 9 \
+                + (shift[e, 1] + 1) * 3 + shift[e, 2] + 1
+        o = np.argsort(key, kind="mergesort")
+        nb = nbr[a:b].copy()
+        sh = shift[a:b].copy()
+        for e in range(b - a):
+            nbr[a + e] = nb[o[e]]
+            shift[a + e, 0] = sh[o[e], 0]
+            shift[a + e, 1] = sh[o[e], 1]
+            shift[a + e, 2] = sh[o[e], 2]
+
+
+@njit(parallel=True, cache=True)
+def _activate(xt, st, xs, ss, L, rc, reshift, cstart, cnbr, cshift, radii, Ftab, Gtab, inv_dr,
+              eta, pend, nbr, shift, cF, cD):
+    """The pairs within r_c among the candidates of every target t, written in candidate order
+    into its segment [cstart[t], pend[t]) of nbr, shift, cF (F) and cD ((G - F)/r^2).
+
+    reshift: recompute each candidate's image shift at the current (wrapped) positions, by the
+    same minimum-image rule and arithmetic as ``_build`` (lists with r_c + skin < L/2), so that a
+    reused list gives exactly the pairs, vectors and coefficients of a fresh build.
+    """
+    rc2 = rc * rc
+    hL = 0.5 * L
+    for t in prange(xt.shape[0]):
+        pos = cstart[t]
+        x0, y0, z0 = xt[t, 0], xt[t, 1], xt[t, 2]
+        for e in range(cstart[t], cstart[t + 1]):
+            j = cnbr[e]
+            if reshift:
+                sx, sy, sz, r2 = _min_image(x0, y0, z0, xs[j, 0], xs[j, 1], xs[j, 2], L, hL)
+            else:
+                sx, sy, sz = cshift[e, 0], cshift[e, 1], cshift[e, 2]
+                rx = x0 - xs[j, 0] + sx * L
+                ry = y0 - xs[j, 1] + sy * L
+                rz = z0 - xs[j, 2] + sz * L
+                r2 = rx * rx + ry * ry + rz * rz
+            if r2 < rc2:
+                nbr[pos] = j
+                shift[pos, 0] = sx
+                shift[pos, 1] = sy
+                shift[pos, 2] = sz
+                F, D = _pair_coef(math.sqrt(r2), st[t], ss[j], radii, Ftab, Gtab, inv_dr, eta)
+                cF[pos] = F
+                cD[pos] = D / r2 if r2 > 0.0 else 0.0
+                pos += 1
+        pend[t] = pos
+
+
+@njit(parallel=True, cache=True)
+def _apply(xt, st, selfv, src, L, start, pend, nbr, shift, cF, cD, ft, u):
+    """Target t's pairs are entries [start[t], pend[t]); src (n_s, 6): source positions and
+    forces side by side (one cache line per source)."""
     for t in prange(xt.shape[0]):   # targets in cell order: neighbours stay in cache
         s = selfv[st[t]]
         ux = s * ft[t, 0]
         uy = s * ft[t, 1]
         uz = s * ft[t, 2]
-        for e in range(start[t], start[t + 1]):
+        for e in range(start[t], pend[t]):
             j = nbr[e]
             rx = xt[t, 0] - src[j, 0] + shift[e, 0] * L
             ry = xt[t, 1] - src[j, 1] + shift[e, 1] * L
@@ -315,27 +382,57 @@ def _apply(xt, st, selfv, src, L, start, nbr, shift, cF, cD, ft, u):
 class NeighbourList:
     """Pairs within r_c between target blobs (the ones this rank owns) and all source blobs.
 
-    ``build(xt, gt, st, xs, ss)``: targets xt (n_t, 3) with their indices gt into the sources and
-    species st; sources xs (n_s, 3) with species ss; positions wrapped into [0, L).
-    ``apply(fs)``: velocities (n_t, 3) of the targets from the source forces fs (n_s, 3),
+    A candidate list of the pairs within r_c + skin is built by ``build(xt, gt, st, xs, ss)``:
+    targets xt (n_t, 3) with their indices gt into the sources and species st; sources xs
+    (n_s, 3) with species ss; positions wrapped into [0, L).  Every target's candidates are
+    sorted by source index, so sums do not depend on when the list was built.  ``refresh(xt,
+    xs)`` keeps the candidates for new positions of the same blobs (valid while no blob has moved
+    by skin/2 or more since the build, which the caller checks): both select the pairs within
+    r_c and store their two coefficients F and (G - F)/r^2, so a refresh gives exactly the pairs,
+    order and coefficients of a fresh build (docs/numerics.md#real-space-pair-lists).
+    ``apply(ft, fs)``: velocities (n_t, 3) of the targets from the source forces fs (n_s, 3),
     self term included.
+
+    Parameters
+    ----------
+    table : RealSpaceTable, tabulated on [0, >= r_c].
+    L : float, box side.  rc : float, cut-off r_c.  eta : float, viscosity.
+    skin : float, list radius minus r_c (>= 0); used only with cell lists (r_c + skin <= L/3,
+        else 0: the small-box all-images lists are rebuilt at every configuration).
     """
 
-    def __init__(self, table, L, rc, eta=1.0):
+    def __init__(self, table, L, rc, eta=1.0, skin=0.0):
         self.table, self.L, self.rc, self.eta = table, float(L), float(rc), float(eta)
-        # cells of side >= rc/2 searched +-2 (fewer candidates than rc cells searched +-1)
-        if rc > 0 and int(2 * L // rc) >= 5:
-            self.nc, self.span = int(2 * L // rc), 2
-        elif rc > 0 and int(L // rc) >= 3:
-            self.nc, self.span = int(L // rc), 1
-        else:
-            self.nc, self.span = 1, 1
+        self.skin = max(float(skin), 0.0)
+        self.nc, self.span, self.r_list = self._cells(self.L, self.rc + self.skin)
+        if self.nc < 3:
+            self.skin = 0.0
+            self.nc, self.span, self.r_list = self._cells(self.L, self.rc)
         self.n_pairs = 0
+        self.n_candidates = 0
 
-    def build(self, xt, gt, st, xs, ss):
-        tb, nc, L = self.table, self.nc, self.L
-        ss = ss.astype(np.int64)
+    @staticmethod
+    def _cells(L, rl):
+        """(nc, span, rl): cells of side >= rl/2 searched +-2 (fewer candidates than rl cells
+        searched +-1), else rl cells, else all pairs and images (nc = 1)."""
+        if rl > 0 and int(2 * L // rl) >= 5:
+            return int(2 * L // rl), 2, rl
+        if rl > 0 and int(L // rl) >= 3:
+            return int(L // rl), 1, rl
+        return 1, 1, rl
+
+    def build(self, xt, gt, st, xs, ss, skey=None):
+        """Fresh candidate list for targets xt (n_t, 3) [indices gt into the sources, species
+        st] and sources xs (n_s, 3) [species ss], positions in [0, L); then the pairs.
+
+        skey : (n_s,) int array, the order of every target's pairs (the global blob index, so
+            that sums agree bitwise across builds and rank counts); None: the source index.
+        """
+        nc, L = self.nc, self.L
+        ss = np.asarray(ss).astype(np.int64)
         self.torder = None
+        self.sorder = None
+        gt = np.asarray(gt, dtype=np.int64)
         if nc >= 3:
             cell = np.minimum((xs / L * nc).astype(np.int64), nc - 1)
             cid = (cell[:, 0] * nc + cell[:, 1]) * nc + cell[:, 2]
@@ -349,45 +446,83 @@ class NeighbourList:
             # sources stored in cell order as well
             inv = np.empty_like(corder)
             inv[corder] = np.arange(corder.size)
-            gt = inv[np.asarray(gt, dtype=np.int64)]
+            gt = inv[gt]
             xs, ss = np.ascontiguousarray(xs[corder]), ss[corder]
             self.sorder = corder
             corder = np.arange(corder.size, dtype=np.int64)
         else:
-            self.sorder = None
             corder = np.arange(xs.shape[0], dtype=np.int64)
             cstart = np.array([0, xs.shape[0]], dtype=np.int64)
-        self.xt, self.st = np.ascontiguousarray(xt), st.astype(np.int64)
-        self.src = np.empty((xs.shape[0], 6))
-        self.src[:, :3] = xs
-        xt = self.xt
+        self.st, self.ss = np.asarray(st).astype(np.int64), ss
+        xt = np.ascontiguousarray(xt)
         nt = xt.shape[0]
         start = np.zeros(nt + 1, dtype=np.int64)
-        dummy_i = np.zeros(1, dtype=np.int32)
-        dummy_s = np.zeros((1, 3), dtype=np.int8)
-        dummy_f = np.zeros(1)
-        args = (xt, gt.astype(np.int64), self.st, xs, ss, L, self.rc, nc, self.span, cstart, corder,
-                tb.radii, tb.F, tb.G, tb.inv_dr, self.eta)
-        _build(*args, start, dummy_i, dummy_s, dummy_f, dummy_f, False)
+        args = (xt, gt, xs, L, self.r_list, nc, self.span, cstart, corder)
+        _build(*args, start, np.zeros(1, dtype=np.int32), np.zeros((1, 3), dtype=np.int8), False)
         np.cumsum(start, out=start)
-        npairs = int(start[-1])
-        self.start = start
-        self.nbr = np.empty(npairs, dtype=np.int32)
-        self.shift = np.empty((npairs, 3), dtype=np.int8)
-        self.cF = np.empty(npairs)
-        self.cD = np.empty(npairs)
-        _build(*args, start, self.nbr, self.shift, self.cF, self.cD, True)
-        self.n_pairs = npairs
+        self.cstart = start
+        self.cnbr = np.empty(int(start[-1]), dtype=np.int32)
+        self.cshift = np.empty((int(start[-1]), 3), dtype=np.int8)
+        _build(*args, start, self.cnbr, self.cshift, True)
+        key = np.arange(xs.shape[0], dtype=np.int64) if skey is None else \
+            np.asarray(skey, dtype=np.int64)
+        _canonical_order(start, self.cnbr, self.cshift,
+                         key[self.sorder] if self.sorder is not None else key)
+        self.n_candidates = int(start[-1])
+        self.src = np.empty((xs.shape[0], 6))
+        self._select(xt, xs)
+
+    def refresh(self, xt, xs):
+        """New positions (caller's order, wrapped into [0, L)) of the blobs of the last build;
+        the caller guarantees that none has moved by skin/2 or more since that build."""
+        if self.torder is not None:
+            xt, xs = xt[self.torder], xs[self.sorder]
+        self._select(np.ascontiguousarray(xt), np.ascontiguousarray(xs))
+
+    def _select(self, xt, xs):
+        """The pairs within r_c among the candidates and their coefficients, at xt, xs (stored
+        order), into the targets' candidate segments."""
+        tb = self.table
+        self.xt = xt
+        self.src[:, :3] = xs
+        ncand = self.n_candidates
+        buf = getattr(self, "_buf", None)
+        if buf is None or buf[0].size < ncand:
+            buf = self._buf = (np.empty(ncand, dtype=np.int32), np.empty((ncand, 3), dtype=np.int8),
+                               np.empty(ncand), np.empty(ncand))
+        self._pend = np.empty(xt.shape[0], dtype=np.int64)
+        _activate(xt, self.st, xs, self.ss, self.L, self.rc, self.nc >= 3, self.cstart,
+                  self.cnbr, self.cshift, tb.radii, tb.F, tb.G, tb.inv_dr, self.eta, self._pend,
+                  *buf)
+        self.n_pairs = int(np.sum(self._pend - self.cstart[:-1]))
+
+    def _compact(self):
+        """(start, nbr, shift, cF, cD): the pairs of all targets, contiguous, target by target."""
+        n = self._pend - self.cstart[:-1]
+        start = np.zeros(n.size + 1, dtype=np.int64)
+        np.cumsum(n, out=start[1:])
+        keep = np.repeat(self.cstart[:-1] - start[:-1], n) + np.arange(int(start[-1]))
+        return (start,) + tuple(b[keep] for b in self._buf)
+
+    start = property(lambda self: self._compact()[0],
+                     doc="Offsets (n_t + 1,) of the targets' pairs in nbr, shift, cF, cD.")
+    nbr = property(lambda self: self._compact()[1],
+                   doc="Source index (stored order) of every pair within r_c, target by target.")
+    shift = property(lambda self: self._compact()[2],
+                     doc="Image shift (n_pairs, 3): r_t - r_j + shift L is the pair vector.")
+    cF = property(lambda self: self._compact()[3], doc="F(r) of every pair.")
+    cD = property(lambda self: self._compact()[4], doc="(G(r) - F(r))/r^2 of every pair.")
 
     def apply(self, ft, fs):
-        """ft: forces of the targets (for the self term), fs: forces of all sources."""
+        """ft: forces (n_t, 3) of the targets (for the self term), fs: forces (n_s, 3) of all
+        sources, caller's order; returns the velocities (n_t, 3) of the targets."""
         u = np.empty_like(ft)
         if self.torder is not None:
             ft = ft[self.torder]
             fs = fs[self.sorder]
         self.src[:, 3:] = fs
-        _apply(self.xt, self.st, self.table.self_value, self.src, self.L, self.start,
-               self.nbr, self.shift, self.cF, self.cD, ft, u)
+        _apply(self.xt, self.st, self.table.self_value, self.src, self.L, self.cstart,
+               self._pend, *self._buf, ft, u)
         if self.torder is not None:
             out = np.empty_like(u)
             out[self.torder] = u
@@ -396,4 +531,6 @@ class NeighbourList:
 
     @property
     def nbytes(self):
-        return self.n_pairs * (4 + 3 + 16)
+        """Bytes of the lists: candidates (index, shift) and pairs (index, shift, F, D) stored
+        in the candidates' slots."""
+        return self.n_candidates * SLOT_BYTES

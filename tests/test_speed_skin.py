@@ -1,0 +1,88 @@
+"""Verlet skin of the real-space pair list (docs/numerics.md#real-space-pair-lists): a list kept
+for moved blobs gives exactly (bitwise) the products of a fresh build, and those equal the
+kernel summed pair by pair over the brute-force pair set."""
+import numpy as np
+from mpi4py import MPI
+
+from pyrmb.periodic import PeriodicRPY
+from pyrmb.periodic.realspace import NeighbourList, RealSpaceTable, _pair_coef
+
+L, RC, XI = 6.0, 1.1, 2.0
+RADII = [0.2, 0.3]
+
+
+def cloud(n=500, seed=4):
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(0.0, L, (n, 3))
+    x[:20, 0] = L - 1e-3                 # next to a face: these cross it and wrap when moved
+    s = rng.integers(0, 2, n)
+    return x, s, rng
+
+
+def moved(x, rng, step):
+    """x moved by less than `step` per blob, wrapped into [0, L)."""
+    d = rng.standard_normal(x.shape)
+    d *= step / np.linalg.norm(d, axis=1, keepdims=True) * rng.uniform(0.0, 1.0, (len(x), 1))
+    d[:20, 0] = np.abs(d[:20, 0])        # the blobs at the face leave the box
+    y = x + d
+    return y - L * np.floor(y / L)
+
+
+def brute_velocity(x, s, f, tb):
+    """u_t = mu_self f_t + sum over pairs within r_c of F f_j + (G - F)/r^2 (r.f_j) r, with the
+    coefficients evaluated pair by pair (no list)."""
+    d = x[:, None, :] - x[None, :, :]
+    d -= L * np.rint(d / L)
+    r2 = np.einsum("tjd,tjd->tj", d, d)
+    np.fill_diagonal(r2, np.inf)
+    u = tb.self_value[s][:, None] * f
+    for t, j in zip(*np.nonzero(r2 < RC * RC)):
+        F, D = _pair_coef(np.sqrt(r2[t, j]), s[t], s[j], tb.radii, tb.F, tb.G, tb.inv_dr, 1.0)
+        u[t] += F * f[j] + D / r2[t, j] * (d[t, j] @ f[j]) * d[t, j]
+    return u
+
+
+def test_refreshed_list_equals_fresh_build_and_the_pairwise_kernel():
+    x0, s, rng = cloud()
+    tb = RealSpaceTable(RADII, XI, RC * 1.001)
+    kept = NeighbourList(tb, L, RC, skin=0.3)
+    assert kept.skin == 0.3 and kept.nc >= 3
+    gid = np.arange(len(x0))
+    kept.build(x0, gid, s, x0, s)
+    f = rng.standard_normal(x0.shape)
+    for _ in range(3):
+        x1 = moved(x0, rng, 0.149)       # every blob by less than skin/2
+        kept.refresh(x1, x1)
+        fresh = NeighbourList(tb, L, RC, skin=0.3)
+        fresh.build(x1, gid, s, x1, s)
+        assert kept.n_pairs == fresh.n_pairs
+        u = kept.apply(f, f)
+        assert np.array_equal(u, fresh.apply(f, f))
+        ref = brute_velocity(x1, s, f, tb)
+        assert np.abs(u - ref).max() <= 1e-13 * np.abs(ref).max()
+
+
+def test_backend_keeps_the_list_within_half_the_skin_and_rebuilds_beyond():
+    x0, s, rng = cloud(800, 5)
+    a = np.array(RADII)[s]
+    kept = PeriodicRPY(MPI.COMM_SELF, L, RADII, tol=1e-5, xi=1.5 * XI)
+    kept.update(x0, a)
+    half = 0.5 * kept.nlist.skin
+    assert half > 0.0 and kept.nlist.nc >= 3
+    f = rng.standard_normal(x0.shape)
+    for step, refreshes in ((0.9 * half, 1), (0.9 * half, 1), (1.1 * half, 0)):
+        x1 = moved(x0, rng, step)
+        x1[0] = x0[0] + [step, 0.0, 0.0]          # one blob at the full step
+        x1 -= L * np.floor(x1 / L)
+        before = kept.list_refreshes
+        kept.update(x1, a)
+        assert kept.list_refreshes - before == refreshes
+        fresh = PeriodicRPY(MPI.COMM_SELF, L, RADII, tol=1e-5, xi=1.5 * XI,
+                            skin_over_rc=0.0)
+        fresh.update(x1, a)
+        assert kept.nlist.n_pairs == fresh.nlist.n_pairs
+        assert np.array_equal(kept.apply(f), fresh.apply(f))
+        fresh.destroy()
+        if refreshes == 0:
+            x0 = x1
+    kept.destroy()
