@@ -1,12 +1,24 @@
 """Verlet skin of the real-space pair list (docs/numerics.md#real-space-pair-lists): a list kept
 for moved blobs gives exactly (bitwise) the products of a fresh build, and those equal the
 kernel summed pair by pair over the brute-force pair set."""
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
+import pytest
 from mpi4py import MPI
 
 from pyrmb.periodic import PeriodicRPY
 from pyrmb.periodic.realspace import NeighbourList, RealSpaceTable, _pair_coef
 
+sys.path.insert(0, str(Path(__file__).parent))
+import skin_mpi_script  # noqa: E402
+
+SKIN_SCRIPT = Path(__file__).parent / "skin_mpi_script.py"
+MPIRUN = shutil.which("mpirun")
 L, RC, XI = 6.0, 1.1, 2.0
 RADII = [0.2, 0.3]
 
@@ -86,3 +98,21 @@ def test_backend_keeps_the_list_within_half_the_skin_and_rebuilds_beyond():
         if refreshes == 0:
             x0 = x1
     kept.destroy()
+
+
+@pytest.mark.mpi
+@pytest.mark.skipif(MPIRUN is None, reason="mpirun not found")
+def test_kept_lists_with_halos_agree_across_ranks(tmp_path):
+    """2 ranks with real-space halos keep the list of the build (its slab layout) while the
+    blobs migrate between slabs: the products equal those of one rank to 1e-12 relative."""
+    u1, counts1 = skin_mpi_script.run(MPI.COMM_SELF)
+    assert counts1[:2] == [1, 3]
+    out = tmp_path / "u2.npy"
+    env = dict(os.environ, NUMBA_NUM_THREADS="1", OMPI_MCA_rmaps_base_oversubscribe="1")
+    res = subprocess.run([MPIRUN, "-n", "2", sys.executable, str(SKIN_SCRIPT), str(out)],
+                         env=env, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stdout + res.stderr
+    got = np.load(out)
+    u2, counts2 = got[:-1], [int(c) for c in got[-1]]
+    assert counts2 == [1, 3, 1]                     # one build, three refreshes, halos
+    assert np.linalg.norm(u2 - u1) / np.linalg.norm(u1) < 1e-12
