@@ -31,7 +31,8 @@ around, minimum image; r_c <= L/3) or, in small boxes, by a direct loop over all
 periodic images within r_c (so one blob with a/L = 0.4 meets its own images).  Targets and sources
 are stored in cell order for cache locality.  The neighbour list
 with the two scalar coefficients F and (G - F)/r^2 of each pair is built in ``build()`` and
-reused by every ``apply()``.
+reused by every ``apply()``.  The cell search finds the candidates within r_c + skin (a Verlet
+list, docs/numerics.md#real-space-pair-lists); ``refresh()`` rescans them for moved blobs.
 """
 import math
 
