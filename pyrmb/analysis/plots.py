@@ -38,6 +38,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from pyrmb.errors import UserError  # noqa: E402
+from pyrmb.reference_values import TWO_SPHERES_EXACT  # noqa: E402
 from pyrmb.analysis import observables as obs  # noqa: E402
 from pyrmb.analysis.ensemble import sweep_table  # noqa: E402
 
@@ -423,14 +424,6 @@ def plot_bidisperse(results, out_dir, stem="bidisperse"):
     return paths
 
 
-#: Exact U/U0 of two rigid spheres at r/R = 2.01, 2.1, 3, 6, 10 (docs/validation.md#two-spheres:
-#: Stimson & Jeffery 1926 for the vertical line of centres, the torque-free two-sphere solution for
-#: horizontal).
-PAIR_EXACT_R = (2.01, 2.1, 3.0, 6.0, 10.0)
-PAIR_EXACT = {"vertical": (1.548654, 1.536334, 1.432040, 1.242666, 1.148632),
-              "horizontal": (1.403397, 1.391738, 1.266802, 1.127291, 1.075499)}
-
-
 def plot_pairs(results, out_dir, stem="pairs"):
     """Two bodies settling in unbounded fluid: U/U0 against the centre distance r/R, vertical
     and horizontal lines of centres, with the far-field series of Batchelor (1972) and the exact
@@ -455,7 +448,8 @@ def plot_pairs(results, out_dir, stem="pairs"):
             color = None
         if far is not None:
             ax.plot(rr, far, ls="--", lw=1, color=color, label=f"{label}, far field O(r$^{{-3}}$)")
-            ax.plot(PAIR_EXACT_R, PAIR_EXACT[label], "k" + mk, mfc="none", ms=6,
+            exact = TWO_SPHERES_EXACT[label]
+            ax.plot(list(exact), list(exact.values()), "k" + mk, mfc="none", ms=6,
                     label=f"{label}, exact rigid spheres")
     ax.axhline(1.0, color="k", lw=0.6, ls=":")
     ax.set_xlabel(r"$r / R$")

@@ -6,32 +6,7 @@
   bench mobility   periodic (spectral Ewald) products: parameters, cost split, scaling in N
                    (extra flags after the word: --max-blobs N --layout distributed|replicated)
 """
-import dataclasses
-import resource
-
 from ..errors import UserError
-
-#: The periodic benchmark cases (docs/architecture.md#benchmarks): (species, phi).
-PERIODIC_CASES = [("sphere42:125", 0.1), ("sphere42:125", 0.4), ("cube125:125", 0.1), ("cube125:125", 0.4)]
-
-
-def peak_memory_mb():
-    """Peak resident memory of this process (MB)."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
-def periodic_case(app, shapes, phi, tol):
-    """(config, configuration, L, problem) of a benchmark case: MC state from seed 1, periodic
-    backend at Ewald tolerance tol, problem updated to the configuration."""
-    from ..initial import initial_configuration
-    from ..system import make_problem
-    c = dataclasses.replace(app.config, shapes=shapes, phi=phi, L=0.0, config="",
-                            mobility="periodic", ewald_tol=tol, seed=1)
-    conf, L, _ = initial_configuration(c)
-    problem = make_problem(app.comm, c, conf.shapes, conf.species, L)
-    lay = problem.layout
-    problem.update(lay.local(conf.q), lay.local(conf.theta))
-    return c, conf, L, problem
 
 
 def _solve(app, extra):

@@ -8,7 +8,7 @@ import time
 from mpi4py import MPI
 
 from ..system import external_loads
-from .bench import PERIODIC_CASES, periodic_case
+from .bench_cases import PERIODIC_CASES, periodic_case
 
 TOLERANCES = (1e-3, 1e-6)
 

@@ -13,7 +13,7 @@ from ..clusters import random_cluster
 from ..presets import insert_preset, list_presets
 from ..shapes import load_shape
 from ..system import external_loads, make_problem
-from .bench import peak_memory_mb
+from .bench_cases import peak_memory_mb
 
 CASES = (("sphere42", 125), ("cube125", 125))
 CLUSTER_PHI = 0.1

@@ -29,7 +29,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from pyrmb import quaternion as quat
-from pyrmb.commands.bench import peak_memory_mb
+from pyrmb.commands.bench_cases import peak_memory_mb
 from pyrmb.dynamics import Sedimentation, pack_state, unpack_state
 from pyrmb.errors import UserError
 from pyrmb.options import _BY_NAME, _parse

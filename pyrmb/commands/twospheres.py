@@ -12,15 +12,14 @@ import numpy as np
 from ..configuration import write_atomically
 from ..errors import UserError, writing
 from ..options import OPTIONS
+from ..reference_values import TWO_SPHERES_EXACT
 from ..shapes import load_shape
 from ..system import make_problem, reference_speeds
 
 #: Separations r/R (centre distance) at which the pair is solved.
 SEPARATIONS = (2.01, 2.1, 2.5, 3.0, 4.0, 6.0, 10.0)
-#: Exact U/U0 of rigid sphere pairs (docs/validation.md#two-spheres: Stimson & Jeffery 1926;
-#: two-sphere multipoles).
-EXACT = {"vertical": {2.01: 1.548654, 2.1: 1.536334, 3.0: 1.432040, 6.0: 1.242666, 10.0: 1.148632},
-         "horizontal": {2.01: 1.403397, 2.1: 1.391738, 3.0: 1.266802, 6.0: 1.127291, 10.0: 1.075499}}
+#: Exact U/U0 of rigid sphere pairs, {orientation: {r/R: U/U0}} (docs/validation.md#two-spheres).
+EXACT = TWO_SPHERES_EXACT
 DEFAULT_OUTPUT = "out/twospheres"
 
 
