@@ -20,6 +20,7 @@ import math
 import re
 from pathlib import Path
 
+from pyrmb import value_lists
 from pyrmb.errors import UserError
 from pyrmb.options import read_config
 from pyrmb.packing import PHI_MAX   # largest volume fraction the Monte Carlo makes
@@ -88,49 +89,51 @@ def _merge(pairs) -> dict:
 
 
 def parse_phi_list(text: str) -> list:
-    """``0.1,0.24`` -> [0.1, 0.24]; each in (0, PHI_MAX], no repeats."""
-    flag = "-rmb_campaign_phi"
-    out = []
-    for word in text.split(","):
-        try:
-            v = float(word)
-        except ValueError:
-            raise UserError(f"{flag} {text}: '{word}' is not a number") from None
-        if not (0 < v <= PHI_MAX) or not math.isfinite(v):
-            raise UserError(f"{flag} {text}: {word} is out of range; allowed range is (0, {PHI_MAX}]")
-        if v in out:
-            raise UserError(f"{flag} {text}: {word} is given twice")
-        out.append(v)
-    return out
+    """Parse ``-rmb_campaign_phi``: ``0.1,0.24`` -> [0.1, 0.24].
+
+    Parameters
+    ----------
+    text : str
+        Volume fractions separated by commas, each in (0, ``PHI_MAX``], none twice.
+
+    Returns
+    -------
+    list of float
+        The volume fractions in the order given.
+
+    Raises
+    ------
+    UserError
+        Naming the flag and the item, for the rules of :func:`pyrmb.value_lists.parse_phi_list`.
+    """
+    try:
+        return value_lists.parse_phi_list(text, PHI_MAX)
+    except ValueError as e:
+        raise UserError(f"-rmb_campaign_phi {text}: {e}") from None
 
 
 def parse_seeds(text: str) -> list:
-    """``1:15`` (inclusive), ``1:15:2``, ``1,2,5`` or a mixture ``1:3,7`` -> sorted list."""
-    flag = "-rmb_campaign_seeds"
-    allowed = "a list 1,2,5 or an inclusive range first:last[:step] of integers >= 0"
-    out = []
-    for part in text.split(","):
-        bits = part.split(":")
-        try:
-            nums = [int(b) for b in bits]
-        except ValueError:
-            raise UserError(f"{flag} {text}: '{part}' is malformed; give {allowed}") from None
-        if len(nums) == 1:
-            seeds = nums
-        elif len(nums) in (2, 3):
-            step = nums[2] if len(nums) == 3 else 1
-            if step <= 0 or nums[1] < nums[0]:
-                raise UserError(f"{flag} {text}: the range '{part}' is empty; give {allowed}")
-            seeds = list(range(nums[0], nums[1] + 1, step))
-        else:
-            raise UserError(f"{flag} {text}: '{part}' is malformed; give {allowed}")
-        if min(seeds) < 0:
-            raise UserError(f"{flag} {text}: seeds must be >= 0")
-        for s in seeds:
-            if s in out:
-                raise UserError(f"{flag} {text}: seed {s} is given twice")
-            out.append(s)
-    return sorted(out)
+    """Parse ``-rmb_campaign_seeds``: ``1:15`` (inclusive), ``1:15:2``, ``1,2,5`` or ``1:3,7``.
+
+    Parameters
+    ----------
+    text : str
+        The seed list (:func:`pyrmb.value_lists.parse_seeds`); a seed given twice is an error.
+
+    Returns
+    -------
+    list of int
+        The seeds, sorted.
+
+    Raises
+    ------
+    UserError
+        Naming the flag and the item that is wrong.
+    """
+    try:
+        return value_lists.parse_seeds(text)
+    except ValueError as e:
+        raise UserError(f"-rmb_campaign_seeds {text}: {e}") from None
 
 
 @dataclasses.dataclass(frozen=True)
