@@ -34,6 +34,7 @@ import os
 import numpy as np
 
 from .analysis.observables import batchelor, hayakawa_ichiki, richardson_zaki
+from .value_lists import parse_seeds  # the one seed parser (a seed given twice is an error)
 
 __all__ = ["SampleRow", "parse_real_list", "parse_int_list", "parse_seeds", "scaled_counts",
            "StaticSampler", "summarise", "extrapolate", "fit_line", "finite_box_shift",
@@ -79,22 +80,6 @@ def parse_int_list(text):
     if not items or any(not t for t in items):
         raise ValueError(f"'{text}' is not a comma-separated list of integers")
     return [int(t) for t in items]
-
-
-def parse_seeds(text):
-    """Seeds as a range 'a:b' (inclusive, a <= b) or a list 'a,b,c' -> sorted unique list."""
-    text = str(text).strip()
-    if ":" in text:
-        a, sep, b = text.partition(":")
-        lo, hi = int(a), int(b)
-        if lo > hi:
-            raise ValueError(f"range '{text}' is empty (first {lo} > last {hi})")
-        seeds = list(range(lo, hi + 1))
-    else:
-        seeds = parse_int_list(text)
-    if any(s < 0 for s in seeds):
-        raise ValueError(f"'{text}': seeds must be >= 0")
-    return sorted(set(seeds))
 
 
 def scaled_counts(counts, M):

@@ -74,8 +74,7 @@ def test_theory_columns_published_values():
 
 def test_sweep_parsing_and_counts():
     assert se.parse_seeds("3:6") == [3, 4, 5, 6]
-    assert se.parse_seeds("5,1,5") == [1, 5]
-    for bad in ("6:3", "a:b", "1,,2", "-1:2"):
+    for bad in ("6:3", "a:b", "1,,2", "-1:2", "5,1,5"):
         with pytest.raises(ValueError):
             se.parse_seeds(bad)
     assert se.parse_real_list("0.05, 0.1") == [0.05, 0.1]

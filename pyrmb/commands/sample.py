@@ -16,16 +16,14 @@ from ..errors import UserError
 from ..packing import PHI_MAX, PackingError
 from ..shapes import parse_species
 from .. import static_ensemble as se
+from ..value_lists import parse_phi_list
 
 
 def _sweep(c):
     try:
-        phis = se.parse_real_list(c.sample_phi)
+        phis = parse_phi_list(c.sample_phi, PHI_MAX)
     except ValueError as exc:
         raise UserError(f"-rmb_sample_phi {c.sample_phi}: {exc}")
-    bad = [p for p in phis if not 0 < p <= PHI_MAX]
-    if bad:
-        raise UserError(f"-rmb_sample_phi {c.sample_phi}: {bad[0]} is outside the allowed range (0, {PHI_MAX}]")
     try:
         seeds = se.parse_seeds(c.sample_seeds)
     except ValueError as exc:
