@@ -3,9 +3,11 @@
 Reads only HDF5 files (``pyrmb.trajio``) with numpy; never imports the solver or petsc4py, so it
 runs anywhere h5py and matplotlib are installed (``python -m pyrmb analyze``/``plot``).
 
-Modules: ``observables`` (numerics on arrays), ``ensemble`` (runs of one case, the analysis of a
-case, phi sweeps), ``plots`` (one function per figure of the paper), ``cli`` (the commands),
-``synthetic`` (trajectories with known answers, for tests and benchmarks).
+Modules: ``observables`` (numerics on arrays; re-exports ``averaging``, ``pair_statistics`` and
+``settling_laws``), ``ensemble`` (runs of one case, the analysis of a case, phi sweeps),
+``plots`` (one function per figure of the paper; ``figure_style``, ``panels``,
+``mixture_figures`` and ``overview`` draw them), ``snapshot`` (pictures of the bodies), ``cli``
+(the commands), ``synthetic`` (trajectories with known answers, for tests and benchmarks).
 """
 from pyrmb.analysis.ensemble import (CaseResult, Ensemble, analyze_ensemble, analyze_folders,
                                      group_by_case, load_ensemble, sweep_table)

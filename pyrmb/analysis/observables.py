@@ -14,6 +14,11 @@ Conventions (see ``docs/formats.md`` and ``docs/numerics.md#analysis-definitions
 - Ensemble values are the mean over runs with the standard error ``std(ddof=1)/sqrt(runs)``;
   with a single run the error comes from ``N_BATCHES`` consecutive time batches instead.
 
+The means over runs and batches and the transient are in :mod:`pyrmb.analysis.averaging`, the
+pair statistics (g(r), g(z, r)) in :mod:`pyrmb.analysis.pair_statistics`, the settling laws and
+guides in :mod:`pyrmb.analysis.settling_laws`; all are re-exported here, so ``observables.X``
+reaches every statistic of the analysis.
+
 Long trajectories are read in blocks of frames (``BLOCK_FRAMES``), so memory stays bounded:
 one pass collects per-frame moments (from which U_sed(t), sigma and N_Uz follow for any
 transient), a second pass histograms U_z / U_sed for the PDF.  Pair statistics use at most
@@ -22,14 +27,21 @@ transient), a second pass histograms U_z / U_sed for the PDF.  Pair statistics u
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
+from pyrmb.analysis.averaging import (MSER_BATCHES, batch_error, common_time_grid,
+                                      detect_transient, ensemble_mean, ensemble_series,
+                                      transient_index)
+from pyrmb.analysis.pair_statistics import coordination_number, pair_distribution
+from pyrmb.analysis.settling_laws import (batchelor, fit_richardson_zaki, hayakawa_ichiki,
+                                          richardson_zaki, sqrt_phi_guide,
+                                          upward_fraction_gaussian)
 from pyrmb.errors import UserError
 
 __all__ = [
-    "BLOCK_FRAMES", "N_BATCHES", "FrameMoments", "group_masks", "frame_moments",
+    "BLOCK_FRAMES", "N_BATCHES", "MSER_BATCHES", "PDF_HALF_WIDTH_SIGMAS", "STAT_NAMES",
+    "FrameMoments", "group_masks", "frame_moments",
     "moments_from_velocities", "steady_statistics", "ensemble_mean", "batch_error",
     "common_time_grid", "ensemble_series", "detect_transient", "transient_index",
     "velocity_histogram", "pdf_edges", "pair_distribution", "coordination_number",
@@ -37,13 +49,39 @@ __all__ = [
     "upward_fraction_gaussian",
 ]
 
+#: Frames read from the file at once (bounds the memory of a pass over a long trajectory).
 BLOCK_FRAMES = 8192
+#: Time batches of a single run's error bar (docs/numerics.md#errors).
 N_BATCHES = 10
+#: Half-width of the PDF's range of w/U_sed, in units of sigma_par (docs/numerics.md#settling-speed-and-fluctuations).
+PDF_HALF_WIDTH_SIGMAS = 8.0
+#: Smallest half-width of the PDF's range of w/U_sed.
+PDF_MIN_HALF_WIDTH = 0.05
 
 
 def group_masks(species, species_names) -> tuple[list[str], np.ndarray]:
-    """Group names and the (M, G) boolean membership matrix: ``"all"`` first, then each species
-    that has bodies (only when more than one species has bodies)."""
+    """The groups of a run: the whole suspension, then each species (for mixtures).
+
+    Parameters
+    ----------
+    species : array_like of int, shape (M,)
+        Species index of every body.
+    species_names : sequence of str
+        Names of the species, in species order.
+
+    Returns
+    -------
+    names : list of str
+        ``"all"`` first, then the name of each species that has bodies (only when more than
+        one species has bodies).
+    mask : ndarray of bool, shape (M, G)
+        Membership of every body in every group.
+
+    Raises
+    ------
+    UserError
+        No bodies.
+    """
     species = np.asarray(species)
     if species.size == 0:
         raise UserError("no bodies")
@@ -59,10 +97,26 @@ def group_masks(species, species_names) -> tuple[list[str], np.ndarray]:
 
 @dataclasses.dataclass(frozen=True)
 class FrameMoments:
-    """Per-frame body averages of one run, shapes (T, G) (G groups).
+    """Per-frame body averages of one run over each of its G groups.
 
-    m1 = <w>, m2c = <(w - c)^2> about a reference speed c (against round-off), p2 = <u_x^2+u_y^2>,
-    up = <[u_z > 0]>, with w = -u_z.  ``t`` is the time in units of t_s, ``U0`` the normaliser.
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        Frame times, in units of t_s.
+    m1 : ndarray, shape (T, G)
+        <w>, w = -u_z the settling speed (code units).
+    m2c : ndarray, shape (T, G)
+        <(w - c)^2> about the reference speed c (against round-off).
+    c : float
+        The reference speed (code units), one for all groups.
+    p2 : ndarray, shape (T, G)
+        <u_x^2 + u_y^2>.
+    up : ndarray, shape (T, G)
+        <[u_z > 0]>, the fraction of bodies moving against gravity.
+    U0 : float
+        The normalising speed (code units).
+    groups : tuple of str
+        The group names.
     """
     t: np.ndarray
     m1: np.ndarray
@@ -80,7 +134,26 @@ class FrameMoments:
 
 
 def moments_from_velocities(u, mask, c=None):
-    """Per-frame moments of a block of velocities u (T, M, 3) -> (m1, m2c, c, p2, up), each (T, G)."""
+    """Per-frame moments of a block of velocities over each group.
+
+    Parameters
+    ----------
+    u : array_like, shape (T, M, 3)
+        Body velocities of T frames (code units).
+    mask : ndarray of bool, shape (M, G)
+        Group membership (:func:`group_masks`).
+    c : float, optional
+        Reference speed of m2c; None: the mean of w over the block.
+
+    Returns
+    -------
+    m1, m2c : ndarray, shape (T, G)
+        <w> and <(w - c)^2>, w = -u_z.
+    c : float
+        The reference speed used.
+    p2, up : ndarray, shape (T, G)
+        <u_x^2 + u_y^2> and <[u_z > 0]>.
+    """
     u = np.asarray(u, dtype=np.float64)
     weights = mask / mask.sum(axis=0)                # (M, G), columns sum to 1
     w = -u[..., 2]
@@ -95,7 +168,28 @@ def moments_from_velocities(u, mask, c=None):
 
 
 def frame_moments(traj, groups=None, mask=None, block=BLOCK_FRAMES) -> FrameMoments:
-    """First pass over ``traj`` (a :class:`pyrmb.trajio.Trajectory`): per-frame moments."""
+    """First pass over a trajectory: the per-frame moments of every group.
+
+    Parameters
+    ----------
+    traj : pyrmb.trajio.Trajectory
+        The run.
+    groups : list of str, optional
+        Group names (with ``mask``); None: :func:`group_masks` of the run.
+    mask : ndarray of bool, shape (M, G), optional
+        Group membership.
+    block : int
+        Frames read at once.
+
+    Returns
+    -------
+    FrameMoments
+
+    Raises
+    ------
+    UserError
+        No frames, or a U0 attribute that is not positive.
+    """
     if mask is None:
         groups, mask = group_masks(traj.species, traj.species_names)
     T = traj.n_frames
@@ -116,7 +210,13 @@ def frame_moments(traj, groups=None, mask=None, block=BLOCK_FRAMES) -> FrameMome
 
 
 def _stats(m1, m2c, c, p2, up, U0):
-    """Statistics from frame moments over axis 0 -> dict of (G,) arrays."""
+    """Statistics from frame moments (each (T, G)) averaged over the frames.
+
+    Returns
+    -------
+    dict
+        name of ``STAT_NAMES`` -> (G,) array: U_sed/U0, sigma_par, sigma_perp, Gamma, N_Uz (%).
+    """
     ubar = m1.mean(axis=0)
     var = np.maximum(m2c.mean(axis=0) - (ubar - c) ** 2, 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -131,10 +231,29 @@ STAT_NAMES = ("U_sed", "sigma_par", "sigma_perp", "Gamma", "N_Uz")
 
 
 def steady_statistics(mom: FrameMoments, i0: int, n_batches: int = N_BATCHES):
-    """Statistics of one run over frames ``i0:`` -> (values, batch_values).
+    """Statistics of one run over its steady frames.
 
-    values: dict name -> (G,) array; batch_values: dict name -> (n_batches, G) array from
-    consecutive time batches (used for the error bar when the ensemble has one run).
+    Parameters
+    ----------
+    mom : FrameMoments
+        The run's frame moments.
+    i0 : int
+        First steady frame.
+    n_batches : int
+        Consecutive time batches (at most the number of steady frames).
+
+    Returns
+    -------
+    values : dict
+        name of ``STAT_NAMES`` -> (G,) array over frames ``i0:``.
+    batch_values : dict
+        name -> (n_batches, G) array, the same per time batch (the error bar of an ensemble of
+        one run).
+
+    Raises
+    ------
+    UserError
+        No frame after ``i0``.
     """
     sl = slice(i0, None)
     arrs = (mom.m1[sl], mom.m2c[sl], mom.p2[sl], mom.up[sl])
@@ -151,102 +270,53 @@ def steady_statistics(mom: FrameMoments, i0: int, n_batches: int = N_BATCHES):
     return vals, batches
 
 
-def batch_error(batch_values) -> np.ndarray:
-    """Standard error of the mean from batch values (axis 0 = batches); NaN for one batch."""
-    b = np.asarray(batch_values, dtype=np.float64)
-    if b.shape[0] < 2:
-        return np.full(b.shape[1:], np.nan)
-    return b.std(axis=0, ddof=1) / math.sqrt(b.shape[0])
+def pdf_edges(sigma_par: float, bins: int, width_sigmas: float = PDF_HALF_WIDTH_SIGMAS) -> np.ndarray:
+    """Bin edges of the PDF of w / U_sed (docs/numerics.md#settling-speed-and-fluctuations).
 
+    Parameters
+    ----------
+    sigma_par : float
+        sigma_par of the group (NaN: half-width 1).
+    bins : int
+        Number of bins.
+    width_sigmas : float
+        Half-width of the range in units of sigma_par.
 
-def ensemble_mean(values, single_run_error=None):
-    """Mean over runs (axis 0) and its standard error std(ddof=1)/sqrt(runs).
-
-    With one run the error is ``single_run_error`` (e.g. from time batches) or NaN.
+    Returns
+    -------
+    ndarray, shape (bins + 1,)
+        Edges centred on 1, half-width ``width_sigmas`` sigma_par, at least ``PDF_MIN_HALF_WIDTH``.
     """
-    v = np.asarray(values, dtype=np.float64)
-    mean = v.mean(axis=0)
-    if v.shape[0] >= 2:
-        se = v.std(axis=0, ddof=1) / math.sqrt(v.shape[0])
-    elif single_run_error is not None:
-        se = np.asarray(single_run_error, dtype=np.float64)
-    else:
-        se = np.full(mean.shape, np.nan)
-    return mean, se
-
-
-def common_time_grid(times: list) -> np.ndarray:
-    """The time grid of the run that ends first (all runs are interpolated onto it)."""
-    k = int(np.argmin([t[-1] for t in times]))
-    return np.asarray(times[k])
-
-
-def ensemble_series(times: list, series: list):
-    """Ensemble mean and standard error of time series (each (T_r, G)) on a common time grid.
-
-    Runs with identical frame times are averaged frame by frame; otherwise each run is linearly
-    interpolated onto the grid of the shortest run.  Returns (t, mean (T, G), se (T, G)).
-    """
-    t = common_time_grid(times)
-    cols = []
-    for tr, s in zip(times, series):
-        s = np.asarray(s)
-        if tr.shape[0] >= t.shape[0] and np.allclose(tr[: t.shape[0]], t, rtol=1e-9, atol=1e-12):
-            cols.append(s[: t.shape[0]])
-        else:
-            cols.append(np.stack([np.interp(t, tr, s[:, g]) for g in range(s.shape[1])], axis=1))
-    stack = np.stack(cols)                       # (R, T, G)
-    mean = stack.mean(axis=0)
-    if stack.shape[0] >= 2:
-        se = stack.std(axis=0, ddof=1) / math.sqrt(stack.shape[0])
-    else:
-        se = np.full(mean.shape, np.nan)
-    return t, mean, se
-
-
-def detect_transient(t, x, max_fraction: float = 0.5, n_batches: int = 200) -> float:
-    """Start of the steady state of the series x(t) by the MSER rule (White 1997).
-
-    The series is cut into about ``n_batches`` batch means y_j; the truncation point d minimises
-    MSER(d) = sum_{j>=d} (y_j - mean(y_d:))^2 / (n - d)^2 (the squared standard error of the
-    remaining mean), over d up to ``max_fraction`` of the run.  Deleting the transient lowers it
-    (the remaining data sit closer to their mean), deleting steady data raises it (fewer samples).
-    Returns the time t[d * batch] (in the units of t).
-    """
-    x = np.asarray(x, dtype=np.float64)
-    t = np.asarray(t, dtype=np.float64)
-    n = x.shape[0]
-    if n < 4:
-        return float(t[0])
-    b = max(1, n // n_batches)
-    nb = n // b
-    y = x[: nb * b].reshape(nb, b).mean(axis=1)
-    s1 = np.cumsum(y[::-1])[::-1]                 # sum_{j>=d} y_j
-    s2 = np.cumsum((y * y)[::-1])[::-1]
-    cnt = nb - np.arange(nb)
-    sse = s2 - s1 * s1 / cnt
-    mser = sse / cnt ** 2
-    dmax = max(1, int(max_fraction * nb))
-    d = int(np.argmin(mser[:dmax]))
-    return float(t[d * b])
-
-
-def transient_index(t, t0: float) -> int:
-    """First frame index with t >= t0."""
-    return int(np.searchsorted(np.asarray(t), t0 - 1e-12 * max(1.0, abs(t0)), side="left"))
-
-
-def pdf_edges(sigma_par: float, bins: int, width_sigmas: float = 8.0) -> np.ndarray:
-    """Bin edges of U_z / U_sed: centred on 1, half-width ``width_sigmas`` sigma_par (at least 0.05)."""
-    half = max(width_sigmas * float(sigma_par) if np.isfinite(sigma_par) else 1.0, 0.05)
+    half = max(width_sigmas * float(sigma_par) if np.isfinite(sigma_par) else 1.0, PDF_MIN_HALF_WIDTH)
     return np.linspace(1.0 - half, 1.0 + half, int(bins) + 1)
 
 
 def velocity_histogram(traj, i0: int, mask, u_sed, edges, block=BLOCK_FRAMES, i1=None):
-    """Counts of w / U_sed_g (w = -u_z) for frames i0:i1 and every group -> (counts (G, B), n (G,)).
+    """Second pass over a trajectory: histograms of w / U_sed per group, w = -u_z.
 
-    ``u_sed`` (G,) are the dimensional mean settling speeds of the groups in this run.  Values
-    outside the edges are counted in n but not in counts.
+    Parameters
+    ----------
+    traj : pyrmb.trajio.Trajectory
+        The run.
+    i0 : int
+        First frame.
+    mask : ndarray of bool, shape (M, G)
+        Group membership.
+    u_sed : array_like, shape (G,)
+        Mean settling speed of each group in this run (code units).
+    edges : array_like, shape (B + 1,)
+        Equal-width bin edges (:func:`pdf_edges`).
+    block : int
+        Frames read at once.
+    i1 : int, optional
+        End frame (exclusive); None: the last frame.
+
+    Returns
+    -------
+    counts : ndarray, shape (G, B)
+        Values per bin.
+    n : ndarray, shape (G,)
+        All values of each group, those outside the edges included.
     """
     G = mask.shape[1]
     B = len(edges) - 1
@@ -265,154 +335,3 @@ def velocity_histogram(traj, i0: int, mask, u_sed, edges, block=BLOCK_FRAMES, i1
             k = k[(k >= 0) & (k < B)]
             counts[g] += np.bincount(k, minlength=B)
     return counts, n
-
-
-# ----------------------------------------------------------------------------------------------
-# Pair statistics
-# ----------------------------------------------------------------------------------------------
-
-def pair_distribution(q, L, dr=0.05, rmax=None, gzr_bins=(40, 80), pair_groups=None,
-                      chunk_pairs=2_000_000):
-    """Radial g(r) and cylindrical g(z, r) of positions q (F, M, 3) in a periodic box of side L.
-
-    Minimum-image displacements of all pairs i < j; g(r) = 2 n_pairs(r) / (F N(N-1)/V * V_shell)
-    with the exact shell volume 4 pi (r2^3 - r1^3)/3, so an ideal gas gives 1 at every r
-    (the N(N-1) instead of N^2 removes the finite-N bias).  g(z, r): z = z_j - z_i along gravity,
-    r the horizontal distance, both orders of each pair counted, normalised by
-    F N(N-1)/V * pi (r2^2 - r1^2) dz.
-
-    ``pair_groups`` is an optional list of (M,) boolean masks; g(r) is computed for pairs within
-    each (the first row being all bodies when None).  Returns a dict with ``r_edges``, ``g``
-    (G, Nr), ``counts`` (G, Nr), ``gzr_r_edges``, ``gzr_z_edges``, ``gzr`` (Nz, Nr) (all bodies).
-    """
-    q = np.asarray(q, dtype=np.float64)
-    F, M, _ = q.shape
-    if not L > 0:
-        raise UserError("g(r) needs a periodic box (L = 0 means free space)")
-    if M < 2 or F < 1:
-        raise UserError("g(r) needs at least two bodies and one frame")
-    half = 0.5 * L
-    rmax = half if rmax is None else min(float(rmax), half)
-    nr = max(1, int(math.floor(rmax / dr + 1e-9)))
-    r_edges = np.arange(nr + 1) * dr
-    nrc, nzc = gzr_bins
-    gr_edges = np.linspace(0.0, rmax, nrc + 1)
-    gz_edges = np.linspace(-rmax, rmax, nzc + 1)
-    if pair_groups is None:
-        pair_groups = [np.ones(M, dtype=bool)]
-    iu, ju = np.triu_indices(M, 1)
-    P = iu.size
-    pg = np.stack([m[iu] & m[ju] for m in pair_groups])        # (G, P)
-    G = pg.shape[0]
-    counts = np.zeros((G, nr))
-    gzr_counts = np.zeros(nzc * nrc)
-    fchunk = max(1, chunk_pairs // P)
-    for a in range(0, F, fchunk):
-        qa = q[a: a + fchunk]
-        d = qa[:, ju] - qa[:, iu]                                # (f, P, 3)
-        d -= L * np.round(d / L)
-        rh2 = d[..., 0] ** 2 + d[..., 1] ** 2
-        r = np.sqrt(rh2 + d[..., 2] ** 2)
-        k = np.floor(r / dr).astype(np.int64)
-        for g in range(G):
-            kg = k[:, pg[g]].ravel()
-            kg = kg[kg < nr]
-            counts[g] += np.bincount(kg, minlength=nr)
-        # cylindrical, both orders (z and -z)
-        rh = np.sqrt(rh2).ravel()
-        dz = d[..., 2].ravel()
-        ir = np.floor(rh / (rmax / nrc)).astype(np.int64)
-        ok = ir < nrc
-        for zz in (dz, -dz):
-            iz = np.floor((zz + rmax) / (2 * rmax / nzc)).astype(np.int64)
-            sel = ok & (iz >= 0) & (iz < nzc)
-            gzr_counts += np.bincount(iz[sel] * nrc + ir[sel], minlength=nzc * nrc)
-    V = L ** 3
-    shell = 4.0 * np.pi / 3.0 * (r_edges[1:] ** 3 - r_edges[:-1] ** 3)
-    ng = np.array([m.sum() for m in pair_groups], dtype=np.float64)
-    dens = F * ng * (ng - 1.0) / V                               # F N(N-1)/V per group
-    with np.errstate(divide="ignore", invalid="ignore"):
-        g = 2.0 * counts / (dens[:, None] * shell[None, :])
-    ann = np.pi * (gr_edges[1:] ** 2 - gr_edges[:-1] ** 2)
-    dz_w = gz_edges[1] - gz_edges[0]
-    gzr = gzr_counts.reshape(nzc, nrc) / (F * M * (M - 1.0) / V * ann[None, :] * dz_w)
-    return {"r_edges": r_edges, "g": g, "counts": counts, "gzr_r_edges": gr_edges,
-            "gzr_z_edges": gz_edges, "gzr": gzr, "n_frames": F, "n_bodies": ng}
-
-
-def coordination_number(r_edges, g, n_bodies, V, r_lo, r_hi) -> float:
-    """Mean number of neighbours with r_lo <= r < r_hi: (N-1)/V * sum g V_shell over those bins."""
-    r_edges = np.asarray(r_edges)
-    shell = 4.0 * np.pi / 3.0 * (r_edges[1:] ** 3 - r_edges[:-1] ** 3)
-    mid = 0.5 * (r_edges[1:] + r_edges[:-1])
-    sel = (mid >= r_lo) & (mid < r_hi)
-    return float((n_bodies - 1.0) / V * np.sum(np.asarray(g)[sel] * shell[sel]))
-
-
-# ----------------------------------------------------------------------------------------------
-# Hindered settling laws and phi sweeps
-# ----------------------------------------------------------------------------------------------
-
-def batchelor(phi):
-    """Batchelor (1972): U/U0 = 1 - 6.55 phi (dilute random spheres)."""
-    return 1.0 - 6.55 * np.asarray(phi, dtype=np.float64)
-
-
-def hayakawa_ichiki(phi):
-    """Hayakawa & Ichiki (1995): U/U0 = (1-phi)^3 / (1 + 2 phi + 1.492 phi (1-phi)^3)."""
-    p = np.asarray(phi, dtype=np.float64)
-    return (1 - p) ** 3 / (1 + 2 * p + 1.492 * p * (1 - p) ** 3)
-
-
-def richardson_zaki(phi, n):
-    """Richardson & Zaki: U/U0 = (1 - phi)^n."""
-    return (1.0 - np.asarray(phi, dtype=np.float64)) ** n
-
-
-def fit_richardson_zaki(phi, U, U_err=None) -> tuple[float, float]:
-    """Least-squares fit of log U = n log(1 - phi) (through the origin) -> (n, standard error).
-
-    With errors of U the points are weighted by 1/sigma_log^2 (sigma_log = U_err / U) and the
-    error of n is 1/sqrt(sum w x^2) times max(1, sqrt(chi^2/dof)); without errors it comes from
-    the scatter of the residuals.  One point gives n and a NaN error.
-    """
-    phi = np.asarray(phi, dtype=np.float64)
-    U = np.asarray(U, dtype=np.float64)
-    ok = (phi > 0) & (phi < 1) & (U > 0)
-    if not np.any(ok):
-        raise UserError("Richardson-Zaki fit needs points with 0 < phi < 1 and U_sed > 0")
-    x = np.log1p(-phi[ok])
-    y = np.log(U[ok])
-    weighted = U_err is not None and np.all(np.isfinite(np.asarray(U_err)[ok])) \
-        and np.all(np.asarray(U_err)[ok] > 0)
-    w = (U[ok] / np.asarray(U_err)[ok]) ** 2 if weighted else np.ones_like(x)
-    sxx = np.sum(w * x * x)
-    n = float(np.sum(w * x * y) / sxx)
-    m = x.size
-    if m < 2:
-        return n, float("nan")
-    chi2 = float(np.sum(w * (y - n * x) ** 2))
-    if weighted:
-        err = math.sqrt(1.0 / sxx) * max(1.0, math.sqrt(chi2 / (m - 1)))
-    else:
-        err = math.sqrt(chi2 / (m - 1) / sxx)
-    return n, float(err)
-
-
-def sqrt_phi_guide(phi, sigma, phi_max: float = 0.04) -> float:
-    """Prefactor C of the guide C phi^(1/2): mean of sigma/phi^(1/2) over points with
-    phi <= phi_max (the most dilute point if there is none)."""
-    phi = np.asarray(phi, dtype=np.float64)
-    sigma = np.asarray(sigma, dtype=np.float64)
-    ok = np.isfinite(sigma) & (phi > 0)
-    if not np.any(ok):
-        return float("nan")
-    sel = ok & (phi <= phi_max)
-    if not np.any(sel):
-        sel = ok & (phi == phi[ok].min())
-    return float(np.mean(sigma[sel] / np.sqrt(phi[sel])))
-
-
-def upward_fraction_gaussian(mean_w, sd_w) -> float:
-    """Per cent of a Gaussian settling speed w ~ N(mean, sd) below zero: 100 Phi(-mean/sd)."""
-    return 50.0 * math.erfc(mean_w / (sd_w * math.sqrt(2.0)))
