@@ -3,7 +3,15 @@
 
 State Y, 7 per local body: (q, theta).  RHS: forces (gravity + steric) -> mobility solve ->
 dq/dt = u, dtheta/dt = 1/2 (0, omega) (x) theta.  Post-step: renormalise quaternions, wrap centres.
+
+What a run's observers need from the solver is exposed here, so that they never touch the
+mobility problem: the velocities at a state between steps (``state_velocities``: the frame's
+velocities, whose solve the next right-hand side at that state reuses), the warm-start vector
+of the next solve (``warm_start`` / ``set_warm_start``: the checkpoint's guess) and counters
+of the solves (``n_solves``, ``iterations``, ``products``, ``seconds``).
 """
+import time
+
 import numpy as np
 from petsc4py import PETSc
 
@@ -12,12 +20,30 @@ from .steric import body_forces_torques, steric_forces
 
 __all__ = ["Sedimentation", "pack_state", "unpack_state"]
 
+#: Parts of a right-hand side timed in ``Sedimentation.seconds`` (in this order).
+PHASES = ("update", "forces", "solve")
+
 
 def pack_state(q, theta):
+    """TS state of the local bodies.
+
+    Parameters
+    ----------
+    q : array, shape (m, 3)
+        Centres.
+    theta : array, shape (m, 4)
+        Unit quaternions.
+
+    Returns
+    -------
+    array, shape (7 m,)
+        (q, theta) per body, body after body.
+    """
     return np.concatenate([q, theta], axis=1).ravel()
 
 
 def unpack_state(y):
+    """(q (m, 3), theta (m, 4)) views of a TS state y (7 m,)."""
     y = np.asarray(y).reshape(-1, 7)
     return y[:, :3], y[:, 3:]
 
@@ -25,22 +51,45 @@ def unpack_state(y):
 class Sedimentation:
     """Owns the mobility problem and the loads; provides the TS callbacks.
 
-    problem: MobilityProblem; loads: (m,6) external force/torque on the local bodies;
-    L: box side (0 = free space); psi0, b_over_a: steric parameters (psi0 = 0 switches it off).
-    n_solves, iterations: mobility solves so far and their GMRES iterations;
-    on_rhs: optional hook(t, y, U) called after every RHS evaluation (the run's frame writer).
+    Parameters
+    ----------
+    problem : MobilityProblem
+        The saddle-point solver of the bodies (its layout is this object's layout).
+    loads : array, shape (m, 6)
+        External force and torque on the local bodies.
+    L : float
+        Box side (0: unbounded fluid, no wrapping).
+    psi0, b_over_a : float
+        Steric strength and range (docs/numerics.md); psi0 = 0 switches it off.
+
+    Attributes
+    ----------
+    n_solves, iterations, products : int
+        Mobility solves so far, their GMRES iterations and mobility products.
+    seconds : array, shape (3,)
+        Wall seconds of this rank in the configuration updates, the forces and the solves
+        (``PHASES``).
+    last_velocities : array, shape (m, 6) or None
+        (u, omega) of the local bodies from the last solve.
+    last_solve : dict
+        ``iterations``, ``residual``, ``reason``, ``products`` of the last solve.
     """
 
     def __init__(self, problem, loads, L, psi0, b_over_a):
         self.problem = problem
         self.layout = problem.layout
+        self.comm = problem.comm
         self.loads = np.asarray(loads, dtype=float)
         self.L = float(L)
         self.psi0 = float(psi0)
         self.b_over_a = float(b_over_a)
         self.n_solves = 0
         self.iterations = 0
-        self.on_rhs = None     # hook(t, y, U) called after every RHS evaluation
+        self.products = 0
+        self.seconds = np.zeros(len(PHASES))
+        self.last_velocities = None
+        self.last_solve = {}
+        self._reuse = None     # (t, y, ydot, guess) of state_velocities, for the next RHS
         self.event_steric = PETSc.Log.Event("rmb_steric_forces")
         self.global_blob_body = np.repeat(np.arange(self.layout.n_bodies),
                                           np.diff(self.layout.body_blob_offsets))
@@ -64,25 +113,102 @@ class Sedimentation:
         return F
 
     def velocities(self, y):
-        """(U (m,6), ydot) at the state y (7m,)."""
+        """Velocities at a state: one configuration update, forces and a warm-started solve.
+
+        Parameters
+        ----------
+        y : array, shape (7 m,)
+            State of the local bodies (pack_state).
+
+        Returns
+        -------
+        U : array, shape (m, 6)
+            (u, omega) of the local bodies.
+        ydot : array, shape (7 m,)
+            dy/dt: (u, 1/2 (0, omega) (x) theta) per body.
+        """
         q, theta = unpack_state(y)
+        t0 = time.perf_counter()
         self.problem.update(q, theta)
-        U = self.problem.solve(self.forces(q))
+        t1 = time.perf_counter()
+        F = self.forces(q)
+        t2 = time.perf_counter()
+        U = self.problem.solve(F)
+        t3 = time.perf_counter()
+        self.seconds += (t1 - t0, t2 - t1, t3 - t2)
+        self.last_solve = dict(self.problem.last)
         self.n_solves += 1
-        self.iterations += self.problem.last["iterations"]
+        self.iterations += self.last_solve["iterations"]
+        self.products += self.last_solve["products"]
+        self.last_velocities = U
         omega = np.concatenate([np.zeros((len(U), 1)), U[:, 3:]], axis=1)
         ydot = np.concatenate([U[:, :3], 0.5 * quat.product(omega, theta)], axis=1)
         return U, ydot.ravel()
 
+    def state_velocities(self, t, y):
+        """Velocities at the TS state between steps (a frame's), without costing a solve.
+
+        The solve is the one the next right-hand side would do: that right-hand side, if it is
+        evaluated at exactly (t, y) (the first stage of an explicit Runge-Kutta step is),
+        reuses it, and ``warm_start`` keeps the guess this solve started from.  So a run gives
+        the same numbers with and without these calls (docs/numerics.md#time-stepping).
+
+        Parameters
+        ----------
+        t : float
+            Time of the state (simulation units).
+        y : array, shape (7 m,)
+            State of the local bodies.
+
+        Returns
+        -------
+        U : array, shape (m, 6)
+            (u, omega) of the local bodies at (t, y).
+        info : dict
+            ``iterations``, ``residual``, ``reason``, ``products`` of its solve.
+        """
+        guess = self.warm_start()
+        y = np.array(y, dtype=float)
+        U, ydot = self.velocities(y)
+        self._reuse = (t, y, ydot, guess)
+        return U, dict(self.last_solve)
+
+    def warm_start(self):
+        """The initial guess of the next solve (what a checkpoint keeps).
+
+        Returns
+        -------
+        lam : array, shape (n, 3)
+            Blob force densities of the local blobs.
+        U : array, shape (m, 6)
+            Velocities of the local bodies.
+        """
+        if self._reuse is not None:
+            lam, U = self._reuse[3]
+            return lam.copy(), U.copy()
+        lam, U = self.problem.split(self.problem.x, readonly=True)
+        return lam.copy(), U.copy()
+
+    def set_warm_start(self, lam, U):
+        """Start the next solve from (lam (n, 3), U (m, 6)) of the local blobs and bodies."""
+        x_lam, x_U = self.problem.split(self.problem.x)
+        x_lam[:] = np.asarray(lam).reshape(-1, 3)
+        x_U[:] = np.asarray(U).reshape(-1, 6)
+        self._reuse = None
+
     # --------------------------------------------------------------- TS callbacks
     def rhs(self, ts, t, Y, F):
+        """TS right-hand side: F = dY/dt at (t, Y)."""
         y = Y.getArray(readonly=True)
-        U, ydot = self.velocities(y)
+        reuse, self._reuse = self._reuse, None
+        if reuse is not None and reuse[0] == t and np.array_equal(reuse[1], y):
+            ydot = reuse[2]
+        else:
+            _, ydot = self.velocities(y)
         F.getArray()[:] = ydot
-        if self.on_rhs is not None:
-            self.on_rhs(t, y, U)
 
     def post_step(self, ts):
+        """TS post-step: unit quaternions again, centres wrapped into [0, L)^3."""
         Y = ts.getSolution()
         y = Y.getArray().reshape(-1, 7)
         y[:, 3:] = quat.normalise(y[:, 3:])

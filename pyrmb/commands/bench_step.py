@@ -2,9 +2,10 @@
 
 The cases are exactly the run definitions ``runs/spheres.opts`` and ``runs/cubes.opts`` (their
 -rmb_* values and their -mob_* solver options, e.g. -mob_ksp_rtol 1e-5) at phi = 0.1 and 0.4,
-MC initial states (seed 1), dt = -rmb_dt t_s.  A step is the rk2a (Heun) step of ``run``: two
-RHS evaluations, each a configuration update, forces (gravity + steric) and a warm-started
-mobility solve.  The first ``--warmup`` steps (default 10: numba, FFTW plans, the warm start
+MC initial states (seed 1), dt = -rmb_dt t_s.  A step is a step of ``run``'s Simulation (its TS,
+rk2a unless -rmb_ts_* says otherwise): two RHS evaluations, each a configuration update, forces
+(gravity + steric) and a warm-started mobility solve; the split comes from the counters of
+``dynamics.Sedimentation``.  The first ``--warmup`` steps (default 10: numba, FFTW plans, the warm start
 settling) are untimed; the next ``--steps`` (default 5) are timed.
 
 Printed per case (times are the maximum over ranks): ms/step, its split into update / forces /
@@ -16,8 +17,7 @@ before it; ``--cases`` with one case gives that case's own peak).  Options after
 (default all four), ``--steps N``, ``--warmup N``.  Options given on the command line override
 the run files' (``-mob_pc_python_type ...`` compares preconditioners, ``-rmb_dt 0.1`` steps).
 
-The module imports pyrmb absolutely and needs only MobilityProblem.update/solve/last,
-Sedimentation.forces and the backend's timings(), so the same driver also times older trees.
+The module imports pyrmb absolutely.
 """
 import argparse
 import dataclasses
@@ -28,11 +28,12 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from pyrmb import quaternion as quat
 from pyrmb.commands.bench import peak_memory_mb
-from pyrmb.dynamics import Sedimentation, pack_state, unpack_state
+from pyrmb.dynamics import Sedimentation
 from pyrmb.errors import UserError
+from pyrmb.observers import Observer
 from pyrmb.options import _BY_NAME, _parse
+from pyrmb.simulation import Simulation
 from pyrmb.system import external_loads, make_problem, reference_speeds
 
 #: (label, run file, phi) of the benchmark cases (README, Performance).
@@ -109,73 +110,81 @@ def main(app, extra=()):
     return 0
 
 
-def _rk2a_step(sed, y, dt, clock):
-    """One Heun step y -> y + dt/2 (f(y) + f(y + dt f(y))), timing update/forces/solve."""
-    k = []
-    ys = y
-    for _ in range(2):
-        q, theta = unpack_state(ys)
-        t0 = time.perf_counter()
-        sed.problem.update(q, theta)
-        t1 = time.perf_counter()
-        F = sed.forces(q)
-        t2 = time.perf_counter()
-        U = sed.problem.solve(F)
-        t3 = time.perf_counter()
-        clock[:3] += (t1 - t0, t2 - t1, t3 - t2)
-        clock[3] += sed.problem.last["products"]
-        clock[4] += sed.problem.last["iterations"]
-        omega = np.concatenate([np.zeros((len(U), 1)), U[:, 3:]], axis=1)
-        k.append(np.concatenate([U[:, :3], 0.5 * quat.product(omega, theta)], axis=1).ravel())
-        ys = y + dt * k[0]
-    y = y + 0.5 * dt * (k[0] + k[1])
-    yy = y.reshape(-1, 7)
-    yy[:, 3:] = quat.normalise(yy[:, 3:])
-    yy[:, :3] = np.mod(yy[:, :3], sed.L)
-    return y
+class _StepClock(Observer):
+    """The timed part of a bench run: the counters of the dynamics and the preconditioner seconds
+    at step `warmup` (untimed before), the wall time from there to the end (max over ranks)."""
+
+    def __init__(self, warmup, pc_seconds):
+        self.warmup, self.pc_seconds = warmup, pc_seconds
+        self.start = None
+
+    def _counters(self, sed):
+        return np.concatenate([sed.seconds, [sed.products, sed.iterations, sed.n_solves,
+                                             self.pc_seconds[0]]])
+
+    def on_step(self, sim, step, t, y):
+        if step == self.warmup:
+            self.start = self._counters(sim.dynamics)
+            sim.dynamics.problem.backend.timings(reset=True)
+            sim.comm.Barrier()
+            self.t0 = time.perf_counter()
+
+    def on_finish(self, sim):
+        sim.comm.Barrier()
+        self.wall = time.perf_counter() - self.t0
+        self.used = self._counters(sim.dynamics) - self.start
 
 
-def _time_preconditioner(problem, clock):
-    """Accumulate the seconds of the problem's block inverses (the preconditioner) in clock[5]."""
+def _time_preconditioner(problem, seconds):
+    """Accumulate the seconds of the problem's block inverses (the preconditioner) in seconds[0]."""
     for name in ("body_block_inverse", "mobility_block_inverse"):
         inner = getattr(problem, name)
 
         def timed(*a, _inner=inner, **kw):
             t0 = time.perf_counter()
             out = _inner(*a, **kw)
-            clock[5] += time.perf_counter() - t0
+            seconds[0] += time.perf_counter() - t0
             return out
         setattr(problem, name, timed)
 
 
 def time_case(app, c, warmup, steps):
-    """ms per step and its parts, products and iterations per solve, backend phases per step."""
+    """Time `steps` steps of the case after `warmup` untimed ones.
+
+    Parameters
+    ----------
+    app : App
+        The command's context (communicator).
+    c : Config
+        The case's options.
+    warmup, steps : int
+        Untimed and timed steps.
+
+    Returns
+    -------
+    dict
+        ``ms`` per step and its parts ``update``, ``forces``, ``solve``, ``pc`` (ms per step, max
+        over ranks), ``products`` and ``its`` per solve, ``phase``: the backend's ms per step
+        in each of PHASES.
+    """
     from pyrmb.initial import initial_configuration
     conf, L, _ = initial_configuration(c)
     U0 = reference_speeds(c, conf.shapes[:1], L)[0][0]   # of the run's own force
-    dt = c.dt / U0                                   # dt t_s, t_s = R/U0 with R = 1
+    t_s = 1.0 / U0                                   # t_s = R/U0 with R = 1, as in run
     problem = make_problem(app.comm, c, conf.shapes, conf.species, L)
     lay = problem.layout
     loads = external_loads(c, conf.n_bodies, None, conf.shapes, conf.species)
     sed = Sedimentation(problem, lay.local(loads), L, c.psi0, c.steric_b)
-    y = pack_state(lay.local(conf.q), lay.local(conf.theta))
-    clock = np.zeros(6)
-    _time_preconditioner(problem, clock)
-    for _ in range(warmup):
-        y = _rk2a_step(sed, y, dt, clock)
-    clock[:] = 0.0
-    problem.backend.timings(reset=True)
-    app.comm.Barrier()
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        y = _rk2a_step(sed, y, dt, clock)
-    app.comm.Barrier()
-    wall = time.perf_counter() - t0
+    pc_seconds = [0.0]
+    _time_preconditioner(problem, pc_seconds)
+    clock = _StepClock(warmup, pc_seconds)
+    sim = Simulation(sed, conf.q, conf.theta, c.dt * t_s, max_steps=warmup + steps, observers=[clock])
+    sim.run()
     t = problem.backend.timings(reset=True)
+    sim.destroy()
     problem.destroy()
+    update, forces, solve, products, its, solves, pc = clock.used
     mx = lambda v: app.comm.allreduce(v, op=MPI.MAX) * 1e3 / steps   # noqa: E731
-    return dict(ms=mx(wall), update=mx(clock[0]), forces=mx(clock[1]), solve=mx(clock[2]),
-                pc=mx(clock[5]),
-                products=clock[3] / (2 * steps), its=clock[4] / (2 * steps),
+    return dict(ms=mx(clock.wall), update=mx(update), forces=mx(forces), solve=mx(solve),
+                pc=mx(pc), products=products / max(solves, 1), its=its / max(solves, 1),
                 phase={p: mx(t[p]) for p in PHASES})
-

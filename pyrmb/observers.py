@@ -1,0 +1,345 @@
+"""Observers of a Simulation: frames, checkpoints, progress lines, the signal guard
+(docs/architecture.md#the-run).
+
+An observer is any object with the hooks of ``Observer``; the Simulation calls them, on every
+rank and in the order of its list, so an observer may use collective operations in any hook.
+Observers read the run through the Simulation (its state, time step, stop criteria, and the
+velocities and warm-start guess that ``dynamics.Sedimentation`` exposes), never through the
+mobility problem.  Rank 0 writes the files; a failed write is known to every rank
+(``WriteGuard``) and stops the run after the step.
+"""
+import json
+import signal
+import time
+
+from petsc4py import PETSc
+
+from . import trajio
+from .errors import UserError, WriteError, writing
+
+__all__ = ["Observer", "WriteFailure", "WriteGuard", "FrameWriter", "Checkpointer", "Progress",
+           "SignalGuard"]
+
+
+class Observer:
+    """The hooks a Simulation calls (each a no-op here; all collective).
+
+    - ``on_start(sim)``: before the first step, after the TS is set up.
+    - ``on_step(sim, step, t, y)``: at the start state and after every accepted step (after
+      the post-step), with the step number, the time and a copy of the local state y (7 m,).
+      ``sim.stopping`` and ``sim.at_end(step, t)`` say whether it is the last call.  Not called
+      any more once the run has failed (``sim.failed``).
+    - ``wants_stop(sim) -> bool``: after every step; True ends the run after this step.
+    - ``after_loop(sim)``: right after the time loop, also when an exception ends it: give back
+      what ``on_start`` took from the process.
+    - ``on_finish(sim)``: after ``after_loop`` when the loop ended without an exception.
+    """
+
+    def on_start(self, sim):
+        pass
+
+    def on_step(self, sim, step, t, y):
+        pass
+
+    def wants_stop(self, sim):
+        return False
+
+    def after_loop(self, sim):
+        pass
+
+    def on_finish(self, sim):
+        pass
+
+
+class WriteFailure:
+    """A failed write of a run: its error line and the last checkpoint written before it.
+
+    Parameters
+    ----------
+    error : str
+        ``cannot write PATH: REASON`` (``errors.WriteError``).
+    last_checkpoint : int or None
+        Step of the last good checkpoint (None: none was written).
+    """
+
+    def __init__(self, error, last_checkpoint):
+        self.error, self.last_checkpoint = error, last_checkpoint
+
+    def __str__(self):
+        return self.error
+
+
+class WriteGuard:
+    """Writes done by rank 0 whose failure every rank learns; shared by the file observers.
+
+    Parameters
+    ----------
+    comm : mpi4py communicator
+        The run's communicator (rank 0 writes).
+    last_checkpoint : int or None
+        Step of the checkpoint the run starts from (a restart), else None; the Checkpointer
+        advances it.
+    """
+
+    def __init__(self, comm, last_checkpoint=None):
+        self.comm = comm
+        self.last_checkpoint = last_checkpoint
+        self.event = PETSc.Log.Event("rmb_io")
+
+    def write(self, sim, fn):
+        """fn() on rank 0 unless the run has failed; a WriteError it raises (or one HDF5
+        reported meanwhile) fails the run on every rank (``sim.fail(WriteFailure)``)."""
+        if sim.failed is not None:
+            return
+        _, problem = _agreed(self.comm, lambda: (fn(), WriteError.take_pending()), WriteError)
+        if problem:
+            sim.fail(WriteFailure(problem, self.last_checkpoint))
+
+    def open(self, fn):
+        """fn() on rank 0, its result there (None elsewhere); a UserError it raises (a file
+        that cannot be created) is raised on every rank."""
+        result, problem = _agreed(self.comm, fn, UserError)
+        if problem:
+            raise UserError(problem)
+        return result[0] if result else None
+
+
+def _agreed(comm, fn, errors):
+    """Call fn() on rank 0; returns ((its result,) there or None, the message of an `errors`
+    exception it raised, the same on every rank, or None)."""
+    result, problem = None, None
+    if comm.rank == 0:
+        try:
+            result = (fn(),)
+        except errors as exc:
+            problem = str(exc)
+    return result, comm.bcast(problem)
+
+
+class FrameWriter(Observer):
+    """``trajectory.h5`` (and its ``.xdmf``): a frame every `every` steps (docs/formats.md).
+
+    A frame is the state of all bodies and their velocities at that state (``sim.velocities``:
+    the solve that the next step's first right-hand side reuses), with the GMRES iterations and
+    residual of that solve.
+
+    Parameters
+    ----------
+    path : str
+        The trajectory file.
+    attrs : dict
+        Root attributes of a new trajectory (``trajio.TrajectoryWriter``).
+    shapes : list of dict
+        One dict per species (``trajio.TrajectoryWriter``).
+    species : array of int, shape (M,)
+        Species of every body.
+    every : int
+        A frame at every step number divisible by it.
+    guard : WriteGuard
+        The run's write guard.
+    options : str
+        The run's options, recorded in the ``/segments`` row of this run.
+    resume : dict or None
+        For a restart: ``frames`` (frames to keep, the checkpoint's ``frames_written``),
+        ``step``, ``time`` and ``changed`` ({flag: [old, new]}) of the new segment.
+    """
+
+    def __init__(self, path, attrs, shapes, species, every, guard, options, resume=None):
+        self.path, self.attrs, self.shapes, self.species = path, attrs, shapes, species
+        self.every, self.guard, self.options, self.resume = every, guard, options, resume
+        self.writer = None            # the TrajectoryWriter (rank 0)
+        self.last_written = None      # step of the last frame written by this run
+
+    def on_start(self, sim):
+        def open_writer():
+            with writing(self.path):
+                r = self.resume
+                if r is not None:
+                    w = trajio.TrajectoryWriter.reopen(self.path, truncate_to_frames=r["frames"])
+                    w.add_segment(r["step"], r["time"], self.options, r["changed"])
+                    return w
+                w = trajio.TrajectoryWriter(self.path, self.attrs, self.shapes, self.species)
+                w.add_segment(0, 0.0, self.options)
+                return w
+        self.writer = self.guard.open(open_writer)
+
+    def frames_before(self, step):
+        """Frames on disk with a step number below `step` (rank 0; the checkpoint's
+        ``frames_written``: the frame of the checkpoint's own step is written again by a
+        restart)."""
+        return self.writer.n_frames - (1 if self.last_written == step else 0)
+
+    def on_step(self, sim, step, t, y):
+        if step % self.every or sim.failed is not None:
+            return
+        U, info = sim.velocities(t, y)
+        lay = sim.layout
+        state = lay.allgather_bodies(y.reshape(-1, 7))
+        Ug = lay.allgather_bodies(U)
+
+        def append():
+            with writing(self.writer.path):
+                self.writer.append(step, t, state[:, :3], state[:, 3:], Ug[:, :3], Ug[:, 3:],
+                                   info["iterations"], info["residual"])
+                self.writer.flush()
+        self.guard.event.begin()
+        self.guard.write(sim, append)
+        self.guard.event.end()
+        self.last_written = step
+
+    def on_finish(self, sim):
+        def close():
+            with writing(self.writer.path):
+                self.writer.close()
+        # after a failure the file stays open: HDF5 can crash closing a file it failed to write
+        self.guard.write(sim, close)
+
+
+class Checkpointer(Observer):
+    """``checkpoint.h5``: every `every` steps, every `minutes` of wall time, when the run stops
+    early and at its end (docs/formats.md; ``trajio.write_checkpoint``).
+
+    A checkpoint holds the state of all bodies, the step, time and time step, and the guess of
+    the next solve (``sim.warm_start``), so that a restart reproduces the uninterrupted run.
+
+    Parameters
+    ----------
+    folder : str
+        The run folder.
+    guard : WriteGuard
+        The run's write guard (its ``last_checkpoint`` is advanced here).
+    frames : FrameWriter
+        The run's frames (for ``frames_written``).
+    every : int
+        A checkpoint at every step number divisible by it (after the start step).
+    minutes : float
+        Also one when this many minutes of wall time have passed since the last (rank 0's
+        clock decides).
+    at_start : bool
+        Also one at step 0 (a fresh run: restartable at once).
+    options, case : str
+        The run's options and case string, recorded in every checkpoint.
+    L : float
+        Box side recorded (0: unbounded fluid).
+    seed : int
+        Seed of the initial state (``rng_state``).
+    species : array of int, shape (M,)
+        Species of every body.
+    """
+
+    def __init__(self, folder, guard, frames, every, minutes, at_start, options, case, L, seed,
+                 species):
+        self.folder, self.guard, self.frames = folder, guard, frames
+        self.every, self.minutes, self.at_start = every, minutes, at_start
+        self.options, self.case, self.L, self.seed, self.species = options, case, L, seed, species
+        self.wall_last = time.time()
+
+    def on_start(self, sim):
+        self.wall_last = time.time()
+
+    def on_step(self, sim, step, t, y):
+        due = step > sim.step0 and (step % self.every == 0
+                                    or time.time() - self.wall_last > 60 * self.minutes)
+        due = sim.comm.bcast(due or (self.at_start and step == 0))
+        if due or sim.stopping or sim.at_end(step, t):
+            self.write(sim, step, t, y)
+
+    def write(self, sim, step, t, y):
+        """Write the checkpoint of the state (step, t, y (7 m,)) (collective)."""
+        lay = sim.layout
+        state = lay.allgather_bodies(y.reshape(-1, 7))
+        lam, U = sim.warm_start()
+        lam_g = lay.allgather_blobs(lam)
+        U_g = lay.allgather_bodies(U)
+        self.guard.event.begin()
+        self.guard.write(sim, lambda: trajio.write_checkpoint(self.folder, dict(
+            step=step, time=t, dt=sim.dt, ts_type=sim.ts_type, options=self.options,
+            case=self.case, n_bodies=lay.n_bodies, L=self.L, rng_state=json.dumps({"seed": self.seed}),
+            frames_written=self.frames.frames_before(step), q=state[:, :3], theta=state[:, 3:],
+            species=self.species, lambda_guess=lam_g, U_guess=U_g)))
+        if sim.failed is None:
+            self.guard.last_checkpoint = step
+        self.wall_last = time.time()
+        self.guard.event.end()
+
+
+class Progress(Observer):
+    """A progress line every `every` steps and at the end: time, time step, GMRES iterations
+    per solve since the last line, wall milliseconds per step, the estimated seconds left.
+
+    Parameters
+    ----------
+    say : callable
+        Prints one line (on rank 0).
+    t_s : float
+        The time unit of the lines (simulation units).
+    every : int
+        A line at every step number divisible by it.
+    """
+
+    def __init__(self, say, t_s, every):
+        self.say, self.t_s, self.every = say, t_s, every
+        self.wall0 = time.time()
+        self.mark = (0, 0)        # (solves, iterations) at the last line
+
+    def on_start(self, sim):
+        self.wall0 = time.time()
+        self.mark = (sim.dynamics.n_solves, sim.dynamics.iterations)
+
+    def on_step(self, sim, step, t, y):
+        if step <= sim.step0 or (step % self.every and not sim.at_end(step, t)):
+            return
+        wall = time.time() - self.wall0
+        per = wall / max(step - sim.step0, 1)
+        if sim.step_limited:
+            left = max(sim.max_steps - step, 0) * per
+        else:
+            left = wall * max(sim.t_end - t, 0.0) / max(t - sim.time0, 1e-300)
+        solves, iterations = sim.dynamics.n_solves, sim.dynamics.iterations
+        its = (iterations - self.mark[1]) / max(solves - self.mark[0], 1)
+        self.mark = (solves, iterations)
+        self.say(f"step {step:6d}  t/t_s {t / self.t_s:9.4f}  dt/t_s {sim.dt / self.t_s:.4g}  "
+                 f"GMRES its {its:5.1f}  {1e3 * per:8.1f} ms/step  ETA {left:7.1f} s")
+
+
+class SignalGuard(Observer):
+    """SIGTERM/SIGINT end the run cleanly: the step in progress is finished, every rank agrees
+    (a signal that reached any rank counts), and the run stops after that step, so its last
+    ``on_step`` (the checkpointer's) sees ``sim.stopping``.
+
+    The handler gives the signals back to their default action, so a second one (or mpirun's
+    own SIGTERM to the remaining ranks when one exits non-zero) ends the process at once.
+
+    Attributes
+    ----------
+    received : int or None
+        The signal that stopped the run (SIGTERM on a rank that only heard of it).
+    """
+
+    SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+    def __init__(self):
+        self.received = None
+
+    def on_start(self, sim):
+        def handler(signum, frame):
+            self.received = signum
+            self.restore()
+        for signum in self.SIGNALS:
+            signal.signal(signum, handler)
+
+    def wants_stop(self, sim):
+        if sim.comm.allreduce(1 if self.received else 0):
+            if not self.received:
+                self.received = signal.SIGTERM
+            return True
+        return False
+
+    def after_loop(self, sim):
+        self.restore()
+
+    @staticmethod
+    def restore():
+        """The default actions of SIGTERM and SIGINT."""
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        signal.signal(signal.SIGINT, signal.default_int_handler)

@@ -1,0 +1,272 @@
+"""The time integration of a sedimentation run as a library object (docs/architecture.md#the-run).
+
+A ``Simulation``, in the manner of Dedalus' initial-value solver, owns
+
+- the PETSc TS (options prefix ``rmb_``), with its defaults set on the object in code and the
+  user's ``-rmb_ts_*`` options read last by ``setFromOptions``;
+- the start: the state, step number and time, and the warm-start guess of a checkpoint;
+- the stop criteria: an end time and a step limit (whichever comes first), or a stop that an
+  observer asks for;
+- a list of observers (``pyrmb.observers``): frame writer, checkpointer, progress, signal guard,
+  or any object with the same hooks.
+
+Its inputs are plain pieces: the dynamics (``dynamics.Sedimentation``, which owns the mobility
+problem and the loads), the global initial state, the time step and the stop criteria.  The
+option layer (``commands/run.py``) turns the config into these numbers.
+
+    sim = Simulation(sed, q, theta, dt, t_end=T)
+    sim.add(FrameWriter(...), Checkpointer(...), Progress(...), SignalGuard())
+    sim.run()
+"""
+import ctypes
+
+import numpy as np
+from petsc4py import PETSc
+
+from .dynamics import pack_state
+
+__all__ = ["Simulation", "TS_DEFAULTS", "NO_STEP_LIMIT", "END_TIME_RTOL"]
+
+#: Defaults of the time stepper, set on the TS in code (docs/numerics.md#time-stepping): rk of
+#: type 2a (Heun, two solves per step), fixed step, final time matched by a last step.  The
+#: user's -rmb_ts_* options override them (setFromOptions is called last).
+TS_DEFAULTS = {"ts_type": "rk", "ts_rk_type": "2a", "ts_adapt_type": "none",
+               "ts_exact_final_time": "matchstep"}
+#: TS step limit of a run that ends at an end time (the time stops it, not the step count).
+NO_STEP_LIMIT = 10**9
+#: A run has reached its end time when t >= t_end (1 - END_TIME_RTOL): the time of the last step
+#: carries the rounding of the sum of the steps.
+END_TIME_RTOL = 1e-12
+_EXACT_FINAL_TIME = {"matchstep": PETSc.TS.ExactFinalTime.MATCHSTEP,
+                     "stepover": PETSc.TS.ExactFinalTime.STEPOVER,
+                     "interpolate": PETSc.TS.ExactFinalTime.INTERPOLATE}
+
+
+def _set_adapt_type(ts, name):
+    """TSAdaptSetType(TSGetAdapt(ts), name): petsc4py 3.18 has no TSAdapt class, so PETSc's C
+    functions are called through ctypes (they are resolved in the libraries the petsc4py
+    extension module links)."""
+    lib = ctypes.CDLL(PETSc.__file__)
+    lib.TSGetAdapt.argtypes = (ctypes.c_void_p, ctypes.POINTER(ctypes.c_void_p))
+    lib.TSAdaptSetType.argtypes = (ctypes.c_void_p, ctypes.c_char_p)
+    adapt = ctypes.c_void_p()
+    ierr = lib.TSGetAdapt(ts.handle, ctypes.byref(adapt)) or lib.TSAdaptSetType(adapt, name.encode())
+    if ierr:
+        raise RuntimeError(f"TSAdaptSetType {name}: PETSc error {ierr}")
+
+
+class Simulation:
+    """A sedimentation run: the TS, its start, its stop criteria and its observers.
+
+    Parameters
+    ----------
+    dynamics : Sedimentation
+        The right-hand side and post-step (it owns the mobility problem and the loads).
+    q : array, shape (M, 3)
+        Centres of all bodies at the start.
+    theta : array, shape (M, 4)
+        Unit quaternions of all bodies at the start.
+    dt : float
+        Time step (simulation units; the first one for an adaptive scheme).
+    t_end : float or None
+        End time (simulation units, absolute); None: no end time.
+    max_steps : int or None
+        Step number (absolute) at which the run stops; None: no step limit.  At least one of
+        t_end and max_steps must be given.
+    step, time : int, float
+        Step number and time of the start state (those of a checkpoint for a restart).
+    guess : (array (N, 3), array (M, 6)) or None
+        Warm-start guess of the first solve for all blobs and bodies (a checkpoint's
+        ``lambda_guess``, ``U_guess``); None: the solver's zero guess.
+    observers : sequence
+        Observers (see ``pyrmb.observers.Observer``), called in this order.
+    prefix : str
+        Options prefix of the TS.
+
+    Attributes
+    ----------
+    ts : PETSc.TS
+        The time stepper (set up, options read).
+    step0, time0 : int, float
+        Step number and time of the start.
+    stopping : bool
+        An observer asked to stop: the current step is the last.
+    failed : object or None
+        What an observer reported with ``fail`` (the run then stops after this step).
+    """
+
+    def __init__(self, dynamics, q, theta, dt, *, t_end=None, max_steps=None, step=0, time=0.0,
+                 guess=None, observers=(), prefix="rmb_"):
+        if t_end is None and max_steps is None:
+            raise ValueError("Simulation: give an end time t_end or a step limit max_steps")
+        self.dynamics = dynamics
+        self.layout = lay = dynamics.layout
+        self.comm = lay.comm
+        self.step0, self.time0 = int(step), float(time)
+        self.observers = list(observers)
+        self.stopping = False
+        self.failed = None
+        self.Y = PETSc.Vec().createMPI((7 * lay.n_local_bodies, 7 * lay.n_bodies), comm=dynamics.comm)
+        self.Y.getArray()[:] = pack_state(lay.local(np.asarray(q)), lay.local(np.asarray(theta)))
+        self.ts = self._create_ts(prefix, dt, t_end, max_steps)
+        if guess is not None:
+            lam, U = guess
+            i0, i1 = lay.blob_range
+            b0, b1 = lay.body_range
+            dynamics.set_warm_start(np.asarray(lam).reshape(-1, 3)[i0:i1],
+                                    np.asarray(U).reshape(-1, 6)[b0:b1])
+
+    @classmethod
+    def resume(cls, dynamics, checkpoint, dt, **kw):
+        """The Simulation that continues a checkpoint (``trajio.load_checkpoint``): its state,
+        step, time and, if it has one, the warm-start guess of its next solve.
+
+        Parameters
+        ----------
+        dynamics : Sedimentation
+            The dynamics (of the checkpoint's bodies, in its species order).
+        checkpoint : dict
+            ``q`` (M, 3), ``theta`` (M, 4), ``step``, ``time``; optional ``lambda_guess``
+            (N, 3) and ``U_guess`` (M, 6).
+        dt : float
+            Time step (simulation units).
+        **kw
+            The other arguments of Simulation (``t_end``, ``max_steps``, ``observers``, ...).
+
+        Returns
+        -------
+        Simulation
+        """
+        guess = None
+        if checkpoint.get("lambda_guess") is not None:
+            guess = (checkpoint["lambda_guess"], checkpoint["U_guess"])
+        return cls(dynamics, checkpoint["q"], checkpoint["theta"], dt, step=checkpoint["step"],
+                   time=checkpoint["time"], guess=guess, **kw)
+
+    def _create_ts(self, prefix, dt, t_end, max_steps):
+        ts = PETSc.TS().create(comm=self.dynamics.comm)
+        ts.setOptionsPrefix(prefix)
+        ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
+        ts.setType(TS_DEFAULTS["ts_type"])
+        ts.setRKType(TS_DEFAULTS["ts_rk_type"])
+        _set_adapt_type(ts, TS_DEFAULTS["ts_adapt_type"])
+        ts.setExactFinalTime(_EXACT_FINAL_TIME[TS_DEFAULTS["ts_exact_final_time"]])
+        ts.setRHSFunction(self.dynamics.rhs, self.Y.duplicate())
+        ts.setPostStep(self._post_step)
+        ts.setTimeStep(dt)
+        if t_end is not None:
+            ts.setMaxTime(t_end)
+        ts.setMaxSteps(NO_STEP_LIMIT if max_steps is None else max_steps)
+        ts.setTime(self.time0)
+        ts.setStepNumber(self.step0)
+        ts.setFromOptions()
+        ts.setMonitor(self._monitor)
+        return ts
+
+    # -------------------------------------------------------------- what observers read
+    @property
+    def step(self):
+        """Step number of the current state."""
+        return self.ts.getStepNumber()
+
+    @property
+    def time(self):
+        """Time of the current state (simulation units)."""
+        return self.ts.getTime()
+
+    @property
+    def dt(self):
+        """Current time step (simulation units)."""
+        return self.ts.getTimeStep()
+
+    @property
+    def ts_type(self):
+        """Name of the TS scheme in use (after the options)."""
+        return self.ts.getType()
+
+    @property
+    def t_end(self):
+        """End time of the TS (simulation units)."""
+        return self.ts.getMaxTime()
+
+    @property
+    def max_steps(self):
+        """Step limit of the TS (NO_STEP_LIMIT for a run to an end time)."""
+        return self.ts.getMaxSteps()
+
+    @property
+    def step_limited(self):
+        """True if the step limit, not the end time, ends the run."""
+        return self.ts.getMaxSteps() < NO_STEP_LIMIT
+
+    def at_end(self, step, t):
+        """True if the state (step, t) is the last one of the stop criteria."""
+        return step >= self.ts.getMaxSteps() or t >= self.ts.getMaxTime() * (1 - END_TIME_RTOL)
+
+    def velocities(self, t, y):
+        """(U (m, 6), solve info) at the state (t, y) of an ``on_step`` call (no extra solve:
+        see ``Sedimentation.state_velocities``)."""
+        return self.dynamics.state_velocities(t, y)
+
+    def warm_start(self):
+        """(lam (n, 3), U (m, 6)): the local guess of the next solve (for a checkpoint)."""
+        return self.dynamics.warm_start()
+
+    # -------------------------------------------------------------- control
+    def add(self, *observers):
+        """Append observers (called after those given before)."""
+        self.observers.extend(observers)
+
+    def fail(self, reason):
+        """Stop the run after this step because of `reason` (collective: every rank calls it
+        with the same reason).  No observer's ``on_step`` is called after this."""
+        if self.failed is None:
+            self.failed = reason
+
+    def run(self):
+        """Integrate until a stop criterion, a stop asked by an observer, or a failure.
+
+        The hooks: ``on_start`` of every observer, then the TS solve (``on_step`` at the start
+        state and after every step, ``wants_stop`` after every step), then ``after_loop`` (also
+        when an exception ends the loop), then ``on_finish``.
+        """
+        started = []
+        stage = PETSc.Log.Stage("rmb_time_stepping")
+        try:
+            for obs in self.observers:
+                obs.on_start(self)
+                started.append(obs)
+            stage.push()
+            try:
+                self.ts.solve(self.Y)
+            finally:
+                stage.pop()
+        finally:
+            for obs in started:
+                obs.after_loop(self)
+        for obs in self.observers:
+            obs.on_finish(self)
+
+    def destroy(self):
+        """Free the TS and the state vector (the dynamics' problem is its owner's)."""
+        self.ts.destroy()
+        self.Y.destroy()
+
+    # -------------------------------------------------------------- TS callbacks
+    def _monitor(self, ts, step, t, Y):
+        if self.failed is not None:
+            return
+        y = Y.getArray(readonly=True).copy()
+        for obs in self.observers:
+            obs.on_step(self, step, t, y)
+
+    def _post_step(self, ts):
+        """After the dynamics' post-step: stop after this step on a failure or when an observer
+        asks (a reason set here ends TSSolve; its final monitor call is the last on_step)."""
+        self.dynamics.post_step(ts)
+        if self.failed is not None:
+            ts.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
+            return
+        if any([obs.wants_stop(self) for obs in self.observers]):
+            self.stopping = True
+            ts.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)

@@ -1,0 +1,169 @@
+"""The Simulation object and its observer hooks, in process (free space, a few spheres).
+
+- A custom observer sees every step, and the velocities it asks for at a state equal an
+  independent dense solve at that state, without changing the trajectory or costing a solve.
+- A stop asked by an observer, then a Simulation resumed from the state and warm-start guess of
+  that step, continues bit-identically to the uninterrupted run.
+- The TS defaults are set on the TS, not written into the options database, and the user's
+  options under the TS prefix win.
+"""
+import numpy as np
+import pytest
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from helpers import dense_saddle_velocities
+from pyrmb.clusters import random_cluster
+from pyrmb.dynamics import Sedimentation
+from pyrmb.observers import Observer
+from pyrmb.options import read_config
+from pyrmb.shapes import load_shape
+from pyrmb.simulation import Simulation
+from pyrmb.system import external_loads, make_problem
+
+CONFIG = read_config({"rmb_mobility": "free"})
+#: Solver tolerance of these tests (the dense comparison is at 1e3 times it).
+RTOL = 1e-10
+STEPS = 4
+DT = 2.0          # simulation units (a sphere42 settles at U0 ~ 0.05 R per unit time)
+PREFIX = "simtest_"
+
+
+@pytest.fixture(scope="module")
+def bodies():
+    shapes = [load_shape("sphere42")]
+    q, theta, species = random_cluster(shapes, [3], phi=0.1, seed=4)
+    opts = PETSc.Options()
+    opts.setValue(PREFIX + "ksp_rtol", str(RTOL))
+    yield shapes, species, q, theta
+    opts.delValue(PREFIX + "ksp_rtol")
+
+
+def dynamics(bodies):
+    shapes, species, q, theta = bodies
+    problem = make_problem(MPI.COMM_WORLD, CONFIG, shapes, species, 0.0, prefix=PREFIX)
+    loads = external_loads(CONFIG, len(species))
+    return Sedimentation(problem, problem.layout.local(loads), 0.0, 0.0, 0.1)
+
+
+class Recorder(Observer):
+    """Every on_step's (step, t, state of all bodies); with `velocities`, also sim.velocities."""
+
+    def __init__(self, velocities=False, stop_at=None):
+        self.velocities, self.stop_at = velocities, stop_at
+        self.steps, self.times, self.states, self.U, self.stopping = [], [], [], [], []
+        self.started = self.finished = self.after = 0
+
+    def on_start(self, sim):
+        self.started += 1
+
+    def on_step(self, sim, step, t, y):
+        self.steps.append(step)
+        self.times.append(t)
+        self.states.append(sim.layout.allgather_bodies(y.reshape(-1, 7)))
+        self.stopping.append(sim.stopping)
+        if self.velocities:
+            U, info = sim.velocities(t, y)
+            assert info["reason"] > 0
+            self.U.append(sim.layout.allgather_bodies(U))
+        if self.stop_at == step:
+            lam, U = sim.warm_start()
+            self.guess = (sim.layout.allgather_blobs(lam), sim.layout.allgather_bodies(U))
+
+    def wants_stop(self, sim):
+        return sim.step == self.stop_at
+
+    def after_loop(self, sim):
+        self.after += 1
+
+    def on_finish(self, sim):
+        self.finished += 1
+
+
+def run(bodies, observer, start=None):
+    sed = dynamics(bodies)
+    _, _, q, theta = bodies
+    if start is None:
+        sim = Simulation(sed, q, theta, DT, max_steps=STEPS, observers=[observer], prefix=PREFIX)
+    else:
+        sim = Simulation.resume(sed, start, DT, max_steps=STEPS, observers=[observer], prefix=PREFIX)
+    sim.run()
+    out = (sim.step, sed.n_solves)
+    sim.destroy()
+    sed.problem.destroy()
+    return out
+
+
+@pytest.fixture(scope="module")
+def plain(bodies):
+    rec = Recorder()
+    run(bodies, rec)
+    return rec
+
+
+def test_observer_sees_every_step_and_the_velocities_of_each_state(bodies, plain):
+    shapes, species, _, _ = bodies
+    rec = Recorder(velocities=True)
+    step, n_solves = run(bodies, rec)
+    assert step == STEPS and rec.steps == list(range(STEPS + 1))
+    assert np.allclose(rec.times, DT * np.arange(STEPS + 1), rtol=1e-14)
+    assert (rec.started, rec.after, rec.finished) == (1, 1, 1)
+    # rk2a: two solves per step; the velocities at a state are the next step's first solve,
+    # so asking for them costs only the one at the last state
+    assert n_solves == 2 * STEPS + 1
+    # ... and leaves the trajectory exactly as it is without them
+    assert all(np.array_equal(a, b) for a, b in zip(plain.states, rec.states))
+    F = external_loads(CONFIG, len(species))
+    for state, U in zip(rec.states, rec.U):
+        Uref = dense_saddle_velocities(shapes, species, state[:, :3], state[:, 3:], F)
+        assert np.linalg.norm(U - Uref) <= 1e3 * RTOL * np.linalg.norm(Uref)
+
+
+@pytest.mark.parametrize("stop_at", [1, 2])
+def test_stop_and_resume_continue_bit_identically(bodies, plain, stop_at):
+    first = Recorder(velocities=True, stop_at=stop_at)
+    step, _ = run(bodies, first)
+    assert step == stop_at and first.steps == list(range(stop_at + 1))
+    assert first.stopping == [False] * stop_at + [True]
+    state = first.states[-1]
+    checkpoint = dict(q=state[:, :3], theta=state[:, 3:], step=stop_at, time=first.times[-1],
+                      lambda_guess=first.guess[0], U_guess=first.guess[1])
+    second = Recorder(velocities=True)
+    step, _ = run(bodies, second, start=checkpoint)
+    assert step == STEPS and second.steps == list(range(stop_at, STEPS + 1))
+    assert all(np.array_equal(a, b) for a, b in zip(plain.states[stop_at:], second.states))
+    uninterrupted = Recorder(velocities=True)
+    run(bodies, uninterrupted)
+    assert all(np.array_equal(a, b) for a, b in zip(uninterrupted.U[stop_at:], second.U))
+
+
+def adapt_type(ts, path):
+    """The TSAdapt type of ts, from its view (petsc4py 3.18 has no TSAdapt class)."""
+    viewer = PETSc.Viewer().createASCII(str(path), comm=ts.comm)
+    ts.view(viewer)
+    viewer.destroy()
+    lines = path.read_text().splitlines()
+    i = next(k for k, line in enumerate(lines) if "TSAdapt Object" in line)
+    return lines[i + 1].split("type:")[1].strip()
+
+
+def test_ts_defaults_are_set_on_the_ts_and_options_win(bodies, tmp_path):
+    _, _, q, theta = bodies
+    opts = PETSc.Options()
+    before = opts.getAll()
+    sed = dynamics(bodies)
+    sim = Simulation(sed, q, theta, DT, t_end=1.0, prefix="simts_")
+    assert (sim.ts_type, sim.ts.getRKType(), adapt_type(sim.ts, tmp_path / "a")) == ("rk", "2a", "none")
+    assert opts.getAll() == before                      # nothing written into the database
+    sim.destroy()
+    user = {"simts_ts_rk_type": "3bs", "simts_ts_adapt_type": "basic"}
+    for k, v in user.items():
+        opts.setValue(k, v)
+    try:
+        sim = Simulation(sed, q, theta, DT, t_end=1.0, prefix="simts_")
+        assert (sim.ts_type, sim.ts.getRKType(), adapt_type(sim.ts, tmp_path / "b")) == ("rk", "3bs", "basic")
+        sim.destroy()
+    finally:
+        for k in user:
+            opts.delValue(k)
+    sed.problem.destroy()
