@@ -21,7 +21,7 @@ from .steric import body_forces_torques, steric_forces
 __all__ = ["Sedimentation", "pack_state", "unpack_state"]
 
 #: Parts of a right-hand side timed in ``Sedimentation.seconds`` (in this order).
-PHASES = ("update", "forces", "solve")
+TIMED_PARTS = ("update", "forces", "solve")
 
 
 def pack_state(q, theta):
@@ -68,7 +68,7 @@ class Sedimentation:
         Mobility solves so far, their GMRES iterations and mobility products.
     seconds : array, shape (3,)
         Wall seconds of this rank in the configuration updates, the forces and the solves
-        (``PHASES``).
+        (``TIMED_PARTS``).
     last_velocities : array, shape (m, 6) or None
         (u, omega) of the local bodies from the last solve.
     last_solve : dict
@@ -86,7 +86,7 @@ class Sedimentation:
         self.n_solves = 0
         self.iterations = 0
         self.products = 0
-        self.seconds = np.zeros(len(PHASES))
+        self.seconds = np.zeros(len(TIMED_PARTS))
         self.last_velocities = None
         self.last_solve = {}
         self._reuse = None     # (t, y, ydot, guess) of state_velocities, for the next RHS

@@ -4,6 +4,7 @@
   independent dense solve at that state, without changing the trajectory or costing a solve.
 - A stop asked by an observer, then a Simulation resumed from the state and warm-start guess of
   that step, continues bit-identically to the uninterrupted run.
+- An exception in an observer ends the run with that exception; ``after_loop`` still runs.
 - The TS defaults are set on the TS, not written into the options database, and the user's
   options under the TS prefix win.
 """
@@ -87,11 +88,12 @@ def run(bodies, observer, start=None):
         sim = Simulation(sed, q, theta, DT, max_steps=STEPS, observers=[observer], prefix=PREFIX)
     else:
         sim = Simulation.resume(sed, start, DT, max_steps=STEPS, observers=[observer], prefix=PREFIX)
-    sim.run()
-    out = (sim.step, sed.n_solves)
-    sim.destroy()
-    sed.problem.destroy()
-    return out
+    try:
+        sim.run()
+        return sim.step, sed.n_solves
+    finally:
+        sim.destroy()
+        sed.problem.destroy()
 
 
 @pytest.fixture(scope="module")
@@ -135,6 +137,22 @@ def test_stop_and_resume_continue_bit_identically(bodies, plain, stop_at):
     uninterrupted = Recorder(velocities=True)
     run(bodies, uninterrupted)
     assert all(np.array_equal(a, b) for a, b in zip(uninterrupted.U[stop_at:], second.U))
+
+
+class Failing(Recorder):
+    """Raises in on_step at step 2."""
+
+    def on_step(self, sim, step, t, y):
+        super().on_step(sim, step, t, y)
+        if step == 2:
+            raise ValueError("observer failed at step 2")
+
+
+def test_exception_in_an_observer_ends_the_run_after_loop_still_called(bodies):
+    rec = Failing()
+    with pytest.raises(ValueError, match="observer failed at step 2"):
+        run(bodies, rec)
+    assert rec.steps == [0, 1, 2] and (rec.started, rec.after, rec.finished) == (1, 1, 0)
 
 
 def adapt_type(ts, path):

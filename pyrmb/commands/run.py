@@ -35,26 +35,7 @@ def case_string(shapes, counts, L, mobility):
 
 def main(app):
     c = app.config
-    out = c.output
-    restart = app.rank0(lambda: prepare_output(out, c.restart))
-    if restart is not None and restart.get("note"):
-        app.warn(restart.pop("note"))
-        restart = None
-    conf, L, report = initial_configuration(c)
-    counts = np.bincount(conf.species, minlength=len(conf.shapes))
-    case = case_string(conf.shapes, counts, L, c.mobility)
-    changed = {}
-    if restart is not None:
-        if restart["case"] != case:
-            raise UserError(f"-rmb_restart: the checkpoint in {out} is of case '{restart['case']}', "
-                            f"these options give '{case}' (shapes, body count, L and mobility must match)")
-        changed = check_restart_options(restart, run_options(app.opts.getAll()))
-        conf = dataclasses.replace(conf, q=np.asarray(restart["q"]), theta=np.asarray(restart["theta"]),
-                                   species=np.asarray(restart["species"]))
-        report = f"restart from {restart['path']} at step {restart['step']}"
-        if changed:
-            report += "; changed: " + ", ".join(f"{k} {a} -> {b}" for k, (a, b) in changed.items())
-    app.say(f"# pyrmb run: {report}")
+    conf, L, case, restart, changed = starting_state(app)
     box = L if c.mobility == "periodic" else 0.0
     refs = reference_speeds(c, conf.shapes, box)
     U0 = refs[0][0]
@@ -70,31 +51,13 @@ def main(app):
     stop = dict(t_end=t_end, max_steps=max_steps, prefix=TS_PREFIX)
     sim = (Simulation.resume(sed, restart, c.dt * t_s, **stop) if restart is not None
            else Simulation(sed, conf.q, conf.theta, c.dt * t_s, **stop))
-
-    text = options_string(run_options(app.opts.getAll()))     # with what make_problem added
-    guard = WriteGuard(app.comm, last_checkpoint=restart["step"] if restart else None)
-    attrs = dict(code_version=__version__, n_ranks=app.size, L=box, phi=_phi(conf, L), eta=c.eta,
-                 gravity=-c.force[2], force=c.force, torque=c.torque, U0=U0, U_St=refs[0][1],
-                 options=text, seed=c.seed, dt=c.dt * t_s, ts_type=sim.ts_type,
-                 mobility=c.mobility, case=case, t_s=t_s, box_L=L)
-    shapes = [dict(name=s.name, a=s.a, volume=s.volume, U0=u0, U_St=ust, r_ref=s.r_ref)
-              for s, (u0, ust) in zip(conf.shapes, refs)]
-    resume = (None if restart is None else
-              dict(frames=restart["frames_written"], step=step0, time=t0, changed=changed))
-    frames = FrameWriter(os.path.join(out, trajio.TRAJECTORY_NAME), attrs, shapes, conf.species,
-                         c.frame_every, guard, text, resume)
     signals = SignalGuard()
-    sim.add(UnusedOptionsWarning(app),
-            Checkpointer(out, guard, frames, c.checkpoint_every, c.checkpoint_minutes,
-                         restart is None, text, case, L, c.seed, conf.species),
-            *([] if c.quiet else [Progress(app.say, t_s, c.progress_every)]),
-            frames,             # after Progress: its GMRES figures count the frame solve in the next step
-            signals)
+    sim.add(*run_observers(app, sim, conf, L, case, refs, t_s, restart, changed), signals)
     sim.run()
     if sim.failed is not None:
         raise UserError(failure_message(sim.failed))
     app.say(f"# done: step {sim.step}, t = {sim.time / t_s:.6g} t_s, {sed.n_solves} solves, "
-            f"{sed.iterations} GMRES iterations, wall {time.time() - wall0:.1f} s; output in {out}")
+            f"{sed.iterations} GMRES iterations, wall {time.time() - wall0:.1f} s; output in {c.output}")
     if signals.received:
         app.say(f"pyrmb run: interrupted by signal {signals.received} at step {sim.step}; "
                 f"checkpoint written, continue with -rmb_restart")
@@ -103,6 +66,98 @@ def main(app):
     sim.destroy()
     problem.destroy()
     return 0
+
+
+def starting_state(app):
+    """The run folder checked, the initial configuration or that of the checkpoint to continue.
+
+    Parameters
+    ----------
+    app : App
+        The command's context.
+
+    Returns
+    -------
+    conf : Configuration
+        The bodies at the start (the checkpoint's state and species for a restart).
+    L : float
+        Box side (0: unbounded fluid).
+    case : str
+        The case string (case_string).
+    restart : dict or None
+        The loaded checkpoint (trajio.load_checkpoint) of a restart.
+    changed : dict
+        {flag: [old, new]} of the numerics options a restart changes.
+    """
+    c = app.config
+    restart = app.rank0(lambda: prepare_output(c.output, c.restart))
+    if restart is not None and restart.get("note"):
+        app.warn(restart.pop("note"))
+        restart = None
+    conf, L, report = initial_configuration(c)
+    counts = np.bincount(conf.species, minlength=len(conf.shapes))
+    case = case_string(conf.shapes, counts, L, c.mobility)
+    changed = {}
+    if restart is not None:
+        if restart["case"] != case:
+            raise UserError(f"-rmb_restart: the checkpoint in {c.output} is of case '{restart['case']}', "
+                            f"these options give '{case}' (shapes, body count, L and mobility must match)")
+        changed = check_restart_options(restart, run_options(app.opts.getAll()))
+        conf = dataclasses.replace(conf, q=np.asarray(restart["q"]), theta=np.asarray(restart["theta"]),
+                                   species=np.asarray(restart["species"]))
+        report = f"restart from {restart['path']} at step {restart['step']}"
+        if changed:
+            report += "; changed: " + ", ".join(f"{k} {a} -> {b}" for k, (a, b) in changed.items())
+    app.say(f"# pyrmb run: {report}")
+    return conf, L, case, restart, changed
+
+
+def run_observers(app, sim, conf, L, case, refs, t_s, restart, changed):
+    """The observers of a run, in their order (docs/architecture.md#the-run): the unused-option
+    warning, checkpoints, progress lines (unless -rmb_quiet), frames.
+
+    Parameters
+    ----------
+    app : App
+        The command's context.
+    sim : Simulation
+        The run (its TS set up: the scheme is recorded).
+    conf : Configuration
+        The bodies at the start.
+    L : float
+        Box side (0: unbounded fluid).
+    case : str
+        The case string.
+    refs : list of (float, float)
+        (U0, U_St) per species (system.reference_speeds).
+    t_s : float
+        The time unit (simulation units).
+    restart, changed : dict or None, dict
+        The checkpoint of a restart and the numerics options it changes (starting_state).
+
+    Returns
+    -------
+    list of Observer
+    """
+    c = app.config
+    text = options_string(run_options(app.opts.getAll()))     # with what make_problem added
+    box = L if c.mobility == "periodic" else 0.0
+    guard = WriteGuard(app.comm, last_checkpoint=restart["step"] if restart else None)
+    attrs = dict(code_version=__version__, n_ranks=app.size, L=box, phi=_phi(conf, L), eta=c.eta,
+                 gravity=-c.force[2], force=c.force, torque=c.torque, U0=refs[0][0], U_St=refs[0][1],
+                 options=text, seed=c.seed, dt=c.dt * t_s, ts_type=sim.ts_type,
+                 mobility=c.mobility, case=case, t_s=t_s, box_L=L)
+    shapes = [dict(name=s.name, a=s.a, volume=s.volume, U0=u0, U_St=ust, r_ref=s.r_ref)
+              for s, (u0, ust) in zip(conf.shapes, refs)]
+    resume = (None if restart is None else dict(frames=restart["frames_written"], step=restart["step"],
+                                                time=restart["time"], changed=changed))
+    frames = FrameWriter(os.path.join(c.output, trajio.TRAJECTORY_NAME), attrs, shapes, conf.species,
+                         c.frame_every, guard, text, resume)
+    checkpoints = Checkpointer(c.output, guard, frames, c.checkpoint_every, c.checkpoint_minutes,
+                               restart is None, text, case, L, c.seed, conf.species)
+    progress = [] if c.quiet else [Progress(app.say, t_s, c.progress_every)]
+    # frames after progress: a frame's solve counts in the GMRES figures of the next step
+    return [UnusedOptionsWarning(app), checkpoints, *progress, frames]
 
 
 class UnusedOptionsWarning(Observer):
