@@ -1,7 +1,8 @@
 """Solver presets and run definitions: the PETSc options files shipped with pyrmb.
 
-A preset is an options file whose keys use the mobility prefix ``-mob_``; tune/bench load it
-under a private prefix (``-tune3_ksp_type ...``) so several presets live in one database.
+A preset is an options file whose keys use the mobility prefix ``-mob_``.  Given to a
+``saddle.MobilityProblem`` (``preset=``), its keys go under that problem's own prefix
+(``-tune3_ksp_type ...``), so several presets live side by side in one options database.
 
 The files are package data, found with ``importlib.resources`` (so an installed pyrmb finds
 them wherever it lives): ``pyrmb/data/solvers`` and ``pyrmb/data/runs``.  In the source tree
@@ -17,8 +18,10 @@ import shlex
 from .errors import UserError
 
 __all__ = ["solvers_dir", "runs_dir", "list_presets", "resolve", "run_definition",
-           "read_preset", "insert_preset"]
+           "read_preset", "preset_options", "insert_preset"]
 
+#: The options prefix of the keys of a preset file (the mobility solver's).
+MOBILITY_PREFIX = "mob_"
 #: Folder of the package data, inside the ``pyrmb`` package.
 DATA_FOLDER = "data"
 
@@ -95,13 +98,37 @@ def _is_option(word):
         return True
 
 
-def insert_preset(opts, path, prefix):
-    """Insert the preset's -mob_* options into the database under `prefix` instead of mob_."""
-    keys = []
+def preset_options(path):
+    """The solver options of a preset file without their mobility prefix.
+
+    Parameters
+    ----------
+    path : str
+        An options file whose keys are all under ``-mob_``.
+
+    Returns
+    -------
+    list of (str, str)
+        ``(key without "mob_", value)`` in file order (``""`` for a flag without value).
+
+    Raises
+    ------
+    UserError
+        A key of the file is not under ``-mob_``.
+    """
+    entries = []
     for key, value in read_preset(path):
-        if not key.startswith("mob_"):
-            raise UserError(f"{path}: option -{key} is not under the mobility prefix -mob_")
-        new = prefix + key[len("mob_"):]
-        opts.setValue(new, value)
-        keys.append(new)
+        if not key.startswith(MOBILITY_PREFIX):
+            raise UserError(f"{path}: option -{key} is not under the mobility prefix -{MOBILITY_PREFIX}")
+        entries.append((key[len(MOBILITY_PREFIX):], value))
+    return entries
+
+
+def insert_preset(opts, path, prefix):
+    """Insert the preset's -mob_* options into the database `opts` under `prefix` instead of
+    mob_; returns the inserted keys.  (A MobilityProblem given ``preset=`` does this itself.)"""
+    keys = []
+    for key, value in preset_options(path):
+        opts.setValue(prefix + key, value)
+        keys.append(prefix + key)
     return keys

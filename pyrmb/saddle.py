@@ -4,9 +4,17 @@ docs/numerics.md#the-saddle-system):
     [ M   -K ] [lambda]   [ 0 ]
     [-K^T  0 ] [  U   ] = [-F ]
 
-M: blob mobility (shell Mat around a backend), K: rigid kinematics (AIJ), solved by KSP FGMRES
-under the options prefix ``mob_``, preconditioned by default with the body-block PC.
-PETSc objects are created once per layout; update() refreshes their values.
+M: blob mobility (shell Mat around a backend), K: rigid kinematics (AIJ), solved by KSP FGMRES,
+preconditioned by default with the body-block PC.  PETSc objects are created once per layout;
+update() refreshes their values.
+
+Solver options, as dolfinx's ``LinearProblem`` takes them: every problem reads the PETSc options
+under its own prefix.  Without solver options it is ``mob_`` (the user's ``-mob_*`` options, the
+run's mobility solver); given a preset (a ``solvers/*.opts`` name or path) and/or a dict
+``petsc_options``, a problem takes a fresh prefix ``mob<k>_`` (unless one is given) and puts
+those options under it, so problems side by side never share options.  The defaults (FGMRES,
+restart, tolerances, the body-block PC, the fieldsplit sub-solvers) are set on the PETSc objects
+in code and ``setFromOptions`` comes last (docs/architecture.md#options).
 
 Preconditioner reuse (``pc_reuse_tol``, option -rmb_reuse_pc_tol): the body-block factors,
 blockdiag(M)^-1 and Sp depend on a body only through its rotation (they are translation
@@ -19,6 +27,7 @@ from petsc4py import PETSc
 
 from . import preconditioners
 from .kinematics import KinematicsCSR
+from .presets import MOBILITY_PREFIX, preset_options, resolve
 from .quaternion import rotation_matrix
 
 __all__ = ["MobilityProblem", "SolverError"]
@@ -29,16 +38,15 @@ DEFAULT_RESTART = 60
 DEFAULT_MAX_IT = 1000
 #: Default rotation (radians) a body may turn before its preconditioner block is refreshed.
 DEFAULT_PC_REUSE_TOL = 0.0
-#: Defaults written into the options database when -mob_pc_type fieldsplit is chosen and the
-#: sub-solvers are not given: the exact block inverses the Schur preconditioner is meant to use.
-FIELDSPLIT_DEFAULTS = {
-    "pc_fieldsplit_type": "schur",
-    "fieldsplit_0_ksp_type": "preonly",
-    "fieldsplit_0_pc_type": "python",
-    "fieldsplit_0_pc_python_type": "pyrmb.preconditioners.BlockDiagonalMobilityPC",
-    "fieldsplit_1_ksp_type": "preonly",
-    "fieldsplit_1_pc_type": "pbjacobi",
-}
+#: Options prefix of a problem given no solver options: the user's -mob_* options.
+DEFAULT_PREFIX = MOBILITY_PREFIX
+#: Sub-solver defaults of -mob_pc_type fieldsplit, set on the objects before their
+#: setFromOptions (docs/numerics.md#fieldsplit): the Schur type, and for split 0 (lambda,
+#: the block M) ``preonly`` + blockdiag(M)^-1, for split 1 (U, the Schur complement) ``preonly``
+#: + ``pbjacobi`` on the explicit Sp: the exact block inverses the Schur preconditioner is meant
+#: to use (PETSc's own GMRES + ILU would fail on the shell M).
+FIELDSPLIT_SUB_KSP = "preonly"
+FIELDSPLIT_1_PC = "pbjacobi"
 
 
 class SolverError(RuntimeError):
@@ -61,16 +69,56 @@ class BlobMobilityMat:
         self.event.end()
 
 
+def _option_value(value):
+    """The options-database text of a solver option value (None/True: a flag without value)."""
+    if value is None or value is True:
+        return ""
+    if value is False:
+        return "false"
+    return str(value)
+
+
 class MobilityProblem:
     """Saddle-point mobility solver for bodies laid out by a BodyLayout.
 
     update(q, theta): new configuration of the local bodies (q (m,3), theta (m,4)).
     solve(F) -> U: F (m,6) force/torque per local body -> U (m,6) (u, omega) per local body.
+
+    Parameters
+    ----------
+    layout : pyrmb.layout.BodyLayout
+        Which bodies and blobs this rank owns.
+    backend : object
+        Blob mobility backend (``update``/``apply``, docs/architecture.md#backend-protocol).
+    prefix : str, optional
+        PETSc options prefix of the KSP.  Default: ``mob_`` without solver options, else a
+        fresh ``mob<k>_`` (``k`` counts the problems made with solver options; every rank
+        makes them in the same order, so the prefix agrees across ranks).
+    petsc_options : dict, optional
+        Solver options {name without prefix: value} (``{"ksp_rtol": 1e-8, "pc_type": "none"}``),
+        put under the prefix above those of `preset`.
+    preset : str, optional
+        A solver preset, by name in ``solvers/`` or by path; its ``-mob_*`` keys are put under
+        the prefix.
+    pc_reuse_tol : float, optional
+        Rotation (radians) a body may turn before its preconditioner block is refreshed.
+    owns_backend : bool, optional
+        destroy() also destroys the backend.
+
+    Raises
+    ------
+    pyrmb.errors.UserError
+        The preset is not found or has a key outside ``-mob_``.
+    petsc4py.PETSc.Error
+        PETSc rejected an option when the KSP was set up.
     """
 
-    def __init__(self, layout, backend, prefix="mob_", pc_reuse_tol=DEFAULT_PC_REUSE_TOL,
-                 owns_backend=False):
+    _n_private = 0     # problems that took a fresh prefix (same count on every rank)
+
+    def __init__(self, layout, backend, prefix=None, pc_reuse_tol=DEFAULT_PC_REUSE_TOL,
+                 owns_backend=False, petsc_options=None, preset=None):
         self.layout = layout
+        self.prefix = self._insert_options(prefix, petsc_options, preset)
         self.pc_reuse_tol = float(pc_reuse_tol)
         self.owns_backend = owns_backend      # destroy() then also destroys the backend
         self.backend = backend
@@ -97,7 +145,7 @@ class MobilityProblem:
         self.nest = PETSc.Mat().createNest([[self.M, self.negK], [self.negKT, self.Z]], comm=comm)
         self.x = PETSc.Vec().createNest([self.M.createVecRight(), self.Z.createVecRight()], comm=comm)
         self.b = self.x.duplicate()
-        self.ksp = self._create_ksp(prefix)
+        self.ksp = self._create_ksp(self.prefix)
         self.R = None
         self.R_pc = None          # rotations used by the preconditioners (see pc_reuse_tol)
         self.theta_pc = None
@@ -107,6 +155,23 @@ class MobilityProblem:
         self.last = {}
 
     # ----------------------------------------------------------------- KSP set-up
+    @classmethod
+    def _insert_options(cls, prefix, petsc_options, preset):
+        """The problem's prefix; the preset's and petsc_options' entries put under it."""
+        entries = []
+        if preset is not None:
+            entries += preset_options(resolve(preset))
+        entries += [(k, _option_value(v)) for k, v in (petsc_options or {}).items()]
+        if prefix is None:
+            if preset is None and petsc_options is None:
+                return DEFAULT_PREFIX
+            prefix = f"{DEFAULT_PREFIX[:-1]}{cls._n_private}_"
+            MobilityProblem._n_private += 1
+        opts = PETSc.Options()
+        for key, value in entries:
+            opts.setValue(prefix + key, value)
+        return prefix
+
     def _create_ksp(self, prefix):
         ksp = PETSc.KSP().create(comm=self.comm)
         ksp.setOptionsPrefix(prefix)
@@ -124,15 +189,24 @@ class MobilityProblem:
         return ksp
 
     def _configure_fieldsplit(self, pc, prefix):
-        opts = PETSc.Options(prefix)
-        for key, value in FIELDSPLIT_DEFAULTS.items():
-            if not opts.hasName(key):
-                opts.setValue(key, value)
-        pc.setFromOptions()
+        """Splits (lambda, U), Schur type and sub-solver defaults on the objects, then each
+        object's setFromOptions: the user's -PREFIXpc_fieldsplit_* and -PREFIXfieldsplit_[01]_*
+        options override them."""
         is_lambda, is_U = self.nest.getNestISs()[0]
         pc.setFieldSplitIS(("0", is_lambda), ("1", is_U))
-        if opts.getString("pc_fieldsplit_type") == "schur":
+        pc.setFieldSplitType(PETSc.PC.CompositeType.SCHUR)
+        pc.setFromOptions()
+        if PETSc.Options(prefix).getString("pc_fieldsplit_type", "schur") == "schur":
             pc.setFieldSplitSchurPreType(PETSc.PC.SchurPreType.USER, self.Sp)
+        pc.setUp()                                 # makes the sub-KSPs
+        block, schur = pc.getFieldSplitSubKSP()
+        for sub in (block, schur):
+            sub.setType(FIELDSPLIT_SUB_KSP)
+        block.getPC().setType("python")
+        block.getPC().setPythonContext(preconditioners.BlockDiagonalMobilityPC())
+        schur.getPC().setType(FIELDSPLIT_1_PC)
+        for sub in (block, schur):
+            sub.setFromOptions()
 
     # ----------------------------------------------------------------- configuration
     def update(self, q, theta):
