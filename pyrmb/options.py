@@ -38,8 +38,15 @@ def _nonneg(v):
     return None if v >= 0 else "must be >= 0"
 
 
+#: Largest -rmb_ewald_tol: the range of pyrmb.periodic.parameters.TOL_MAX, whose check the
+#: library makes; the option table checks the value up front without importing the periodic
+#: package (which needs MPI; campaign reads the table without it).  tests/test_system.py checks
+#: that the two agree.
+EWALD_TOL_MAX = 0.1
+
+
 def _ewald_tol(v):
-    return None if 0 < v <= 0.1 else "allowed range is (0, 0.1]"
+    return None if 0 < v <= EWALD_TOL_MAX else f"allowed range is (0, {EWALD_TOL_MAX:g}]"
 
 
 def _phi(v):

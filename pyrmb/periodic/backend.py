@@ -28,7 +28,7 @@ from mpi4py import MPI
 from pyrmb.errors import UserError
 from pyrmb.periodic import gridding
 from pyrmb.periodic.decomposition import GhostExchange, Halo, Migration, halo_rows
-from pyrmb.periodic.parameters import choose_parameters
+from pyrmb.periodic.parameters import check_tolerance, choose_parameters
 from pyrmb.periodic.realspace import NeighbourList, RealSpaceTable
 from pyrmb.periodic.wavespace import WaveSpace
 
@@ -81,8 +81,7 @@ class PeriodicRPY:
                  n_blobs=None, threads=None, params=None):
         if grid not in ("distributed", "replicated"):
             raise UserError(f"unknown Ewald grid layout {grid!r}: distributed or replicated")
-        if not (0.0 < tol <= 0.1):
-            raise UserError(f"-rmb_ewald_tol {tol:g} is outside (0, 0.1]")
+        check_tolerance(tol)
         self.comm, self.L, self.eta, self.tol, self.xi_opt = comm, float(L), float(eta), tol, xi
         self.radii = np.array(sorted(set(float(a) for a in np.atleast_1d(radii))))
         self.layout = grid

@@ -143,11 +143,32 @@ def grid_bytes(M, n_species, P, nranks=1, replicated=False):
     return real + cplx + 3 * (M if replicated else M / nranks) * M * M * 8
 
 
+#: The largest Ewald tolerance the recipe is made for: tolerances are in (0, TOL_MAX]
+#: (docs/numerics.md#parameters-from-one-tolerance).
+TOL_MAX = 0.1
+
+
+class ToleranceError(UserError, ValueError):
+    """An Ewald tolerance outside (0, TOL_MAX], carried as ``tol``.
+
+    A ValueError of the value; also a UserError whose text names -rmb_ewald_tol, as the other
+    errors of this package name their option (tests/test_periodic_errors.py)."""
+
+    def __init__(self, tol):
+        super().__init__(f"-rmb_ewald_tol {tol:g} is outside (0, {TOL_MAX:g}]")
+        self.tol = tol
+
+
+def check_tolerance(tol):
+    """The one range check of the Ewald tolerance: ToleranceError unless 0 < tol <= TOL_MAX."""
+    if not (0.0 < tol <= TOL_MAX):
+        raise ToleranceError(tol)
+
+
 def choose_parameters(L, radii, tol, n_blobs, eta=1.0, xi=None, nranks=1, replicated=False,
                       memory_limit=None):
     """EwaldParameters for box L, blob radii, tolerance tol and n_blobs blobs in all."""
-    if not (0.0 < tol <= 0.1):
-        raise UserError(f"-rmb_ewald_tol {tol:g} is outside (0, 0.1]")
+    check_tolerance(tol)
     radii = tuple(sorted(set(float(a) for a in radii)))
     if not radii or min(radii) <= 0.0:
         raise UserError("blob radii must be positive")
