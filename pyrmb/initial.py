@@ -6,6 +6,7 @@ import numpy as np
 from .configuration import Configuration, read_configuration
 from .errors import UserError
 from .packing import PackingError, HardShape, equilibrium_configuration, overlap_depths
+from .packing import box_side as packing_box_side
 from .shapes import parse_species
 
 __all__ = ["hard_shape", "initial_configuration", "check_overlaps"]
@@ -20,28 +21,41 @@ def hard_shape(shape):
 
 
 def initial_configuration(config):
-    """(Configuration, L, report) from -rmb_config or -rmb_shapes/-rmb_phi/-rmb_L/-rmb_seed."""
+    """The run's initial configuration from the options.
+
+    Parameters
+    ----------
+    config : pyrmb.options.Config
+        -rmb_config (a file), else -rmb_shapes at -rmb_phi or -rmb_L with -rmb_seed and
+        -rmb_mc_sweeps (the Monte Carlo).
+
+    Returns
+    -------
+    conf : pyrmb.configuration.Configuration
+    L : float
+        Box side: of a file, system.box_side (0 for free space); of the Monte Carlo, -rmb_L or
+        (sum_s N_s V_s / phi)^(1/3) (packing.box_side), also in free space (the box the bodies
+        were made in).
+    report : str
+        Where the configuration came from.
+
+    Raises
+    ------
+    UserError
+        A bad file, a missing box or volume fraction, a state the Monte Carlo cannot make
+        (naming the flag that set the box), overlapping bodies in a file.
+    """
+    from .system import box_side          # here: pyrmb.system imports PETSc, this module does not
     if config.config:
         conf = read_configuration(config.config, config.blob_radius, config.eta, config.frame)
         counts = np.bincount(conf.species, minlength=len(conf.shapes))
-        vol = sum(s.volume * c for s, c in zip(conf.shapes, counts))
-        if config.mobility == "free":
-            L = 0.0
-        elif config.L > 0:
-            L = config.L
-        elif config.phi > 0:
-            L = (vol / config.phi) ** (1 / 3)
-        elif conf.L > 0:
-            L = conf.L
-        else:
-            raise UserError("give the box with -rmb_L or -rmb_phi")
+        L = box_side(config, conf.shapes, counts, conf.L)
         check_overlaps(conf, L, config.allow_overlaps)
         return conf, L, f"read {conf.n_bodies} bodies from {config.config}"
     shapes, counts = parse_species(config.shapes, config.blob_radius, config.eta)
     if config.L <= 0 and config.phi <= 0:
         raise UserError("give the volume fraction -rmb_phi (or the box side -rmb_L)")
-    vol = sum(s.volume * c for s, c in zip(shapes, counts))
-    L = config.L if config.L > 0 else (vol / config.phi) ** (1 / 3)
+    L = config.L if config.L > 0 else packing_box_side(shapes, counts, config.phi)
     option = "-rmb_L" if config.L > 0 else "-rmb_phi"
     try:
         packing = equilibrium_configuration([hard_shape(s) for s in shapes], counts, L, config.seed,

@@ -307,16 +307,16 @@ class StaticSampler:
         if config.mobility != "periodic":
             raise ValueError(f"static ensembles need the periodic mobility, got '{config.mobility}'")
         self.comm, self.config, self.shapes, self.counts = comm, config, list(shapes), list(counts)
-        self._problem, self._key, self._refs = None, None, {}
+        self._system, self._key, self._refs = None, None, {}
         force = np.asarray(config.force, dtype=float)
         if not force[2] < 0:
             raise ValueError(f"the force {tuple(force)} must have a negative z component (gravity along -z)")
         self.force = force
 
     def box_side(self, phi, M):
-        """L = (sum_s N_s V_s / phi)^(1/3) for M bodies."""
-        c = scaled_counts(self.counts, M)
-        return (sum(s.volume * n for s, n in zip(self.shapes, c)) / phi) ** (1 / 3)
+        """L = (sum_s N_s V_s / phi)^(1/3) for M bodies (packing.box_side)."""
+        from .packing import box_side
+        return box_side(self.shapes, scaled_counts(self.counts, M), phi)
 
     def references(self, L):
         """(U0, U_St) of the first species: -u_z alone in the box of side L and in free space."""
@@ -339,27 +339,30 @@ class StaticSampler:
                                             L, seed, sweeps=self.config.mc_sweeps)
         return packing, L
 
-    def _problem_for(self, L, species, q, theta):
-        from .system import make_problem
+    def _system_for(self, L, species, q, theta):
+        """The System of box L and this species order (made at the first configuration of the
+        key, with -rmb_ewald_tune/-rmb_ewald_view acting on that configuration)."""
+        from .configuration import Configuration
+        from .system import System
         key = (L, tuple(int(s) for s in species))
         if key != self._key:
-            if self._problem is not None:
-                self._problem.destroy()
-            self._problem = make_problem(self.comm, self.config, self.shapes, np.asarray(species), L, q=q, theta=theta)
+            if self._system is not None:
+                self._system.destroy()
+            conf = Configuration(self.shapes, np.asarray(species), q, theta)
+            self._system = System(self.comm, self.config, conf, L)
             self._key = key
-        return self._problem
+        return self._system
 
     def sample(self, phi, M, seed):
         """SampleRow of configuration `seed` at (phi, M)."""
         import time
-        from .system import external_loads
         t0 = time.perf_counter()
         packing, L = self.configuration(phi, M, seed)
         U0, U_St = self.references(L)
-        problem = self._problem_for(L, packing.species, packing.q, packing.theta)
-        lay = problem.layout
+        system = self._system_for(L, packing.species, packing.q, packing.theta)
+        lay, problem = system.layout, system.problem
         problem.update(lay.local(packing.q), lay.local(packing.theta))
-        U = problem.solve(lay.local(external_loads(self.config, M)), zero_guess=True)
+        U = problem.solve(lay.local(system.loads), zero_guess=True)
         U = lay.allgather_bodies(U)
         info = problem.last
         seconds = self.comm.bcast(time.perf_counter() - t0)
@@ -367,6 +370,7 @@ class StaticSampler:
                          iterations=int(info["iterations"]), residual=float(info["residual"]), seconds=seconds)
 
     def destroy(self):
-        if self._problem is not None:
-            self._problem.destroy()
-            self._problem, self._key = None, None
+        """Free the mobility problem and its backend (collective)."""
+        if self._system is not None:
+            self._system.destroy()
+            self._system, self._key = None, None

@@ -1,31 +1,96 @@
 """Assembling a simulated system from the config: box, backend, mobility problem, loads.
 
-The one place where option values become physics objects (docs/architecture.md#data-flow).
+The one place where option values become physics objects (docs/architecture.md#data-flow):
+:class:`System` owns, for one configuration, the shapes, the counts, the box side L and the
+volume fraction phi, the case name, the layout, the backend, the loads and the mobility problem;
+every command builds its problem through it (``make_problem`` is its one-call form).
 """
+import dataclasses
+
 import numpy as np
 
+from .configuration import Configuration
 from .errors import UserError
 from .free_space import FreeSpaceRPY
 from .layout import BodyLayout
+from .packing import box_side as _side_from_phi
 from .saddle import MobilityProblem
 
-__all__ = ["box_side", "make_backend", "make_problem", "external_loads", "BACKENDS",
-           "isolated_velocity", "reference_speeds", "body_force"]
-
+__all__ = ["System", "box_side", "volume_fraction", "case_name", "make_backend", "make_problem",
+           "external_loads", "BACKENDS", "isolated_velocity", "reference_speeds", "body_force"]
 
 def box_side(config, shapes, counts, recorded=0.0):
-    """L from -rmb_L, else from -rmb_phi: L = (sum_s N_s V_s / phi)^(1/3), else the L recorded
-    in an .h5 configuration; 0 for free space."""
+    """The periodic box side of a configuration from the options.
+
+    Parameters
+    ----------
+    config : pyrmb.options.Config
+        ``mobility``, ``L`` and ``phi`` are used.
+    shapes : list of pyrmb.shapes.Shape
+    counts : sequence of int, (S,)
+        Bodies per species.
+    recorded : float, optional
+        The L recorded in an .h5 configuration (0: none).
+
+    Returns
+    -------
+    float
+        -rmb_L, else (sum_s N_s V_s / phi)^(1/3) from -rmb_phi (docs/numerics.md#units),
+        else `recorded`; 0 for free space.
+
+    Raises
+    ------
+    UserError
+        A periodic box with none of the three.
+    """
     if config.mobility == "free":
         return 0.0
     if config.L > 0:
         return config.L
     if config.phi > 0:
-        volume = sum(s.volume * c for s, c in zip(shapes, counts))
-        return (volume / config.phi) ** (1.0 / 3.0)
+        return _side_from_phi(shapes, counts, config.phi)
     if recorded > 0:
         return recorded
     raise UserError("-rmb_mobility periodic needs the box: give -rmb_L or -rmb_phi")
+
+
+def volume_fraction(shapes, species, L):
+    """phi = sum over bodies of V / L^3 (docs/numerics.md#units); 0 when L = 0 (free space).
+
+    Parameters
+    ----------
+    shapes : list of pyrmb.shapes.Shape
+    species : sequence of int, (M,)
+        The shape index of every body.
+    L : float
+        Box side (units of R).
+
+    Returns
+    -------
+    float
+    """
+    if L <= 0:
+        return 0.0
+    return sum(shapes[s].volume for s in species) / L**3
+
+
+def case_name(shapes, counts, L, mobility):
+    """The case of a run, ``sphere42:27 L=9.5 mobility=periodic``: what a restart must match.
+
+    Parameters
+    ----------
+    shapes : list of pyrmb.shapes.Shape
+    counts : sequence of int, (S,)
+    L : float
+        Box side of the configuration.
+    mobility : str
+
+    Returns
+    -------
+    str
+    """
+    kinds = "+".join(f"{s.name}:{c}" for s, c in zip(shapes, counts))
+    return f"{kinds} L={L:.6g} mobility={mobility}"
 
 
 def _free(layout, config, L):
@@ -45,18 +110,268 @@ BACKENDS = {"free": _free, "periodic": _periodic}
 
 
 def make_backend(layout, config, L):
+    """The blob mobility backend of -rmb_mobility for `layout` in the box of side L (0: free
+    space), with no -rmb_ewald_tune/-rmb_ewald_view."""
     return BACKENDS[config.mobility](layout, config, L)
 
 
+class System:
+    """One simulated system, built once from the config and a configuration.
+
+    It owns what the commands need of it: the shapes and counts, the box side L and the volume
+    fraction phi, the case name, the layout of the bodies over the ranks, the blob mobility
+    backend, the loads and the mobility problem.  Layout, backend and problem are made at first
+    use (so a command orders its output as it likes: the -rmb_ewald_tune table is printed when
+    the backend is made); destroy() frees them.
+
+    Parameters
+    ----------
+    comm : mpi4py communicator
+        The ranks the bodies are laid out on.
+    config : pyrmb.options.Config
+    conf : pyrmb.configuration.Configuration
+        Shapes, species (M,), and the state q (M, 3), theta (M, 4) of all bodies, or None for
+        both when the caller updates the problem itself; extra per-body loads (M, 6) or None.
+    L : float
+        Box side of the configuration (units of R): the periodic box, or for a free-space run
+        from the Monte Carlo the box the bodies were made in; 0: none.
+    report : str, optional
+        Where the configuration came from (initial.initial_configuration).
+    ewald_options : bool, optional
+        Whether -rmb_ewald_tune and -rmb_ewald_view act on the periodic backend (they need the
+        state q, theta); off for the experiments that build their own backends (tune, bench).
+    prefix : str, optional
+        Options prefix of `problem` (default ``mob_``, the user's -mob_* options).
+
+    Attributes
+    ----------
+    shapes : list of pyrmb.shapes.Shape
+    species : ndarray of int, (M,)
+    counts : ndarray of int, (S,)
+        Bodies per species.
+    n_bodies : int
+    L : float
+        Box side of the configuration (see above).
+    box : float
+        Box side of the mobility: L for -rmb_mobility periodic, 0 for free space.
+    phi : float
+        Volume fraction sum_s N_s V_s / L^3 (0 when L = 0).
+    case : str
+        ``shapes L mobility``: what a restart must match (:func:`case_name`).
+    """
+
+    def __init__(self, comm, config, conf, L, report="", ewald_options=True, prefix=None):
+        self.comm, self.config, self.conf, self.report = comm, config, conf, report
+        self.ewald_options, self.prefix = ewald_options, prefix
+        self.shapes = list(conf.shapes)
+        self.species = np.asarray(conf.species, dtype=int)
+        self.counts = np.bincount(self.species, minlength=len(self.shapes))
+        self.n_bodies = len(self.species)
+        self.L = float(L)
+        self.box = self.L if config.mobility == "periodic" else 0.0
+        self.phi = volume_fraction(self.shapes, self.species, self.L)
+        self.case = case_name(self.shapes, self.counts, self.L, config.mobility)
+        self._layout = self._backend = self._problem = None
+
+    @classmethod
+    def from_config(cls, comm, config, conf=None, L=None, **kw):
+        """The System of the options.
+
+        Parameters
+        ----------
+        comm : mpi4py communicator
+        config : pyrmb.options.Config
+        conf : pyrmb.configuration.Configuration, optional
+            Default: the run's initial configuration (initial.initial_configuration: -rmb_config,
+            or the Monte Carlo of -rmb_shapes at -rmb_phi or -rmb_L), with its L and report.
+        L : float, optional
+            Box side; default (with `conf` given) :func:`box_side` of the options and the L
+            recorded in `conf`.
+        **kw
+            ``report``, ``ewald_options``, ``prefix`` of :class:`System`.
+
+        Returns
+        -------
+        System
+        """
+        if conf is None:
+            from .initial import initial_configuration
+            conf, L, kw["report"] = initial_configuration(config)
+        elif L is None:
+            L = box_side(config, conf.shapes, np.bincount(conf.species, minlength=len(conf.shapes)),
+                         conf.L)
+        return cls(comm, config, conf, L, **kw)
+
+    def with_state(self, q, theta, species=None):
+        """The same system (config, L, loads, report) at another state, e.g. a restart's.
+
+        Parameters
+        ----------
+        q : ndarray, (M, 3)
+            Centres of all bodies.
+        theta : ndarray, (M, 4)
+            Unit quaternions of all bodies.
+        species : ndarray of int, (M,), optional
+            Default: this system's.
+
+        Returns
+        -------
+        System
+            A new System, nothing built yet.
+        """
+        conf = dataclasses.replace(self.conf, q=np.asarray(q), theta=np.asarray(theta),
+                                   species=self.species if species is None else np.asarray(species))
+        return System(self.comm, self.config, conf, self.L, self.report, self.ewald_options,
+                      self.prefix)
+
+    # ------------------------------------------------------------------ the parts
+    @property
+    def layout(self):
+        """pyrmb.layout.BodyLayout of the bodies over the ranks of comm."""
+        if self._layout is None:
+            self._layout = BodyLayout(self.comm, self.shapes, self.species)
+        return self._layout
+
+    @property
+    def backend(self):
+        """The blob mobility backend (BACKENDS[-rmb_mobility]) in the box of side `box`;
+        -rmb_ewald_tune and -rmb_ewald_view act on it here (with ewald_options and a state)."""
+        if self._backend is None:
+            lay = self.layout
+            backend = make_backend(lay, self.config, self.box)
+            if (self.ewald_options and self.config.mobility == "periodic"
+                    and self.conf.q is not None):
+                backend = _tune_and_view(lay, self.config, self.box, backend,
+                                         lay.local(self.conf.q), lay.local(self.conf.theta))
+            self._backend = backend
+        return self._backend
+
+    @property
+    def problem(self):
+        """The mobility problem (saddle.MobilityProblem) under `prefix` (default -mob_)."""
+        if self._problem is None:
+            self._problem = MobilityProblem(self.layout, self.backend, prefix=self.prefix,
+                                            pc_reuse_tol=self.config.reuse_pc_tol)
+        return self._problem
+
+    def new_problem(self, prefix=None, petsc_options=None, preset=None, pc_reuse_tol=None):
+        """Another mobility problem on the same layout and backend; the caller destroys it
+        (before destroy() frees the backend).
+
+        Parameters
+        ----------
+        prefix, petsc_options, preset
+            As saddle.MobilityProblem: its own options prefix, solver options, a preset.
+        pc_reuse_tol : float, optional
+            Default -rmb_reuse_pc_tol.
+
+        Returns
+        -------
+        saddle.MobilityProblem
+        """
+        tol = self.config.reuse_pc_tol if pc_reuse_tol is None else pc_reuse_tol
+        return MobilityProblem(self.layout, self.backend, prefix=prefix, pc_reuse_tol=tol,
+                               petsc_options=petsc_options, preset=preset)
+
+    @property
+    def loads(self):
+        """Force and torque per body, (M, 6), all bodies: external_loads of the options plus
+        the configuration's extra loads."""
+        return external_loads(self.config, self.n_bodies, self.conf.loads, self.shapes,
+                              self.species)
+
+    def local(self, values):
+        """The rows of this rank's bodies: (M, ...) of all bodies -> (m, ...)."""
+        return self.layout.local(values)
+
+    def update(self, problem=None):
+        """Update a problem to the system's state (collective).
+
+        Parameters
+        ----------
+        problem : saddle.MobilityProblem, optional
+            Default: `problem`.
+
+        Returns
+        -------
+        saddle.MobilityProblem
+            The problem updated.
+        """
+        problem = self.problem if problem is None else problem
+        problem.update(self.local(self.conf.q), self.local(self.conf.theta))
+        return problem
+
+    def solve(self, problem=None, zero_guess=False):
+        """Body velocities under `loads`, at the state the problem was last updated to
+        (collective).
+
+        Parameters
+        ----------
+        problem : saddle.MobilityProblem, optional
+            Default: `problem`.
+        zero_guess : bool, optional
+            Start from zero instead of the last solution.
+
+        Returns
+        -------
+        ndarray, (M, 6)
+            (u, omega) of all bodies, on every rank.
+
+        Raises
+        ------
+        saddle.SolverError
+            The KSP did not converge.
+        """
+        problem = self.problem if problem is None else problem
+        return self.layout.allgather_bodies(problem.solve(self.local(self.loads),
+                                                          zero_guess=zero_guess))
+
+    def reference_speeds(self):
+        """U0 and U_St of every species under the run's own force, in the mobility's box.
+
+        Returns
+        -------
+        list of (float, float)
+            :func:`reference_speeds` of the shapes in the box of side `box`.
+        """
+        return reference_speeds(self.config, self.shapes, self.box)
+
+    def destroy(self):
+        """Free the problem and the backend (collective)."""
+        if self._problem is not None:
+            self._problem.destroy()
+        if self._backend is not None and hasattr(self._backend, "destroy"):
+            self._backend.destroy()
+        self._problem = self._backend = None
+
+
 def make_problem(comm, config, shapes, species, L, prefix="mob_", q=None, theta=None):
-    """MobilityProblem for the bodies; with the configuration given (q (M,3), theta (M,4), all
-    bodies), -rmb_ewald_tune and -rmb_ewald_view act on it (tuning needs blob positions)."""
-    layout = BodyLayout(comm, shapes, species)
-    backend = make_backend(layout, config, L)
-    if config.mobility == "periodic" and q is not None:
-        backend = _tune_and_view(layout, config, L, backend, layout.local(q), layout.local(theta))
-    return MobilityProblem(layout, backend, prefix=prefix, pc_reuse_tol=config.reuse_pc_tol,
-                           owns_backend=True)
+    """The one-call form of :class:`System`: its mobility problem, owning its backend.
+
+    Parameters
+    ----------
+    comm : mpi4py communicator
+    config : pyrmb.options.Config
+    shapes : list of pyrmb.shapes.Shape
+    species : ndarray of int, (M,)
+    L : float
+        Box side of the mobility (0: free space).
+    prefix : str, optional
+        Options prefix of the KSP.
+    q, theta : ndarray, (M, 3) and (M, 4), optional
+        State of all bodies: with it, -rmb_ewald_tune and -rmb_ewald_view act on the backend.
+        The problem is not updated to it (the caller does).
+
+    Returns
+    -------
+    saddle.MobilityProblem
+        problem.destroy() also frees the backend.
+    """
+    system = System(comm, config, Configuration(shapes, np.asarray(species), q, theta), L,
+                    prefix=prefix)
+    problem = system.problem
+    problem.owns_backend = True
+    return problem
 
 
 def _tune_and_view(layout, config, L, backend, q, theta):
@@ -106,14 +421,15 @@ def isolated_velocity(config, shape, L, force=(0.0, 0.0, -1.0)):
     Solved on MPI.COMM_SELF by every rank (one body cannot be split over ranks).
     """
     from mpi4py import MPI
-    problem = make_problem(MPI.COMM_SELF, config, [shape], np.array([0]), L, prefix="mob_")
-    q = np.full((1, 3), 0.5 * L)
-    problem.update(q, np.array([[1.0, 0, 0, 0]]))
+    alone = Configuration([shape], np.array([0]), np.full((1, 3), 0.5 * L),
+                          np.array([[1.0, 0, 0, 0]]))
+    system = System(MPI.COMM_SELF, config, alone, L, ewald_options=False)
+    problem = system.update()
     F = np.zeros((1, 6))
     F[0, :3] = force
     U = problem.solve(F)[0]
     info = dict(problem.last)
-    problem.destroy()
+    system.destroy()
     return U, info
 
 

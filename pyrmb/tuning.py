@@ -25,11 +25,9 @@ import time
 import numpy as np
 from petsc4py import PETSc
 
-from .layout import BodyLayout
-from .presets import insert_preset
 from .quaternion import normalise, product
-from .saddle import MobilityProblem, SolverError
-from .system import external_loads, make_backend
+from .saddle import SolverError
+from .system import System
 
 __all__ = ["Case", "OptionsRejected", "tune_rows", "step_configuration", "options_left",
            "true_residual", "pc_name"]
@@ -103,13 +101,13 @@ def pc_name(pc):
     return t
 
 
-def _make_problem(layout, backend, case, prefix, mob_options, reuse_tol=0.0):
-    opts = PETSc.Options()
-    insert_preset(opts, case.path, prefix)
-    for key, value in case.options + mob_options:
-        opts.setValue(prefix + key, value)
+def _make_problem(system, case, prefix, mob_options, reuse_tol=0.0):
+    """The case's problem on the system's backend: the preset, then the case's options, then
+    the command line's -mob_* options, under `prefix`."""
     try:
-        return MobilityProblem(layout, backend, prefix=prefix, pc_reuse_tol=reuse_tol)
+        return system.new_problem(prefix=prefix, preset=case.path,
+                                  petsc_options=dict(case.options + tuple(mob_options)),
+                                  pc_reuse_tol=reuse_tol)
     except PETSc.Error as exc:
         raise OptionsRejected(case, exc.ierr) from exc
 
@@ -156,21 +154,21 @@ def tune_rows(comm, conf, L, cases, repeats=3, step=0.0, mob_options=(), prefix_
     "reuse" variants keep the preconditioner rotations of bodies turned by at most reuse_tol
     (default: of all bodies).
     """
-    layout = BodyLayout(comm, conf.shapes, conf.species)
-    base = cases[0].config
-    F = layout.local(external_loads(base, conf.n_bodies, conf.loads, conf.shapes, conf.species))
-    q, theta = layout.local(conf.q), layout.local(conf.theta)
-    backends, rows, prefixes = {}, [], []
+    systems, rows, prefixes = {}, [], []
     try:
         for k, case in enumerate(cases):
             c = case.config
             key = (c.mobility, c.ewald_tol, c.ewald_xi)
-            if key not in backends:
-                backends[key] = make_backend(layout, c, L)
-            backend = backends[key]
+            if key not in systems:          # one backend per mobility and Ewald parameters
+                systems[key] = System(comm, c, conf, L, ewald_options=False)
+            system = systems[key]
+            if k == 0:
+                layout = system.layout
+                F = layout.local(system.loads)
+                q, theta = layout.local(conf.q), layout.local(conf.theta)
             prefix = f"{prefix_base}{k}_"
             prefixes.append(prefix)
-            problem = _make_problem(layout, backend, case, prefix, mob_options)
+            problem = _make_problem(system, case, prefix, mob_options)
             problem.update(q, theta)
             times = []
             for i in range(repeats + 1):
@@ -189,19 +187,18 @@ def tune_rows(comm, conf, L, cases, repeats=3, step=0.0, mob_options=(), prefix_
                    "ms_per_iteration": ms / max(its, 1),
                    "U": layout.allgather_bodies(U).tolist()}
             if step > 0:
-                row.update(_step_experiment(comm, layout, backend, case, prefix, mob_options,
+                row.update(_step_experiment(comm, layout, system, case, prefix, mob_options,
                                             problem, q, theta, F, U, step, L, reuse_tol))
             problem.destroy()
             rows.append(row)
     finally:
-        for b in backends.values():
-            if hasattr(b, "destroy"):
-                b.destroy()
+        for system in systems.values():
+            system.destroy()
     _errors_against_reference(rows)
     return rows, prefixes
 
 
-def _step_experiment(comm, layout, backend, case, prefix, mob_options, problem, q, theta, F, U, step, L,
+def _step_experiment(comm, layout, system, case, prefix, mob_options, problem, q, theta, F, U, step, L,
                      reuse_tol):
     """Iterations and ms at the configuration one step on: zero guess / warm start, fresh /
     reused preconditioner rotations."""
@@ -213,7 +210,7 @@ def _step_experiment(comm, layout, backend, case, prefix, mob_options, problem, 
     out = {"step_dt": dt, "step_angle": angle}
     problem.update(q2, th2)                                  # fresh preconditioner
     variants = [("", problem)]
-    reuse = _make_problem(layout, backend, case, prefix, mob_options, reuse_tol=reuse_tol)
+    reuse = _make_problem(system, case, prefix, mob_options, reuse_tol=reuse_tol)
     reuse.update(q, theta)
     reuse.update(q2, th2)                       # keeps the rotations of (q, theta) within reuse_tol
     out["step_pc_refreshed"] = int(comm.allreduce(reuse.pc_refreshed))

@@ -7,16 +7,17 @@ import dataclasses
 import os
 import time
 
-from petsc4py import PETSc
-
 from ..clusters import random_cluster
-from ..presets import insert_preset, list_presets
+from ..configuration import Configuration
+from ..presets import list_presets
 from ..shapes import load_shape
-from ..system import external_loads, make_problem
+from ..system import System
 from .bench import peak_memory_mb
 
 CASES = (("sphere42", 125), ("cube125", 125))
 CLUSTER_PHI = 0.1
+#: The mobility tolerance of every preset's solve (the preset's own is replaced).
+RTOL = 1e-6
 #: Presets skipped by the benchmark (tolerance variants measure nothing new here).
 SKIP = ("loose.opts", "tight.opts")
 
@@ -28,9 +29,9 @@ def main(app):
     for name, count in CASES:
         shape = load_shape(name)
         q, theta, species = random_cluster([shape], [count], CLUSTER_PHI, seed=1)
-        problem = make_problem(app.comm, config, [shape], species, 0.0)
-        lay = problem.layout
-        problem.update(lay.local(q), lay.local(theta))
+        system = System(app.comm, config, Configuration([shape], species, q, theta), 0.0)
+        lay = system.layout
+        problem = system.update()
         x, y = problem.M.createVecs()
         x.setRandom()
         problem.M.mult(x, y)                       # warm-up (numba compile)
@@ -41,20 +42,17 @@ def main(app):
         ms = 1e3 * (time.perf_counter() - t0) / reps
         app.say(f"\n## {count} x {name} = {lay.n_blobs} blobs: {ms:.1f} ms per mobility product")
         app.say(f"  {'preset':<22s} {'its':>5s} {'s/solve':>9s} {'ms/it':>8s}")
-        problem.destroy()
-        F = external_loads(config, count, None, [shape], species)
+        F = lay.local(system.loads)
         for k, path in enumerate(p for p in list_presets() if os.path.basename(p) not in SKIP):
-            prefix = f"bench{k}_"
-            insert_preset(PETSc.Options(), path, prefix)
-            PETSc.Options().setValue(prefix + "ksp_rtol", "1e-6")
-            prob = make_problem(app.comm, config, [shape], species, 0.0, prefix=prefix)
-            prob.update(lay.local(q), lay.local(theta))
+            prob = system.new_problem(prefix=f"bench{k}_", preset=path, petsc_options={"ksp_rtol": RTOL})
+            system.update(prob)
             t0 = time.perf_counter()
-            prob.solve(lay.local(F), zero_guess=True)
+            prob.solve(F, zero_guess=True)
             dt = time.perf_counter() - t0
             its = prob.last["iterations"]
             app.say(f"  {os.path.basename(path):<22s} {its:5d} {dt:9.3f} {1e3 * dt / max(its, 1):8.1f}")
             prob.destroy()
+        system.destroy()
     mem = app.comm.allreduce(peak_memory_mb())
     app.say(f"\n# peak memory (sum over ranks): {mem:.0f} MB")
     return 0

@@ -5,26 +5,20 @@ or -rmb_format csv (body,shape,ux,uy,uz,wx,wy,wz).
 """
 import json
 
-import numpy as np
-
 from ..configuration import read_configuration
 from ..initial import check_overlaps
-from ..system import box_side, external_loads, make_problem
+from ..system import System
 
 
 def main(app):
     c = app.config
     conf = read_configuration(c.config, c.blob_radius, c.eta, c.frame)
-    counts = np.bincount(conf.species, minlength=len(conf.shapes))
-    L = box_side(c, conf.shapes, counts, conf.L)
+    system = System.from_config(app.comm, c, conf)
+    L = system.box
     check_overlaps(conf, L, c.allow_overlaps)
-    problem = make_problem(app.comm, c, conf.shapes, conf.species, L, q=conf.q, theta=conf.theta)
-    lay = problem.layout
-    problem.update(lay.local(conf.q), lay.local(conf.theta))
-    loads = external_loads(c, conf.n_bodies, conf.loads, conf.shapes, conf.species)
-    U = problem.solve(lay.local(loads))
-    U = lay.allgather_bodies(U)
-    info = problem.last
+    system.update()
+    U = system.solve()
+    info = system.problem.last
     if app.rank == 0:
         if c.format == "json":
             print(json.dumps({"U": U.tolist(), "iterations": int(info["iterations"]),
@@ -40,5 +34,5 @@ def main(app):
             print(f"# {'body':>5s} {'shape':>10s} " + " ".join(f"{h:>14s}" for h in ("ux", "uy", "uz", "wx", "wy", "wz")))
             for p, row in enumerate(U):
                 print(f"  {p:5d} {conf.shapes[conf.species[p]].name:>10s} " + " ".join(f"{v:14.7e}" for v in row))
-    problem.destroy()
+    system.destroy()
     return 0

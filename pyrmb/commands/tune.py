@@ -38,9 +38,9 @@ import os
 import sys
 
 from ..errors import UserError
-from ..initial import initial_configuration
 from ..options import OPTIONS
 from ..presets import list_presets, resolve
+from ..system import System
 from ..tuning import Case, OptionsRejected, options_left, step_configuration, tune_rows
 from .tune_report import format_csv, format_json, format_table, left_lines, table_header
 
@@ -133,24 +133,24 @@ def _rejected(exc):
 def main(app):
     c = app.config
     cases = cases_from_config(c)                     # bad presets/sweeps fail before any work
-    conf, L, report = initial_configuration(c)
+    system = System.from_config(app.comm, c, ewald_options=False)    # the configuration
     mob_options = command_line_mob_options(app.opts)
     reuse_tol = c.reuse_pc_tol if c.reuse_pc_tol > 0 else math.inf
     try:
-        rows, prefixes = tune_rows(app.comm, conf, L, cases, c.tune_repeats, c.tune_step,
-                                   mob_options, reuse_tol=reuse_tol)
+        rows, prefixes = tune_rows(app.comm, system.conf, system.L, cases, c.tune_repeats,
+                                   c.tune_step, mob_options, reuse_tol=reuse_tol)
     except OptionsRejected as exc:
         raise _rejected(exc) from exc
     left = options_left(prefixes)
     if app.rank != 0:
         return 0
     if c.format == "json":
-        print(format_json(rows, conf, L, c, app.size, report, left))
+        print(format_json(rows, system, app.size, left))
     elif c.format == "csv":
         print(format_csv(rows))
         for line in left_lines(left, rows):
             print(line, file=sys.stderr)
     else:
-        header = table_header(conf, L, c, app.size, report)
+        header = table_header(system, app.size)
         print(format_table(rows, header, left, c.tune_step, reuse_tol))
     return 0

@@ -10,8 +10,6 @@ import io
 import json
 import math
 
-import numpy as np
-
 __all__ = ["format_table", "format_json", "format_csv", "table_header", "left_lines"]
 
 #: Columns of the main table: (key, header, width, format of the value).
@@ -22,16 +20,8 @@ COLUMNS = (("preset", "preset", -32, "s"), ("ksp_type", "KSP", -7, "s"), ("pc_ty
 
 
 
-def _species_string(conf):
-    counts = np.bincount(conf.species, minlength=len(conf.shapes))
-    return ",".join(f"{s.name}:{n}" for s, n in zip(conf.shapes, counts))
-
-
-def _phi(conf, L):
-    if L <= 0:
-        return 0.0
-    counts = np.bincount(conf.species, minlength=len(conf.shapes))
-    return float(sum(s.volume * n for s, n in zip(conf.shapes, counts)) / L ** 3)
+def _species_string(system):
+    return ",".join(f"{s.name}:{n}" for s, n in zip(system.shapes, system.counts))
 
 
 def _cell(value, width, fmt=""):
@@ -90,21 +80,46 @@ def format_csv(rows):
 
 
 
-def format_json(rows, conf, L, config, n_ranks, report, left):
-    """The rows and the run's context as one JSON document (the -rmb_format json output)."""
-    c = config
-    return json.dumps({"n_bodies": conf.n_bodies, "shapes": _species_string(conf), "L": L,
-                       "phi": _phi(conf, L), "mobility": c.mobility, "n_ranks": n_ranks,
-                       "repeats": c.tune_repeats, "step": c.tune_step, "configuration": report,
+def format_json(rows, system, n_ranks, left):
+    """The rows and the run's context as one JSON document (the -rmb_format json output).
+
+    Parameters
+    ----------
+    rows : list of dict
+        pyrmb.tuning.tune_rows.
+    system : pyrmb.system.System
+        The configuration (bodies, L, phi, its report) and the config.
+    n_ranks : int
+    left : list of (str, str) or None
+        The options no preset used (pyrmb.tuning.options_left).
+
+    Returns
+    -------
+    str
+    """
+    c = system.config
+    return json.dumps({"n_bodies": system.n_bodies, "shapes": _species_string(system), "L": system.L,
+                       "phi": system.phi, "mobility": c.mobility, "n_ranks": n_ranks,
+                       "repeats": c.tune_repeats, "step": c.tune_step, "configuration": system.report,
                        "reference": rows[0]["reference"], "rows": rows,
                        "options_left": None if left is None else [f"-{n}" for n, _ in left]})
 
 
-def table_header(conf, L, config, n_ranks, report):
-    """The two comment lines above the table: the system, the solver set-up, the configuration."""
-    c = config
+def table_header(system, n_ranks):
+    """The two comment lines above the table: the system, the solver set-up, the configuration.
+
+    Parameters
+    ----------
+    system : pyrmb.system.System
+    n_ranks : int
+
+    Returns
+    -------
+    str
+    """
+    c, L = system.config, system.L
     ewald = f", Ewald tol {c.ewald_tol:g}" if c.mobility == "periodic" else ""
-    return (f"# pyrmb tune: {conf.n_bodies} bodies ({_species_string(conf)}), mobility {c.mobility}"
-            + (f", L = {L:.5g}, phi = {_phi(conf, L):.3f}" if L > 0 else "") + ewald
+    return (f"# pyrmb tune: {system.n_bodies} bodies ({_species_string(system)}), mobility {c.mobility}"
+            + (f", L = {L:.5g}, phi = {system.phi:.3f}" if L > 0 else "") + ewald
             + f"; {n_ranks} rank(s); {c.tune_repeats} timed solve(s) after one warm-up, zero guess\n"
-            f"# configuration: {report}")
+            f"# configuration: {system.report}")

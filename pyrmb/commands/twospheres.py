@@ -9,11 +9,11 @@ import os
 
 import numpy as np
 
-from ..configuration import write_atomically
+from ..configuration import Configuration, write_atomically
 from ..errors import UserError, writing
 from ..options import OPTIONS
 from ..shapes import load_shape
-from ..system import make_problem, reference_speeds
+from ..system import System, reference_speeds
 
 #: Separations r/R (centre distance) at which the pair is solved.
 SEPARATIONS = (2.01, 2.1, 2.5, 3.0, 4.0, 6.0, 10.0)
@@ -38,15 +38,15 @@ def pair_velocities(comm, config, shape, r, orientation):
     q = np.zeros((2, 3))
     q[0, axis], q[1, axis] = -0.5 * r, 0.5 * r
     theta = np.tile([1.0, 0, 0, 0], (2, 1))
-    problem = make_problem(comm, config, [shape], np.zeros(2, int), 0.0)
-    lay = problem.layout
-    problem.update(lay.local(q), lay.local(theta))
+    system = System(comm, config, Configuration([shape], np.zeros(2, int), q, theta), 0.0)
+    lay = system.layout
+    problem = system.update()
     F = np.zeros((2, 6))
     F[:, :3] = config.force
     down = -np.sign(config.force[2])
     U = lay.allgather_bodies(problem.solve(lay.local(F)))
     its = problem.last["iterations"]
-    problem.destroy()
+    system.destroy()
     return -down * U[:, 2].mean(), down * U[0, 4], its        # speed along F; Omega_y as if F were down
 
 
