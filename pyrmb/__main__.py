@@ -69,6 +69,11 @@ def main(argv=None):
     if problem:
         _log.error(f"pyrmb {command}: error: {problem}")
         return 2
+    if command == "main":
+        # the demo run definition (runs/demo.opts) first: PETSc reads -options_file where it
+        # stands, so every option after it on the command line wins
+        from .presets import run_definition
+        rest = ["-options_file", run_definition("demo")] + rest
     _one_numba_thread_per_rank()
     import petsc4py
     petsc4py.init([argv[0]] + rest)   # before the first 'from petsc4py import PETSc'

@@ -34,7 +34,7 @@ from pyrmb.errors import UserError
 from pyrmb.observers import Observer
 from pyrmb.options import _BY_NAME, _parse
 from pyrmb.simulation import Simulation
-from pyrmb.system import external_loads, make_problem, reference_speeds
+from pyrmb.system import System
 
 #: (label, run file, phi) of the benchmark cases (README, Performance).
 CASES = (("sphere0.1", "spheres.opts", 0.1), ("sphere0.4", "spheres.opts", 0.4),
@@ -167,14 +167,12 @@ def time_case(app, c, warmup, steps):
         over ranks), ``products`` and ``its`` per solve, ``phase``: the backend's ms per step
         in each of PHASES.
     """
-    from pyrmb.initial import initial_configuration
-    conf, L, _ = initial_configuration(c)
-    U0 = reference_speeds(c, conf.shapes[:1], L)[0][0]   # of the run's own force
+    system = System.from_config(app.comm, c, ewald_options=False)
+    conf, L = system.conf, system.box
+    U0 = system.reference_speeds()[0][0]             # of the run's own force
     t_s = 1.0 / U0                                   # t_s = R/U0 with R = 1, as in run
-    problem = make_problem(app.comm, c, conf.shapes, conf.species, L)
-    lay = problem.layout
-    loads = external_loads(c, conf.n_bodies, None, conf.shapes, conf.species)
-    sed = Sedimentation(problem, lay.local(loads), L, c.psi0, c.steric_b)
+    problem = system.problem
+    sed = Sedimentation(problem, system.local(system.loads), L, c.psi0, c.steric_b)
     pc_seconds = [0.0]
     _time_preconditioner(problem, pc_seconds)
     clock = _StepClock(warmup, pc_seconds)
@@ -182,7 +180,7 @@ def time_case(app, c, warmup, steps):
     sim.run()
     t = problem.backend.timings(reset=True)
     sim.destroy()
-    problem.destroy()
+    system.destroy()
     update, forces, solve, products, its, solves, pc = clock.used
     mx = lambda v: app.comm.allreduce(v, op=MPI.MAX) * 1e3 / steps   # noqa: E731
     return dict(ms=mx(clock.wall), update=mx(update), forces=mx(forces), solve=mx(solve),

@@ -4,27 +4,22 @@ Output in -rmb_output (default out/demo): trajectory.h5, checkpoint.h5, the Para
 (trajectory.xdmf, trajectory_shapes.vtm, trajectory_box.xdmf) and the analysis (tables, figures,
 the overview page and a snapshot of the last frame).  An existing demo output folder is replaced.
 """
+import dataclasses
 import os
 import shutil
 
 from petsc4py import PETSc
 
-from ..options import read_config
-from ..presets import read_preset, run_definition
 from . import run
 
-DEMO_OPTIONS = run_definition("demo")   # runs/demo.opts, shipped as package data
+#: Output folder of the main job unless -rmb_output is given.
+DEMO_OUTPUT = "out/demo"
 
 
 def main(app):
-    opts = PETSc.Options()
-    if not opts.hasName("rmb_output"):
-        opts.setValue("rmb_output", "out/demo")
-    # runs/demo.opts below whatever the command line says (command line wins)
-    for key, value in read_preset(DEMO_OPTIONS):
-        if not opts.hasName(key):
-            opts.setValue(key, value)
-    app.config = read_config(opts.getAll())
+    """Run runs/demo.opts (put before the command line by ``pyrmb.__main__``), then analyse it."""
+    if not PETSc.Options().hasName("rmb_output"):
+        app.config = dataclasses.replace(app.config, output=DEMO_OUTPUT)
     out = app.config.output
     if app.rank == 0 and os.path.isdir(out) and not app.config.restart:
         shutil.rmtree(out)

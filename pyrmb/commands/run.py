@@ -5,21 +5,18 @@ mobility problem and the dynamics, a ``simulation.Simulation`` with its stop cri
 observers of ``pyrmb.observers`` (frames, checkpoints, progress, signals).  See
 docs/numerics.md#time-stepping and docs/formats.md.
 """
-import dataclasses
 import os
 import time
 import warnings
 
-import numpy as np
 
 from .. import __version__
 from ..dynamics import Sedimentation
 from ..errors import UserError, WriteError, writing
-from ..initial import initial_configuration
 from ..observers import Checkpointer, FrameWriter, Observer, Progress, SignalGuard, WriteGuard
 from ..options import parse_options_string, restart_changes
 from ..simulation import END_TIME_RTOL, TS_DEFAULTS, Simulation
-from ..system import external_loads, reference_speeds, make_problem
+from ..system import System
 from .. import trajio
 
 EXIT_INTERRUPTED = 4
@@ -27,24 +24,16 @@ EXIT_INTERRUPTED = 4
 TS_PREFIX = "rmb_"
 
 
-def case_string(shapes, counts, L, mobility):
-    """The case of a run as its checkpoints record it (a restart must match it)."""
-    kinds = "+".join(f"{s.name}:{c}" for s, c in zip(shapes, counts))
-    return f"{kinds} L={L:.6g} mobility={mobility}"
-
-
 def main(app):
     c = app.config
-    conf, L, case, restart, changed = starting_state(app)
-    box = L if c.mobility == "periodic" else 0.0
-    refs = reference_speeds(c, conf.shapes, box)
+    system, restart, changed = starting_state(app)
+    conf, box = system.conf, system.box
+    refs = system.reference_speeds()
     U0 = refs[0][0]
     t_s = 1.0 / U0                       # t_s = R / U0 with R = 1 (species 0)
-    app.say(f"# {conf.n_bodies} bodies ({case}), U0 = {U0:.6g}, U_St = {refs[0][1]:.6g}, t_s = {t_s:.6g}"
+    app.say(f"# {conf.n_bodies} bodies ({system.case}), U0 = {U0:.6g}, U_St = {refs[0][1]:.6g}, t_s = {t_s:.6g}"
             f"; {app.size} rank(s)")
-    problem = make_problem(app.comm, c, conf.shapes, conf.species, box, q=conf.q, theta=conf.theta)
-    loads = external_loads(c, conf.n_bodies, conf.loads, conf.shapes, conf.species)
-    sed = Sedimentation(problem, problem.layout.local(loads), box, c.psi0, c.steric_b)
+    sed = Sedimentation(system.problem, system.local(system.loads), box, c.psi0, c.steric_b)
     step0, t0 = (restart["step"], restart["time"]) if restart else (0, 0.0)
     t_end, max_steps = stop_criteria(c, t_s, step0, t0, changed)
     wall0 = time.time()
@@ -52,7 +41,7 @@ def main(app):
     sim = (Simulation.resume(sed, restart, c.dt * t_s, **stop) if restart is not None
            else Simulation(sed, conf.q, conf.theta, c.dt * t_s, **stop))
     signals = SignalGuard()
-    sim.add(*run_observers(app, sim, conf, L, case, refs, t_s, restart, changed), signals)
+    sim.add(*run_observers(app, sim, system, refs, t_s, restart, changed), signals)
     sim.run()
     if sim.failed is not None:
         raise UserError(failure_message(sim.failed))
@@ -64,7 +53,7 @@ def main(app):
         app.comm.Barrier()
         raise SystemExit(EXIT_INTERRUPTED)
     sim.destroy()
-    problem.destroy()
+    system.destroy()
     return 0
 
 
@@ -78,12 +67,9 @@ def starting_state(app):
 
     Returns
     -------
-    conf : Configuration
-        The bodies at the start (the checkpoint's state and species for a restart).
-    L : float
-        Box side (0: unbounded fluid).
-    case : str
-        The case string (case_string).
+    system : System
+        The bodies at the start (the checkpoint's state and species for a restart), their
+        box, case and problem (system.System).
     restart : dict or None
         The loaded checkpoint (trajio.load_checkpoint) of a restart.
     changed : dict
@@ -94,25 +80,24 @@ def starting_state(app):
     if restart is not None and restart.get("note"):
         app.warn(restart.pop("note"))
         restart = None
-    conf, L, report = initial_configuration(c)
-    counts = np.bincount(conf.species, minlength=len(conf.shapes))
-    case = case_string(conf.shapes, counts, L, c.mobility)
+    system = System.from_config(app.comm, c)
+    case = system.case
     changed = {}
     if restart is not None:
         if restart["case"] != case:
             raise UserError(f"-rmb_restart: the checkpoint in {c.output} is of case '{restart['case']}', "
                             f"these options give '{case}' (shapes, body count, L and mobility must match)")
         changed = check_restart_options(restart, run_options(app.opts.getAll()))
-        conf = dataclasses.replace(conf, q=np.asarray(restart["q"]), theta=np.asarray(restart["theta"]),
-                                   species=np.asarray(restart["species"]))
+        system = system.with_state(restart["q"], restart["theta"], restart["species"])
         report = f"restart from {restart['path']} at step {restart['step']}"
         if changed:
             report += "; changed: " + ", ".join(f"{k} {a} -> {b}" for k, (a, b) in changed.items())
-    app.say(f"# pyrmb run: {report}")
-    return conf, L, case, restart, changed
+        system.report = report
+    app.say(f"# pyrmb run: {system.report}")
+    return system, restart, changed
 
 
-def run_observers(app, sim, conf, L, case, refs, t_s, restart, changed):
+def run_observers(app, sim, system, refs, t_s, restart, changed):
     """The observers of a run, in their order (docs/architecture.md#the-run): the unused-option
     warning, checkpoints, progress lines (unless -rmb_quiet), frames.
 
@@ -122,12 +107,8 @@ def run_observers(app, sim, conf, L, case, refs, t_s, restart, changed):
         The command's context.
     sim : Simulation
         The run (its TS set up: the scheme is recorded).
-    conf : Configuration
-        The bodies at the start.
-    L : float
-        Box side (0: unbounded fluid).
-    case : str
-        The case string.
+    system : System
+        The bodies at the start, their box side L, volume fraction and case.
     refs : list of (float, float)
         (U0, U_St) per species (system.reference_speeds).
     t_s : float
@@ -141,9 +122,9 @@ def run_observers(app, sim, conf, L, case, refs, t_s, restart, changed):
     """
     c = app.config
     text = options_string(run_options(app.opts.getAll()))     # with what make_problem added
-    box = L if c.mobility == "periodic" else 0.0
+    conf, L, case, box = system.conf, system.L, system.case, system.box
     guard = WriteGuard(app.comm, last_checkpoint=restart["step"] if restart else None)
-    attrs = dict(code_version=__version__, n_ranks=app.size, L=box, phi=_phi(conf, L), eta=c.eta,
+    attrs = dict(code_version=__version__, n_ranks=app.size, L=box, phi=system.phi, eta=c.eta,
                  gravity=-c.force[2], force=c.force, torque=c.torque, U0=refs[0][0], U_St=refs[0][1],
                  options=text, seed=c.seed, dt=c.dt * t_s, ts_type=sim.ts_type,
                  mobility=c.mobility, case=case, t_s=t_s, box_L=L)
@@ -283,9 +264,3 @@ def check_restart_options(restart, options):
                         + "; ".join(f"{k} {a} in the checkpoint, {b} now" for k, a, b in physics)
                         + " (start a new run to change them)")
     return {k: [a, b] for k, a, b in numerics}
-
-
-def _phi(conf, L):
-    """Volume fraction M V / L^3 (0 in unbounded fluid)."""
-    vol = sum(conf.shapes[s].volume for s in conf.species)
-    return vol / L**3 if L > 0 else 0.0
