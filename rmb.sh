@@ -3,7 +3,7 @@
 # packages, the .venv and the editable install exist (idempotent, about a second when done).
 #
 #   ./rmb.sh main     set up, then run the main job (small default sedimentation run + plots)
-#   ./rmb.sh test     set up, then ruff (lint) and the default test suite (fast; includes the MPI tests)
+#   ./rmb.sh test     set up, then ruff (lint, format check) and the default test suite (fast; includes the MPI tests)
 #   ./rmb.sh slow     set up, then run the slow physics checks (pytest -m slow)
 #   ./rmb.sh bench    set up, then run the benchmarks (python -m pyrmb bench all)
 #   ./rmb.sh setup    only the set-up
@@ -40,7 +40,7 @@ setup_venv() {
     # Debian's petsc4py lives outside sys.path unless PETSC_DIR is set: a .pth file adds it.
     [ -f "$site/debian-petsc4py.pth" ] || echo "$PETSC_PY" > "$site/debian-petsc4py.pth"
     # Checked from / so that the source tree itself does not answer the import.
-    # ruff (the linter of the test command), from PyPI, pinned
+    # ruff (the linter and formatter of the test command), from PyPI, pinned
     if [ ! -x "$VENV/bin/ruff" ] || [ "$("$VENV/bin/ruff" --version 2>/dev/null)" != "ruff $RUFF_VERSION" ]; then
         echo "rmb.sh: pip install ruff==$RUFF_VERSION" >&2
         "$VENV/bin/pip" install -q "ruff==$RUFF_VERSION" >/dev/null
@@ -69,7 +69,7 @@ cmd="${1:-}"; [ $# -gt 0 ] && shift
 case "$cmd" in
     setup) setup ;;
     main)  setup; exec python -m pyrmb main "$@" ;;
-    test)  setup; ruff check --quiet . && python -m pytest -q -m "not slow" "$@"; ;;
+    test)  setup; ruff check --quiet . && ruff format --check --quiet . && python -m pytest -q -m "not slow" "$@"; ;;
     slow)  setup; DEBIAN_PACKAGES="paraview xvfb" setup_debian; exec python -m pytest -q -m slow "$@" ;;
     bench) setup; exec python -m pyrmb bench all "$@" ;;
     env)   setup; exec "$@" ;;

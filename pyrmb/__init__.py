@@ -3,6 +3,7 @@
 PETSc is initialised by the entry point (``python -m pyrmb``) only; library modules import
 ``petsc4py.PETSc`` lazily or at module level after that.
 """
+
 import os as _os
 
 __version__ = "0.1.0"

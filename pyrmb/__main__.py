@@ -20,6 +20,7 @@ Commands:
 
 Options files compose as in PETSc: -options_file runs/x.opts -options_file solvers/y.opts.
 """
+
 import logging
 import os
 import sys
@@ -30,7 +31,7 @@ PETSC_COMMANDS = ("main", "solve", "twospheres", "bench", "help", "run", "init",
 PLAIN_COMMANDS = ("analyze", "plot", "campaign")
 
 
-_log = logging.getLogger("pyrmb.__main__")   # __name__ is "__main__" under -m
+_log = logging.getLogger("pyrmb.__main__")  # __name__ is "__main__" under -m
 
 
 def main(argv=None):
@@ -52,19 +53,23 @@ def main(argv=None):
         _log.info(__doc__)
         return 0 if len(argv) >= 2 else 2
     command, rest = argv[1], argv[2:]
-    if command == "campaign":            # never through pyrmb.commands: no PETSc/MPI here
+    if command == "campaign":  # never through pyrmb.commands: no PETSc/MPI here
         from .campaign import cli
+
         return cli.main(rest)
     if command in PLAIN_COMMANDS:
         from .commands import plain
+
         return plain.main(command, rest)
     if command not in PETSC_COMMANDS:
-        _log.error(f"pyrmb: unknown command '{command}'; commands: "
-                   f"{', '.join(PETSC_COMMANDS + PLAIN_COMMANDS)}")
+        _log.error(
+            f"pyrmb: unknown command '{command}'; commands: {', '.join(PETSC_COMMANDS + PLAIN_COMMANDS)}"
+        )
         return 2
     if command == "help" or "-help" in rest or "-h" in rest:
         return _help(argv[0], rest)
     from .options import options_file_problem
+
     problem = options_file_problem(rest, os.environ.get("PETSC_OPTIONS", ""))
     if problem:
         _log.error(f"pyrmb {command}: error: {problem}")
@@ -73,11 +78,14 @@ def main(argv=None):
         # the demo run definition (runs/demo.opts) first: PETSc reads -options_file where it
         # stands, so every option after it on the command line wins
         from .presets import run_definition
+
         rest = ["-options_file", run_definition("demo")] + rest
     _one_numba_thread_per_rank()
     import petsc4py
-    petsc4py.init([argv[0]] + rest)   # before the first 'from petsc4py import PETSc'
+
+    petsc4py.init([argv[0]] + rest)  # before the first 'from petsc4py import PETSc'
     from .app import run_command
+
     return run_command(command, rest, __doc__)
 
 
@@ -97,13 +105,17 @@ def _help(argv0, rest):
         The exit status, 0.
     """
     from .options import help_table
+
     _log.info(__doc__)
     _log.info(help_table())
-    _log.info("\nPETSc's own options (-mob_* for the mobility KSP/PC, -rmb_ts_* for the TS): "
-              "add 'petsc' (-help petsc) for PETSc's generic help after this text.")
-    words = rest[rest.index("-help") + 1:] if "-help" in rest else []
+    _log.info(
+        "\nPETSc's own options (-mob_* for the mobility KSP/PC, -rmb_ts_* for the TS): "
+        "add 'petsc' (-help petsc) for PETSc's generic help after this text."
+    )
+    words = rest[rest.index("-help") + 1 :] if "-help" in rest else []
     if words[:1] == ["petsc"]:
         import petsc4py
+
         petsc4py.init([argv0, "-help"])
         from petsc4py import PETSc  # noqa: F401  (PetscInitialize prints the help)
     return 0

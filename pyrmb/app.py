@@ -7,6 +7,7 @@ cleanly with that status; an error that only some ranks know about aborts the MP
 hang).  Options that nothing used are warned about once, with a spelling suggestion.  Messages
 go through the rank-aware logger of :mod:`pyrmb.log`.
 """
+
 import logging
 import math
 import os
@@ -30,21 +31,65 @@ EXIT_SOLVER_ERROR = 3
 #: aborts the job (ranks that check the same input reach the check within milliseconds).
 ERROR_AGREEMENT_SECONDS = 5.0
 #: Option suffixes PETSc reads as real numbers: checked for being finite numbers up front.
-PETSC_REAL_SUFFIXES = ("ksp_rtol", "ksp_atol", "ksp_divtol", "ts_dt", "ts_max_time",
-                       "ts_time_step", "ts_rtol", "ts_atol", "ts_adapt_dt_min", "ts_adapt_dt_max")
+PETSC_REAL_SUFFIXES = (
+    "ksp_rtol",
+    "ksp_atol",
+    "ksp_divtol",
+    "ts_dt",
+    "ts_max_time",
+    "ts_time_step",
+    "ts_rtol",
+    "ts_atol",
+    "ts_adapt_dt_min",
+    "ts_adapt_dt_max",
+)
 #: TSAdapt types (petsc4py has no TSAdapt class to ask).
 TS_ADAPT_TYPES = ("none", "basic", "dsp", "cfl", "glee", "history")
 #: Options read only at PetscFinalize or by PETSc's start-up: never reported as unused.
-READ_AT_EXIT = ("options_left", "log_view", "log_view_memory", "log_trace", "memory_view",
-                "malloc_dump", "malloc_debug", "objects_dump", "options_view", "help")
+READ_AT_EXIT = (
+    "options_left",
+    "log_view",
+    "log_view_memory",
+    "log_trace",
+    "memory_view",
+    "malloc_dump",
+    "malloc_debug",
+    "objects_dump",
+    "options_view",
+    "help",
+)
 #: Names used for spelling suggestions of misspelt PETSc options (under -mob_ and -rmb_).
 PETSC_SUFFIXES = (
-    "ksp_type", "ksp_rtol", "ksp_atol", "ksp_divtol", "ksp_max_it", "ksp_gmres_restart",
-    "ksp_monitor", "ksp_monitor_true_residual", "ksp_converged_reason", "ksp_view",
-    "ksp_norm_type", "ksp_pc_side", "ksp_initial_guess_nonzero", "pc_type", "pc_side",
-    "pc_fieldsplit_type", "pc_fieldsplit_schur_fact_type", "pc_fieldsplit_schur_precondition",
-    "ts_type", "ts_rk_type", "ts_adapt_type", "ts_dt", "ts_max_time", "ts_max_steps",
-    "ts_monitor", "ts_view", "ts_exact_final_time", "ts_adapt_dt_min", "ts_adapt_dt_max")
+    "ksp_type",
+    "ksp_rtol",
+    "ksp_atol",
+    "ksp_divtol",
+    "ksp_max_it",
+    "ksp_gmres_restart",
+    "ksp_monitor",
+    "ksp_monitor_true_residual",
+    "ksp_converged_reason",
+    "ksp_view",
+    "ksp_norm_type",
+    "ksp_pc_side",
+    "ksp_initial_guess_nonzero",
+    "pc_type",
+    "pc_side",
+    "pc_fieldsplit_type",
+    "pc_fieldsplit_schur_fact_type",
+    "pc_fieldsplit_schur_precondition",
+    "ts_type",
+    "ts_rk_type",
+    "ts_adapt_type",
+    "ts_dt",
+    "ts_max_time",
+    "ts_max_steps",
+    "ts_monitor",
+    "ts_view",
+    "ts_exact_final_time",
+    "ts_adapt_dt_min",
+    "ts_adapt_dt_max",
+)
 
 
 def _type_names(cls):
@@ -137,7 +182,7 @@ class App:
         self.argv = argv
         given = self.opts.getAll()
         self.config = read_config(given)
-        for key in given:                      # what we read counts as used (-options_left)
+        for key in given:  # what we read counts as used (-options_left)
             if key.startswith("rmb_") and key[4:] in _RMB_NAMES:
                 self.opts.hasName(key)
         check_petsc_options(given)
@@ -213,17 +258,24 @@ class App:
             them after its solves).
         """
         from .commands.tune import options_left
+
         left = options_left(("",)) or []
-        candidates = (["rmb_" + n for n in _RMB_NAMES] + list(READ_AT_EXIT)
-                      + [p + s for p in ("mob_", "rmb_") for s in PETSC_SUFFIXES])
+        candidates = (
+            ["rmb_" + n for n in _RMB_NAMES]
+            + list(READ_AT_EXIT)
+            + [p + s for p in ("mob_", "rmb_") for s in PETSC_SUFFIXES]
+        )
         for name, value in left:
-            if (name in self._warned or name in READ_AT_EXIT or name.startswith("-")   # --flags: argv
-                    or (not final and "view" in name)):
+            if (
+                name in self._warned
+                or name in READ_AT_EXIT
+                or name.startswith("-")  # --flags: argv
+                or (not final and "view" in name)
+            ):
                 continue
             self._warned.add(name)
             shown = f"-{name}" + (f" {value}" if value else "")
-            self.warn(f"option {shown} was not used by '{self.command}'"
-                      f"{suggestion(name, candidates)}")
+            self.warn(f"option {shown} was not used by '{self.command}'{suggestion(name, candidates)}")
 
 
 _RMB_NAMES = {o.name for o in OPTIONS}
@@ -249,6 +301,7 @@ def _exit(code):
     if not WriteError.hdf5:
         sys.exit(code)
     from mpi4py import MPI
+
     sys.stdout.flush()
     sys.stderr.flush()
     if not MPI.Is_finalized():
@@ -263,9 +316,9 @@ def _fail(text, code, error_comm):
     and aborts the MPI job.
     """
     if error_comm is None or error_comm.size == 1 or _agreed(error_comm, ERROR_AGREEMENT_SECONDS):
-        _log.error(text)                  # rank 0 speaks for all
+        _log.error(text)  # rank 0 speaks for all
         _exit(code)
-    _log.error(text, extra=ALL_RANKS)     # only this rank knows
+    _log.error(text, extra=ALL_RANKS)  # only this rank knows
     error_comm.Abort(code)
 
 
@@ -289,11 +342,13 @@ def _excepthook(etype, value, tb):
     """The exception hook: an uncaught exception on any rank is logged and aborts the MPI job."""
     import traceback
     from mpi4py import MPI
+
     if (tb is None or tb.tb_next is None) and _hdf5_write_failure(etype, value):
-        return                            # a destructor's echo (Cython prints it this way)
+        return  # a destructor's echo (Cython prints it this way)
     text = "".join(traceback.format_exception(etype, value, tb))
-    _log.critical(f"[rank {MPI.COMM_WORLD.rank}] uncaught exception, aborting the MPI job:\n{text}",
-                  extra=ALL_RANKS)
+    _log.critical(
+        f"[rank {MPI.COMM_WORLD.rank}] uncaught exception, aborting the MPI job:\n{text}", extra=ALL_RANKS
+    )
     if MPI.COMM_WORLD.size > 1:
         MPI.COMM_WORLD.Abort(1)
 
@@ -303,8 +358,10 @@ def _one_line_warnings():
 
     No source line is shown.
     """
+
     def show(message, category, filename, lineno, file=None, line=None):
         _log.warning(str(message))
+
     warnings.showwarning = show
 
 
@@ -326,21 +383,24 @@ def run_command(command, argv, usage):
         The exit status (on errors the process exits here: 2 user error, 3 solver error).
     """
     from .saddle import SolverError
+
     sys.excepthook = _excepthook
     sys.unraisablehook = _unraisablehook
-    error_comm = PETSc.COMM_WORLD.tompi4py().Dup()    # only the error agreement uses it
+    error_comm = PETSc.COMM_WORLD.tompi4py().Dup()  # only the error agreement uses it
     configure(command, error_comm.rank)
     _one_line_warnings()
     try:
         if command == "help":
             from .options import help_table
+
             _log.info(usage)
             _log.info(help_table())
             return 0
         app = App(argv, command)
         from . import commands
+
         status = commands.COMMANDS[command](app) or 0
-        if command != "tune":                      # tune lists the options left itself
+        if command != "tune":  # tune lists the options left itself
             app.warn_unused()
         return status
     except UserError as exc:
@@ -348,5 +408,8 @@ def run_command(command, argv, usage):
     except SolverError as exc:
         _fail(f"pyrmb {command}: solver error: {exc}", EXIT_SOLVER_ERROR, error_comm)
     except PETSc.Error as exc:
-        _fail(f"pyrmb {command}: error: PETSc error {exc.ierr} (the lines above say where)",
-              EXIT_USER_ERROR, error_comm)
+        _fail(
+            f"pyrmb {command}: error: PETSc error {exc.ierr} (the lines above say where)",
+            EXIT_USER_ERROR,
+            error_comm,
+        )

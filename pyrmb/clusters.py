@@ -4,6 +4,7 @@ Random sequential addition of circumscribed spheres (radius = body circumradius 
 in a cube of side (sum V / phi)^(1/3): no two bodies can overlap, whatever their orientations.
 For equilibrium periodic configurations use pyrmb.packing instead.
 """
+
 import numpy as np
 
 from .errors import UserError

@@ -6,6 +6,7 @@ Text format, one body a line (``#`` starts a comment):  ``shape x y z qw qx qy q
 to the configuration file).  Quaternions are normalised; one whose norm is off by more than
 pyrmb.quaternion.NORM_TOLERANCE is rejected.
 """
+
 from dataclasses import dataclass
 import os
 
@@ -90,27 +91,35 @@ def read_configuration(path, blob_radius=0.0, eta=1.0, frame=-1):
         with open(path) as fh:
             text = fh.read()
     except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"-rmb_config {path}: cannot read it as text ({getattr(exc, 'strerror', None) or exc})")
+        raise UserError(
+            f"-rmb_config {path}: cannot read it as text ({getattr(exc, 'strerror', None) or exc})"
+        )
     for lineno, line in enumerate(text.splitlines(), 1):
         words = line.split("#")[0].split()
         if not words:
             continue
         where = f"{path}:{lineno}"
         if len(words) not in (8, 14):
-            raise UserError(f"{where}: expected 8 fields 'shape x y z qw qx qy qz' (or 14 with "
-                            f"'fx fy fz tx ty tz'), got {len(words)}")
+            raise UserError(
+                f"{where}: expected 8 fields 'shape x y z qw qx qy qz' (or 14 with "
+                f"'fx fy fz tx ty tz'), got {len(words)}"
+            )
         try:
             nums = [float(w) for w in words[1:]]
         except ValueError as exc:
             raise UserError(f"{where}: {exc}")
         bad = [k for k, v in enumerate(nums) if not np.isfinite(v)]
         if bad:
-            raise UserError(f"{where}: field {bad[0] + 2} ('{_FIELDS[bad[0]]}') is "
-                            f"{words[bad[0] + 1]}, not a finite number")
+            raise UserError(
+                f"{where}: field {bad[0] + 2} ('{_FIELDS[bad[0]]}') is "
+                f"{words[bad[0] + 1]}, not a finite number"
+            )
         norm = np.linalg.norm(nums[3:7])
         if abs(norm - 1.0) > NORM_TOLERANCE:
-            raise UserError(f"{where}: quaternion ({', '.join(words[4:8])}) has norm {norm:.6g}; "
-                            f"a unit quaternion is needed (|norm - 1| <= {NORM_TOLERANCE:g})")
+            raise UserError(
+                f"{where}: quaternion ({', '.join(words[4:8])}) has norm {norm:.6g}; "
+                f"a unit quaternion is needed (|norm - 1| <= {NORM_TOLERANCE:g})"
+            )
         name = words[0]
         if name not in index:
             try:
@@ -126,8 +135,14 @@ def read_configuration(path, blob_radius=0.0, eta=1.0, frame=-1):
     if not species:
         raise UserError(f"-rmb_config {path}: the configuration has zero bodies")
     loads = np.array(loads)
-    return Configuration(shapes, np.array(species), np.array(q), normalise(np.array(theta)),
-                         loads=loads if np.any(loads) else None, where=tuple(lines))
+    return Configuration(
+        shapes,
+        np.array(species),
+        np.array(q),
+        normalise(np.array(theta)),
+        loads=loads if np.any(loads) else None,
+        where=tuple(lines),
+    )
 
 
 #: Names of the numbers of a configuration line (after the shape).
@@ -141,6 +156,7 @@ def _read_h5(path, blob_radius, eta, frame):
     """
     import h5py
     from . import trajio  # h5py only when needed
+
     try:
         with h5py.File(path, "r", locking=False) as f:
             fmt = f.attrs.get("format", "")
@@ -172,13 +188,15 @@ def _read_h5(path, blob_radius, eta, frame):
     L = float(traj.attrs.get("box_L", traj.L))
     if not np.isfinite(L) or L < 0:
         raise UserError(f"{path}: box side L = {L} is not a finite number >= 0")
-    return Configuration(shapes, np.asarray(species, dtype=int), np.asarray(q), normalise(np.asarray(theta)), L,
-                         where=where)
+    return Configuration(
+        shapes, np.asarray(species, dtype=int), np.asarray(q), normalise(np.asarray(theta)), L, where=where
+    )
 
 
 def _shape_from_file(s, eta):
     """A Shape from the r_ref and a stored in a trajectory (the built-in one if they match)."""
     from .shapes import BUILTIN_SHAPES, Shape
+
     if s.name in BUILTIN_SHAPES:
         ref = BUILTIN_SHAPES[s.name](eta)
         if ref.r_ref.shape == s.r_ref.shape and np.allclose(ref.r_ref, s.r_ref) and np.isclose(ref.a, s.a):

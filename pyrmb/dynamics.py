@@ -10,6 +10,7 @@ velocities, whose solve the next right-hand side at that state reuses), the warm
 of the next solve (``warm_start`` / ``set_warm_start``: the checkpoint's guess) and counters
 of the solves (``n_solves``, ``iterations``, ``products``, ``seconds``).
 """
+
 import time
 
 import numpy as np
@@ -89,10 +90,11 @@ class Sedimentation:
         self.seconds = np.zeros(len(TIMED_PARTS))
         self.last_velocities = None
         self.last_solve = {}
-        self._reuse = None     # (t, y, ydot, guess) of state_velocities, for the next RHS
+        self._reuse = None  # (t, y, ydot, guess) of state_velocities, for the next RHS
         self.event_steric = PETSc.Log.Event("rmb_steric_forces")
-        self.global_blob_body = np.repeat(np.arange(self.layout.n_bodies),
-                                          np.diff(self.layout.body_blob_offsets))
+        self.global_blob_body = np.repeat(
+            np.arange(self.layout.n_bodies), np.diff(self.layout.body_blob_offsets)
+        )
         self.all_radius = self.layout.allgather_blobs(self.layout.blob_radius)
 
     def forces(self, q):
@@ -102,11 +104,18 @@ class Sedimentation:
             self.event_steric.begin()
             lay = self.layout
             r_all = lay.allgather_blobs(self.problem.r)
-            f_all = steric_forces(r_all, self.global_blob_body, self.all_radius,
-                                  self.L if self.L > 0 else None, self.psi0, self.b_over_a)
+            f_all = steric_forces(
+                r_all,
+                self.global_blob_body,
+                self.all_radius,
+                self.L if self.L > 0 else None,
+                self.psi0,
+                self.b_over_a,
+            )
             i0, i1 = lay.blob_range
-            Fs, Ts = body_forces_torques(f_all[i0:i1], self.problem.r, lay.blob_body, q,
-                                         lay.n_local_bodies, None)
+            Fs, Ts = body_forces_torques(
+                f_all[i0:i1], self.problem.r, lay.blob_body, q, lay.n_local_bodies, None
+            )
             F[:, :3] += Fs
             F[:, 3:] += Ts
             self.event_steric.end()

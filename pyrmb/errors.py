@@ -1,4 +1,5 @@
 """User-facing errors: bad options and files, failed writes (one line each, exit status 2)."""
+
 from contextlib import contextmanager
 import re
 
@@ -102,7 +103,7 @@ def writing(path):
         raise
     except OSError as exc:
         raise WriteError(getattr(exc, "filename", None) or path, exc) from None
-    except RuntimeError as exc:          # h5py's flush reports a failed write this way
+    except RuntimeError as exc:  # h5py's flush reports a failed write this way
         if _H5_WRITE_FAILED not in str(exc):
             raise
         WriteError.hdf5 = True

@@ -3,6 +3,7 @@
 Every apply() allgathers the blob forces; each rank computes the velocities of its own blobs
 from all sources with the numba kernel pyrmb.rpy.rpy_apply.
 """
+
 import numpy as np
 
 from .rpy import rpy_apply

@@ -1,4 +1,5 @@
 """Initial configurations of a run: from -rmb_config, or equilibrium hard particles by MC."""
+
 import warnings
 
 import numpy as np
@@ -45,7 +46,8 @@ def initial_configuration(config):
         A bad file, a missing box or volume fraction, a state the Monte Carlo cannot make
         (naming the flag that set the box), overlapping bodies in a file.
     """
-    from .system import box_side          # here: pyrmb.system imports PETSc, this module does not
+    from .system import box_side  # here: pyrmb.system imports PETSc, this module does not
+
     if config.config:
         conf = read_configuration(config.config, config.blob_radius, config.eta, config.frame)
         counts = np.bincount(conf.species, minlength=len(conf.shapes))
@@ -58,8 +60,9 @@ def initial_configuration(config):
     L = config.L if config.L > 0 else packing_box_side(shapes, counts, config.phi)
     option = "-rmb_L" if config.L > 0 else "-rmb_phi"
     try:
-        packing = equilibrium_configuration([hard_shape(s) for s in shapes], counts, L, config.seed,
-                                            sweeps=config.mc_sweeps)
+        packing = equilibrium_configuration(
+            [hard_shape(s) for s in shapes], counts, L, config.seed, sweeps=config.mc_sweeps
+        )
     except PackingError as exc:
         raise UserError(f"{option} {exc}") from None
     conf = Configuration(shapes, packing.species, packing.q, packing.theta)
@@ -77,10 +80,12 @@ def check_overlaps(conf, L, allow=False):
     where = conf.where or tuple(f"body {i}" for i in range(conf.n_bodies))
     i, j, depth = found[0]
     names = [conf.shapes[conf.species[k]].name for k in (i, j)]
-    text = (f"{where[i]} and {where[j]}: the bodies ({names[0]}, {names[1]}) overlap by "
-            f"{depth:.4g} R (hard-particle geometry of the Monte Carlo"
-            f"{', minimum image' if L > 0 else ''})"
-            + (f"; {len(found)} overlapping pairs in all" if len(found) > 1 else ""))
+    text = (
+        f"{where[i]} and {where[j]}: the bodies ({names[0]}, {names[1]}) overlap by "
+        f"{depth:.4g} R (hard-particle geometry of the Monte Carlo"
+        f"{', minimum image' if L > 0 else ''})"
+        + (f"; {len(found)} overlapping pairs in all" if len(found) > 1 else "")
+    )
     if not allow:
         raise UserError(text + "; -rmb_allow_overlaps accepts them")
     warnings.warn(f"{text}; accepted (-rmb_allow_overlaps)", UserWarning, stacklevel=2)

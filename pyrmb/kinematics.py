@@ -4,6 +4,7 @@ K_p U_p = u_p + omega_p x d_i with d_i = r_i - q_p = R(theta_p) r_i^ref; K^T sum
 force and torque.  The saddle matrix stores -K and -K^T (docs/numerics.md#the-saddle-system), built
 here as CSR arrays with a pattern fixed by the layout, values refreshed for every configuration.
 """
+
 import numpy as np
 
 __all__ = ["KinematicsCSR", "cross_matrix"]
@@ -44,7 +45,7 @@ class KinematicsCSR:
         b0, i0 = layout.body_range[0], layout.blob_range[0]
         # -K: every blob row has the 6 columns of its body
         self.K_indptr = np.arange(0, 18 * n + 1, 6, dtype=PETSC_INT())
-        body_cols = 6 * (b0 + layout.blob_body)[:, None] + np.arange(6)[None, :]      # (n, 6)
+        body_cols = 6 * (b0 + layout.blob_body)[:, None] + np.arange(6)[None, :]  # (n, 6)
         self.K_indices = np.repeat(body_cols, 3, axis=0).ravel().astype(PETSC_INT())
         # -K^T: every body row has the 3 n_p columns of its blobs
         nb = np.bincount(layout.blob_body, minlength=m)
@@ -55,15 +56,18 @@ class KinematicsCSR:
         self.blob_first = first
         self.nb = nb
         cols = []
-        for p in range(m):       # pattern only (built once per layout)
+        for p in range(m):  # pattern only (built once per layout)
             c = (3 * (i0 + first[p] + np.arange(nb[p]))[:, None] + np.arange(3)).ravel()
             cols.append(np.tile(c, 6))
         self.KT_indices = (np.concatenate(cols) if cols else np.zeros(0)).astype(PETSC_INT())
         # scatter map: value index of (local blob i, comp j, body row c)
         blob_in_body = np.arange(n) - first[layout.blob_body]
         row_start = self.KT_indptr[:-1].reshape(m, 6) if m else np.zeros((0, 6), int)
-        self.KT_pos = (row_start[layout.blob_body][:, None, :]                   # (n, 1, 6)
-                       + 3 * blob_in_body[:, None, None] + np.arange(3)[None, :, None])  # (n,3,6)
+        self.KT_pos = (
+            row_start[layout.blob_body][:, None, :]  # (n, 1, 6)
+            + 3 * blob_in_body[:, None, None]
+            + np.arange(3)[None, :, None]
+        )  # (n,3,6)
 
     def values(self, d):
         """CSR values of -K and -K^T for one configuration.
@@ -83,7 +87,7 @@ class KinematicsCSR:
         n = len(d)
         negK = np.zeros((n, 3, 6))
         negK[:, :, :3] = -np.eye(3)
-        negK[:, :, 3:] = cross_matrix(d)          # -(-[d]_x) = [d]_x
+        negK[:, :, 3:] = cross_matrix(d)  # -(-[d]_x) = [d]_x
         KT = np.empty(len(self.KT_indices))
         KT[self.KT_pos.ravel()] = negK.ravel()  # (-K^T)[c, (i,j)] = (-K)[(i,j), c]
         return negK.ravel(), KT
@@ -97,4 +101,5 @@ def PETSC_INT():
     numpy.dtype
     """
     from petsc4py import PETSc
+
     return PETSc.IntType

@@ -3,6 +3,7 @@
 Bodies are owned in contiguous blocks, balanced by blob count; a body's blobs live on its owner.
 Global order: bodies 0..M-1; blobs in body order, each body's blobs in its r_ref order.
 """
+
 import numpy as np
 
 from .errors import UserError
@@ -49,8 +50,10 @@ class BodyLayout:
         if M == 0:
             raise UserError("the configuration has zero bodies")
         if comm.size > M:
-            raise UserError(f"{comm.size} MPI ranks for {M} bodies: every rank must own at "
-                            f"least one body (run with -n {M} or fewer)")
+            raise UserError(
+                f"{comm.size} MPI ranks for {M} bodies: every rank must own at "
+                f"least one body (run with -n {M} or fewer)"
+            )
         self.comm = comm
         self.shapes = shapes
         self.species = species
@@ -75,9 +78,11 @@ class BodyLayout:
         self.blob_range = (int(self.blob_starts[r]), int(self.blob_starts[r + 1]))
         self.n_local_bodies = self.body_range[1] - self.body_range[0]
         self.n_local_blobs = self.blob_range[1] - self.blob_range[0]
-        local_species = species[self.body_range[0]:self.body_range[1]]
+        local_species = species[self.body_range[0] : self.body_range[1]]
         self.local_species = local_species
-        self.blob_body = np.repeat(np.arange(self.n_local_bodies), nb[self.body_range[0]:self.body_range[1]])
+        self.blob_body = np.repeat(
+            np.arange(self.n_local_bodies), nb[self.body_range[0] : self.body_range[1]]
+        )
         self.blob_ref = np.concatenate([shapes[s].r_ref for s in local_species])
         self.blob_radius = np.concatenate([np.full(shapes[s].n_blobs, shapes[s].a) for s in local_species])
         # per shape: local body indices and the slice of local blobs as a (B, n, 3) view order
@@ -87,7 +92,7 @@ class BodyLayout:
             if len(bodies) == 0:
                 continue
             first = self.body_blob_offsets[self.body_range[0] + bodies] - self.blob_range[0]
-            blob_index = (first[:, None] + np.arange(shape.n_blobs)[None, :])  # (B, n)
+            blob_index = first[:, None] + np.arange(shape.n_blobs)[None, :]  # (B, n)
             self.groups.append((shape, bodies, blob_index))
 
     def local(self, a):
@@ -102,7 +107,7 @@ class BodyLayout:
         ndarray, shape (m_local, ...)
             A view.
         """
-        return a[self.body_range[0]:self.body_range[1]]
+        return a[self.body_range[0] : self.body_range[1]]
 
     def blob_offsets(self, R):
         """Lab-frame offsets d_i = R_p r_i^ref = r_i - q_p of the local blobs.
@@ -174,4 +179,5 @@ class BodyLayout:
 def MPI_DOUBLE():
     """mpi4py's MPI.DOUBLE (mpi4py imported on first use)."""
     from mpi4py import MPI
+
     return MPI.DOUBLE

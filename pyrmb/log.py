@@ -18,6 +18,7 @@ logger); the entry points (``pyrmb.__main__``, ``pyrmb.app.run_command``, the ``
 Both handlers write to the ``sys.stdout`` / ``sys.stderr`` of the moment of each record (as
 ``print`` does), so a redirected stream (pytest's ``capsys``) receives the messages.
 """
+
 import logging
 import os
 import sys
@@ -73,7 +74,7 @@ class _CurrentStream(logging.StreamHandler):
         return getattr(sys, self._stream_name)
 
     @stream.setter
-    def stream(self, value):        # StreamHandler.__init__ sets it; the property decides
+    def stream(self, value):  # StreamHandler.__init__ sets it; the property decides
         pass
 
 
@@ -137,8 +138,10 @@ def configure(command="", rank=None, replace=True):
         logger.removeHandler(handler)
     ranks = _RankFilter(launcher_rank() if rank is None else rank)
     formatter = _Formatter(command)
-    for stream, low, high in (("stdout", logging.NOTSET, logging.WARNING),
-                              ("stderr", logging.WARNING, logging.CRITICAL + 1)):
+    for stream, low, high in (
+        ("stdout", logging.NOTSET, logging.WARNING),
+        ("stderr", logging.WARNING, logging.CRITICAL + 1),
+    ):
         handler = _CurrentStream(stream)
         handler._pyrmb = True
         handler.addFilter(ranks)

@@ -8,6 +8,7 @@ velocities and warm-start guess that ``dynamics.Sedimentation`` exposes), never 
 mobility problem.  Rank 0 writes the files; a failed write is known to every rank
 (``WriteGuard``) and stops the run after the step.
 """
+
 import json
 import signal
 import time
@@ -17,8 +18,7 @@ from petsc4py import PETSc
 from . import trajio
 from .errors import UserError, WriteError, writing
 
-__all__ = ["Observer", "WriteFailure", "WriteGuard", "FrameWriter", "Checkpointer", "Progress",
-           "SignalGuard"]
+__all__ = ["Observer", "WriteFailure", "WriteGuard", "FrameWriter", "Checkpointer", "Progress", "SignalGuard"]
 
 
 class Observer:
@@ -147,8 +147,8 @@ class FrameWriter(Observer):
     def __init__(self, path, attrs, shapes, species, every, guard, options, resume=None):
         self.path, self.attrs, self.shapes, self.species = path, attrs, shapes, species
         self.every, self.guard, self.options, self.resume = every, guard, options, resume
-        self.writer = None            # the TrajectoryWriter (rank 0)
-        self.last_written = None      # step of the last frame written by this run
+        self.writer = None  # the TrajectoryWriter (rank 0)
+        self.last_written = None  # step of the last frame written by this run
 
     def on_start(self, sim):
         def open_writer():
@@ -161,6 +161,7 @@ class FrameWriter(Observer):
                 w = trajio.TrajectoryWriter(self.path, self.attrs, self.shapes, self.species)
                 w.add_segment(0, 0.0, self.options)
                 return w
+
         self.writer = self.guard.open(open_writer)
 
     def frames_before(self, step):
@@ -179,9 +180,18 @@ class FrameWriter(Observer):
 
         def append():
             with writing(self.writer.path):
-                self.writer.append(step, t, state[:, :3], state[:, 3:], Ug[:, :3], Ug[:, 3:],
-                                   info["iterations"], info["residual"])
+                self.writer.append(
+                    step,
+                    t,
+                    state[:, :3],
+                    state[:, 3:],
+                    Ug[:, :3],
+                    Ug[:, 3:],
+                    info["iterations"],
+                    info["residual"],
+                )
                 self.writer.flush()
+
         self.guard.event.begin()
         self.guard.write(sim, append)
         self.guard.event.end()
@@ -191,6 +201,7 @@ class FrameWriter(Observer):
         def close():
             with writing(self.writer.path):
                 self.writer.close()
+
         # after a failure the file stays open: HDF5 can crash closing a file it failed to write
         self.guard.write(sim, close)
 
@@ -227,8 +238,7 @@ class Checkpointer(Observer):
         Species of every body.
     """
 
-    def __init__(self, folder, guard, frames, every, minutes, at_start, options, case, L, seed,
-                 species):
+    def __init__(self, folder, guard, frames, every, minutes, at_start, options, case, L, seed, species):
         self.folder, self.guard, self.frames = folder, guard, frames
         self.every, self.minutes, self.at_start = every, minutes, at_start
         self.options, self.case, self.L, self.seed, self.species = options, case, L, seed, species
@@ -238,8 +248,9 @@ class Checkpointer(Observer):
         self.wall_last = time.time()
 
     def on_step(self, sim, step, t, y):
-        due = step > sim.step0 and (step % self.every == 0
-                                    or time.time() - self.wall_last > 60 * self.minutes)
+        due = step > sim.step0 and (
+            step % self.every == 0 or time.time() - self.wall_last > 60 * self.minutes
+        )
         due = sim.comm.bcast(due or (self.at_start and step == 0))
         if due or sim.stopping or sim.at_end(step, t):
             self.write(sim, step, t, y)
@@ -252,11 +263,29 @@ class Checkpointer(Observer):
         lam_g = lay.allgather_blobs(lam)
         U_g = lay.allgather_bodies(U)
         self.guard.event.begin()
-        self.guard.write(sim, lambda: trajio.write_checkpoint(self.folder, dict(
-            step=step, time=t, dt=sim.dt, ts_type=sim.ts_type, options=self.options,
-            case=self.case, n_bodies=lay.n_bodies, L=self.L, rng_state=json.dumps({"seed": self.seed}),
-            frames_written=self.frames.frames_before(step), q=state[:, :3], theta=state[:, 3:],
-            species=self.species, lambda_guess=lam_g, U_guess=U_g)))
+        self.guard.write(
+            sim,
+            lambda: trajio.write_checkpoint(
+                self.folder,
+                dict(
+                    step=step,
+                    time=t,
+                    dt=sim.dt,
+                    ts_type=sim.ts_type,
+                    options=self.options,
+                    case=self.case,
+                    n_bodies=lay.n_bodies,
+                    L=self.L,
+                    rng_state=json.dumps({"seed": self.seed}),
+                    frames_written=self.frames.frames_before(step),
+                    q=state[:, :3],
+                    theta=state[:, 3:],
+                    species=self.species,
+                    lambda_guess=lam_g,
+                    U_guess=U_g,
+                ),
+            ),
+        )
         if sim.failed is None:
             self.guard.last_checkpoint = step
         self.wall_last = time.time()
@@ -280,7 +309,7 @@ class Progress(Observer):
     def __init__(self, say, t_s, every):
         self.say, self.t_s, self.every = say, t_s, every
         self.wall0 = time.time()
-        self.mark = (0, 0)        # (solves, iterations) at the last line
+        self.mark = (0, 0)  # (solves, iterations) at the last line
 
     def on_start(self, sim):
         self.wall0 = time.time()
@@ -298,8 +327,10 @@ class Progress(Observer):
         solves, iterations = sim.dynamics.n_solves, sim.dynamics.iterations
         its = (iterations - self.mark[1]) / max(solves - self.mark[0], 1)
         self.mark = (solves, iterations)
-        self.say(f"step {step:6d}  t/t_s {t / self.t_s:9.4f}  dt/t_s {sim.dt / self.t_s:.4g}  "
-                 f"GMRES its {its:5.1f}  {1e3 * per:8.1f} ms/step  ETA {left:7.1f} s")
+        self.say(
+            f"step {step:6d}  t/t_s {t / self.t_s:9.4f}  dt/t_s {sim.dt / self.t_s:.4g}  "
+            f"GMRES its {its:5.1f}  {1e3 * per:8.1f} ms/step  ETA {left:7.1f} s"
+        )
 
 
 class SignalGuard(Observer):
@@ -325,6 +356,7 @@ class SignalGuard(Observer):
         def handler(signum, frame):
             self.received = signum
             self.restore()
+
         for signum in self.SIGNALS:
             signal.signal(signum, handler)
 

@@ -7,6 +7,7 @@ live under PETSc's own prefixes: ``-mob_`` (mobility KSP/PC) and ``-rmb_ts_`` (t
 Unknown ``-rmb_*`` names (other than ``-rmb_ts_*``, which belong to the PETSc TS) and values out
 of range raise UserError naming the option.
 """
+
 from dataclasses import dataclass
 import difflib
 import math
@@ -14,20 +15,30 @@ import os
 import re
 
 from .errors import UserError
-from .packing import PHI_MAX   # the volume fractions the Monte Carlo makes: (0, PHI_MAX]
+from .packing import PHI_MAX  # the volume fractions the Monte Carlo makes: (0, PHI_MAX]
 
-__all__ = ["OPTIONS", "Config", "read_config", "help_table", "Option", "PHYSICS_OPTIONS",
-           "suggestion", "options_file_problem", "parse_options_string", "restart_changes"]
+__all__ = [
+    "OPTIONS",
+    "Config",
+    "read_config",
+    "help_table",
+    "Option",
+    "PHYSICS_OPTIONS",
+    "suggestion",
+    "options_file_problem",
+    "parse_options_string",
+    "restart_changes",
+]
 
 
 @dataclass(frozen=True)
 class Option:
-    name: str          # without the leading '-rmb_'
-    kind: str          # 'int' | 'real' | 'bool' | 'str' | 'choice' | 'vec3'
+    name: str  # without the leading '-rmb_'
+    kind: str  # 'int' | 'real' | 'bool' | 'str' | 'choice' | 'vec3'
     default: object
     help: str
     choices: tuple = ()
-    check: object = None   # callable(value) -> error string or None
+    check: object = None  # callable(value) -> error string or None
 
 
 def _positive(v):
@@ -55,56 +66,107 @@ def _phi(v):
 
 OPTIONS = [
     # --- bodies and configuration
-    Option("config", "str", "", "configuration file: text (shape x y z qw qx qy qz per line) or "
-           "a pyrmb trajectory/checkpoint .h5 (last frame)"),
+    Option(
+        "config",
+        "str",
+        "",
+        "configuration file: text (shape x y z qw qx qy qz per line) or "
+        "a pyrmb trajectory/checkpoint .h5 (last frame)",
+    ),
     Option("frame", "int", -1, "frame of an .h5 configuration to use (-1 = last)"),
     Option("shapes", "str", "sphere42:125", "species and counts for init/run, e.g. sphere42:75,cube125:75"),
-    Option("blob_radius", "real", 0.0, "blob radius for vertex-file shapes (0 = s/2 from the file)",
-           check=_nonneg),
+    Option(
+        "blob_radius",
+        "real",
+        0.0,
+        "blob radius for vertex-file shapes (0 = s/2 from the file)",
+        check=_nonneg,
+    ),
     Option("eta", "real", 1.0, "fluid viscosity", check=_positive),
     Option("force", "vec3", (0.0, 0.0, -1.0), "external force on every body, fx,fy,fz"),
-    Option("force_per", "choice", "body", "what -rmb_force acts on: 'body' (the paper's f = 1 per "
-           "particle) or 'blob' (RigidMultiblobsWall's g * blob_mass on every blob: a body of n "
-           "blobs carries n x -rmb_force); docs/reproduction.md#which-reading-of-psi0-b-and-f",
-           choices=("body", "blob")),
+    Option(
+        "force_per",
+        "choice",
+        "body",
+        "what -rmb_force acts on: 'body' (the paper's f = 1 per "
+        "particle) or 'blob' (RigidMultiblobsWall's g * blob_mass on every blob: a body of n "
+        "blobs carries n x -rmb_force); docs/reproduction.md#which-reading-of-psi0-b-and-f",
+        choices=("body", "blob"),
+    ),
     Option("torque", "vec3", (0.0, 0.0, 0.0), "external torque on every body, tx,ty,tz"),
-    Option("allow_overlaps", "bool", False, "accept a configuration whose bodies overlap (judged by "
-           "the Monte Carlo hard-particle geometry); a warning names the pairs"),
+    Option(
+        "allow_overlaps",
+        "bool",
+        False,
+        "accept a configuration whose bodies overlap (judged by "
+        "the Monte Carlo hard-particle geometry); a warning names the pairs",
+    ),
     # --- box and mobility
     Option("mobility", "choice", "periodic", "blob mobility backend", choices=("free", "periodic")),
     Option("L", "real", 0.0, "periodic box side (0 = from -rmb_phi and the bodies)", check=_nonneg),
     Option("phi", "real", 0.0, "volume fraction M V / L^3 (sets L when -rmb_L is 0)", check=_phi),
-    Option("ewald_tol", "real", 1e-6, "relative L2 tolerance of the periodic product M F",
-           check=_ewald_tol),
+    Option("ewald_tol", "real", 1e-6, "relative L2 tolerance of the periodic product M F", check=_ewald_tol),
     Option("ewald_xi", "real", 0.0, "Ewald splitting parameter (0 = automatic)", check=_nonneg),
     Option("ewald_tune", "bool", False, "time a few xi at fixed tolerance and keep the fastest"),
     Option("ewald_view", "bool", False, "print the chosen Ewald parameters and cost split"),
     # --- output format of 'solve' and 'tune'
-    Option("format", "choice", "table", "output of 'solve' (table|json) and 'tune' (table|json|csv)",
-           choices=("table", "json", "csv")),
+    Option(
+        "format",
+        "choice",
+        "table",
+        "output of 'solve' (table|json) and 'tune' (table|json|csv)",
+        choices=("table", "json", "csv"),
+    ),
     # --- mobility solver: preconditioner reuse
     # (not -rmb_pc_*: names under -rmb_pc_ belong to the PETSc PC of the TS prefix rmb_)
-    Option("reuse_pc_tol", "real", 0.0, "keep a body's preconditioner rotation until the body has "
-           "turned by more than this angle (radians) since its refresh; 0 = refresh at every "
-           "configuration", check=_nonneg),
+    Option(
+        "reuse_pc_tol",
+        "real",
+        0.0,
+        "keep a body's preconditioner rotation until the body has "
+        "turned by more than this angle (radians) since its refresh; 0 = refresh at every "
+        "configuration",
+        check=_nonneg,
+    ),
     # --- tune: solver-option experiments
-    Option("tune_presets", "str", "", "tune: comma-separated presets (names in solvers/ or paths); "
-           "empty = every solvers/*.opts"),
-    Option("tune_repeats", "int", 3, "tune: timed solves per preset, after one untimed warm-up solve "
-           "(0 = a single solve, timed with its first-solve costs)", check=_nonneg),
-    Option("tune_sweep", "str", "", "tune: KEY=v1,v2,... sweeps a -mob_* PETSc option (e.g. "
-           "mob_ksp_gmres_restart=30,60,120) or rmb_ewald_tol / rmb_ewald_xi on the first preset"),
-    Option("tune_step", "real", 0.05, "tune: time-step experiment (warm start, preconditioner reuse): "
-           "move the bodies along their velocities so that the fastest moves this far (units of R); "
-           "0 = skip", check=_nonneg),
+    Option(
+        "tune_presets",
+        "str",
+        "",
+        "tune: comma-separated presets (names in solvers/ or paths); empty = every solvers/*.opts",
+    ),
+    Option(
+        "tune_repeats",
+        "int",
+        3,
+        "tune: timed solves per preset, after one untimed warm-up solve "
+        "(0 = a single solve, timed with its first-solve costs)",
+        check=_nonneg,
+    ),
+    Option(
+        "tune_sweep",
+        "str",
+        "",
+        "tune: KEY=v1,v2,... sweeps a -mob_* PETSc option (e.g. "
+        "mob_ksp_gmres_restart=30,60,120) or rmb_ewald_tol / rmb_ewald_xi on the first preset",
+    ),
+    Option(
+        "tune_step",
+        "real",
+        0.05,
+        "tune: time-step experiment (warm start, preconditioner reuse): "
+        "move the bodies along their velocities so that the fastest moves this far (units of R); "
+        "0 = skip",
+        check=_nonneg,
+    ),
     # --- run: forces
     Option("psi0", "real", 0.011, "steric repulsion strength psi0 (paper table 1)", check=_nonneg),
-    Option("steric_b", "real", 0.1, "steric decay length b in units of the blob radius a",
-           check=_positive),
+    Option("steric_b", "real", 0.1, "steric decay length b in units of the blob radius a", check=_positive),
     # --- run: initial configuration
     Option("seed", "int", 1, "random seed of the initial configuration", check=_nonneg),
-    Option("mc_sweeps", "int", 200, "Monte Carlo sweeps to equilibrate the initial configuration",
-           check=_nonneg),
+    Option(
+        "mc_sweeps", "int", 200, "Monte Carlo sweeps to equilibrate the initial configuration", check=_nonneg
+    ),
     # --- run: time stepping
     Option("dt", "real", 0.05, "time step in units of t_s = R/U0", check=_positive),
     Option("t_end", "real", 0.0, "final time in units of t_s (0 = use -rmb_steps)", check=_nonneg),
@@ -113,40 +175,86 @@ OPTIONS = [
     Option("output", "str", "out/run", "output folder of a run"),
     Option("frame_every", "int", 1, "write a trajectory frame every N steps", check=_positive),
     Option("checkpoint_every", "int", 50, "write a checkpoint every K steps", check=_positive),
-    Option("checkpoint_minutes", "real", 10.0, "also checkpoint every T minutes of wall time",
-           check=_positive),
+    Option(
+        "checkpoint_minutes", "real", 10.0, "also checkpoint every T minutes of wall time", check=_positive
+    ),
     Option("restart", "bool", False, "continue the run in -rmb_output from its newest checkpoint"),
     Option("progress_every", "int", 10, "print a progress line every N steps", check=_positive),
     Option("quiet", "bool", False, "no progress lines"),
     Option("plots", "bool", True, "main job: draw the plots"),
     # --- campaign: many runs (python -m pyrmb campaign CASE.opts ...; README 'Campaigns')
-    Option("campaign_phi", "str", "", "campaign: volume fractions, e.g. 0.1,0.24,0.36 (empty = "
-           "each case's -rmb_phi)"),
-    Option("campaign_seeds", "str", "", "campaign: seeds, a list 1,2,5 or an inclusive range "
-           "1:15 (or 1:15:2); empty = each case's -rmb_seed"),
-    Option("campaign_jobs", "int", 0, "campaign: runs at once (0 = cores / ranks locally; on "
-           "SLURM > 0 throttles the array to this many tasks)", check=_nonneg),
+    Option(
+        "campaign_phi",
+        "str",
+        "",
+        "campaign: volume fractions, e.g. 0.1,0.24,0.36 (empty = each case's -rmb_phi)",
+    ),
+    Option(
+        "campaign_seeds",
+        "str",
+        "",
+        "campaign: seeds, a list 1,2,5 or an inclusive range 1:15 (or 1:15:2); empty = each case's -rmb_seed",
+    ),
+    Option(
+        "campaign_jobs",
+        "int",
+        0,
+        "campaign: runs at once (0 = cores / ranks locally; on "
+        "SLURM > 0 throttles the array to this many tasks)",
+        check=_nonneg,
+    ),
     Option("campaign_ranks", "int", 1, "campaign: MPI ranks per run", check=_positive),
     Option("campaign_oversubscribe", "bool", False, "campaign: allow more ranks in total than cores"),
-    Option("campaign_launcher", "str", "mpirun --bind-to none", "campaign: MPI launcher of runs "
-           "with more than one rank (words; '-n P' is appended)"),
-    Option("campaign_retries", "int", 2, "campaign: failed attempts a run may have beyond its "
-           "first (counted over all invocations)", check=_nonneg),
-    Option("campaign_slurm", "str", "", "campaign: write this SLURM job-array script instead of "
-           "running (one array task per run)"),
+    Option(
+        "campaign_launcher",
+        "str",
+        "mpirun --bind-to none",
+        "campaign: MPI launcher of runs with more than one rank (words; '-n P' is appended)",
+    ),
+    Option(
+        "campaign_retries",
+        "int",
+        2,
+        "campaign: failed attempts a run may have beyond its first (counted over all invocations)",
+        check=_nonneg,
+    ),
+    Option(
+        "campaign_slurm",
+        "str",
+        "",
+        "campaign: write this SLURM job-array script instead of running (one array task per run)",
+    ),
     Option("campaign_time", "str", "24:00:00", "campaign: SLURM wall-time limit of one array task"),
-    Option("campaign_signal", "int", 300, "campaign: SIGTERM this many seconds before the SLURM "
-           "time limit (each run checkpoints)", check=_positive),
-    Option("campaign_task", "int", -1, "campaign: carry out run number N of -rmb_output's "
-           "campaign.json (the command of a SLURM array task)"),
+    Option(
+        "campaign_signal",
+        "int",
+        300,
+        "campaign: SIGTERM this many seconds before the SLURM time limit (each run checkpoints)",
+        check=_positive,
+    ),
+    Option(
+        "campaign_task",
+        "int",
+        -1,
+        "campaign: carry out run number N of -rmb_output's campaign.json (the command of a SLURM array task)",
+    ),
     Option("campaign_status", "bool", False, "campaign: print every run's status and exit"),
     # --- sample: static ensembles
     Option("sample_phi", "str", "0.1", f"sample: volume fractions, comma-separated, each in (0, {PHI_MAX}]"),
     Option("sample_seeds", "str", "1:5", "sample: Monte Carlo seeds, a range first:last or a list a,b,c"),
-    Option("sample_M", "str", "", "sample: body numbers M, comma-separated (species in the "
-           "proportions of -rmb_shapes); empty = the counts of -rmb_shapes"),
-    Option("sample_output", "str", "out/sample", "sample: output folder (samples.csv is appended "
-           "and a re-invocation skips its rows)"),
+    Option(
+        "sample_M",
+        "str",
+        "",
+        "sample: body numbers M, comma-separated (species in the "
+        "proportions of -rmb_shapes); empty = the counts of -rmb_shapes",
+    ),
+    Option(
+        "sample_output",
+        "str",
+        "out/sample",
+        "sample: output folder (samples.csv is appended and a re-invocation skips its rows)",
+    ),
 ]
 _BY_NAME = {o.name: o for o in OPTIONS}
 #: Prefixes under -rmb_ that belong to PETSc objects: the TS uses the options prefix rmb_
@@ -154,11 +262,17 @@ _BY_NAME = {o.name: o for o in OPTIONS}
 PETSC_SUBPREFIXES = ("ts_",)
 
 
-Config = dataclass(frozen=True)(type("Config", (), {
-    "__annotations__": {o.name: object for o in OPTIONS},
-    **{o.name: o.default for o in OPTIONS},
-    "__doc__": "Frozen values of every -rmb_* option (see pyrmb.options.OPTIONS).",
-}))
+Config = dataclass(frozen=True)(
+    type(
+        "Config",
+        (),
+        {
+            "__annotations__": {o.name: object for o in OPTIONS},
+            **{o.name: o.default for o in OPTIONS},
+            "__doc__": "Frozen values of every -rmb_* option (see pyrmb.options.OPTIONS).",
+        },
+    )
+)
 
 
 def _parse(opt, raw):
@@ -224,8 +338,9 @@ def read_config(all_options):
 
 def help_table():
     """The table printed by -help."""
-    lines = ["pyrmb options (all are PETSc options; also -mob_* for the mobility KSP/PC and "
-             "-rmb_ts_* for the TS):"]
+    lines = [
+        "pyrmb options (all are PETSc options; also -mob_* for the mobility KSP/PC and -rmb_ts_* for the TS):"
+    ]
     for o in OPTIONS:
         d = ",".join(str(x) for x in o.default) if o.kind == "vec3" else o.default
         extra = f" [{'|'.join(o.choices)}]" if o.choices else ""
@@ -243,11 +358,35 @@ def suggestion(name, candidates):
 #: is refused, since the trajectory's attributes and frames would no longer describe one run.
 #: Every other option (dt, TS type, tolerances, output cadence, run length) only changes the
 #: numerics, and a restart records its changes as a segment (docs/formats.md).
-PHYSICS_OPTIONS = ("shapes", "blob_radius", "eta", "force", "force_per", "torque", "mobility", "L", "phi",
-                   "psi0", "steric_b", "seed", "mc_sweeps", "config", "frame", "allow_overlaps")
+PHYSICS_OPTIONS = (
+    "shapes",
+    "blob_radius",
+    "eta",
+    "force",
+    "force_per",
+    "torque",
+    "mobility",
+    "L",
+    "phi",
+    "psi0",
+    "steric_b",
+    "seed",
+    "mc_sweeps",
+    "config",
+    "frame",
+    "allow_overlaps",
+)
 #: Options that say how a run is invoked, not what it computes: never a restart change.
-INVOCATION_OPTIONS = ("rmb_restart", "rmb_output", "rmb_quiet", "rmb_progress_every", "rmb_plots",
-                      "options_left", "help", "log_view")
+INVOCATION_OPTIONS = (
+    "rmb_restart",
+    "rmb_output",
+    "rmb_quiet",
+    "rmb_progress_every",
+    "rmb_plots",
+    "options_left",
+    "help",
+    "log_view",
+)
 
 
 def options_file_problem(argv, environ_options=""):
@@ -300,8 +439,7 @@ def _values(options):
             rmb["rmb_" + o.name] = o.default if raw is None else _parse(o, str(raw))
         except UserError:
             rmb["rmb_" + o.name] = raw
-    other = {k: str(v or "") for k, v in options.items()
-             if not (k.startswith("rmb_") and k[4:] in _BY_NAME)}
+    other = {k: str(v or "") for k, v in options.items() if not (k.startswith("rmb_") and k[4:] in _BY_NAME)}
     return rmb, other
 
 

@@ -16,6 +16,7 @@ It imports nothing from pyrmb (pvpython has its own Python environment).
     pvpython pyrmb/paraview_scene.py out/demo -o out/demo/paraview.png --frame -1 \
         --size 1600 1200 --view iso
 """
+
 import argparse
 import math
 import os
@@ -23,9 +24,11 @@ import os
 from paraview import simple as pv
 
 #: Camera directions (from the scene towards the camera) and view-up vectors.
-VIEWS = {"iso": ((1.0, -1.6, 0.9), (0.0, 0.0, 1.0)),
-         "side": ((0.0, -1.0, 0.0), (0.0, 0.0, 1.0)),
-         "top": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0))}
+VIEWS = {
+    "iso": ((1.0, -1.6, 0.9), (0.0, 0.0, 1.0)),
+    "side": ((0.0, -1.0, 0.0), (0.0, 0.0, 1.0)),
+    "top": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
+}
 
 
 def open_run(run_dir):
@@ -85,7 +88,7 @@ def render(run_dir, output, frame=-1, size=(1600, 1200), view_name="iso", u_rang
         (lo, hi) of the colour scale of u_z (default symmetric about 0).
     """
     traj, shapes, box = open_run(run_dir)
-    times = traj.TimestepValues                       # a float when there is one frame
+    times = traj.TimestepValues  # a float when there is one frame
     times = list(times) if hasattr(times, "__len__") else [times]
     t = times[frame]
     view = pv.CreateView("RenderView")
@@ -115,7 +118,7 @@ def render(run_dir, output, frame=-1, size=(1600, 1200), view_name="iso", u_rang
         b.LineWidth = 2.0
     bar = pv.GetScalarBar(lut, view)
     bar.TitleColor = bar.LabelColor = [0.0, 0.0, 0.0]
-    pv.Render(view)                   # the first render resets the camera: set it afterwards
+    pv.Render(view)  # the first render resets the camera: set it afterwards
     direction, up = VIEWS[view_name]
     n = math.sqrt(sum(x * x for x in direction))
     view.CameraFocalPoint = [0.0, 0.0, 0.0]
@@ -136,8 +139,14 @@ def main(argv=None):
     p.add_argument("--frame", type=int, default=-1, help="frame index (default -1: the last)")
     p.add_argument("--size", type=int, nargs=2, default=(1600, 1200), metavar=("W", "H"))
     p.add_argument("--view", choices=sorted(VIEWS), default="iso")
-    p.add_argument("--u-range", type=float, nargs=2, default=None, metavar=("LO", "HI"),
-                   help="colour range of u_z (default symmetric about 0)")
+    p.add_argument(
+        "--u-range",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("LO", "HI"),
+        help="colour range of u_z (default symmetric about 0)",
+    )
     a = p.parse_args(argv)
     out = a.output or os.path.join(a.run, "paraview.png")
     render(a.run, out, a.frame, tuple(a.size), a.view, a.u_range)

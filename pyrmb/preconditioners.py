@@ -21,8 +21,10 @@ def find_problem(A):
     ctx = A.getPythonContext() if A.getType() == "python" else None
     problem = getattr(ctx, "problem", None)
     if problem is None:
-        raise TypeError("pyrmb preconditioners need the pyrmb mobility operator (MATNEST or its "
-                        f"MATPYTHON block), got a Mat of type {A.getType()}")
+        raise TypeError(
+            "pyrmb preconditioners need the pyrmb mobility operator (MATNEST or its "
+            f"MATPYTHON block), got a Mat of type {A.getType()}"
+        )
     return problem
 
 
@@ -48,8 +50,9 @@ class BodyBlockPC(_ProblemPC):
         self.problem.body_block_inverse(s, g, lam, U)
 
     def view(self, pc, viewer):
-        viewer.printfASCII("  pyrmb body-block preconditioner: exact inverse of the per-body "
-                           "free-space saddle blocks\n")
+        viewer.printfASCII(
+            "  pyrmb body-block preconditioner: exact inverse of the per-body free-space saddle blocks\n"
+        )
 
 
 class BlockDiagonalMobilityPC(_ProblemPC):
@@ -97,13 +100,16 @@ class CoarseBodyPC(_ProblemPC):
         L = getattr(p.backend, "L", 0.0)
         if L > 0:
             from .periodic.body_mobility import BodyEwald
+
             if self._ewald is None or self._ewald.L != L:
                 self._ewald = BodyEwald(L, radius, p.backend.eta)
             C = self._ewald.rows(p.q, np.arange(b0, b1), species[b0:b1], q_all, species)
         else:
             from .periodic.body_mobility import free_rows
-            C = free_rows(p.q, np.arange(b0, b1), radius[species[b0:b1]], q_all, radius[species],
-                          p.backend.eta)
+
+            C = free_rows(
+                p.q, np.arange(b0, b1), radius[species[b0:b1]], q_all, radius[species], p.backend.eta
+            )
         mu0 = 1.0 / (6.0 * np.pi * p.backend.eta * radius[species[b0:b1]])
         rows = np.arange(3 * (b1 - b0))
         C[rows, 3 * b0 + rows] -= np.repeat(mu0, 3)
@@ -125,5 +131,7 @@ class CoarseBodyPC(_ProblemPC):
         self.problem.body_block_inverse(s, g, lam, U, coarse=self._coarse)
 
     def view(self, pc, viewer):
-        viewer.printfASCII("  pyrmb body-block preconditioner with a body-level coarse correction "
-                           "(one RPY sphere of radius R_h per body)\n")
+        viewer.printfASCII(
+            "  pyrmb body-block preconditioner with a body-level coarse correction "
+            "(one RPY sphere of radius R_h per body)\n"
+        )

@@ -10,6 +10,7 @@ these two are symbolic links to the top-level ``solvers/`` and ``runs/`` folders
 source of the files (so ``-options_file runs/spheres.opts`` works from the repository root);
 building a wheel copies the files into the package.  See docs/architecture.md#package-data.
 """
+
 import glob
 from importlib import resources
 import os
@@ -17,8 +18,16 @@ import shlex
 
 from .errors import UserError
 
-__all__ = ["solvers_dir", "runs_dir", "list_presets", "resolve", "run_definition",
-           "read_preset", "preset_options", "insert_preset"]
+__all__ = [
+    "solvers_dir",
+    "runs_dir",
+    "list_presets",
+    "resolve",
+    "run_definition",
+    "read_preset",
+    "preset_options",
+    "insert_preset",
+]
 
 #: The options prefix of the keys of a preset file (the mobility solver's).
 MOBILITY_PREFIX = "mob_"
@@ -30,8 +39,10 @@ def _data_dir(kind):
     """Path of the package-data folder ``kind`` ("solvers" or "runs")."""
     folder = resources.files(__package__) / DATA_FOLDER / kind
     if not isinstance(folder, os.PathLike) or not folder.is_dir():
-        raise RuntimeError(f"pyrmb package data {DATA_FOLDER}/{kind} not found at {folder} "
-                           "(pyrmb must be installed as files, with its package data)")
+        raise RuntimeError(
+            f"pyrmb package data {DATA_FOLDER}/{kind} not found at {folder} "
+            "(pyrmb must be installed as files, with its package data)"
+        )
     return os.fspath(folder)
 
 
@@ -64,8 +75,10 @@ def _find(name, folder, what):
         if os.path.isfile(cand):
             return cand
     available = sorted(os.path.basename(p) for p in glob.glob(os.path.join(folder, "*.opts")))
-    raise UserError(f"{what} '{name}' not found (looked for it as a path and in {folder}; "
-                    f"available: {', '.join(available)})")
+    raise UserError(
+        f"{what} '{name}' not found (looked for it as a path and in {folder}; "
+        f"available: {', '.join(available)})"
+    )
 
 
 def read_preset(path):
@@ -120,7 +133,7 @@ def preset_options(path):
     for key, value in read_preset(path):
         if not key.startswith(MOBILITY_PREFIX):
             raise UserError(f"{path}: option -{key} is not under the mobility prefix -{MOBILITY_PREFIX}")
-        entries.append((key[len(MOBILITY_PREFIX):], value))
+        entries.append((key[len(MOBILITY_PREFIX) :], value))
     return entries
 
 

@@ -3,6 +3,7 @@
 All functions are vectorised over a leading axis: theta has shape (..., 4).
 The rotation R(theta) maps body-frame vectors to the lab frame, r = R(theta) r_ref.
 """
+
 import numpy as np
 
 __all__ = ["product", "rotation_matrix", "from_axis_angle", "normalise", "random_unit", "IDENTITY"]
@@ -117,6 +118,13 @@ def random_unit(rng, n):
     """
     u1, u2, u3 = rng.random((3, n))
     a, b = np.sqrt(1 - u1), np.sqrt(u1)
-    t = np.stack([a * np.sin(2 * np.pi * u2), a * np.cos(2 * np.pi * u2),
-                  b * np.sin(2 * np.pi * u3), b * np.cos(2 * np.pi * u3)], axis=-1)
+    t = np.stack(
+        [
+            a * np.sin(2 * np.pi * u2),
+            a * np.cos(2 * np.pi * u2),
+            b * np.sin(2 * np.pi * u3),
+            b * np.cos(2 * np.pi * u3),
+        ],
+        axis=-1,
+    )
     return normalise(t)

@@ -11,6 +11,7 @@ overlaps: Wajnryb et al. 2013; unequal radii: Zuk, Wajnryb, Mizerski & Szymczak,
 
 For equal radii these reduce to mu0 [(1 - 9r/32a) I + (3r/32a) rr] inside 2a, mu0 = 1/(6 pi eta a).
 """
+
 import numpy as np
 from numba import njit, prange
 

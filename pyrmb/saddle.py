@@ -22,6 +22,7 @@ invariant), so the preconditioners use their own rotations ``R_pc``.  A body's R
 when it has turned by more than pc_reuse_tol radians since its last refresh; 0 (the default)
 refreshes at every update, so the preconditioner is then exactly the one of the configuration.
 """
+
 import numpy as np
 from petsc4py import PETSc
 
@@ -113,14 +114,22 @@ class MobilityProblem:
         PETSc rejected an option when the KSP was set up.
     """
 
-    _n_private = 0     # problems that took a fresh prefix (same count on every rank)
+    _n_private = 0  # problems that took a fresh prefix (same count on every rank)
 
-    def __init__(self, layout, backend, prefix=None, pc_reuse_tol=DEFAULT_PC_REUSE_TOL,
-                 owns_backend=False, petsc_options=None, preset=None):
+    def __init__(
+        self,
+        layout,
+        backend,
+        prefix=None,
+        pc_reuse_tol=DEFAULT_PC_REUSE_TOL,
+        owns_backend=False,
+        petsc_options=None,
+        preset=None,
+    ):
         self.layout = layout
         self.prefix = self._insert_options(prefix, petsc_options, preset)
         self.pc_reuse_tol = float(pc_reuse_tol)
-        self.owns_backend = owns_backend      # destroy() then also destroys the backend
+        self.owns_backend = owns_backend  # destroy() then also destroys the backend
         self.backend = backend
         comm = PETSc.COMM_WORLD if layout.comm.size == PETSc.COMM_WORLD.size else PETSc.Comm(layout.comm)
         self.comm = comm
@@ -131,25 +140,35 @@ class MobilityProblem:
         self.M = PETSc.Mat().createPython(((n, N), (n, N)), self.mat_ctx, comm=comm)
         self.M.setUp()
         zK, zKT = np.zeros(len(self.csr.K_indices)), np.zeros(len(self.csr.KT_indices))
-        self.negK = PETSc.Mat().createAIJ(((n, N), (m, Mg)), csr=(self.csr.K_indptr, self.csr.K_indices, zK), comm=comm)
-        self.negKT = PETSc.Mat().createAIJ(((m, Mg), (n, N)), csr=(self.csr.KT_indptr, self.csr.KT_indices, zKT), comm=comm)
+        self.negK = PETSc.Mat().createAIJ(
+            ((n, N), (m, Mg)), csr=(self.csr.K_indptr, self.csr.K_indices, zK), comm=comm
+        )
+        self.negKT = PETSc.Mat().createAIJ(
+            ((m, Mg), (n, N)), csr=(self.csr.KT_indptr, self.csr.KT_indices, zKT), comm=comm
+        )
         b0 = layout.body_range[0]
         rows = np.arange(layout.n_local_bodies)
         self.sp_indptr = np.arange(0, 36 * layout.n_local_bodies + 1, 6, dtype=PETSc.IntType)
-        self.sp_indices = (6 * (b0 + np.repeat(rows, 6))[:, None] + np.arange(6)).ravel().astype(PETSc.IntType)
+        self.sp_indices = (
+            (6 * (b0 + np.repeat(rows, 6))[:, None] + np.arange(6)).ravel().astype(PETSc.IntType)
+        )
         zero_ip = np.arange(m + 1, dtype=PETSc.IntType)
         zero_ix = (6 * b0 + np.arange(m)).astype(PETSc.IntType)
         self.Z = PETSc.Mat().createAIJ(((m, Mg), (m, Mg)), csr=(zero_ip, zero_ix, np.zeros(m)), comm=comm)
-        self.Sp = PETSc.Mat().createAIJ(((m, Mg), (m, Mg)), bsize=6,
-                                        csr=(self.sp_indptr, self.sp_indices, np.zeros(len(self.sp_indices))), comm=comm)
+        self.Sp = PETSc.Mat().createAIJ(
+            ((m, Mg), (m, Mg)),
+            bsize=6,
+            csr=(self.sp_indptr, self.sp_indices, np.zeros(len(self.sp_indices))),
+            comm=comm,
+        )
         self.nest = PETSc.Mat().createNest([[self.M, self.negK], [self.negKT, self.Z]], comm=comm)
         self.x = PETSc.Vec().createNest([self.M.createVecRight(), self.Z.createVecRight()], comm=comm)
         self.b = self.x.duplicate()
         self.ksp = self._create_ksp(self.prefix)
         self.R = None
-        self.R_pc = None          # rotations used by the preconditioners (see pc_reuse_tol)
+        self.R_pc = None  # rotations used by the preconditioners (see pc_reuse_tol)
         self.theta_pc = None
-        self.pc_refreshed = 0     # local bodies whose R_pc the last update refreshed
+        self.pc_refreshed = 0  # local bodies whose R_pc the last update refreshed
         self.event_update = PETSc.Log.Event("rmb_configuration_update")
         self.event_pc = PETSc.Log.Event("rmb_preconditioner")
         self.last = {}
@@ -198,7 +217,7 @@ class MobilityProblem:
         pc.setFromOptions()
         if PETSc.Options(prefix).getString("pc_fieldsplit_type", "schur") == "schur":
             pc.setFieldSplitSchurPreType(PETSc.PC.SchurPreType.USER, self.Sp)
-        pc.setUp()                                 # makes the sub-KSPs
+        pc.setUp()  # makes the sub-KSPs
         block, schur = pc.getFieldSplitSubKSP()
         for sub in (block, schur):
             sub.setType(FIELDSPLIT_SUB_KSP)
@@ -239,8 +258,10 @@ class MobilityProblem:
             self.pc_refreshed = len(theta)
             return
         s = np.where(np.einsum("ni,ni->n", theta, self.theta_pc) < 0.0, -1.0, 1.0)[:, None]
-        angle = 4.0 * np.arctan2(np.linalg.norm(theta - s * self.theta_pc, axis=1),
-                                 np.linalg.norm(theta + s * self.theta_pc, axis=1))
+        angle = 4.0 * np.arctan2(
+            np.linalg.norm(theta - s * self.theta_pc, axis=1),
+            np.linalg.norm(theta + s * self.theta_pc, axis=1),
+        )
         stale = angle > self.pc_reuse_tol
         self.R_pc = self.R_pc.copy()
         self.R_pc[stale] = self.R[stale]
@@ -288,13 +309,13 @@ class MobilityProblem:
         U_out = U_out.reshape(-1, 6)
         for shape, bodies, blob_index in self.layout.groups:
             f = shape.factors
-            R = self.R_pc[bodies]                                         # (B,3,3)
-            sb = np.einsum("bji,bnj->bni", R, s[blob_index]).reshape(len(bodies), -1)   # R^T s
+            R = self.R_pc[bodies]  # (B,3,3)
+            sb = np.einsum("bji,bnj->bni", R, s[blob_index]).reshape(len(bodies), -1)  # R^T s
             gb = g[bodies].reshape(-1, 2, 3)
-            gb = np.einsum("bji,bkj->bki", R, gb).reshape(-1, 6)         # Q^T g
-            lt = sb @ f["Minv"]                                          # M_ref^-1 s'
-            Ub = -(gb + sb @ f["W"]) @ f["N"]                            # -N (g' + K^T M^-1 s')
-            lb = lt + Ub @ f["W"].T                                      # M^-1 (s' + K U')
+            gb = np.einsum("bji,bkj->bki", R, gb).reshape(-1, 6)  # Q^T g
+            lt = sb @ f["Minv"]  # M_ref^-1 s'
+            Ub = -(gb + sb @ f["W"]) @ f["N"]  # -N (g' + K^T M^-1 s')
+            lb = lt + Ub @ f["W"].T  # M^-1 (s' + K U')
             lam_out[blob_index] = np.einsum("bij,bnj->bni", R, lb.reshape(len(bodies), -1, 3))
             U_out[bodies] = np.einsum("bij,bkj->bki", R, Ub.reshape(-1, 2, 3)).reshape(-1, 6)
         if coarse is not None:
@@ -326,13 +347,19 @@ class MobilityProblem:
         reason = self.ksp.getConvergedReason()
         its = self.ksp.getIterationNumber()
         res = self.ksp.getResidualNorm()
-        self.last = {"iterations": its, "residual": res, "reason": reason,
-                     "products": self.mat_ctx.n_products - products}
+        self.last = {
+            "iterations": its,
+            "residual": res,
+            "reason": reason,
+            "products": self.mat_ctx.n_products - products,
+        }
         if reason < 0:
             names = {v: k for k, v in vars(PETSc.KSP.ConvergedReason).items() if isinstance(v, int)}
-            raise SolverError(f"mobility KSP diverged: reason {names.get(reason, reason)} after {its} "
-                              f"iterations, last residual norm {res:.3e} (see -mob_ksp_monitor; try "
-                              "-mob_ksp_max_it, -mob_ksp_gmres_restart or another solvers/*.opts preset)")
+            raise SolverError(
+                f"mobility KSP diverged: reason {names.get(reason, reason)} after {its} "
+                f"iterations, last residual norm {res:.3e} (see -mob_ksp_monitor; try "
+                "-mob_ksp_max_it, -mob_ksp_gmres_restart or another solvers/*.opts preset)"
+            )
         lam, U = self.split(self.x, readonly=True)
         self.lam = lam.copy()
         return U.copy()

@@ -7,6 +7,7 @@ sphere radius):
   cube125h5  5x5x5 filled lattice, spacing h/5, a = A_CUBE125 (the other reading of the paper)
 Any other name is a vertex file (first line ``N [s]``, then N lines ``x y z``; the RMB format).
 """
+
 from dataclasses import dataclass
 from functools import cached_property
 import os
@@ -195,8 +196,14 @@ class Shape:
 
     def describe(self):
         """The shape's name, blob count, blob radius, volume, kind and source as a dict."""
-        return dict(name=self.name, n_blobs=self.n_blobs, a=self.a, volume=self.volume,
-                    kind=self.kind, source=self.source)
+        return dict(
+            name=self.name,
+            n_blobs=self.n_blobs,
+            a=self.a,
+            volume=self.volume,
+            kind=self.kind,
+            source=self.source,
+        )
 
 
 def _sphere42(eta):
@@ -248,24 +255,30 @@ def read_vertex_file(path, blob_radius=0.0, eta=1.0, volume=UNIT_VOLUME):
         For a missing, unreadable or malformed file, or no way to find the blob radius.
     """
     if not os.path.isfile(path):
-        raise UserError(f"vertex file '{path}' does not exist (shapes are one of "
-                        f"{', '.join(BUILTIN_SHAPES)} or a vertex file)")
+        raise UserError(
+            f"vertex file '{path}' does not exist (shapes are one of "
+            f"{', '.join(BUILTIN_SHAPES)} or a vertex file)"
+        )
     try:
         with open(path) as fh:
             lines = [(k, ln.split("#")[0].split()) for k, ln in enumerate(fh, 1)]
     except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"vertex file '{path}': cannot read it as text ({getattr(exc, 'strerror', None) or exc})")
+        raise UserError(
+            f"vertex file '{path}': cannot read it as text ({getattr(exc, 'strerror', None) or exc})"
+        )
     lines = [(k, ln) for k, ln in lines if ln]
     try:
         n = int(lines[0][1][0])
         s = float(lines[0][1][1]) if len(lines[0][1]) > 1 else 0.0
-        r = np.array([[float(x) for x in ln[:3]] for _, ln in lines[1:1 + n]])
+        r = np.array([[float(x) for x in ln[:3]] for _, ln in lines[1 : 1 + n]])
     except (ValueError, IndexError) as exc:
         raise UserError(f"vertex file '{path}': malformed ({exc}); expected 'N [s]' then N lines 'x y z'")
     if n < 1 or r.shape != (n, 3):
         raise UserError(f"vertex file '{path}': header says {n} blobs, found {len(r)} lines of 3 numbers")
     if not np.isfinite(s) or s < 0:
-        raise UserError(f"{path}:{lines[0][0]}: blob spacing s = {lines[0][1][1]} is not a finite number >= 0")
+        raise UserError(
+            f"{path}:{lines[0][0]}: blob spacing s = {lines[0][1][1]} is not a finite number >= 0"
+        )
     bad = np.flatnonzero(~np.all(np.isfinite(r), axis=1))
     if bad.size:
         k, words = lines[1 + bad[0]]
@@ -273,8 +286,10 @@ def read_vertex_file(path, blob_radius=0.0, eta=1.0, volume=UNIT_VOLUME):
     r -= r.mean(axis=0)
     a = blob_radius if blob_radius > 0 else (0.5 * s if s > 0 else (0.5 * min_distance(r) if n > 1 else 0.0))
     if a <= 0:
-        raise UserError(f"vertex file '{path}': give the blob radius with -rmb_blob_radius "
-                        "(single blob and no spacing s in the header)")
+        raise UserError(
+            f"vertex file '{path}': give the blob radius with -rmb_blob_radius "
+            "(single blob and no spacing s in the header)"
+        )
     circ = float(np.linalg.norm(r, axis=1).max()) + a
     name = os.path.splitext(os.path.basename(path))[0]
     return Shape(name, r, a, volume, "generic", circ, eta, source=os.path.abspath(path))
@@ -306,8 +321,9 @@ def load_shape(name, blob_radius=0.0, eta=1.0, base_dir="."):
     if name in BUILTIN_SHAPES:
         return BUILTIN_SHAPES[name](eta)
     if not (name.endswith(".vertex") or os.sep in name or os.path.exists(os.path.join(base_dir, name))):
-        raise UserError(f"unknown shape '{name}': use one of {', '.join(BUILTIN_SHAPES)} "
-                        "or the path of a vertex file")
+        raise UserError(
+            f"unknown shape '{name}': use one of {', '.join(BUILTIN_SHAPES)} or the path of a vertex file"
+        )
     return read_vertex_file(os.path.join(base_dir, name), blob_radius, eta)
 
 

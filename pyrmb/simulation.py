@@ -18,6 +18,7 @@ option layer (``commands/run.py``) turns the config into these numbers.
     sim.add(FrameWriter(...), Checkpointer(...), Progress(...), SignalGuard())
     sim.run()
 """
+
 import ctypes
 
 import numpy as np
@@ -30,16 +31,22 @@ __all__ = ["Simulation", "TS_DEFAULTS", "NO_STEP_LIMIT", "END_TIME_RTOL"]
 #: Defaults of the time stepper, set on the TS in code (docs/numerics.md#time-stepping): rk of
 #: type 2a (Heun, two solves per step), fixed step, final time matched by a last step.  The
 #: user's -rmb_ts_* options override them (setFromOptions is called last).
-TS_DEFAULTS = {"ts_type": "rk", "ts_rk_type": "2a", "ts_adapt_type": "none",
-               "ts_exact_final_time": "matchstep"}
+TS_DEFAULTS = {
+    "ts_type": "rk",
+    "ts_rk_type": "2a",
+    "ts_adapt_type": "none",
+    "ts_exact_final_time": "matchstep",
+}
 #: TS step limit of a run that ends at an end time (the time stops it, not the step count).
 NO_STEP_LIMIT = 10**9
 #: A run has reached its end time when t >= t_end (1 - END_TIME_RTOL): the time of the last step
 #: carries the rounding of the sum of the steps.
 END_TIME_RTOL = 1e-12
-_EXACT_FINAL_TIME = {"matchstep": PETSc.TS.ExactFinalTime.MATCHSTEP,
-                     "stepover": PETSc.TS.ExactFinalTime.STEPOVER,
-                     "interpolate": PETSc.TS.ExactFinalTime.INTERPOLATE}
+_EXACT_FINAL_TIME = {
+    "matchstep": PETSc.TS.ExactFinalTime.MATCHSTEP,
+    "stepover": PETSc.TS.ExactFinalTime.STEPOVER,
+    "interpolate": PETSc.TS.ExactFinalTime.INTERPOLATE,
+}
 
 
 def _set_adapt_type(ts, name):
@@ -95,8 +102,21 @@ class Simulation:
         What an observer reported with ``fail`` (the run then stops after this step).
     """
 
-    def __init__(self, dynamics, q, theta, dt, *, t_end=None, max_steps=None, step=0, time=0.0,
-                 guess=None, observers=(), prefix="rmb_"):
+    def __init__(
+        self,
+        dynamics,
+        q,
+        theta,
+        dt,
+        *,
+        t_end=None,
+        max_steps=None,
+        step=0,
+        time=0.0,
+        guess=None,
+        observers=(),
+        prefix="rmb_",
+    ):
         if t_end is None and max_steps is None:
             raise ValueError("Simulation: give an end time t_end or a step limit max_steps")
         self.dynamics = dynamics
@@ -113,8 +133,9 @@ class Simulation:
             lam, U = guess
             i0, i1 = lay.blob_range
             b0, b1 = lay.body_range
-            dynamics.set_warm_start(np.asarray(lam).reshape(-1, 3)[i0:i1],
-                                    np.asarray(U).reshape(-1, 6)[b0:b1])
+            dynamics.set_warm_start(
+                np.asarray(lam).reshape(-1, 3)[i0:i1], np.asarray(U).reshape(-1, 6)[b0:b1]
+            )
 
     @classmethod
     def resume(cls, dynamics, checkpoint, dt, **kw):
@@ -140,8 +161,16 @@ class Simulation:
         guess = None
         if checkpoint.get("lambda_guess") is not None:
             guess = (checkpoint["lambda_guess"], checkpoint["U_guess"])
-        return cls(dynamics, checkpoint["q"], checkpoint["theta"], dt, step=checkpoint["step"],
-                   time=checkpoint["time"], guess=guess, **kw)
+        return cls(
+            dynamics,
+            checkpoint["q"],
+            checkpoint["theta"],
+            dt,
+            step=checkpoint["step"],
+            time=checkpoint["time"],
+            guess=guess,
+            **kw,
+        )
 
     def _create_ts(self, prefix, dt, t_end, max_steps):
         ts = PETSc.TS().create(comm=self.dynamics.comm)

@@ -27,6 +27,7 @@ The infinite system is reached by a straight-line fit of U against x = M^(-1/3) 
 U(M) = U_inf + b x (weighted by the standard errors when every point has one); its intercept is
 U_inf and the finite-box theory predicts the slope b = -1.76 phi^(1/3) for U/U_St.
 """
+
 from dataclasses import dataclass
 import math
 import os
@@ -36,11 +37,28 @@ import numpy as np
 from .analysis.observables import batchelor, hayakawa_ichiki, richardson_zaki
 from .value_lists import parse_seeds  # the one seed parser (a seed given twice is an error)
 
-__all__ = ["SampleRow", "parse_real_list", "parse_int_list", "parse_seeds", "scaled_counts",
-           "StaticSampler", "summarise", "extrapolate", "fit_line", "finite_box_shift",
-           "theory_columns", "RZ_EXPONENT", "FINITE_BOX_COEFFICIENT", "SAMPLE_FIELDS",
-           "SUMMARY_FIELDS", "EXTRAPOLATION_FIELDS", "read_samples", "append_sample",
-           "write_table", "low_mode_oseen_sum"]
+__all__ = [
+    "SampleRow",
+    "parse_real_list",
+    "parse_int_list",
+    "parse_seeds",
+    "scaled_counts",
+    "StaticSampler",
+    "summarise",
+    "extrapolate",
+    "fit_line",
+    "finite_box_shift",
+    "theory_columns",
+    "RZ_EXPONENT",
+    "FINITE_BOX_COEFFICIENT",
+    "SAMPLE_FIELDS",
+    "SUMMARY_FIELDS",
+    "EXTRAPOLATION_FIELDS",
+    "read_samples",
+    "append_sample",
+    "write_table",
+    "low_mode_oseen_sum",
+]
 
 #: Richardson-Zaki exponents fitted by the paper (docs/validation.md): shape kind -> n.
 RZ_EXPONENT = {"sphere": 5.9, "cube": 6.2}
@@ -50,16 +68,52 @@ RZ_EXPONENT = {"sphere": 5.9, "cube": 6.2}
 FINITE_BOX_COEFFICIENT = 1.76
 
 #: Columns of the per-seed file (one row per finished configuration).
-SAMPLE_FIELDS = ("phi", "M", "seed", "L", "U0", "U_St", "U_sed", "U_over_U0", "U_over_USt",
-                 "iterations", "residual", "seconds")
+SAMPLE_FIELDS = (
+    "phi",
+    "M",
+    "seed",
+    "L",
+    "U0",
+    "U_St",
+    "U_sed",
+    "U_over_U0",
+    "U_over_USt",
+    "iterations",
+    "residual",
+    "seconds",
+)
 #: Columns of the per-(phi, M) summary.
-SUMMARY_FIELDS = ("phi", "M", "seeds", "U_over_U0", "U_over_U0_err", "U_over_USt", "U_over_USt_err",
-                  "U0_over_USt", "batchelor", "hayakawa_ichiki", "richardson_zaki",
-                  "batchelor_box", "hayakawa_ichiki_box", "finite_box_shift")
+SUMMARY_FIELDS = (
+    "phi",
+    "M",
+    "seeds",
+    "U_over_U0",
+    "U_over_U0_err",
+    "U_over_USt",
+    "U_over_USt_err",
+    "U0_over_USt",
+    "batchelor",
+    "hayakawa_ichiki",
+    "richardson_zaki",
+    "batchelor_box",
+    "hayakawa_ichiki_box",
+    "finite_box_shift",
+)
 #: Columns of the per-phi extrapolation to M -> infinity.
-EXTRAPOLATION_FIELDS = ("phi", "M_values", "U_over_U0_inf", "U_over_U0_inf_err", "U_over_USt_inf",
-                        "U_over_USt_inf_err", "slope_USt", "slope_USt_err", "slope_theory",
-                        "batchelor", "hayakawa_ichiki", "richardson_zaki")
+EXTRAPOLATION_FIELDS = (
+    "phi",
+    "M_values",
+    "U_over_U0_inf",
+    "U_over_U0_inf_err",
+    "U_over_USt_inf",
+    "U_over_USt_inf_err",
+    "slope_USt",
+    "slope_USt_err",
+    "slope_theory",
+    "batchelor",
+    "hayakawa_ichiki",
+    "richardson_zaki",
+)
 
 
 # ------------------------------------------------------------------------------ sweep parsing
@@ -93,7 +147,7 @@ def scaled_counts(counts, M):
     exact = M * counts / counts.sum()
     out = np.floor(exact).astype(int)
     order = np.argsort(-(exact - out), kind="stable")
-    out[order[:M - out.sum()]] += 1
+    out[order[: M - out.sum()]] += 1
     return out.tolist()
 
 
@@ -107,8 +161,11 @@ def theory_columns(phi, kind):
     """Batchelor, Hayakawa-Ichiki and Richardson-Zaki (exponent of `kind`, NaN for other kinds)
     at phi, all over U_St, infinite system -> dict."""
     n = RZ_EXPONENT.get(kind)
-    return {"batchelor": float(batchelor(phi)), "hayakawa_ichiki": float(hayakawa_ichiki(phi)),
-            "richardson_zaki": float(richardson_zaki(phi, n)) if n else float("nan")}
+    return {
+        "batchelor": float(batchelor(phi)),
+        "hayakawa_ichiki": float(hayakawa_ichiki(phi)),
+        "richardson_zaki": float(richardson_zaki(phi, n)) if n else float("nan"),
+    }
 
 
 # ------------------------------------------------------------------------------ low density modes
@@ -129,7 +186,7 @@ def low_mode_oseen_sum(q, L, n2_max=3):
     k = (2.0 * math.pi / L) * n
     k2 = (k * k).sum(axis=1)
     rho = np.exp(1j * (q @ k.T)).sum(axis=0)
-    return float(6.0 * math.pi / (len(q) * L ** 3) * np.sum((1.0 - k[:, 2] ** 2 / k2) / k2 * np.abs(rho) ** 2))
+    return float(6.0 * math.pi / (len(q) * L**3) * np.sum((1.0 - k[:, 2] ** 2 / k2) / k2 * np.abs(rho) ** 2))
 
 
 # ------------------------------------------------------------------------------ statistics
@@ -151,10 +208,22 @@ def summarise(rows, kind):
         us, es = _mean_err([r["U_over_USt"] for r in rs])
         th = theory_columns(phi, kind)
         shift = float(finite_box_shift(phi, M))
-        out.append(dict(phi=phi, M=M, seeds=len(rs), U_over_U0=u0, U_over_U0_err=e0, U_over_USt=us,
-                        U_over_USt_err=es, U0_over_USt=float(np.mean([r["U0"] / r["U_St"] for r in rs])),
-                        batchelor_box=th["batchelor"] - shift,
-                        hayakawa_ichiki_box=th["hayakawa_ichiki"] - shift, finite_box_shift=shift, **th))
+        out.append(
+            dict(
+                phi=phi,
+                M=M,
+                seeds=len(rs),
+                U_over_U0=u0,
+                U_over_U0_err=e0,
+                U_over_USt=us,
+                U_over_USt_err=es,
+                U0_over_USt=float(np.mean([r["U0"] / r["U_St"] for r in rs])),
+                batchelor_box=th["batchelor"] - shift,
+                hayakawa_ichiki_box=th["hayakawa_ichiki"] - shift,
+                finite_box_shift=shift,
+                **th,
+            )
+        )
     return out
 
 
@@ -195,10 +264,20 @@ def extrapolate(summary, kind):
         x = np.array([s["M"] for s in ss], dtype=float) ** (-1 / 3)
         a0, _, e0, _ = fit_line(x, [s["U_over_U0"] for s in ss], [s["U_over_U0_err"] for s in ss])
         a1, b1, e1, eb1 = fit_line(x, [s["U_over_USt"] for s in ss], [s["U_over_USt_err"] for s in ss])
-        out.append(dict(phi=phi, M_values=" ".join(str(s["M"]) for s in ss), U_over_U0_inf=a0,
-                        U_over_U0_inf_err=e0, U_over_USt_inf=a1, U_over_USt_inf_err=e1,
-                        slope_USt=b1, slope_USt_err=eb1,
-                        slope_theory=-FINITE_BOX_COEFFICIENT * phi ** (1 / 3), **theory_columns(phi, kind)))
+        out.append(
+            dict(
+                phi=phi,
+                M_values=" ".join(str(s["M"]) for s in ss),
+                U_over_U0_inf=a0,
+                U_over_U0_inf_err=e0,
+                U_over_USt_inf=a1,
+                U_over_USt_inf_err=e1,
+                slope_USt=b1,
+                slope_USt_err=eb1,
+                slope_theory=-FINITE_BOX_COEFFICIENT * phi ** (1 / 3),
+                **theory_columns(phi, kind),
+            )
+        )
     return out
 
 
@@ -260,6 +339,7 @@ def append_sample(path, row, header):
 @dataclass
 class SampleRow:
     """One configuration's result (see SAMPLE_FIELDS)."""
+
     phi: float
     M: int
     seed: int
@@ -272,9 +352,20 @@ class SampleRow:
     seconds: float
 
     def as_dict(self):
-        return dict(phi=self.phi, M=self.M, seed=self.seed, L=self.L, U0=self.U0, U_St=self.U_St,
-                    U_sed=self.U_sed, U_over_U0=self.U_sed / self.U0, U_over_USt=self.U_sed / self.U_St,
-                    iterations=self.iterations, residual=self.residual, seconds=self.seconds)
+        return dict(
+            phi=self.phi,
+            M=self.M,
+            seed=self.seed,
+            L=self.L,
+            U0=self.U0,
+            U_St=self.U_St,
+            U_sed=self.U_sed,
+            U_over_U0=self.U_sed / self.U0,
+            U_over_USt=self.U_sed / self.U_St,
+            iterations=self.iterations,
+            residual=self.residual,
+            seconds=self.seconds,
+        )
 
 
 class StaticSampler:
@@ -301,6 +392,7 @@ class StaticSampler:
     def box_side(self, phi, M):
         """L = (sum_s N_s V_s / phi)^(1/3) for M bodies (packing.box_side)."""
         from .packing import box_side
+
         return box_side(self.shapes, scaled_counts(self.counts, M), phi)
 
     def references(self, L):
@@ -308,6 +400,7 @@ class StaticSampler:
         if L not in self._refs:
             from dataclasses import replace
             from .system import isolated_velocity
+
             shape = self.shapes[0]
             cfg = replace(self.config, ewald_tune=False, ewald_view=False)
             U, _ = isolated_velocity(cfg, shape, L, force=tuple(self.force))
@@ -319,9 +412,15 @@ class StaticSampler:
         """(Packing, L) of the Monte Carlo, exactly as `run` makes its initial state."""
         from .initial import hard_shape
         from .packing import equilibrium_configuration
+
         L = self.box_side(phi, M)
-        packing = equilibrium_configuration([hard_shape(s) for s in self.shapes], scaled_counts(self.counts, M),
-                                            L, seed, sweeps=self.config.mc_sweeps)
+        packing = equilibrium_configuration(
+            [hard_shape(s) for s in self.shapes],
+            scaled_counts(self.counts, M),
+            L,
+            seed,
+            sweeps=self.config.mc_sweeps,
+        )
         return packing, L
 
     def _system_for(self, L, species, q, theta):
@@ -329,6 +428,7 @@ class StaticSampler:
         key, with -rmb_ewald_tune/-rmb_ewald_view acting on that configuration)."""
         from .configuration import Configuration
         from .system import System
+
         key = (L, tuple(int(s) for s in species))
         if key != self._key:
             if self._system is not None:
@@ -341,6 +441,7 @@ class StaticSampler:
     def sample(self, phi, M, seed):
         """SampleRow of configuration `seed` at (phi, M)."""
         import time
+
         t0 = time.perf_counter()
         packing, L = self.configuration(phi, M, seed)
         U0, U_St = self.references(L)
@@ -351,8 +452,18 @@ class StaticSampler:
         U = lay.allgather_bodies(U)
         info = problem.last
         seconds = self.comm.bcast(time.perf_counter() - t0)
-        return SampleRow(phi=phi, M=M, seed=seed, L=L, U0=U0, U_St=U_St, U_sed=float(np.mean(-U[:, 2])),
-                         iterations=int(info["iterations"]), residual=float(info["residual"]), seconds=seconds)
+        return SampleRow(
+            phi=phi,
+            M=M,
+            seed=seed,
+            L=L,
+            U0=U0,
+            U_St=U_St,
+            U_sed=float(np.mean(-U[:, 2])),
+            iterations=int(info["iterations"]),
+            residual=float(info["residual"]),
+            seconds=seconds,
+        )
 
     def destroy(self):
         """Free the mobility problem and its backend (collective)."""

@@ -19,13 +19,21 @@ different bodies (r = 0) get no force: the direction is undefined.
 Periodic boxes (L > 0) use the minimum image; L = None is unbounded space.  Neighbours come from a
 cell list built on every call (O(N)); the pair kernels are numba.
 """
+
 import math
 
 import numba
 import numpy as np
 
-__all__ = ["steric_forces", "steric_energy", "body_forces_torques", "cutoff_distance",
-           "PSI0", "B_OVER_A", "FORCE_CUTOFF"]
+__all__ = [
+    "steric_forces",
+    "steric_energy",
+    "body_forces_torques",
+    "cutoff_distance",
+    "PSI0",
+    "B_OVER_A",
+    "FORCE_CUTOFF",
+]
 
 PSI0 = 0.011
 B_OVER_A = 0.1
@@ -92,8 +100,7 @@ def _neighbour_offsets(n, periodic):
 
 
 @numba.njit(cache=True)
-def _pair_kernel(r, body, radius, L, periodic, origin, cell, ncell, psi0, b_over_a,
-                 want_energy, f):
+def _pair_kernel(r, body, radius, L, periodic, origin, cell, ncell, psi0, b_over_a, want_energy, f):
     """Loop over each unordered cell pair once (neighbour c2 >= c1); adds forces into f and
     returns the total energy (if want_energy)."""
     order, start = _cell_list(r, origin, cell, ncell, periodic, L)
@@ -187,7 +194,7 @@ def _grid(r, radius, L, b_over_a):
     lo = r.min(axis=0) if n else np.zeros(3)
     ext = (r.max(axis=0) - lo) if n else np.zeros(3)
     ncell = np.maximum(1, (ext / rc).astype(np.int64))
-    cap = 8 * n + 8                        # a sparse cloud must not allocate a huge grid
+    cap = 8 * n + 8  # a sparse cloud must not allocate a huge grid
     while np.prod(ncell) > cap:
         ncell = np.maximum(1, ncell // 2)
     cell = np.where(ncell > 1, ext / ncell, np.maximum(ext, rc)) + 1e-12
@@ -215,8 +222,9 @@ def steric_forces(r, body, radius, L, psi0=PSI0, b_over_a=B_OVER_A):
     f = np.zeros_like(r)
     if r.shape[0] > 1:
         periodic, Lf, origin, cell, ncell = _grid(r, radius, L, b_over_a)
-        _pair_kernel(r, body, radius, Lf, periodic, origin, cell, ncell, float(psi0),
-                     float(b_over_a), False, f)
+        _pair_kernel(
+            r, body, radius, Lf, periodic, origin, cell, ncell, float(psi0), float(b_over_a), False, f
+        )
     return f
 
 
@@ -227,8 +235,11 @@ def steric_energy(r, body, radius, L, psi0=PSI0, b_over_a=B_OVER_A):
         return 0.0
     f = np.zeros_like(r)
     periodic, Lf, origin, cell, ncell = _grid(r, radius, L, b_over_a)
-    return float(_pair_kernel(r, body, radius, Lf, periodic, origin, cell, ncell, float(psi0),
-                              float(b_over_a), True, f))
+    return float(
+        _pair_kernel(
+            r, body, radius, Lf, periodic, origin, cell, ncell, float(psi0), float(b_over_a), True, f
+        )
+    )
 
 
 def body_forces_torques(f_blob, r_blob, body, q, n_bodies, L):

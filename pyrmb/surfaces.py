@@ -11,6 +11,7 @@ volume-equivalent 80-face sphere.
 Used by the matplotlib snapshots (:mod:`pyrmb.analysis.snapshot`) and by the glyph files that
 ParaView reads next to ``trajectory.xdmf`` (:mod:`pyrmb.xdmf`).  No PETSc.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -59,7 +60,7 @@ class Surface:
 def _hull_polygons(points: np.ndarray):
     """Convex hull of ``points`` as (vertices, faces, normals), coplanar triangles merged."""
     hull = ConvexHull(points)
-    eq = hull.equations                     # (t, 4): n . x + c = 0, n outward
+    eq = hull.equations  # (t, 4): n . x + c = 0, n outward
     used = np.zeros(len(eq), dtype=bool)
     faces, normals = [], []
     for t in range(len(eq)):
@@ -103,7 +104,8 @@ def body_surface(r_ref, volume: float) -> Surface:
             raise QhullError("fewer than 4 blobs")
         pts, faces, normals = _hull_polygons(r)
     except (QhullError, ValueError):
-        from pyrmb.shapes import icosphere42   # imported here: it pulls in numba
+        from pyrmb.shapes import icosphere42  # imported here: it pulls in numba
+
         pts, faces, normals = _hull_polygons(icosphere42(1.0))
     keep = np.unique(np.concatenate(faces))
     remap = np.full(len(pts), -1)
@@ -132,16 +134,18 @@ def vtp_text(surface: Surface) -> str:
 
     def arr(a, fmt):
         return " ".join(fmt.format(x) for x in np.asarray(a).ravel())
+
     return (
         '<?xml version="1.0"?>\n'
         '<VTKFile type="PolyData" version="1.0" byte_order="LittleEndian" header_type="UInt64">\n'
-        '  <PolyData>\n'
+        "  <PolyData>\n"
         f'    <Piece NumberOfPoints="{len(surface.vertices)}" NumberOfVerts="0" NumberOfLines="0" '
         f'NumberOfStrips="0" NumberOfPolys="{len(surface.faces)}">\n'
         '      <Points>\n        <DataArray type="Float64" NumberOfComponents="3" format="ascii">'
-        f'{arr(surface.vertices, "{:.10g}")}</DataArray>\n      </Points>\n'
-        '      <Polys>\n'
+        f"{arr(surface.vertices, '{:.10g}')}</DataArray>\n      </Points>\n"
+        "      <Polys>\n"
         f'        <DataArray type="Int64" Name="connectivity" format="ascii">{arr(conn, "{:d}")}</DataArray>\n'
         f'        <DataArray type="Int64" Name="offsets" format="ascii">{arr(offsets, "{:d}")}</DataArray>\n'
-        '      </Polys>\n'
-        '    </Piece>\n  </PolyData>\n</VTKFile>\n')
+        "      </Polys>\n"
+        "    </Piece>\n  </PolyData>\n</VTKFile>\n"
+    )

@@ -5,6 +5,7 @@ The one place where option values become physics objects (docs/architecture.md#d
 volume fraction phi, the case name, the layout, the backend, the loads and the mobility problem;
 every command builds its problem through it (``make_problem`` is its one-call form).
 """
+
 import dataclasses
 
 import numpy as np
@@ -16,8 +17,20 @@ from .layout import BodyLayout
 from .packing import box_side as _side_from_phi
 from .saddle import MobilityProblem
 
-__all__ = ["System", "box_side", "volume_fraction", "case_name", "make_backend", "make_problem",
-           "external_loads", "BACKENDS", "isolated_velocity", "reference_speeds", "body_force"]
+__all__ = [
+    "System",
+    "box_side",
+    "volume_fraction",
+    "case_name",
+    "make_backend",
+    "make_problem",
+    "external_loads",
+    "BACKENDS",
+    "isolated_velocity",
+    "reference_speeds",
+    "body_force",
+]
+
 
 def box_side(config, shapes, counts, recorded=0.0):
     """The periodic box side of a configuration from the options.
@@ -99,10 +112,18 @@ def _free(layout, config, L):
 
 def _periodic(layout, config, L):
     from .periodic import PeriodicRPY, check_box
+
     check_box(L, max(2 * (np.linalg.norm(s.r_ref, axis=1).max() + s.a) for s in layout.shapes))
     radii = sorted({float(s.a) for s in layout.shapes})
-    return PeriodicRPY(layout.comm, L, radii, eta=config.eta, tol=config.ewald_tol,
-                       xi=config.ewald_xi or None, n_blobs=layout.n_blobs)
+    return PeriodicRPY(
+        layout.comm,
+        L,
+        radii,
+        eta=config.eta,
+        tol=config.ewald_tol,
+        xi=config.ewald_xi or None,
+        n_blobs=layout.n_blobs,
+    )
 
 
 #: -rmb_mobility NAME -> factory(layout, config, L)
@@ -196,10 +217,10 @@ class System:
         """
         if conf is None:
             from .initial import initial_configuration
+
             conf, L, kw["report"] = initial_configuration(config)
         elif L is None:
-            L = box_side(config, conf.shapes, np.bincount(conf.species, minlength=len(conf.shapes)),
-                         conf.L)
+            L = box_side(config, conf.shapes, np.bincount(conf.species, minlength=len(conf.shapes)), conf.L)
         return cls(comm, config, conf, L, **kw)
 
     def with_state(self, q, theta, species=None):
@@ -219,10 +240,13 @@ class System:
         System
             A new System, nothing built yet.
         """
-        conf = dataclasses.replace(self.conf, q=np.asarray(q), theta=np.asarray(theta),
-                                   species=self.species if species is None else np.asarray(species))
-        return System(self.comm, self.config, conf, self.L, self.report, self.ewald_options,
-                      self.prefix)
+        conf = dataclasses.replace(
+            self.conf,
+            q=np.asarray(q),
+            theta=np.asarray(theta),
+            species=self.species if species is None else np.asarray(species),
+        )
+        return System(self.comm, self.config, conf, self.L, self.report, self.ewald_options, self.prefix)
 
     # ------------------------------------------------------------------ the parts
     @property
@@ -239,10 +263,10 @@ class System:
         if self._backend is None:
             lay = self.layout
             backend = make_backend(lay, self.config, self.box)
-            if (self.ewald_options and self.config.mobility == "periodic"
-                    and self.conf.q is not None):
-                backend = _tune_and_view(lay, self.config, self.box, backend,
-                                         lay.local(self.conf.q), lay.local(self.conf.theta))
+            if self.ewald_options and self.config.mobility == "periodic" and self.conf.q is not None:
+                backend = _tune_and_view(
+                    lay, self.config, self.box, backend, lay.local(self.conf.q), lay.local(self.conf.theta)
+                )
             self._backend = backend
         return self._backend
 
@@ -250,8 +274,9 @@ class System:
     def problem(self):
         """The mobility problem (saddle.MobilityProblem) under `prefix` (default -mob_)."""
         if self._problem is None:
-            self._problem = MobilityProblem(self.layout, self.backend, prefix=self.prefix,
-                                            pc_reuse_tol=self.config.reuse_pc_tol)
+            self._problem = MobilityProblem(
+                self.layout, self.backend, prefix=self.prefix, pc_reuse_tol=self.config.reuse_pc_tol
+            )
         return self._problem
 
     def new_problem(self, prefix=None, petsc_options=None, preset=None, pc_reuse_tol=None):
@@ -270,15 +295,20 @@ class System:
         saddle.MobilityProblem
         """
         tol = self.config.reuse_pc_tol if pc_reuse_tol is None else pc_reuse_tol
-        return MobilityProblem(self.layout, self.backend, prefix=prefix, pc_reuse_tol=tol,
-                               petsc_options=petsc_options, preset=preset)
+        return MobilityProblem(
+            self.layout,
+            self.backend,
+            prefix=prefix,
+            pc_reuse_tol=tol,
+            petsc_options=petsc_options,
+            preset=preset,
+        )
 
     @property
     def loads(self):
         """Force and torque per body, (M, 6), all bodies: external_loads of the options plus
         the configuration's extra loads."""
-        return external_loads(self.config, self.n_bodies, self.conf.loads, self.shapes,
-                              self.species)
+        return external_loads(self.config, self.n_bodies, self.conf.loads, self.shapes, self.species)
 
     def local(self, values):
         """The rows of this rank's bodies: (M, ...) of all bodies -> (m, ...)."""
@@ -323,8 +353,7 @@ class System:
             The KSP did not converge.
         """
         problem = self.problem if problem is None else problem
-        return self.layout.allgather_bodies(problem.solve(self.local(self.loads),
-                                                          zero_guess=zero_guess))
+        return self.layout.allgather_bodies(problem.solve(self.local(self.loads), zero_guess=zero_guess))
 
     def reference_speeds(self):
         """U0 and U_St of every species under the run's own force, in the mobility's box.
@@ -367,8 +396,7 @@ def make_problem(comm, config, shapes, species, L, prefix="mob_", q=None, theta=
     saddle.MobilityProblem
         problem.destroy() also frees the backend.
     """
-    system = System(comm, config, Configuration(shapes, np.asarray(species), q, theta), L,
-                    prefix=prefix)
+    system = System(comm, config, Configuration(shapes, np.asarray(species), q, theta), L, prefix=prefix)
     problem = system.problem
     problem.owns_backend = True
     return problem
@@ -377,16 +405,20 @@ def make_problem(comm, config, shapes, species, L, prefix="mob_", q=None, theta=
 def _tune_and_view(layout, config, L, backend, q, theta):
     from .periodic import PeriodicRPY
     from .quaternion import rotation_matrix
+
     say = print if layout.comm.rank == 0 else (lambda *a, **k: None)
     if config.ewald_tune:
         r = layout.blob_positions(np.asarray(q), rotation_matrix(np.asarray(theta)))
         backend.destroy()
-        backend, table = PeriodicRPY.tune(layout.comm, L, backend.params.radii, r, layout.blob_radius,
-                                          eta=config.eta, tol=config.ewald_tol)
+        backend, table = PeriodicRPY.tune(
+            layout.comm, L, backend.params.radii, r, layout.blob_radius, eta=config.eta, tol=config.ewald_tol
+        )
         say("# -rmb_ewald_tune: xi, grid M, r_c, seconds per product")
         for xi, M, rc, t in table:
-            say(f"#   xi {xi:.4f}  M {M:4d}  r_c {rc:.3f}  {1e3 * t:8.2f} ms"
-                + ("  <- kept" if xi == backend.params.xi else ""))
+            say(
+                f"#   xi {xi:.4f}  M {M:4d}  r_c {rc:.3f}  {1e3 * t:8.2f} ms"
+                + ("  <- kept" if xi == backend.params.xi else "")
+            )
     if config.ewald_view:
         say(backend.view())
     return backend
@@ -421,8 +453,8 @@ def isolated_velocity(config, shape, L, force=(0.0, 0.0, -1.0)):
     Solved on MPI.COMM_SELF by every rank (one body cannot be split over ranks).
     """
     from mpi4py import MPI
-    alone = Configuration([shape], np.array([0]), np.full((1, 3), 0.5 * L),
-                          np.array([[1.0, 0, 0, 0]]))
+
+    alone = Configuration([shape], np.array([0]), np.full((1, 3), 0.5 * L), np.array([[1.0, 0, 0, 0]]))
     system = System(MPI.COMM_SELF, config, alone, L, ewald_options=False)
     problem = system.update()
     F = np.zeros((1, 6))
@@ -444,9 +476,11 @@ def reference_speeds(config, shapes, L):
     """
     F = np.asarray(config.force, dtype=float)
     if float(np.linalg.norm(F)) == 0.0:
-        raise UserError(f"-rmb_force {','.join(f'{x:g}' for x in F)}: the reference speed U0 and "
-                        "the time unit t_s = R/U0 are defined by the external force, which must "
-                        "not be zero")
+        raise UserError(
+            f"-rmb_force {','.join(f'{x:g}' for x in F)}: the reference speed U0 and "
+            "the time unit t_s = R/U0 are defined by the external force, which must "
+            "not be zero"
+        )
     refs = []
     for s in shapes:
         F = body_force(config, s)

@@ -17,6 +17,7 @@ reuse_tol.  Unused options under the prefixes are read back from PETSc (`options
 Library code: errors are plain exceptions carrying values (OptionsRejected); the command
 pyrmb.commands.tune reads the options and pyrmb.commands.tune_report formats the rows.
 """
+
 import ctypes
 import dataclasses
 import math
@@ -29,17 +30,25 @@ from .quaternion import normalise, product
 from .saddle import SolverError
 from .system import System
 
-__all__ = ["Case", "OptionsRejected", "tune_rows", "step_configuration", "options_left",
-           "true_residual", "pc_name"]
+__all__ = [
+    "Case",
+    "OptionsRejected",
+    "tune_rows",
+    "step_configuration",
+    "options_left",
+    "true_residual",
+    "pc_name",
+]
 
 
 @dataclasses.dataclass(frozen=True)
 class Case:
     """One row of the table: a preset file, extra mob_* options on top of it, the config of the
     backend (Ewald tolerance)."""
+
     label: str
     path: str
-    options: tuple = ()          # ((key without 'mob_', value), ...)
+    options: tuple = ()  # ((key without 'mob_', value), ...)
     config: object = None
 
 
@@ -105,9 +114,12 @@ def _make_problem(system, case, prefix, mob_options, reuse_tol=0.0):
     """The case's problem on the system's backend: the preset, then the case's options, then
     the command line's -mob_* options, under `prefix`."""
     try:
-        return system.new_problem(prefix=prefix, preset=case.path,
-                                  petsc_options=dict(case.options + tuple(mob_options)),
-                                  pc_reuse_tol=reuse_tol)
+        return system.new_problem(
+            prefix=prefix,
+            preset=case.path,
+            petsc_options=dict(case.options + tuple(mob_options)),
+            pc_reuse_tol=reuse_tol,
+        )
     except PETSc.Error as exc:
         raise OptionsRejected(case, exc.ierr) from exc
 
@@ -144,8 +156,9 @@ def step_configuration(q, theta, U, step, L):
 
 
 # --------------------------------------------------------------------------- the experiment
-def tune_rows(comm, conf, L, cases, repeats=3, step=0.0, mob_options=(), prefix_base="tune",
-              reuse_tol=math.inf):
+def tune_rows(
+    comm, conf, L, cases, repeats=3, step=0.0, mob_options=(), prefix_base="tune", reuse_tol=math.inf
+):
     """Run every Case on the configuration; returns (rows, prefixes).  Collective on comm.
 
     Each row: preset, ksp_type, pc_type, rtol, ewald_tol, iterations, converged, true_residual,
@@ -159,7 +172,7 @@ def tune_rows(comm, conf, L, cases, repeats=3, step=0.0, mob_options=(), prefix_
         for k, case in enumerate(cases):
             c = case.config
             key = (c.mobility, c.ewald_tol, c.ewald_xi)
-            if key not in systems:          # one backend per mobility and Ewald parameters
+            if key not in systems:  # one backend per mobility and Ewald parameters
                 systems[key] = System(comm, c, conf, L, ewald_options=False)
             system = systems[key]
             if k == 0:
@@ -177,18 +190,40 @@ def tune_rows(comm, conf, L, cases, repeats=3, step=0.0, mob_options=(), prefix_
                     times.append(dt)
             its = int(problem.last["iterations"])
             ms = 1e3 * float(np.mean(times))
-            row = {"preset": case.label, "path": case.path,
-                   "ksp_type": problem.ksp.getType(), "pc_type": pc_name(problem.ksp.getPC()),
-                   "rtol": float(problem.ksp.getTolerances()[0]),
-                   "ewald_tol": float(c.ewald_tol) if c.mobility == "periodic" else None,
-                   "iterations": its, "converged": converged,
-                   "true_residual": float(true_residual(problem)),
-                   "ms_per_solve": ms, "ms_per_solve_min": 1e3 * float(np.min(times)),
-                   "ms_per_iteration": ms / max(its, 1),
-                   "U": layout.allgather_bodies(U).tolist()}
+            row = {
+                "preset": case.label,
+                "path": case.path,
+                "ksp_type": problem.ksp.getType(),
+                "pc_type": pc_name(problem.ksp.getPC()),
+                "rtol": float(problem.ksp.getTolerances()[0]),
+                "ewald_tol": float(c.ewald_tol) if c.mobility == "periodic" else None,
+                "iterations": its,
+                "converged": converged,
+                "true_residual": float(true_residual(problem)),
+                "ms_per_solve": ms,
+                "ms_per_solve_min": 1e3 * float(np.min(times)),
+                "ms_per_iteration": ms / max(its, 1),
+                "U": layout.allgather_bodies(U).tolist(),
+            }
             if step > 0:
-                row.update(_step_experiment(comm, layout, system, case, prefix, mob_options,
-                                            problem, q, theta, F, U, step, L, reuse_tol))
+                row.update(
+                    _step_experiment(
+                        comm,
+                        layout,
+                        system,
+                        case,
+                        prefix,
+                        mob_options,
+                        problem,
+                        q,
+                        theta,
+                        F,
+                        U,
+                        step,
+                        L,
+                        reuse_tol,
+                    )
+                )
             problem.destroy()
             rows.append(row)
     finally:
@@ -198,8 +233,9 @@ def tune_rows(comm, conf, L, cases, repeats=3, step=0.0, mob_options=(), prefix_
     return rows, prefixes
 
 
-def _step_experiment(comm, layout, system, case, prefix, mob_options, problem, q, theta, F, U, step, L,
-                     reuse_tol):
+def _step_experiment(
+    comm, layout, system, case, prefix, mob_options, problem, q, theta, F, U, step, L, reuse_tol
+):
     """Iterations and ms at the configuration one step on: zero guess / warm start, fresh /
     reused preconditioner rotations."""
     Ug = layout.allgather_bodies(U)
@@ -208,11 +244,11 @@ def _step_experiment(comm, layout, system, case, prefix, mob_options, problem, q
     q2, th2 = layout.local(q2), layout.local(th2)
     x0 = [a.copy() for a in problem.split(problem.x, readonly=True)]
     out = {"step_dt": dt, "step_angle": angle}
-    problem.update(q2, th2)                                  # fresh preconditioner
+    problem.update(q2, th2)  # fresh preconditioner
     variants = [("", problem)]
     reuse = _make_problem(system, case, prefix, mob_options, reuse_tol=reuse_tol)
     reuse.update(q, theta)
-    reuse.update(q2, th2)                       # keeps the rotations of (q, theta) within reuse_tol
+    reuse.update(q2, th2)  # keeps the rotations of (q, theta) within reuse_tol
     out["step_pc_refreshed"] = int(comm.allreduce(reuse.pc_refreshed))
     variants.append(("_reuse", reuse))
     for tag, prob in variants:
@@ -231,5 +267,6 @@ def _errors_against_reference(rows):
     scale = np.linalg.norm(Uref, axis=1).max()
     for r in rows:
         r["reference"] = ref["preset"]
-        r["error"] = float(np.linalg.norm(np.array(r["U"]) - Uref, axis=1).max() / scale) if scale > 0 else 0.0
-
+        r["error"] = (
+            float(np.linalg.norm(np.array(r["U"]) - Uref, axis=1).max() / scale) if scale > 0 else 0.0
+        )

@@ -4,6 +4,7 @@ One rule for both commands: a value given twice is a mistake of the user and an 
 dropped silently.  The parsers raise ``ValueError`` with a message naming the offending item;
 the option layer (``campaign/plan.py``, ``commands/sample.py``) puts the flag in front of it.
 """
+
 from __future__ import annotations
 
 import math

@@ -24,6 +24,7 @@
 Only the trajectory file changes during a run; it is replaced atomically at every flush, so
 ParaView never reads half of it.  No PETSc, no MPI: rank 0 calls this from the trajectory writer.
 """
+
 from __future__ import annotations
 
 import os
@@ -36,8 +37,15 @@ import numpy as np
 
 from pyrmb.surfaces import body_surface, vtp_text
 
-__all__ = ["XDMF_MAX_FRAMES", "SHAPES_SUFFIX", "BOX_SUFFIX", "NODE_ARRAYS", "write_xdmf",
-           "shapes_path", "box_path"]
+__all__ = [
+    "XDMF_MAX_FRAMES",
+    "SHAPES_SUFFIX",
+    "BOX_SUFFIX",
+    "NODE_ARRAYS",
+    "write_xdmf",
+    "shapes_path",
+    "box_path",
+]
 
 #: The XDMF file lists at most this many frames (evenly strided); the HDF5 file has them all.
 XDMF_MAX_FRAMES = 5000
@@ -47,7 +55,7 @@ BOX_SUFFIX = "_box"
 #: Per-frame node arrays of the trajectory grid: (name in /frames, components, AttributeType).
 NODE_ARRAYS = (("u", 3, "Vector"), ("omega", 3, "Vector"), ("theta", 4, "Matrix"))
 _HEAD = '<?xml version="1.0" encoding="utf-8"?>\n<Xdmf Version="3.0">\n  <Domain>\n'
-_TAIL = '  </Domain>\n</Xdmf>\n'
+_TAIL = "  </Domain>\n</Xdmf>\n"
 
 
 def shapes_path(h5path) -> Path:
@@ -71,8 +79,10 @@ def _replace(path: Path, text: str) -> None:
 
 def _slab(fname: str, name: str, k: int, t: int, m: int, ncomp: int) -> str:
     """Frame k of ``/frames/<name>`` (T, M, ncomp) as an M x ncomp heavy-data reference."""
-    return (f'          <DataItem Dimensions="{m} {ncomp}" NumberType="Float" Precision="8" Format="HDF">'
-            f'{fname}:/frames/{name}|{k} 0 0:1 1 1:1 {m} {ncomp}:{t} {m} {ncomp}</DataItem>\n')
+    return (
+        f'          <DataItem Dimensions="{m} {ncomp}" NumberType="Float" Precision="8" Format="HDF">'
+        f"{fname}:/frames/{name}|{k} 0 0:1 1 1:1 {m} {ncomp}:{t} {m} {ncomp}</DataItem>\n"
+    )
 
 
 def _inline(values, number_type="Float", precision=8) -> str:
@@ -81,8 +91,10 @@ def _inline(values, number_type="Float", precision=8) -> str:
     dims = " ".join(str(n) for n in a.shape)
     fmt = "{:.10g}" if number_type == "Float" else "{:d}"
     rows = "\n".join(" ".join(fmt.format(x) for x in row) for row in a.reshape(a.shape[0], -1).tolist())
-    return (f'          <DataItem Dimensions="{dims}" NumberType="{number_type}" Precision="{precision}" '
-            f'Format="XML">\n{rows}\n          </DataItem>\n')
+    return (
+        f'          <DataItem Dimensions="{dims}" NumberType="{number_type}" Precision="{precision}" '
+        f'Format="XML">\n{rows}\n          </DataItem>\n'
+    )
 
 
 def _trajectory_text(fname: str, m: int, times: np.ndarray, max_frames: int) -> str:
@@ -91,26 +103,34 @@ def _trajectory_text(fname: str, m: int, times: np.ndarray, max_frames: int) -> 
     stride = max(1, -(-t // max_frames))
     # every frame lists its cells (one vertex per body): without connectivity the reader makes
     # no cells, and a connectivity shared by XPointer is read for the first frame only
-    cells = (f'        <Topology TopologyType="Polyvertex" NumberOfElements="{m}" NodesPerElement="1">'
-             f'<DataItem Dimensions="{m}" NumberType="Int" Precision="4" Format="XML">'
-             + " ".join(map(str, range(m))) + '</DataItem></Topology>\n')
+    cells = (
+        f'        <Topology TopologyType="Polyvertex" NumberOfElements="{m}" NodesPerElement="1">'
+        f'<DataItem Dimensions="{m}" NumberType="Int" Precision="4" Format="XML">'
+        + " ".join(map(str, range(m)))
+        + "</DataItem></Topology>\n"
+    )
     parts = [_HEAD, '    <Grid Name="trajectory" GridType="Collection" CollectionType="Temporal">\n']
     for k in range(0, t, stride):
-        parts.append(f'      <Grid Name="frame{k}" GridType="Uniform">\n'
-                     f'        <Time Value="{float(times[k])!r}"/>\n' + cells +
-                     '        <Geometry GeometryType="XYZ">\n')
+        parts.append(
+            f'      <Grid Name="frame{k}" GridType="Uniform">\n'
+            f'        <Time Value="{float(times[k])!r}"/>\n'
+            + cells
+            + '        <Geometry GeometryType="XYZ">\n'
+        )
         parts.append(_slab(fname, "q", k, t, m, 3))
-        parts.append('        </Geometry>\n')
+        parts.append("        </Geometry>\n")
         for name, ncomp, kind in NODE_ARRAYS:
             parts.append(f'        <Attribute Name="{name}" AttributeType="{kind}" Center="Node">\n')
             parts.append(_slab(fname, name, k, t, m, ncomp))
-            parts.append('        </Attribute>\n')
-        parts.append(f'        <Attribute Name="species" AttributeType="Scalar" Center="Node">\n'
-                     f'          <DataItem Dimensions="{m}" NumberType="Int" Precision="4" '
-                     f'Format="HDF">{fname}:/species</DataItem>\n'
-                     f'        </Attribute>\n'
-                     f'      </Grid>\n')
-    parts.append('    </Grid>\n' + _TAIL)
+            parts.append("        </Attribute>\n")
+        parts.append(
+            f'        <Attribute Name="species" AttributeType="Scalar" Center="Node">\n'
+            f'          <DataItem Dimensions="{m}" NumberType="Int" Precision="4" '
+            f'Format="HDF">{fname}:/species</DataItem>\n'
+            f"        </Attribute>\n"
+            f"      </Grid>\n"
+        )
+    parts.append("    </Grid>\n" + _TAIL)
     return "".join(parts)
 
 
@@ -127,20 +147,32 @@ def _write_shapes(vtm: Path, shapes) -> None:
         label = re.sub(r"[^A-Za-z0-9.+-]+", "_", Path(name).name)
         vtp = folder / f"{i}_{label}.vtp"
         _replace(vtp, vtp_text(body_surface(r_ref, volume)))
-        blocks.append(f'    <DataSet index="{i}" name="{escape(name, quote=True)}" '
-                      f'file="{folder.name}/{vtp.name}"/>\n')
-    _replace(vtm, '<?xml version="1.0"?>\n<VTKFile type="vtkMultiBlockDataSet" version="1.0">\n'
-                  '  <vtkMultiBlockDataSet>\n' + "".join(blocks) + '  </vtkMultiBlockDataSet>\n</VTKFile>\n')
+        blocks.append(
+            f'    <DataSet index="{i}" name="{escape(name, quote=True)}" file="{folder.name}/{vtp.name}"/>\n'
+        )
+    _replace(
+        vtm,
+        '<?xml version="1.0"?>\n<VTKFile type="vtkMultiBlockDataSet" version="1.0">\n'
+        "  <vtkMultiBlockDataSet>\n" + "".join(blocks) + "  </vtkMultiBlockDataSet>\n</VTKFile>\n",
+    )
 
 
 def _box_text(L: float) -> str:
     """The XDMF text of the edges of the box [0, L]^3."""
     corners = L * np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], float)
     edges = np.array([(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1])
-    return "".join([_HEAD, '    <Grid Name="periodic box" GridType="Uniform">\n',
-                    f'      <Topology TopologyType="Polyline" NodesPerElement="2" NumberOfElements="{len(edges)}">\n',
-                    _inline(edges, "Int", 4), '      </Topology>\n      <Geometry GeometryType="XYZ">\n',
-                    _inline(corners), '      </Geometry>\n    </Grid>\n', _TAIL])
+    return "".join(
+        [
+            _HEAD,
+            '    <Grid Name="periodic box" GridType="Uniform">\n',
+            f'      <Topology TopologyType="Polyline" NodesPerElement="2" NumberOfElements="{len(edges)}">\n',
+            _inline(edges, "Int", 4),
+            '      </Topology>\n      <Geometry GeometryType="XYZ">\n',
+            _inline(corners),
+            "      </Geometry>\n    </Grid>\n",
+            _TAIL,
+        ]
+    )
 
 
 def write_xdmf(h5path, _file: h5py.File | None = None, max_frames: int = XDMF_MAX_FRAMES) -> Path:
@@ -163,6 +195,7 @@ def write_xdmf(h5path, _file: h5py.File | None = None, max_frames: int = XDMF_MA
     h5path = Path(h5path)
     if _file is None:
         from pyrmb.trajio import _open_read
+
         f = _open_read(h5path)
     else:
         f = _file

@@ -1,5 +1,6 @@
 """A trajectory with chosen positions, orientations and velocities of real shapes (sphere42,
 cube125), for the pictures' tests (matplotlib snapshots and ParaView)."""
+
 import numpy as np
 
 from pyrmb.analysis.synthetic import synthetic_attrs
@@ -22,11 +23,20 @@ def write_bodies_run(folder, q, theta, u, species, L, names=("sphere42", "cube12
     species = np.asarray(species)
     T, M = q.shape[:2]
     used = [names[i] for i in range(int(species.max()) + 1)]
-    attrs = synthetic_attrs(M, L, shapes_label="+".join(f"{n}:{int(np.sum(species == i))}"
-                                                        for i, n in enumerate(used)))
+    attrs = synthetic_attrs(
+        M, L, shapes_label="+".join(f"{n}:{int(np.sum(species == i))}" for i, n in enumerate(used))
+    )
     with TrajectoryWriter(folder / TRAJECTORY_NAME, attrs, shape_records(used), species) as w:
-        w.extend(np.arange(T), dt * np.arange(T), q, theta, u, 0.01 * u,
-                 np.full(T, 5, dtype=np.int32), np.full(T, 1e-7))
+        w.extend(
+            np.arange(T),
+            dt * np.arange(T),
+            q,
+            theta,
+            u,
+            0.01 * u,
+            np.full(T, 5, dtype=np.int32),
+            np.full(T, 1e-7),
+        )
     return folder / TRAJECTORY_NAME
 
 

@@ -1,4 +1,5 @@
 """Test set-up: PETSc is initialised once (no command-line options) before any test imports it."""
+
 import os
 import subprocess
 import sys

@@ -1,4 +1,5 @@
 """Independent dense references for tests (numpy only)."""
+
 import numpy as np
 
 from pyrmb.quaternion import rotation_matrix
@@ -20,9 +21,11 @@ def dense_saddle_velocities(shapes, species, q, theta, F, eta=1.0):
     for i in range(n):
         p = owner[i]
         d = r[i] - q[p]
-        K[3 * i:3 * i + 3, 6 * p:6 * p + 3] = np.eye(3)
+        K[3 * i : 3 * i + 3, 6 * p : 6 * p + 3] = np.eye(3)
         # omega x d = -[d]_x omega
-        K[3 * i:3 * i + 3, 6 * p + 3:6 * p + 6] = -np.array([[0, -d[2], d[1]], [d[2], 0, -d[0]], [-d[1], d[0], 0]])
+        K[3 * i : 3 * i + 3, 6 * p + 3 : 6 * p + 6] = -np.array(
+            [[0, -d[2], d[1]], [d[2], 0, -d[0]], [-d[1], d[0], 0]]
+        )
     Minv_K = np.linalg.solve(M, K)
     N = np.linalg.inv(K.T @ Minv_K)
     return (N @ np.asarray(F).ravel()).reshape(-1, 6)

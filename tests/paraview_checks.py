@@ -1,12 +1,13 @@
 """pvpython side of tests/test_paraview.py (runs inside ParaView's Python, not pytest's).
 
-    pvpython tests/paraview_checks.py dump RUN_DIR OUT.json
-        open RUN_DIR/trajectory.xdmf with the reader ParaView picks for it and write, per time
-        step, the points and the point arrays it delivers
-    pvpython tests/paraview_checks.py top RUN_DIR OUT.png W H SCALE
-        the README's body glyphs (pyrmb/paraview_scene.py: show_bodies) seen from +z with a
-        parallel projection of half-height SCALE centred on the box, nothing else drawn
+pvpython tests/paraview_checks.py dump RUN_DIR OUT.json
+    open RUN_DIR/trajectory.xdmf with the reader ParaView picks for it and write, per time
+    step, the points and the point arrays it delivers
+pvpython tests/paraview_checks.py top RUN_DIR OUT.png W H SCALE
+    the README's body glyphs (pyrmb/paraview_scene.py: show_bodies) seen from +z with a
+    parallel projection of half-height SCALE centred on the box, nothing else drawn
 """
+
 import json
 import os
 import sys
@@ -28,10 +29,18 @@ def dump(run, out):
         r.UpdatePipeline(t)
         d = sm.Fetch(r)
         pd = d.GetPointData()
-        frames.append({"time": t, "n_points": d.GetNumberOfPoints(), "n_cells": d.GetNumberOfCells(),
-                       "points": vtk_to_numpy(d.GetPoints().GetData()).tolist(),
-                       "arrays": {pd.GetArrayName(i): vtk_to_numpy(pd.GetArray(i)).tolist()
-                                  for i in range(pd.GetNumberOfArrays())}})
+        frames.append(
+            {
+                "time": t,
+                "n_points": d.GetNumberOfPoints(),
+                "n_cells": d.GetNumberOfCells(),
+                "points": vtk_to_numpy(d.GetPoints().GetData()).tolist(),
+                "arrays": {
+                    pd.GetArrayName(i): vtk_to_numpy(pd.GetArray(i)).tolist()
+                    for i in range(pd.GetNumberOfArrays())
+                },
+            }
+        )
     with open(out, "w") as fh:
         json.dump({"reader": r.GetXMLName(), "frames": frames}, fh)
 
@@ -48,7 +57,7 @@ def top(run, out, w, h, scale):
         pass
     d = paraview_scene.show_bodies(view, traj, shapes)
     d.SetScalarBarVisibility(view, False)
-    pv.Render(view)               # the first render resets the camera: set it afterwards
+    pv.Render(view)  # the first render resets the camera: set it afterwards
     traj.UpdatePipeline()
     b = traj.GetDataInformation().GetBounds()
     c = [0.5 * (b[0] + b[1]), 0.5 * (b[2] + b[3]), 0.5 * (b[4] + b[5])]

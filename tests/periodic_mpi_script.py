@@ -2,6 +2,7 @@
 
 usage: python periodic_mpi_script.py OUT.npy   (saves the distributed and replicated results)
 """
+
 import sys
 
 import numpy as np
@@ -28,7 +29,7 @@ def product(comm, layout, N=400, L=6.0, xi=2.2, halo=False):
     b = PeriodicRPY(comm, L, [0.2435531, 0.1746], tol=1e-6, xi=xi, grid=layout)
     b.update(x[lo:hi], a[lo:hi])
     u = b.apply(f[lo:hi])
-    b.update(x[lo:hi] + 0.37, a[lo:hi])          # a second configuration reuses the plans
+    b.update(x[lo:hi] + 0.37, a[lo:hi])  # a second configuration reuses the plans
     u2 = b.apply(f[lo:hi])
     if halo and comm.size > 1:
         assert b.halo is not None, "real-space halos expected"

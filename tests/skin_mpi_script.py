@@ -3,6 +3,7 @@
 usage: python skin_mpi_script.py OUT.npy   (rank 0 saves u of every configuration, and the counts
 of list builds and refreshes)
 """
+
 import sys
 
 import numpy as np
@@ -25,7 +26,7 @@ def run(comm):
     for k in range(4):
         b.update(x[lo:hi], a[lo:hi])
         if k == 0:
-            step = 0.45 * b.nlist.skin / 3          # three moves stay within half the skin
+            step = 0.45 * b.nlist.skin / 3  # three moves stay within half the skin
         out.append(np.vstack(comm.allgather(b.apply(f[lo:hi]))))
         d = rng.standard_normal((N, 3))
         x = x + step * d / np.linalg.norm(d, axis=1, keepdims=True)

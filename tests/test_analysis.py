@@ -1,5 +1,6 @@
 """Analysis on synthetic data with known answers (pyrmb.analysis;
 docs/numerics.md#analysis-definitions)."""
+
 import math
 import time
 
@@ -20,6 +21,7 @@ def _within(est, se, true, k=4.0):
 # ----------------------------------------------------------------------------------------------
 # pair statistics
 
+
 def test_ideal_gas_rdf_is_one():
     rng = np.random.default_rng(1)
     M, F, L = 64, 300, 10.0
@@ -27,10 +29,10 @@ def test_ideal_gas_rdf_is_one():
     res = obs.pair_distribution(q, L, dr=0.25)
     g, c = res["g"][0], res["counts"][0]
     ok = c > 20
-    err = g[ok] / np.sqrt(c[ok])                    # Poisson error of the counts
+    err = g[ok] / np.sqrt(c[ok])  # Poisson error of the counts
     chi2 = np.mean(((g[ok] - 1.0) / err) ** 2)
     assert ok.sum() >= 15 and 0.5 < chi2 < 1.7, chi2
-    assert abs(np.average(g[ok], weights=c[ok]) - 1.0) < 0.01   # N(N-1) normalisation: no bias
+    assert abs(np.average(g[ok], weights=c[ok]) - 1.0) < 0.01  # N(N-1) normalisation: no bias
     # cylindrical g(z, r) of an ideal gas is 1 too
     gz = res["gzr"]
     assert abs(gz.mean() - 1.0) < 0.03 and abs(np.median(gz) - 1.0) < 0.1
@@ -39,15 +41,15 @@ def test_ideal_gas_rdf_is_one():
 def test_simple_cubic_lattice_peaks_and_coordination():
     n, a = 5, 2.0
     L = n * a
-    q = lattice_positions(n, a)[None] + 0.3      # shifted: wrapping must not matter
+    q = lattice_positions(n, a)[None] + 0.3  # shifted: wrapping must not matter
     q = np.mod(q, L)
     res = obs.pair_distribution(q, L, dr=0.07)
     e, g = res["r_edges"], res["g"][0]
-    V = L ** 3
+    V = L**3
     for dist, z in ((a, 6), (math.sqrt(2) * a, 12), (math.sqrt(3) * a, 8)):
-        assert obs.coordination_number(e, g, n ** 3, V, dist - 0.1, dist + 0.1) == pytest.approx(z, rel=1e-12)
+        assert obs.coordination_number(e, g, n**3, V, dist - 0.1, dist + 0.1) == pytest.approx(z, rel=1e-12)
         k = int(dist / 0.07)
-        assert g[k] > 3 and g[k] == g[max(0, k - 2): k + 3].max()
+        assert g[k] > 3 and g[k] == g[max(0, k - 2) : k + 3].max()
     mid = 0.5 * (e[1:] + e[:-1])
     gap = (mid > a + 0.1) & (mid < math.sqrt(2) * a - 0.1)
     assert np.all(g[gap] == 0) and np.all(g[mid < a - 0.1] == 0)
@@ -61,13 +63,15 @@ def test_rdf_needs_a_box():
 # ----------------------------------------------------------------------------------------------
 # velocity statistics
 
+
 def test_gaussian_velocities_give_back_their_statistics(tmp_path):
     U0, mean, sd_par, sd_perp = 2.0, 2.0, 1.2, 0.5
-    write_synthetic_run(tmp_path / "r", M=64, T=3000, U0=U0, mean=mean, sd_par=sd_par,
-                        sd_perp=sd_perp, dt=0.05, seed=3)
+    write_synthetic_run(
+        tmp_path / "r", M=64, T=3000, U0=U0, mean=mean, sd_par=sd_par, sd_perp=sd_perp, dt=0.05, seed=3
+    )
     r = analyze_ensemble(load_ensemble([tmp_path / "r"]), transient=0.0, pair=False)
     s, e = r.stats, r.stats_se
-    assert r.t_end == pytest.approx(2999 * 0.05 * U0)             # t / t_s = t U0 / R
+    assert r.t_end == pytest.approx(2999 * 0.05 * U0)  # t / t_s = t U0 / R
     _within(s["U_sed"][0], e["U_sed"][0], mean / U0)
     _within(s["sigma_par"][0], e["sigma_par"][0], sd_par / mean)
     _within(s["sigma_perp"][0], e["sigma_perp"][0], math.sqrt(2) * sd_perp / mean)
@@ -85,8 +89,16 @@ def test_gaussian_velocities_give_back_their_statistics(tmp_path):
 def test_species_statistics_and_ratio(tmp_path):
     sp = np.repeat([0, 1], 16)
     for s in range(3):
-        write_synthetic_run(tmp_path / f"r{s}", M=32, T=400, species=sp, mean=[1.2, 1.0],
-                            sd_par=[0.2, 0.4], sd_perp=[0.1, 0.3], seed=s)
+        write_synthetic_run(
+            tmp_path / f"r{s}",
+            M=32,
+            T=400,
+            species=sp,
+            mean=[1.2, 1.0],
+            sd_par=[0.2, 0.4],
+            sd_perp=[0.1, 0.3],
+            seed=s,
+        )
     r = analyze_ensemble(load_ensemble([tmp_path]), transient=0.0, pair=False)
     assert r.groups == ("all", "sphere42", "cube125") and r.n_runs == 3
     _within(r.stats["U_sed"][1], r.stats_se["U_sed"][1], 1.2)
@@ -113,17 +125,28 @@ def test_ensemble_standard_error_from_runs(tmp_path):
     # per-run U_sed differs by a run offset, so the error across runs is what matters
     rng = np.random.default_rng(0)
     for s in range(16):
-        write_synthetic_run(tmp_path / f"r{s:02d}", M=8, T=40, seed=s, mean=1.0 + 0.05 * rng.standard_normal())
+        write_synthetic_run(
+            tmp_path / f"r{s:02d}", M=8, T=40, seed=s, mean=1.0 + 0.05 * rng.standard_normal()
+        )
     ens16 = load_ensemble([tmp_path])
     ens4 = load_ensemble(sorted(tmp_path.iterdir())[:4])
     se16 = analyze_ensemble(ens16, transient=0.0, pair=False).stats_se["U_sed"][0]
     se4 = analyze_ensemble(ens4, transient=0.0, pair=False).stats_se["U_sed"][0]
-    assert 1.0 < se4 / se16 < 4.5          # expected 2 (the SE estimate of 4 runs is noisy)
+    assert 1.0 < se4 / se16 < 4.5  # expected 2 (the SE estimate of 4 runs is noisy)
 
 
 def test_transient_detection(tmp_path):
-    write_synthetic_run(tmp_path / "r", M=64, T=2000, mean=1.0, sd_par=0.2, dt=0.05,
-                        transient_amp=0.5, transient_tau=5.0, seed=5)
+    write_synthetic_run(
+        tmp_path / "r",
+        M=64,
+        T=2000,
+        mean=1.0,
+        sd_par=0.2,
+        dt=0.05,
+        transient_amp=0.5,
+        transient_tau=5.0,
+        seed=5,
+    )
     r = analyze_ensemble(load_ensemble([tmp_path / "r"]), pair=False)
     # bias 0.5 exp(-t/5) falls below the batch noise ~ 0.2/sqrt(64*10) near t ~ 25-35
     assert r.t0_source == "detected" and 10.0 < r.t0 < 60.0, r.t0
@@ -152,6 +175,7 @@ def test_runs_of_different_length_use_the_shortest_grid(tmp_path):
 # ----------------------------------------------------------------------------------------------
 # ensembles
 
+
 def test_mixed_case_ensemble_is_an_error(tmp_path):
     write_synthetic_run(tmp_path / "a", M=8, T=10, L=10.0)
     write_synthetic_run(tmp_path / "b", M=8, T=10, L=12.0)
@@ -161,12 +185,13 @@ def test_mixed_case_ensemble_is_an_error(tmp_path):
     write_synthetic_run(tmp_path / "d", M=8, T=10, L=13.0, case="same", phi=0.1)
     with pytest.raises(UserError, match="attribute 'L'"):
         load_ensemble([tmp_path / "c", tmp_path / "d"])
-    ens = group_by_case([tmp_path / "a", tmp_path / "b"])        # a sweep is fine
-    assert [e.L for e in ens] == [12.0, 10.0]          # sorted by phi
+    ens = group_by_case([tmp_path / "a", tmp_path / "b"])  # a sweep is fine
+    assert [e.L for e in ens] == [12.0, 10.0]  # sorted by phi
 
 
 # ----------------------------------------------------------------------------------------------
 # hindered settling laws
+
 
 def test_richardson_zaki_fit_recovers_n():
     phi = np.array([0.01, 0.05, 0.1, 0.2, 0.3, 0.4])
@@ -175,12 +200,13 @@ def test_richardson_zaki_fit_recovers_n():
     rng = np.random.default_rng(2)
     U = (1 - phi) ** 6.2
     err = 0.01 * U
-    fits = [obs.fit_richardson_zaki(phi, U * (1 + 0.01 * rng.standard_normal(phi.size)), err)
-            for _ in range(300)]
+    fits = [
+        obs.fit_richardson_zaki(phi, U * (1 + 0.01 * rng.standard_normal(phi.size)), err) for _ in range(300)
+    ]
     ns = np.array([f[0] for f in fits])
     assert ns.mean() == pytest.approx(6.2, abs=0.02)
     assert np.mean([f[1] for f in fits]) == pytest.approx(ns.std(), rel=0.25)
-    n1, se1 = obs.fit_richardson_zaki([0.1], [0.9 ** 5])
+    n1, se1 = obs.fit_richardson_zaki([0.1], [0.9**5])
     assert n1 == pytest.approx(5.0) and math.isnan(se1)
 
 
@@ -195,8 +221,9 @@ def test_settling_laws():
 @pytest.mark.slow
 def test_analyze_125_bodies_1e5_frames_under_a_minute(tmp_path):
     L = (125 * 4 * math.pi / 3 / 0.1) ** (1 / 3)
-    path = write_synthetic_run(tmp_path / "r", M=125, T=100_000, L=L, transient_amp=0.5,
-                               transient_tau=50.0, block=5000)          # 1.3 GB
+    path = write_synthetic_run(
+        tmp_path / "r", M=125, T=100_000, L=L, transient_amp=0.5, transient_tau=50.0, block=5000
+    )  # 1.3 GB
     try:
         t = time.perf_counter()
         r = analyze_ensemble(load_ensemble([tmp_path / "r"]))

@@ -1,4 +1,5 @@
 """End to end: ``analyze`` and ``plot`` on a small synthetic ensemble, and their error paths."""
+
 import csv
 import math
 
@@ -21,15 +22,43 @@ def sweep(tmp_path_factory):
         L = (8 * V / phi) ** (1 / 3)
         u = (1 - phi) ** 5.9
         for s in range(2):
-            write_synthetic_run(d / f"spheres_{phi}" / f"seed{s}", M=8, T=80, L=L, seed=s, mean=u,
-                                sd_par=0.3 * u, sd_perp=0.15 * u, transient_amp=0.3, transient_tau=1.0)
-            write_synthetic_run(d / f"mix_{phi}" / f"seed{s}", M=8, T=80, L=L, seed=10 + s,
-                                species=np.repeat([0, 1], 4), mean=[1.1 * u, u], sd_par=0.3 * u)
-    L = (27 * V / 0.05) ** (1 / 3)                 # domain-size study: M = 27 at phi = 0.05
-    write_synthetic_run(d / "spheres_M27", M=27, T=60, L=L, seed=5, mean=0.95 ** 5.9)
+            write_synthetic_run(
+                d / f"spheres_{phi}" / f"seed{s}",
+                M=8,
+                T=80,
+                L=L,
+                seed=s,
+                mean=u,
+                sd_par=0.3 * u,
+                sd_perp=0.15 * u,
+                transient_amp=0.3,
+                transient_tau=1.0,
+            )
+            write_synthetic_run(
+                d / f"mix_{phi}" / f"seed{s}",
+                M=8,
+                T=80,
+                L=L,
+                seed=10 + s,
+                species=np.repeat([0, 1], 4),
+                mean=[1.1 * u, u],
+                sd_par=0.3 * u,
+            )
+    L = (27 * V / 0.05) ** (1 / 3)  # domain-size study: M = 27 at phi = 0.05
+    write_synthetic_run(d / "spheres_M27", M=27, T=60, L=L, seed=5, mean=0.95**5.9)
     for name, sep, u in (("vertical", [0, 0, 3.0], 1.43), ("horizontal", [3.0, 0, 0], 1.27)):
-        write_synthetic_run(d / f"pair_{name}", M=2, T=30, L=0.0, phi=0.0, mean=u, sd_par=0.001,
-                            sd_perp=0.001, positions=[[0, 0, 0], sep], case=f"pair {name}")
+        write_synthetic_run(
+            d / f"pair_{name}",
+            M=2,
+            T=30,
+            L=0.0,
+            phi=0.0,
+            mean=u,
+            sd_par=0.001,
+            sd_perp=0.001,
+            positions=[[0, 0, 0], sep],
+            case=f"pair {name}",
+        )
     return d
 
 
@@ -41,7 +70,7 @@ def test_analyze_prints_table_and_writes_csv(sweep, tmp_path, capsys):
     assert "Richardson-Zaki fit sphere42:8 [all]" in text and "U_sphere42/U_cube125" in text
     with open(out / "summary.csv") as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == 3 + 2 + 2 * 4      # 3 sphere cases, 2 pairs (all) + 2 mixtures (all, 2 species, ratio)
+    assert len(rows) == 3 + 2 + 2 * 4  # 3 sphere cases, 2 pairs (all) + 2 mixtures (all, 2 species, ratio)
     assert {r["group"] for r in rows} >= {"all", "sphere42", "cube125"}
     assert (out / "sweep.csv").exists()
     for kind in ("used_t", "pdf", "rdf", "gzr"):
@@ -51,8 +80,12 @@ def test_analyze_prints_table_and_writes_csv(sweep, tmp_path, capsys):
 def test_plot_writes_every_figure(sweep, tmp_path, capsys):
     out = tmp_path / "fig"
     assert main_plot([str(sweep), "-o", str(out), "--rdf-frames", "20"]) == 0
-    stems = [s for s in FIGURES if s != "bidisperse"] + \
-            ["bidisperse_used", "bidisperse_sigma", "bidisperse_pdf", "bidisperse_rdf"]
+    stems = [s for s in FIGURES if s != "bidisperse"] + [
+        "bidisperse_used",
+        "bidisperse_sigma",
+        "bidisperse_pdf",
+        "bidisperse_rdf",
+    ]
     for s in stems:
         for ext in ("png", "pdf", "csv"):
             p = out / f"{s}.{ext}"
@@ -62,7 +95,9 @@ def test_plot_writes_every_figure(sweep, tmp_path, capsys):
     assert "skipped" not in capsys.readouterr().out
     with open(out / "pairs.csv") as fh:
         rows = {r["orientation"]: r for r in csv.DictReader(fh)}
-    assert float(rows["vertical"]["r/R"]) == 3.0 and float(rows["vertical"]["U_sed/U0"]) == pytest.approx(1.43, abs=1e-3)
+    assert float(rows["vertical"]["r/R"]) == 3.0 and float(rows["vertical"]["U_sed/U0"]) == pytest.approx(
+        1.43, abs=1e-3
+    )
     assert float(rows["horizontal"]["U_sed/U0"]) == pytest.approx(1.27, abs=1e-3)
     with open(out / "domainsize.csv") as fh:
         assert [int(r["M"]) for r in csv.DictReader(fh)] == [8, 27]
@@ -113,6 +148,7 @@ def test_free_space_run_has_no_rdf(tmp_path, capsys):
 def test_main_job_on_a_real_short_run(tmp_path):
     """The main job (periodic run + analyze + plot) end to end on a few steps of runs/demo.opts."""
     from conftest import run_pyrmb
+
     out = tmp_path / "demo"
     proc = run_pyrmb(["main", "-rmb_steps", "6", "-rmb_output", str(out), "-rmb_quiet"], check=True)
     assert "wrote" in proc.stdout

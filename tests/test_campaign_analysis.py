@@ -1,5 +1,6 @@
 """``analyze`` and ``plot`` over a campaign folder: synthetic runs in the folders of a real
 campaign.json, with U_sed/U0 = (1 - phi)^n known per case."""
+
 import csv
 import math
 from pathlib import Path
@@ -21,7 +22,7 @@ PHI = (0.05, 0.1, 0.2, 0.3)
 N_TRUE = {"spheres": 5.0, "spheres_soft": 3.0}
 SD_REL = 0.3
 MIX_PHI = (0.1, 0.2)
-MIX_RATIO = 1.1          # U_sphere / U_cube of the mixture
+MIX_RATIO = 1.1  # U_sphere / U_cube of the mixture
 PENDING = "spheres/phi0.3_seed4"
 
 
@@ -30,14 +31,27 @@ def _campaign(d, tmp):
     for name in N_TRUE:
         files.append(tmp / f"{name}.opts")
         files[-1].write_text(f"-rmb_shapes sphere42:{M}\n-rmb_t_end 10\n")
-    argv = [str(f) for f in files] + ["-rmb_campaign_phi", ",".join(map(str, PHI)),
-                                      "-rmb_campaign_seeds", f"1:{SEEDS}", "-rmb_output", str(d)]
+    argv = [str(f) for f in files] + [
+        "-rmb_campaign_phi",
+        ",".join(map(str, PHI)),
+        "-rmb_campaign_seeds",
+        f"1:{SEEDS}",
+        "-rmb_output",
+        str(d),
+    ]
     inv = parse_command_line(argv)
     st = open_campaign(d, build_plan(inv), inv.settings, argv)
     mix = tmp / "mix.opts"
     mix.write_text("-rmb_shapes sphere42:14,cube125:13\n-rmb_t_end 10\n")
-    argv = [str(mix), "-rmb_campaign_phi", ",".join(map(str, MIX_PHI)), "-rmb_campaign_seeds", "1:2",
-            "-rmb_output", str(tmp / "unused")]
+    argv = [
+        str(mix),
+        "-rmb_campaign_phi",
+        ",".join(map(str, MIX_PHI)),
+        "-rmb_campaign_seeds",
+        "1:2",
+        "-rmb_output",
+        str(tmp / "unused"),
+    ]
     inv = parse_command_line(argv)
     st["runs"] += open_campaign(tmp / "unused", build_plan(inv), inv.settings, argv)["runs"]
     return st
@@ -54,13 +68,29 @@ def camp(tmp_path_factory):
         if r["case"] == "mix":
             u = (1 - phi) ** 4.0
             species = np.repeat([0, 1], [14, 13])
-            write_synthetic_run(folder, M=M, T=T, L=(M * V / phi) ** (1 / 3), seed=100 + k,
-                                species=species, mean=[MIX_RATIO * u, u], sd_par=SD_REL * u,
-                                sd_perp=0.5 * SD_REL * u)
+            write_synthetic_run(
+                folder,
+                M=M,
+                T=T,
+                L=(M * V / phi) ** (1 / 3),
+                seed=100 + k,
+                species=species,
+                mean=[MIX_RATIO * u, u],
+                sd_par=SD_REL * u,
+                sd_perp=0.5 * SD_REL * u,
+            )
         else:
             u = (1 - phi) ** N_TRUE[r["case"]] * (10.0 if r["id"] == PENDING else 1.0)
-            write_synthetic_run(folder, M=M, T=T, L=(M * V / phi) ** (1 / 3), seed=k, mean=u,
-                                sd_par=SD_REL * u, sd_perp=0.5 * SD_REL * u)
+            write_synthetic_run(
+                folder,
+                M=M,
+                T=T,
+                L=(M * V / phi) ** (1 / 3),
+                seed=k,
+                mean=u,
+                sd_par=SD_REL * u,
+                sd_perp=0.5 * SD_REL * u,
+            )
         r["status"] = "pending" if r["id"] == PENDING else "done"
     save_state(d, st)
     return d, st
@@ -107,19 +137,25 @@ def test_error_bars_are_over_seeds_and_pending_runs_left_out(camp, analysed):
             runs = [r for r in st["runs"] if r["case"] == case and r["phi"] == phi and r["status"] == "done"]
             u = np.array([per_run_used(d / r["folder"]) for r in runs])
             row = sweep[(f"sphere42:{M} ({case})", "all", phi)]
-            assert int(row["n_runs"]) == len(runs) == (SEEDS - 1 if (case, phi) == ("spheres", 0.3) else SEEDS)
-            assert float(row["U_sed"]) == pytest.approx(u.mean(), rel=1e-7)      # CSV: 8 digits
+            assert (
+                int(row["n_runs"]) == len(runs) == (SEEDS - 1 if (case, phi) == ("spheres", 0.3) else SEEDS)
+            )
+            assert float(row["U_sed"]) == pytest.approx(u.mean(), rel=1e-7)  # CSV: 8 digits
             assert float(row["U_sed_stderr"]) == pytest.approx(u.std(ddof=1) / math.sqrt(u.size), rel=1e-6)
 
 
 def test_include_unfinished_adds_the_pending_run(camp, tmp_path, capsys):
     d, _ = camp
     out = tmp_path / "all"
-    assert main_analyze([str(d), "-o", str(out), "--transient", "0", "--no-pair",
-                         "--include-unfinished"]) == 0
+    assert (
+        main_analyze([str(d), "-o", str(out), "--transient", "0", "--no-pair", "--include-unfinished"]) == 0
+    )
     assert "analysing 36 runs" in capsys.readouterr().out
-    row = [r for r in read_csv(out / "sweep.csv")
-           if r["family"] == f"sphere42:{M} (spheres)" and r["group"] == "all" and float(r["phi"]) == 0.3]
+    row = [
+        r
+        for r in read_csv(out / "sweep.csv")
+        if r["family"] == f"sphere42:{M} (spheres)" and r["group"] == "all" and float(r["phi"]) == 0.3
+    ]
     assert int(row[0]["n_runs"]) == SEEDS
 
 
@@ -127,7 +163,10 @@ def test_summary_line_names_the_statuses(camp, tmp_path, capsys):
     d, _ = camp
     assert main_analyze([str(d), "-o", str(tmp_path / "x"), "--transient", "0", "--no-pair"]) == 0
     out = capsys.readouterr().out
-    assert "36 runs (1 pending, 0 running, 35 done, 0 failed); analysing 35 runs in 10 (case, phi) ensembles" in out
+    assert (
+        "36 runs (1 pending, 0 running, 35 done, 0 failed); analysing 35 runs in 10 (case, phi) ensembles"
+        in out
+    )
     assert "1 unfinished run(s) left out (--include-unfinished adds those with a trajectory)" in out
     assert f"Richardson-Zaki fit sphere42:{M} (spheres) [all]: n = " in out
 
@@ -136,14 +175,26 @@ def test_plot_campaign_every_figure_over_phi_and_mixture(camp, capsys):
     d, st = camp
     assert main_plot([str(d), "--transient", "0", "--rdf-frames", "20"]) == 0
     fig = d / "figures"
-    for stem in ("usedt", "usedphi", "sigma", "pdf", "rdf", "gzr", "bidisperse_used",
-                 "bidisperse_sigma", "bidisperse_pdf", "bidisperse_rdf"):
+    for stem in (
+        "usedt",
+        "usedphi",
+        "sigma",
+        "pdf",
+        "rdf",
+        "gzr",
+        "bidisperse_used",
+        "bidisperse_sigma",
+        "bidisperse_pdf",
+        "bidisperse_rdf",
+    ):
         assert (fig / f"{stem}.png").stat().st_size > 0 and (fig / f"{stem}.csv").is_file(), stem
     used = read_csv(fig / "usedphi.csv")
     fams = {r["family"] for r in used}
     assert {f"sphere42:{M} (spheres)", f"sphere42:{M} (spheres_soft)", "sphere42:14+cube125:13 (mix)"} <= fams
     # the mixture: the ratio U_sphere / U_cube per phi with its error over the two seeds
-    ratio = [r for r in read_csv(fig / "bidisperse_used.csv") if r["quantity"].startswith("U_sphere42/U_cube125")]
+    ratio = [
+        r for r in read_csv(fig / "bidisperse_used.csv") if r["quantity"].startswith("U_sphere42/U_cube125")
+    ]
     assert [float(r["phi"]) for r in ratio] == list(MIX_PHI)
     for r in ratio:
         assert abs(float(r["value"]) - MIX_RATIO) < 4 * float(r["stderr"]) + 1e-3

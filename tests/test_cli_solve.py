@@ -1,4 +1,5 @@
 """python -m pyrmb solve: JSON output, rank-count independence, one-line errors (mpirun)."""
+
 import json
 
 import numpy as np
@@ -22,8 +23,22 @@ def cluster_file(tmp_path_factory):
 
 
 def solve_json(path, n=1, extra=()):
-    proc = run_pyrmb(["solve", "-rmb_mobility", "free", "-rmb_config", path, "-rmb_format", "json", "-mob_ksp_rtol", "1e-8", *extra],
-                     n=n, check=True)
+    proc = run_pyrmb(
+        [
+            "solve",
+            "-rmb_mobility",
+            "free",
+            "-rmb_config",
+            path,
+            "-rmb_format",
+            "json",
+            "-mob_ksp_rtol",
+            "1e-8",
+            *extra,
+        ],
+        n=n,
+        check=True,
+    )
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
@@ -53,18 +68,22 @@ def test_rank_count_independence(cluster_file):
 def test_presets_on_two_ranks(cluster_file, preset):
     path, _ = cluster_file
     U1 = np.array(solve_json(path, n=1)["U"])
-    U2 = np.array(solve_json(path, n=2, extra=["-options_file", f"solvers/{preset}.opts", "-mob_ksp_rtol", "1e-8"])["U"])
+    U2 = np.array(
+        solve_json(path, n=2, extra=["-options_file", f"solvers/{preset}.opts", "-mob_ksp_rtol", "1e-8"])["U"]
+    )
     assert np.linalg.norm(U2 - U1) / np.linalg.norm(U1) < 40 * 1e-8
 
 
 def test_table_output_and_force_option(cluster_file):
     path, _ = cluster_file
-    proc = run_pyrmb(["solve", "-rmb_mobility", "free", "-rmb_config", path, "-rmb_force", "0,0,-2"], check=True)
+    proc = run_pyrmb(
+        ["solve", "-rmb_mobility", "free", "-rmb_config", path, "-rmb_force", "0,0,-2"], check=True
+    )
     rows = [ln.split() for ln in proc.stdout.splitlines() if ln.strip() and not ln.startswith("#")]
     assert len(rows) == 6
     U2 = np.array([[float(x) for x in r[2:]] for r in rows])
     U1 = np.array(solve_json(path)["U"])
-    assert np.allclose(U2, 2 * U1, rtol=1e-4, atol=1e-9)     # linear in the force (rtol 1e-6 solves)
+    assert np.allclose(U2, 2 * U1, rtol=1e-4, atol=1e-9)  # linear in the force (rtol 1e-6 solves)
 
 
 BAD_CONFIGS = {
@@ -99,12 +118,15 @@ def test_more_ranks_than_bodies(tmp_path):
     assert proc.returncode != 0 and "3 MPI ranks for 2 bodies" in proc.stderr
 
 
-@pytest.mark.parametrize("args, message", [
-    (["-rmb_phii", "0.1"], "unknown option -rmb_phii (did you mean -rmb_phi?)"),
-    (["-rmb_format", "xml"], "-rmb_format xml: allowed values are table, json"),
-    (["-rmb_ewald_tol", "0.5"], "-rmb_ewald_tol 0.5: allowed range is (0, 0.1]"),
-    (["-rmb_force", "1,2"], "-rmb_force 1,2: expected three numbers"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["-rmb_phii", "0.1"], "unknown option -rmb_phii (did you mean -rmb_phi?)"),
+        (["-rmb_format", "xml"], "-rmb_format xml: allowed values are table, json"),
+        (["-rmb_ewald_tol", "0.5"], "-rmb_ewald_tol 0.5: allowed range is (0, 0.1]"),
+        (["-rmb_force", "1,2"], "-rmb_force 1,2: expected three numbers"),
+    ],
+)
 def test_bad_options(cluster_file, args, message):
     path, _ = cluster_file
     proc = run_pyrmb(["solve", "-rmb_mobility", "free", "-rmb_config", path, *args], timeout=120)

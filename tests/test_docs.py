@@ -4,6 +4,7 @@ Comments and docstrings cite ``docs/<page>.md#<anchor>``; the pages link to each
 ``[text](<page>.md#<anchor>)``.  An anchor is the GitHub slug of a heading, so renaming a heading
 without the citations (or the reverse) fails here.
 """
+
 import os
 import re
 
@@ -29,9 +30,10 @@ def headings():
     for name in os.listdir(DOCS):
         if name.endswith(".md"):
             with open(os.path.join(DOCS, name)) as fh:
-                text = re.sub(r"```.*?```", "", fh.read(), flags=re.S)   # no '#' of code blocks
-            out[name[:-3]] = {slug(line.lstrip("#")) for line in text.splitlines()
-                              if re.match(r"#{1,6} ", line)}
+                text = re.sub(r"```.*?```", "", fh.read(), flags=re.S)  # no '#' of code blocks
+            out[name[:-3]] = {
+                slug(line.lstrip("#")) for line in text.splitlines() if re.match(r"#{1,6} ", line)
+            }
     return out
 
 
@@ -50,8 +52,10 @@ def source_files():
 
 def test_slug_rules():
     assert slug("Steric repulsion") == "steric-repulsion"
-    assert slug("`checkpoint.h5` (format `pyrmb-checkpoint`, version 1)") == \
-        "checkpointh5-format-pyrmb-checkpoint-version-1"
+    assert (
+        slug("`checkpoint.h5` (format `pyrmb-checkpoint`, version 1)")
+        == "checkpointh5-format-pyrmb-checkpoint-version-1"
+    )
     assert slug("The paper's results") == "the-papers-results"
 
 

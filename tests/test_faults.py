@@ -3,6 +3,7 @@ traceback, no MPI_ABORT banner; nothing lost or overwritten; restarts only where
 
 Tiny problems: 2-4 sphere42 bodies, free space or a small periodic box, a few steps.
 """
+
 import os
 import resource
 import shutil
@@ -20,9 +21,24 @@ RANKS = [1, pytest.param(2, marks=pytest.mark.mpi)]
 #: Two spheres 3 R apart (no overlap) in free space.
 PAIR = "sphere42 0 0 0 1 0 0 0\nsphere42 3 0 0 1 0 0 0\n"
 #: A small free-space run: 4 spheres from the MC at phi 0.05, steps of 0.2 t_s.
-RUN = ["run", "-rmb_shapes", "sphere42:4", "-rmb_phi", "0.05", "-rmb_seed", "5",
-       "-rmb_mobility", "free", "-rmb_dt", "0.2", "-rmb_quiet", "-rmb_checkpoint_every", "2",
-       "-mob_ksp_rtol", "1e-10"]
+RUN = [
+    "run",
+    "-rmb_shapes",
+    "sphere42:4",
+    "-rmb_phi",
+    "0.05",
+    "-rmb_seed",
+    "5",
+    "-rmb_mobility",
+    "free",
+    "-rmb_dt",
+    "0.2",
+    "-rmb_quiet",
+    "-rmb_checkpoint_every",
+    "2",
+    "-mob_ksp_rtol",
+    "1e-10",
+]
 
 
 def error_lines(proc, command):
@@ -50,14 +66,22 @@ def solve(tmp_path, n, extra, config=PAIR):
 
 # ------------------------------------------------------------------ 1. overlapping bodies
 OVERLAPS = {
-    "coincident": ("sphere42 1 1 1 1 0 0 0\nsphere42 4 1 1 1 0 0 0\nsphere42 1 1 1 1 0 0 0\n",
-                   [], "{cfg}:1 and {cfg}:3: the bodies (sphere42, sphere42) overlap by 2 R"),
-    "periodic_image": ("sphere42 0.25 5 5 1 0 0 0\nsphere42 9.75 5 5 1 0 0 0\n",
-                       ["-rmb_mobility", "periodic", "-rmb_L", "10", "-rmb_ewald_tol", "1e-3"],
-                       "overlap by 1.5 R (hard-particle geometry of the Monte Carlo, minimum image)"),
+    "coincident": (
+        "sphere42 1 1 1 1 0 0 0\nsphere42 4 1 1 1 0 0 0\nsphere42 1 1 1 1 0 0 0\n",
+        [],
+        "{cfg}:1 and {cfg}:3: the bodies (sphere42, sphere42) overlap by 2 R",
+    ),
+    "periodic_image": (
+        "sphere42 0.25 5 5 1 0 0 0\nsphere42 9.75 5 5 1 0 0 0\n",
+        ["-rmb_mobility", "periodic", "-rmb_L", "10", "-rmb_ewald_tol", "1e-3"],
+        "overlap by 1.5 R (hard-particle geometry of the Monte Carlo, minimum image)",
+    ),
     # cube-cube by the separating-axis test: centres 1.5 apart, side 1.612 (aligned faces)
-    "cubes": ("cube125 0 0 0 1 0 0 0\ncube125 1.5 0 0 1 0 0 0\n", [],
-              "the bodies (cube125, cube125) overlap by 0.112"),
+    "cubes": (
+        "cube125 0 0 0 1 0 0 0\ncube125 1.5 0 0 1 0 0 0\n",
+        [],
+        "the bodies (cube125, cube125) overlap by 0.112",
+    ),
 }
 
 
@@ -72,8 +96,9 @@ def test_overlapping_bodies_refused(tmp_path, case, n):
 
 @pytest.mark.parametrize("n", RANKS)
 def test_overlaps_allowed_with_option_and_warned_once(tmp_path, n):
-    proc = solve(tmp_path, n, ["-rmb_allow_overlaps"],
-                 config="sphere42 0 0 0 1 0 0 0\nsphere42 1.5 0 0 1 0 0 0\n")    # partial overlap
+    proc = solve(
+        tmp_path, n, ["-rmb_allow_overlaps"], config="sphere42 0 0 0 1 0 0 0\nsphere42 1.5 0 0 1 0 0 0\n"
+    )  # partial overlap
     assert proc.returncode == 0, proc.stderr
     warns = [ln for ln in proc.stderr.splitlines() if "overlap by 0.5 R" in ln]
     assert len(warns) == 1 and warns[0].startswith("pyrmb solve: warning:"), proc.stderr
@@ -82,8 +107,9 @@ def test_overlaps_allowed_with_option_and_warned_once(tmp_path, n):
 # ------------------------------------------------------------------ 2. unused / misspelt options
 @pytest.mark.parametrize("n", RANKS)
 def test_misspelt_petsc_options_warned_once_with_suggestion(tmp_path, n):
-    proc = solve(tmp_path, n, ["-mob_ksp_rtoll", "1e-3", "-mob_ksp_typ", "gmres", "-rmb_L", "10",
-                               "-options_left"])
+    proc = solve(
+        tmp_path, n, ["-mob_ksp_rtoll", "1e-3", "-mob_ksp_typ", "gmres", "-rmb_L", "10", "-options_left"]
+    )
     assert proc.returncode == 0, proc.stderr
     for bad, good in (("-mob_ksp_rtoll 1e-3", "-mob_ksp_rtol"), ("-mob_ksp_typ gmres", "-mob_ksp_type")):
         lines = [ln for ln in proc.stderr.splitlines() if f"option {bad} was not used" in ln]
@@ -96,10 +122,14 @@ def test_misspelt_petsc_options_warned_once_with_suggestion(tmp_path, n):
 
 # ------------------------------------------------------------------ 3. unknown PETSc types
 @pytest.mark.parametrize("n", RANKS)
-@pytest.mark.parametrize("option, value, kind", [
-    ("-mob_ksp_type", "nosuchksp", "KSP"), ("-mob_pc_type", "nosuchpc", "PC"),
-    ("-rmb_ts_type", "nosuchts", "TS"),
-])
+@pytest.mark.parametrize(
+    "option, value, kind",
+    [
+        ("-mob_ksp_type", "nosuchksp", "KSP"),
+        ("-mob_pc_type", "nosuchpc", "PC"),
+        ("-rmb_ts_type", "nosuchts", "TS"),
+    ],
+)
 def test_unknown_petsc_type(tmp_path, option, value, kind, n):
     proc = solve(tmp_path, n, [option, value])
     assert_clean_error(proc, "solve", f"error: {option} {value}: unknown {kind} type")
@@ -107,11 +137,14 @@ def test_unknown_petsc_type(tmp_path, option, value, kind, n):
 
 # ------------------------------------------------------------------ 4. non-finite numbers
 @pytest.mark.parametrize("n", RANKS)
-@pytest.mark.parametrize("option, value, message", [
-    ("-rmb_force", "nan,0,-1", "-rmb_force nan,0,-1: not three finite numbers"),
-    ("-rmb_torque", "0,inf,0", "-rmb_torque 0,inf,0: not three finite numbers"),
-    ("-mob_ksp_rtol", "nan", "-mob_ksp_rtol nan: not a finite number"),
-])
+@pytest.mark.parametrize(
+    "option, value, message",
+    [
+        ("-rmb_force", "nan,0,-1", "-rmb_force nan,0,-1: not three finite numbers"),
+        ("-rmb_torque", "0,inf,0", "-rmb_torque 0,inf,0: not three finite numbers"),
+        ("-mob_ksp_rtol", "nan", "-mob_ksp_rtol nan: not a finite number"),
+    ],
+)
 def test_non_finite_option(tmp_path, option, value, message, n):
     assert_clean_error(solve(tmp_path, n, [option, value]), "solve", message)
 
@@ -156,8 +189,10 @@ FILE_SIZE_LIMIT = 600_000
 
 def limited_file_size(limit):
     """preexec_fn: files larger than `limit` bytes cannot be written (EFBIG, as a full disk)."""
+
     def apply():
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
     return apply
 
 
@@ -204,12 +239,21 @@ def test_write_failure_during_run_then_restart(reference_runs, tmp_path, n):
         cmd = ["mpirun", "-n", str(n), "--oversubscribe"] + cmd
     # PMIx's shared-memory store would hit the file-size limit too: its hash store has no files
     env = dict(os.environ, NUMBA_NUM_THREADS="1", PMIX_MCA_gds="hash")
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=180,
-                          preexec_fn=limited_file_size(FILE_SIZE_LIMIT))
+    proc = subprocess.run(
+        cmd,
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=180,
+        preexec_fn=limited_file_size(FILE_SIZE_LIMIT),
+    )
     assert_clean_error(proc, "run", f"cannot write {out / 'trajectory.h5'}: File too large")
     assert "the last good checkpoint is at step 0" in error_lines(proc, "run")[0]
     assert trajio.load_checkpoint(out)["step"] == 0
-    run_pyrmb(RUN + ["-rmb_output", str(out), "-rmb_steps", "4", "-rmb_restart"], n=n, timeout=180, check=True)
+    run_pyrmb(
+        RUN + ["-rmb_output", str(out), "-rmb_steps", "4", "-rmb_restart"], n=n, timeout=180, check=True
+    )
     ref, got = frames(reference_runs[n]), frames(out)
     assert np.array_equal(ref["step"], got["step"])
     for k in ("time", "q", "theta", "u", "omega"):
@@ -262,8 +306,13 @@ def test_guard_sees_every_run_file(reference_runs, tmp_path, n, keep="checkpoint
 
 
 # ------------------------------------------------------------------ 9. restarts and physics
-PHYSICS_CHANGES = [("-rmb_force", "0,0,-1", "0,0,-2"), ("-rmb_torque", "0,0,0", "0,0,1"),
-                   ("-rmb_psi0", "0.011", "0.02"), ("-rmb_steric_b", "0.1", "0.2"), ("-rmb_eta", "1", "2")]
+PHYSICS_CHANGES = [
+    ("-rmb_force", "0,0,-1", "0,0,-2"),
+    ("-rmb_torque", "0,0,0", "0,0,1"),
+    ("-rmb_psi0", "0.011", "0.02"),
+    ("-rmb_steric_b", "0.1", "0.2"),
+    ("-rmb_eta", "1", "2"),
+]
 
 
 @pytest.mark.parametrize("n", RANKS)
@@ -272,8 +321,9 @@ def test_restart_refuses_physics_change(reference_runs, tmp_path, n):
     run = copy_run(reference_runs, n, tmp_path)
     before = run_file_bytes(run)
     extra = [w for option, _, new in PHYSICS_CHANGES for w in (option, new)]
-    proc = run_pyrmb(RUN + ["-rmb_output", str(run), "-rmb_steps", "6", "-rmb_restart", *extra],
-                     n=n, timeout=180)
+    proc = run_pyrmb(
+        RUN + ["-rmb_output", str(run), "-rmb_steps", "6", "-rmb_restart", *extra], n=n, timeout=180
+    )
     assert_clean_error(proc, "run", "these options change the physics")
     for option, old, new in PHYSICS_CHANGES:
         assert f"{option} {old} in the checkpoint, {new} now" in error_lines(proc, "run")[0]
@@ -283,8 +333,23 @@ def test_restart_refuses_physics_change(reference_runs, tmp_path, n):
 @pytest.mark.parametrize("n", RANKS)
 def test_restart_with_new_numerics_is_a_segment(reference_runs, tmp_path, n):
     run = copy_run(reference_runs, n, tmp_path)
-    run_pyrmb(RUN + ["-rmb_output", str(run), "-rmb_steps", "6", "-rmb_restart", "-rmb_dt", "0.1",
-                     "-rmb_ts_rk_type", "4"], n=n, timeout=180, check=True)
+    run_pyrmb(
+        RUN
+        + [
+            "-rmb_output",
+            str(run),
+            "-rmb_steps",
+            "6",
+            "-rmb_restart",
+            "-rmb_dt",
+            "0.1",
+            "-rmb_ts_rk_type",
+            "4",
+        ],
+        n=n,
+        timeout=180,
+        check=True,
+    )
     seg = trajio.read_segments(run)
     assert [s["step"] for s in seg] == [0, 4] and seg[1]["frame"] == 4
     assert seg[0]["changed"] == {}
@@ -302,8 +367,9 @@ def test_checkpoint_fallback_said_once(reference_runs, tmp_path, n):
     run = copy_run(reference_runs, n, tmp_path)
     with open(run / "checkpoint.h5", "r+b") as fh:
         fh.truncate(100)
-    proc = run_pyrmb(RUN + ["-rmb_output", str(run), "-rmb_steps", "6", "-rmb_restart"], n=n,
-                     timeout=180, check=True)
+    proc = run_pyrmb(
+        RUN + ["-rmb_output", str(run), "-rmb_steps", "6", "-rmb_restart"], n=n, timeout=180, check=True
+    )
     text = proc.stdout + proc.stderr
     assert text.count("falling back") == 1 and "RuntimeWarning" not in text, text
 
@@ -324,9 +390,24 @@ def test_force_and_psi0_scaling_leaves_the_run_in_units_of_R_and_t_s(reference_r
     t_s = R/U0 is 4 times shorter and, in units of R and t_s, the trajectory and every
     normalised observable are those of the reference run."""
     from pyrmb.analysis.ensemble import analyze_folders
+
     out = tmp_path / "scaled"
-    run_pyrmb(RUN + ["-rmb_output", str(out), "-rmb_steps", "4", "-rmb_force", f"0,0,{-SCALE}",
-                     "-rmb_psi0", f"{0.011 * SCALE}"], n=n, timeout=180, check=True)
+    run_pyrmb(
+        RUN
+        + [
+            "-rmb_output",
+            str(out),
+            "-rmb_steps",
+            "4",
+            "-rmb_force",
+            f"0,0,{-SCALE}",
+            "-rmb_psi0",
+            f"{0.011 * SCALE}",
+        ],
+        n=n,
+        timeout=180,
+        check=True,
+    )
     ref, got = trajio.read_trajectory(reference_runs[n]), trajio.read_trajectory(out)
     assert np.isclose(got.U0, SCALE * ref.U0, rtol=1e-12)
     assert np.isclose(got.attrs["t_s"], ref.attrs["t_s"] / SCALE, rtol=1e-12)

@@ -1,5 +1,6 @@
 """Every figure ``plot`` writes is legible: >= 150 dpi, a readable size, labelled axes (quantity
 and unit, or the scale it is divided by), one style; and the overview page has panels (a)-(h)."""
+
 import math
 import re
 
@@ -30,11 +31,29 @@ def every_figure(tmp_path_factory):
         L = (8 * V / phi) ** (1 / 3)
         u = (1 - phi) ** 5.9
         write_synthetic_run(d / f"s{phi}", M=8, T=30, L=L, seed=1, mean=u, sd_par=0.3 * u, sd_perp=0.15 * u)
-        write_synthetic_run(d / f"m{phi}", M=8, T=30, L=L, seed=2, species=np.repeat([0, 1], 4),
-                            mean=[1.1 * u, u], sd_par=0.3 * u)
+        write_synthetic_run(
+            d / f"m{phi}",
+            M=8,
+            T=30,
+            L=L,
+            seed=2,
+            species=np.repeat([0, 1], 4),
+            mean=[1.1 * u, u],
+            sd_par=0.3 * u,
+        )
     write_synthetic_run(d / "s27", M=27, T=30, L=(27 * V / 0.05) ** (1 / 3), seed=3, mean=0.74)
-    write_synthetic_run(d / "pair", M=2, T=20, L=0.0, phi=0.0, mean=1.4, sd_par=0.001, sd_perp=0.001,
-                        positions=[[0, 0, 0], [0, 0, 3.0]], case="pair vertical")
+    write_synthetic_run(
+        d / "pair",
+        M=2,
+        T=20,
+        L=0.0,
+        phi=0.0,
+        mean=1.4,
+        sd_par=0.001,
+        sd_perp=0.001,
+        positions=[[0, 0, 0], [0, 0, 3.0]],
+        case="pair vertical",
+    )
     random_mixture_run(d / "bodies", M=8, T=3, L=6.0)
     figs = {}
     mp = pytest.MonkeyPatch()
@@ -43,12 +62,17 @@ def every_figure(tmp_path_factory):
     def keep(fig, out_dir, stem, header, rows):
         figs[stem] = fig
         return original(fig, out_dir, stem, header, rows)
+
     mp.setattr(plots, "save", keep)
     mp.setattr(snapshot, "save", keep)
     out = tmp_path_factory.mktemp("fig")
     try:
-        assert main_plot([str(d), "-o", str(out), "--rdf-frames", "8", "--figure", "all",
-                          "--figure", "snapshot"]) == 0
+        assert (
+            main_plot(
+                [str(d), "-o", str(out), "--rdf-frames", "8", "--figure", "all", "--figure", "snapshot"]
+            )
+            == 0
+        )
     finally:
         mp.undo()
     return out, figs
@@ -60,7 +84,7 @@ def _label_texts(fig):
     for ax in fig.axes:
         if not ax.get_visible() or not ax.axison:
             continue
-        if hasattr(ax, "_colorbar"):                # a colour bar: its long axis is labelled
+        if hasattr(ax, "_colorbar"):  # a colour bar: its long axis is labelled
             lab = ax.yaxis.label if ax.yaxis.label.get_text() else ax.xaxis.label
             out.append(("colorbar", lab.get_text(), lab.get_fontsize()))
             continue
@@ -73,7 +97,11 @@ def test_every_figure_is_produced(every_figure):
     out, figs = every_figure
     stems = set(figs)
     expected = {s for s in plots.FIGURES if s != "bidisperse"} | {
-        "bidisperse_used", "bidisperse_sigma", "bidisperse_pdf", "bidisperse_rdf"}
+        "bidisperse_used",
+        "bidisperse_sigma",
+        "bidisperse_pdf",
+        "bidisperse_rdf",
+    }
     assert expected <= stems
     assert any(s.startswith("snapshot_") for s in stems)
     for s in stems:
@@ -90,7 +118,7 @@ def test_every_png_is_at_least_150_dpi_and_readable_size(every_figure):
         # at least 4 x 3 inches at that resolution, so 8-10 pt text is 20+ pixels tall
         assert w >= 4 * MIN_DPI and h >= 3 * MIN_DPI, (stem, w, h)
         w_in, h_in = fig.get_size_inches()
-        assert w_in <= 17 and h_in <= 12, (stem, w_in, h_in)    # fits a page or a screen
+        assert w_in <= 17 and h_in <= 12, (stem, w_in, h_in)  # fits a page or a screen
 
 
 def test_every_axis_is_labelled_with_quantity_and_unit(every_figure):
@@ -116,9 +144,11 @@ def test_one_style_and_legible_text(every_figure):
 def test_overview_has_the_paper_panels(every_figure):
     _, figs = every_figure
     fig = figs["overview"]
-    tags = sorted(t.get_text() for ax in fig.axes for t in ax.texts if re.fullmatch(r"\([a-h]\)", t.get_text()))
+    tags = sorted(
+        t.get_text() for ax in fig.axes for t in ax.texts if re.fullmatch(r"\([a-h]\)", t.get_text())
+    )
     assert tags == [f"({c})" for c in "abcdefgh"]
     titled = {ax.get_title() for ax in fig.axes}
     assert {"settling velocity", "hindered settling", "anisotropy", "microstructure"} <= titled
-    for ax in fig.axes:                           # every panel has data for these periodic runs
+    for ax in fig.axes:  # every panel has data for these periodic runs
         assert ax.axison and ax.has_data(), ax.get_title()

@@ -6,27 +6,38 @@ units of R and t_s = R/U0, exactly the trajectory of the force f per body with s
 A wrong implementation (the option ignored, or the factor applied to the steric force or to one
 species only) fails one of the assertions below.
 """
+
 import numpy as np
 import pytest
 
 from conftest import run_pyrmb
 from pyrmb import trajio
 
-N_BLOBS = 42           # sphere42
+N_BLOBS = 42  # sphere42
 PSI0 = 0.011
 # two spheres closer than the blob extent (2 x 1.135 R), so the steric force acts from step 0
-CONFIG = ("sphere42 0 0 0 1 0 0 0\n"
-          "sphere42 2.15 0.3 0.2 0.9238795325112867 0 0.3826834323650898 0\n")
-RUN = ["run", "-rmb_mobility", "free", "-rmb_dt", "0.05", "-rmb_steps", "6", "-rmb_quiet",
-       "-rmb_checkpoint_every", "3", "-mob_ksp_rtol", "1e-10"]
+CONFIG = "sphere42 0 0 0 1 0 0 0\nsphere42 2.15 0.3 0.2 0.9238795325112867 0 0.3826834323650898 0\n"
+RUN = [
+    "run",
+    "-rmb_mobility",
+    "free",
+    "-rmb_dt",
+    "0.05",
+    "-rmb_steps",
+    "6",
+    "-rmb_quiet",
+    "-rmb_checkpoint_every",
+    "3",
+    "-mob_ksp_rtol",
+    "1e-10",
+]
 
 
 def run(tmp_path, name, *extra, n=1):
     cfg = tmp_path / "two.txt"
     cfg.write_text(CONFIG)
     out = tmp_path / name
-    run_pyrmb(RUN + ["-rmb_config", str(cfg), "-rmb_output", str(out), *extra], n=n,
-              timeout=300, check=True)
+    run_pyrmb(RUN + ["-rmb_config", str(cfg), "-rmb_output", str(out), *extra], n=n, timeout=300, check=True)
     return trajio.read_trajectory(out)
 
 
@@ -34,7 +45,7 @@ def run(tmp_path, name, *extra, n=1):
 def test_force_per_blob_is_the_weaker_repulsion_in_units_of_t_s(tmp_path, n):
     blob = run(tmp_path, "blob", "-rmb_force_per", "blob", "-rmb_psi0", f"{PSI0!r}", n=n)
     body = run(tmp_path, "body", "-rmb_force_per", "body", "-rmb_psi0", f"{PSI0 / N_BLOBS!r}", n=n)
-    paper = run(tmp_path, "paper", "-rmb_psi0", f"{PSI0!r}", n=n)       # default: per body
+    paper = run(tmp_path, "paper", "-rmb_psi0", f"{PSI0!r}", n=n)  # default: per body
     assert np.isclose(blob.U0, N_BLOBS * body.U0, rtol=1e-12)
     assert np.isclose(blob.attrs["t_s"], body.attrs["t_s"] / N_BLOBS, rtol=1e-12)
     assert np.allclose(blob.time / blob.attrs["t_s"], body.time / body.attrs["t_s"], rtol=1e-12)

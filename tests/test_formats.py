@@ -5,6 +5,7 @@ row marked ``always`` must be in the files of a real run (and of its restart) wi
 shape and dtype the row gives, and every attribute, group and dataset in those files must have
 a row.  A drift of the writer or of the page fails here (docs/formats.md#how-the-tables-are-checked).
 """
+
 import json
 import os
 import re
@@ -18,17 +19,37 @@ from conftest import ROOT, run_pyrmb
 SPEC_PAGE = os.path.join(ROOT, "docs", "formats.md")
 SPEC_MARK = re.compile(r"^<!--\s*spec:\s*([\w.]+)\s*-->\s*$")
 #: The tables the page must have (a renamed or lost marker must not pass silently).
-TABLES = ("trajectory.attrs", "trajectory.items", "trajectory.shape_attrs", "checkpoint.attrs",
-          "checkpoint.items")
+TABLES = (
+    "trajectory.attrs",
+    "trajectory.items",
+    "trajectory.shape_attrs",
+    "checkpoint.attrs",
+    "checkpoint.items",
+)
 
 #: A small, fast run: two species (so /shapes has two groups), free space, two rk2a steps.
 SHAPES = {"sphere42": 42, "cube125": 125}
 COUNTS = {"sphere42": 2, "cube125": 1}
-RUN = ["run", "-rmb_mobility", "free", "-rmb_shapes", "sphere42:2,cube125:1", "-rmb_phi", "0.02",
-       "-rmb_seed", "4", "-rmb_dt", "0.1", "-rmb_quiet", "-rmb_checkpoint_every", "1"]
+RUN = [
+    "run",
+    "-rmb_mobility",
+    "free",
+    "-rmb_shapes",
+    "sphere42:2,cube125:1",
+    "-rmb_phi",
+    "0.02",
+    "-rmb_seed",
+    "4",
+    "-rmb_dt",
+    "0.1",
+    "-rmb_quiet",
+    "-rmb_checkpoint_every",
+    "1",
+]
 
 
 # ------------------------------------------------------------------------------ the spec page
+
 
 def _cell(text):
     return text.strip().replace("`", "").strip()
@@ -51,13 +72,15 @@ def read_spec(path=SPEC_PAGE):
         while i < len(lines) and lines[i].strip().startswith("|"):
             block.append([_cell(c) for c in lines[i].strip().strip("|").split("|")])
             i += 1
-        assert len(block) >= 2 and set("".join(block[1])) <= set("-: "), \
+        assert len(block) >= 2 and set("".join(block[1])) <= set("-: "), (
             f"{path}: the table after spec {m.group(1)} is malformed"
+        )
         header = block[0]
         rows = []
         for cells in block[2:]:
-            assert len(cells) == len(header), f"{path}: spec {m.group(1)}: row {cells} has " \
-                                              f"{len(cells)} cells, header {len(header)}"
+            assert len(cells) == len(header), (
+                f"{path}: spec {m.group(1)}: row {cells} has {len(cells)} cells, header {len(header)}"
+            )
             rows.append(dict(zip(header, cells)))
         assert m.group(1) not in tables, f"{path}: spec {m.group(1)} appears twice"
         tables[m.group(1)] = rows
@@ -76,6 +99,7 @@ def spec():
 
 
 # ------------------------------------------------------------------------------ comparisons
+
 
 def check_type(kind, value):
     """Does an attribute value as h5py returns it have the type a spec row names?"""
@@ -96,11 +120,13 @@ def check_type(kind, value):
     if kind == "bool":
         return isinstance(value, (bool, np.bool_))
     if kind == "list of str":
-        return (isinstance(value, np.ndarray) and value.ndim == 1
-                and all(isinstance(x, (str, bytes)) for x in value.tolist()))
+        return (
+            isinstance(value, np.ndarray)
+            and value.ndim == 1
+            and all(isinstance(x, (str, bytes)) for x in value.tolist())
+        )
     if kind == "list of float":
-        return (isinstance(value, np.ndarray) and value.ndim == 1
-                and np.issubdtype(value.dtype, np.floating))
+        return isinstance(value, np.ndarray) and value.ndim == 1 and np.issubdtype(value.dtype, np.floating)
     raise AssertionError(f"docs/formats.md: unknown attribute type {kind!r}")
 
 
@@ -112,8 +138,7 @@ def check_attrs(where, attrs, rows, problems):
                 problems.append(f"{where}: attribute {name!r} of the spec is not written")
             continue
         if not check_type(row["type"], attrs[name]):
-            problems.append(f"{where}: attribute {name!r} = {attrs[name]!r} is not of type "
-                            f"{row['type']!r}")
+            problems.append(f"{where}: attribute {name!r} = {attrs[name]!r} is not of type {row['type']!r}")
     for name in attrs:
         if name not in listed:
             problems.append(f"{where}: attribute {name!r} is written but not in the spec")
@@ -128,10 +153,9 @@ def check_shape(where, spec_shape, shape, sizes, problems):
         if w.isdigit():
             ok = int(w) == n
         else:
-            ok = sizes.setdefault(w, n) == n      # known sizes, or one value per file
+            ok = sizes.setdefault(w, n) == n  # known sizes, or one value per file
         if not ok:
-            problems.append(f"{where}: shape {shape}, spec {spec_shape} with "
-                            f"{w} = {sizes.get(w)}")
+            problems.append(f"{where}: shape {shape}, spec {spec_shape} with {w} = {sizes.get(w)}")
 
 
 def check_dtype(where, spec_dtype, dtype, problems):
@@ -149,8 +173,9 @@ def check_items(where, f, rows, sizes, species_names, n_blobs, problems):
     """Groups and datasets of an open file against spec rows; attributes of /shapes/<name>."""
     found = {}
 
-    def visit(name, obj):                 # returns None: visititems stops at anything else
+    def visit(name, obj):  # returns None: visititems stops at anything else
         found["/" + name] = obj
+
     f.visititems(visit)
     listed = {}
     for row in rows:
@@ -171,7 +196,7 @@ def check_items(where, f, rows, sizes, species_names, n_blobs, problems):
         if kind == "dataset":
             local = dict(sizes, n=n_blobs[s]) if s else dict(sizes)
             check_shape(f"{where}:{path}", row["shape"], obj.shape, local, problems)
-            for k, v in local.items():           # symbols bound here hold for the whole file
+            for k, v in local.items():  # symbols bound here hold for the whole file
                 if k != "n":
                     sizes.setdefault(k, v)
             check_dtype(f"{where}:{path}", row["dtype"], obj.dtype, problems)
@@ -186,17 +211,17 @@ def check_trajectory(path, spec, n_frames, problems):
         check_attrs(path, attrs, spec["trajectory.attrs"], problems)
         names = [x.decode() if isinstance(x, bytes) else str(x) for x in attrs["species_names"]]
         assert names == list(COUNTS)
-        sizes = {"T": n_frames, "M": sum(COUNTS.values()),
-                 "N": sum(SHAPES[s] * c for s, c in COUNTS.items())}
+        sizes = {"T": n_frames, "M": sum(COUNTS.values()), "N": sum(SHAPES[s] * c for s, c in COUNTS.items())}
         check_items(path, f, spec["trajectory.items"], sizes, names, SHAPES, problems)
         for s in names:
-            check_attrs(f"{path}:/shapes/{s}", dict(f["shapes"][s].attrs),
-                        spec["trajectory.shape_attrs"], problems)
+            check_attrs(
+                f"{path}:/shapes/{s}", dict(f["shapes"][s].attrs), spec["trajectory.shape_attrs"], problems
+            )
         # the spec's conventions that a type alone does not show
         t_s = float(attrs["t_s"])
         assert t_s == pytest.approx(1.0 / float(attrs["U0"]), rel=1e-12)
         assert float(attrs["dt"]) == pytest.approx(0.1 * t_s, rel=1e-12)
-        assert float(attrs["L"]) == 0.0 and float(attrs["box_L"]) > 0.0   # free space, MC box
+        assert float(attrs["L"]) == 0.0 and float(attrs["box_L"]) > 0.0  # free space, MC box
 
 
 def check_checkpoint(path, spec, problems):

@@ -5,6 +5,7 @@ The source tree is copied (symbolic links kept, as git checks them out), install
 that runs outside the source tree, so only the installed copy can answer
 (docs/architecture.md#package-data).
 """
+
 import os
 import shutil
 import subprocess
@@ -33,8 +34,11 @@ print(json.dumps({
 
 
 def _ignore(folder, names):
-    return [n for n in names if n in ("__pycache__", "build") or n.endswith((".nbi", ".nbc", ".pyc"))
-            or n.endswith(".egg-info")]
+    return [
+        n
+        for n in names
+        if n in ("__pycache__", "build") or n.endswith((".nbi", ".nbc", ".pyc")) or n.endswith(".egg-info")
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -47,8 +51,19 @@ def installed(tmp_path_factory):
         else:
             shutil.copy2(path, src / name)
     target = tmp_path_factory.mktemp("site")
-    cmd = [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
-           "--no-index", "--target", str(target), str(src)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "pip",
+        "install",
+        "-q",
+        "--no-deps",
+        "--no-build-isolation",
+        "--no-index",
+        "--target",
+        str(target),
+        str(src),
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=str(src))
     assert proc.returncode == 0, f"{' '.join(cmd)}:\n{proc.stdout}\n{proc.stderr}"
     return target
@@ -56,9 +71,11 @@ def installed(tmp_path_factory):
 
 def test_installed_package_finds_presets_by_name(installed, tmp_path):
     import json
+
     env = dict(os.environ, PYTHONPATH=str(installed))
-    proc = subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True,
-                          cwd=str(tmp_path), env=env, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-c", PROBE], capture_output=True, text=True, cwd=str(tmp_path), env=env, timeout=120
+    )
     assert proc.returncode == 0, proc.stderr
     got = json.loads(proc.stdout)
     site = os.path.realpath(installed)
@@ -67,10 +84,10 @@ def test_installed_package_finds_presets_by_name(installed, tmp_path):
         assert got[key].startswith(site + os.sep), (key, got[key])
     # the files are real copies (no links back to the source tree), all of them shipped
     assert got["links"] == [False, False]
-    assert got["presets"] == sorted(n for n in os.listdir(os.path.join(ROOT, "solvers"))
-                                    if n.endswith(".opts"))
-    assert got["runs"] == sorted(n for n in os.listdir(os.path.join(ROOT, "runs"))
-                                 if n.endswith(".opts"))
+    assert got["presets"] == sorted(
+        n for n in os.listdir(os.path.join(ROOT, "solvers")) if n.endswith(".opts")
+    )
+    assert got["runs"] == sorted(n for n in os.listdir(os.path.join(ROOT, "runs")) if n.endswith(".opts"))
     with open(os.path.join(ROOT, "solvers", "body_block.opts")) as fh:
         assert got["preset_text"] == fh.read()
 
@@ -78,6 +95,7 @@ def test_installed_package_finds_presets_by_name(installed, tmp_path):
 def test_source_tree_package_data_is_the_top_level_folders():
     """One source of truth: pyrmb/data/{solvers,runs} are links to the top-level folders."""
     from pyrmb import presets
+
     for kind, folder in (("solvers", presets.solvers_dir()), ("runs", presets.runs_dir())):
         link = os.path.join(ROOT, "pyrmb", "data", kind)
         assert os.path.islink(link), link

@@ -1,4 +1,5 @@
 """The rank-aware logger (pyrmb.log): rank 0 writes messages to stdout, warnings to stderr."""
+
 import logging
 import os
 import subprocess
@@ -36,13 +37,19 @@ def _restore_logger():
 def _tagged(cmd, tmp_path):
     """Run cmd under mpirun -n 2 --tag-output: {(rank, stream): [lines]} and the exit status."""
     env = dict(os.environ, NUMBA_NUM_THREADS="1")
-    proc = subprocess.run(["mpirun", "-n", "2", "--oversubscribe", "--tag-output"] + cmd,
-                          capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
+    proc = subprocess.run(
+        ["mpirun", "-n", "2", "--oversubscribe", "--tag-output"] + cmd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+        env=env,
+    )
     lines = {}
     for text in (proc.stdout, proc.stderr):
         for line in text.splitlines():
             if not line.startswith("[") or "]<std" not in line:
-                continue                            # mpirun's own lines
+                continue  # mpirun's own lines
             tag, _, body = line.partition(">:")
             rank = int(tag.split(",")[1].split("]")[0])
             stream = tag.rsplit("<", 1)[1]
@@ -55,21 +62,36 @@ def test_library_message_once_under_two_ranks(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert lines[(0, "stdout")] == ["library message", "rank 0 speaks"]
     assert lines[(0, "stderr")] == ["pyrmb demo: warning: careful"]
-    assert lines[(1, "stdout")] == ["rank 1 speaks"]          # only the all-ranks record
+    assert lines[(1, "stdout")] == ["rank 1 speaks"]  # only the all-ranks record
     assert (1, "stderr") not in lines
 
 
 def test_command_output_and_warning_from_rank_zero_only(tmp_path):
     out = tmp_path / "init"
-    lines, proc = _tagged([sys.executable, "-m", "pyrmb", "init", "-rmb_shapes", "sphere42:4",
-                           "-rmb_phi", "0.05", "-rmb_output", str(out), "-mob_ksp_rtoll", "1"],
-                          tmp_path)
+    lines, proc = _tagged(
+        [
+            sys.executable,
+            "-m",
+            "pyrmb",
+            "init",
+            "-rmb_shapes",
+            "sphere42:4",
+            "-rmb_phi",
+            "0.05",
+            "-rmb_output",
+            str(out),
+            "-mob_ksp_rtoll",
+            "1",
+        ],
+        tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr
     stdout = lines[(0, "stdout")]
     assert len(stdout) == 2 and stdout[0].startswith("# Monte Carlo: 4 bodies")
     assert stdout[1].startswith("# box side L = ") and f"wrote {out}/initial.txt" in stdout[1]
-    assert lines[(0, "stderr")] == ["pyrmb init: warning: option -mob_ksp_rtoll 1 was not used by "
-                                    "'init' (did you mean -mob_ksp_rtol?)"]
+    assert lines[(0, "stderr")] == [
+        "pyrmb init: warning: option -mob_ksp_rtoll 1 was not used by 'init' (did you mean -mob_ksp_rtol?)"
+    ]
     assert not [k for k in lines if k[0] == 1]
     assert (out / "initial.txt").is_file()
 
@@ -87,7 +109,7 @@ def test_without_mpi_the_process_is_rank_zero(capsys, monkeypatch):
     out, err = capsys.readouterr()
     print(text)
     print("")
-    assert out == capsys.readouterr().out                     # byte for byte what print writes
+    assert out == capsys.readouterr().out  # byte for byte what print writes
     assert err == "pyrmb analyze: warning: few frames\npython -m pyrmb analyze: error: no runs\n"
 
 
@@ -101,7 +123,7 @@ def test_launcher_rank_silences_other_ranks(capsys, monkeypatch):
     log.error("this rank's own error", extra=ALL_RANKS)
     out, err = capsys.readouterr()
     assert out == "" and err == "this rank's own error\n"
-    configure("campaign", rank=0)                             # an explicit rank wins
+    configure("campaign", rank=0)  # an explicit rank wins
     log.info("rank 0")
     assert capsys.readouterr().out == "rank 0\n"
 
@@ -114,6 +136,6 @@ def test_a_command_run_by_another_keeps_its_set_up(capsys, monkeypatch):
     configure("analyze", replace=False)
     logging.getLogger("pyrmb.app").warning("option -x was not used by 'main'")
     assert capsys.readouterr().err == "pyrmb main: warning: option -x was not used by 'main'\n"
-    configure("analyze")                                      # the entry point's set-up replaces
+    configure("analyze")  # the entry point's set-up replaces
     logging.getLogger("pyrmb.app").warning("w")
     assert capsys.readouterr().err == "pyrmb analyze: warning: w\n"

@@ -1,5 +1,6 @@
 """Hard-particle Monte Carlo (pyrmb.packing): overlap tests checked by independent geometry,
 overlap-free and reproducible packings, option errors, and the hard-sphere contact value."""
+
 import math
 
 import numpy as np
@@ -8,8 +9,15 @@ from scipy.optimize import linprog
 from scipy.spatial import cKDTree
 
 from pyrmb import quaternion
-from pyrmb.packing import (CUBE_SIDE, HardParticleMC, HardShape, PackingError, box_side,
-                           equilibrium_configuration, overlaps)
+from pyrmb.packing import (
+    CUBE_SIDE,
+    HardParticleMC,
+    HardShape,
+    PackingError,
+    box_side,
+    equilibrium_configuration,
+    overlaps,
+)
 
 SPHERE = HardShape.sphere()
 CUBE = HardShape.cube()
@@ -29,8 +37,13 @@ def lp_slack(ca, Ra, cb, Rb, e):
             for sgn in (1.0, -1.0):
                 rows.append(np.r_[sgn * n, 1.0])
                 rhs.append(e + sgn * n @ c)
-    res = linprog(c=[0, 0, 0, -1.0], A_ub=np.array(rows), b_ub=np.array(rhs),
-                  bounds=[(None, None)] * 3 + [(None, e)], method="highs")
+    res = linprog(
+        c=[0, 0, 0, -1.0],
+        A_ub=np.array(rows),
+        b_ub=np.array(rhs),
+        bounds=[(None, None)] * 3 + [(None, e)],
+        method="highs",
+    )
     assert res.status == 0
     return -res.fun
 
@@ -39,8 +52,9 @@ def cube_edges(c, R, h):
     """The 12 edges of a cube as (start (12, 3), end (12, 3)) in the lab frame."""
     s = 0.5 * h
     corners = np.array([[x, y, z] for x in (-s, s) for y in (-s, s) for z in (-s, s)])
-    pairs = [(a, b) for a in range(8) for b in range(a + 1, 8)
-             if np.count_nonzero(corners[a] != corners[b]) == 1]
+    pairs = [
+        (a, b) for a in range(8) for b in range(a + 1, 8) if np.count_nonzero(corners[a] != corners[b]) == 1
+    ]
     a = np.array([corners[p[0]] for p in pairs]) @ R.T + c
     b = np.array([corners[p[1]] for p in pairs]) @ R.T + c
     return a, b
@@ -85,8 +99,9 @@ def independent_overlaps(p):
             hit = np.linalg.norm(d) < si.size + sj.size
         elif si.kind == sj.kind == "cube":
             ci, cj = np.zeros(3), d
-            hit = (segments_enter_box(*cube_edges(ci, R[i], si.size), cj, R[j], sj.size / 2)
-                   or segments_enter_box(*cube_edges(cj, R[j], sj.size), ci, R[i], si.size / 2))
+            hit = segments_enter_box(
+                *cube_edges(ci, R[i], si.size), cj, R[j], sj.size / 2
+            ) or segments_enter_box(*cube_edges(cj, R[j], sj.size), ci, R[i], si.size / 2)
         else:
             if si.kind == "cube":
                 i_c, s_c, s_s, off = i, si, sj, d
@@ -105,7 +120,7 @@ def random_cube_pairs(n, seed):
     th = quaternion.random_unit(rng, 2 * n).reshape(n, 2, 4)
     direction = rng.normal(size=(n, 3))
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-    dist = rng.uniform(0.9 * H, 2 * CUBE.circumradius, n)   # the whole undecided range
+    dist = rng.uniform(0.9 * H, 2 * CUBE.circumradius, n)  # the whole undecided range
     return th, direction * dist[:, None]
 
 
@@ -123,25 +138,25 @@ def test_separating_axis_matches_linear_program():
         if abs(t) > 1e-9:
             assert sat == (t > 0), (k, t)
         n_over += sat
-    assert 50 < n_over < 250            # both outcomes are exercised
+    assert 50 < n_over < 250  # both outcomes are exercised
 
 
 def test_separating_axis_against_point_sampling():
     th, d = random_cube_pairs(150, seed=2)
-    g = (np.arange(21) / 20 - 0.5) * H                   # grid spacing delta = H / 20
+    g = (np.arange(21) / 20 - 0.5) * H  # grid spacing delta = H / 20
     grid = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
     delta = H / 20
     for k in range(len(d)):
         R = quaternion.rotation_matrix(th[k])
-        pts = grid @ R[0].T                              # points of cube 0 (centre 0)
+        pts = grid @ R[0].T  # points of cube 0 (centre 0)
         local = (pts - d[k]) @ R[1]
         sampled = bool(np.any(np.all(np.abs(local) < H / 2, axis=1)))
         q = np.array([[50.0, 50, 50], 50 + d[k]])
         sat = bool(overlaps(q, th[k], [0, 0], [CUBE], 100.0))
         if sampled:
-            assert sat, k                                # a common point is proof of overlap
+            assert sat, k  # a common point is proof of overlap
         t = lp_slack(np.zeros(3), R[0], d[k], R[1], H / 2)
-        if t > delta * math.sqrt(3) / 2 * 1.001:         # a common ball of radius t holds a node
+        if t > delta * math.sqrt(3) / 2 * 1.001:  # a common ball of radius t holds a node
             assert sampled and sat, k
 
 
@@ -158,9 +173,9 @@ def test_sphere_cube_overlap_against_surface_sampling():
         q = np.array([[50.0, 50, 50], 50 + d])
         got = bool(overlaps(q, th, [0, 1], [SPHERE, CUBE], 100.0))
         R = quaternion.rotation_matrix(th[1])
-        dist = np.min(np.linalg.norm(surf @ R.T + d, axis=1))     # to the sphere centre (origin)
+        dist = np.min(np.linalg.norm(surf @ R.T + d, axis=1))  # to the sphere centre (origin)
         inside = np.all(np.abs(R.T @ (-d)) < H / 2)
-        err = H / 40 * math.sqrt(2) / 2                            # sampling error of dist
+        err = H / 40 * math.sqrt(2) / 2  # sampling error of dist
         if inside or dist < 1.0:
             assert got
         elif dist - err > 1.0:
@@ -168,7 +183,7 @@ def test_sphere_cube_overlap_against_surface_sampling():
 
 
 def test_overlaps_uses_minimum_image():
-    q = np.array([[0.1, 5, 5], [9.0, 5, 5]])             # 1.1 apart through the boundary
+    q = np.array([[0.1, 5, 5], [9.0, 5, 5]])  # 1.1 apart through the boundary
     assert overlaps(q, np.tile(quaternion.IDENTITY, (2, 1)), [0, 0], [SPHERE], 10.0) == [(0, 1)]
     q[1, 0] = 7.5
     assert overlaps(q, np.tile(quaternion.IDENTITY, (2, 1)), [0, 0], [SPHERE], 10.0) == []
@@ -177,10 +192,18 @@ def test_overlaps_uses_minimum_image():
 # ---------------------------------------------------------------- packings
 
 
-CASES = [([SPHERE], [125], 0.001), ([SPHERE], [125], 0.1), ([SPHERE], [125], 0.3),
-         ([SPHERE], [125], 0.5), ([CUBE], [125], 0.1), ([CUBE], [125], 0.3),
-         ([CUBE], [125], 0.5), ([SPHERE, CUBE], [40, 40], 0.3), ([SPHERE, CUBE], [40, 40], 0.5),
-         ([HardShape.sphere(0.7), CUBE], [30, 30], 0.2)]
+CASES = [
+    ([SPHERE], [125], 0.001),
+    ([SPHERE], [125], 0.1),
+    ([SPHERE], [125], 0.3),
+    ([SPHERE], [125], 0.5),
+    ([CUBE], [125], 0.1),
+    ([CUBE], [125], 0.3),
+    ([CUBE], [125], 0.5),
+    ([SPHERE, CUBE], [40, 40], 0.3),
+    ([SPHERE, CUBE], [40, 40], 0.5),
+    ([HardShape.sphere(0.7), CUBE], [30, 30], 0.2),
+]
 
 
 @pytest.mark.parametrize("shapes,counts,phi", CASES)
@@ -195,7 +218,7 @@ def test_packing_is_overlap_free(shapes, counts, phi):
     assert p.min_gap > 0
     assert independent_overlaps(p) == []
     assert overlaps(p.q, p.theta, p.species, p.shapes, p.L) == []
-    if phi >= 0.3:                                    # frozen steps tuned toward 40 %
+    if phi >= 0.3:  # frozen steps tuned toward 40 %
         assert 0.25 < p.acceptance < 0.55
         if any(s.kind == "cube" for s in shapes):
             assert 0.25 < p.rotation_acceptance < 0.55
@@ -208,13 +231,14 @@ def test_independent_check_finds_planted_overlaps():
     cubes = np.flatnonzero(p.species == 1)
     spheres = np.flatnonzero(p.species == 0)
     q = p.q.copy()
-    q[cubes[1]] = q[cubes[0]] + [0.9 * H, 0.3, 0.2]          # cube into cube
+    q[cubes[1]] = q[cubes[0]] + [0.9 * H, 0.3, 0.2]  # cube into cube
     q[spheres[0]] = q[cubes[2]] + [0.5 * H + 0.95, 0.0, 0.0]  # sphere into the face of a cube
-    q[spheres[2]] = q[spheres[1]] + [1.2, 1.2, 0.8]           # sphere into sphere (1.87 < 2)
+    q[spheres[2]] = q[spheres[1]] + [1.2, 1.2, 0.8]  # sphere into sphere (1.87 < 2)
     q = np.mod(q, L)
     bad = p.__class__(**{**p.__dict__, "q": q})
-    expect = {tuple(sorted(x)) for x in [(cubes[0], cubes[1]), (spheres[0], cubes[2]),
-                                         (spheres[1], spheres[2])]}
+    expect = {
+        tuple(sorted(x)) for x in [(cubes[0], cubes[1]), (spheres[0], cubes[2]), (spheres[1], spheres[2])]
+    }
     assert expect <= set(map(tuple, map(sorted, independent_overlaps(bad))))
     assert expect <= set(overlaps(q, p.theta, p.species, p.shapes, L))
 
@@ -239,6 +263,7 @@ def test_dense_spheres_are_not_a_lattice():
 
 def global_q6(q, L, rcut):
     from scipy.special import sph_harm
+
     tree = cKDTree(np.mod(q, L), boxsize=L)
     pairs = tree.query_pairs(rcut, output_type="ndarray")
     d = q[pairs[:, 1]] - q[pairs[:, 0]]
@@ -296,11 +321,10 @@ def contact_value(n_blocks, sweeps_per_block, seed):
     N, phi = 125, 0.3
     L = box_side([SPHERE], [N], phi)
     p = equilibrium_configuration([SPHERE], [N], L, seed=seed)
-    mc = HardParticleMC([SPHERE], p.species, p.q, p.theta, L, np.random.default_rng(seed + 1),
-                        step=p.step)
+    mc = HardParticleMC([SPHERE], p.species, p.q, p.theta, L, np.random.default_rng(seed + 1), step=p.step)
     edges = 2.0 + 0.02 * np.arange(11)
     shell = 4 * np.pi / 3 * (edges[1:] ** 3 - edges[:-1] ** 3)
-    norm = 0.5 * N * (N / L ** 3) * shell
+    norm = 0.5 * N * (N / L**3) * shell
     centre = 0.5 * (edges[1:] + edges[:-1]) - 2.0
     out = []
     for _ in range(n_blocks):
@@ -309,7 +333,7 @@ def contact_value(n_blocks, sweeps_per_block, seed):
             mc.sweeps(1)
             tree = cKDTree(mc.q, boxsize=L)
             r = tree.sparse_distance_matrix(tree, edges[-1], output_type="ndarray")["v"]
-            hist += np.histogram(r, edges)[0] / 2          # each pair appears twice
+            hist += np.histogram(r, edges)[0] / 2  # each pair appears twice
         g = hist / sweeps_per_block / norm
         out.append(np.polyval(np.polyfit(centre, g, 2), 0.0))
     return np.array(out)

@@ -17,6 +17,7 @@ The cases take every path of equilibrium_configuration: random insertion (dilute
 lattice at the target density (spheres at phi 0.38), and a lattice melted at phi 0.3 and
 compressed (a sphere-cube mixture at phi 0.35, rotations and the separating-axis test included).
 """
+
 import hashlib
 import json
 
@@ -39,26 +40,34 @@ RECORDED = {
     "spheres-lattice": "948595a20ae23f202a66d3a0b4c61286da6e332bb7a59690f93f3f50a55eeb65",
 }
 
-SCALARS = ("L", "phi", "acceptance", "rotation_acceptance", "step", "rot_step", "min_gap",
-           "rms_displacement")
+SCALARS = ("L", "phi", "acceptance", "rotation_acceptance", "step", "rot_step", "min_gap", "rms_displacement")
 
 
 def packing_of(name):
     """The Packing of case `name` with the pyrmb.packing on the path."""
     shapes, counts, phi, seed, sweeps = CASES[name]
-    hard = [HardShape.sphere(size) if kind == "sphere" else
-            (HardShape.cube() if size is None else HardShape.cube(size)) for kind, size in shapes]
+    hard = [
+        HardShape.sphere(size)
+        if kind == "sphere"
+        else (HardShape.cube() if size is None else HardShape.cube(size))
+        for kind, size in shapes
+    ]
     L = box_side(hard, counts, phi)
     return equilibrium_configuration(hard, counts, L, seed=seed, sweeps=sweeps)
 
 
 def record(p):
     """The Packing as JSON-able exact data: arrays as hex of their bytes, floats as float.hex."""
-    return {"q": np.ascontiguousarray(p.q, dtype="<f8").tobytes().hex(),
-            "theta": np.ascontiguousarray(p.theta, dtype="<f8").tobytes().hex(),
-            "species": np.ascontiguousarray(p.species, dtype="<i8").tobytes().hex(),
-            "start": p.start, "sweeps": int(p.sweeps), "seed": int(p.seed),
-            "compression_sweeps": int(p.compression_sweeps), **{k: float(getattr(p, k)).hex() for k in SCALARS}}
+    return {
+        "q": np.ascontiguousarray(p.q, dtype="<f8").tobytes().hex(),
+        "theta": np.ascontiguousarray(p.theta, dtype="<f8").tobytes().hex(),
+        "species": np.ascontiguousarray(p.species, dtype="<i8").tobytes().hex(),
+        "start": p.start,
+        "sweeps": int(p.sweeps),
+        "seed": int(p.seed),
+        "compression_sweeps": int(p.compression_sweeps),
+        **{k: float(getattr(p, k)).hex() for k in SCALARS},
+    }
 
 
 def digest(rec):
@@ -74,5 +83,9 @@ def test_same_packing_as_recorded_from_the_single_module(name):
 
 if __name__ == "__main__":
     import pyrmb
-    print(json.dumps({"pyrmb": pyrmb.__file__,
-                      "records": {name: record(packing_of(name)) for name in sorted(CASES)}}))
+
+    print(
+        json.dumps(
+            {"pyrmb": pyrmb.__file__, "records": {name: record(packing_of(name)) for name in sorted(CASES)}}
+        )
+    )

@@ -39,5 +39,5 @@ def test_body_pair_in_a_large_box_approaches_free_space():
     shift = -HASIMOTO_C1 / (6 * np.pi * L) * F[:, :3].sum(axis=0)
     expected = U_free.copy()
     expected[:, :3] += shift
-    assert np.abs(U_per - U_free).max() > 10 * np.abs(U_per - expected).max()   # the shift is seen
+    assert np.abs(U_per - U_free).max() > 10 * np.abs(U_per - expected).max()  # the shift is seen
     assert np.abs(U_per - expected).max() < 1e-5 * np.abs(U_free).max()

@@ -1,4 +1,5 @@
 """User errors of the periodic backend name the option to change."""
+
 import numpy as np
 import pytest
 from mpi4py import MPI
@@ -20,7 +21,7 @@ def test_cutoff_beyond_half_box():
 
 def test_grid_too_large():
     with pytest.raises(UserError, match="-rmb_ewald_tol"):
-        choose_parameters(2000.0, [0.25], 1e-9, 10 ** 9, memory_limit=1e9)
+        choose_parameters(2000.0, [0.25], 1e-9, 10**9, memory_limit=1e9)
 
 
 def test_box_smaller_than_body():

@@ -1,4 +1,5 @@
 """Exact identities of the periodic RPY backend (docs/validation.md#exact-identities)."""
+
 import math
 
 import numpy as np
@@ -20,10 +21,10 @@ def test_hasimoto_one_blob(tol, aL):
     L = 3.0
     a = aL * L
     b = PeriodicRPY(MPI.COMM_WORLD, L, [a], tol=tol)
-    b.update(np.array([[1.1, -0.4, 7.3]]), np.array([a]))      # outside [0, L): wrapped
+    b.update(np.array([[1.1, -0.4, 7.3]]), np.array([a]))  # outside [0, L): wrapped
     F = np.array([[0.3, -0.5, 1.0]])
     u = b.apply(F)
-    exact = (1 - HASIMOTO * aL + 4 * math.pi / 3 * aL ** 3) / (6 * math.pi * a) * F
+    exact = (1 - HASIMOTO * aL + 4 * math.pi / 3 * aL**3) / (6 * math.pi * a) * F
     assert np.linalg.norm(u - exact) / np.linalg.norm(exact) < tol
 
 
@@ -57,16 +58,32 @@ def test_real_kernel_decays_and_rpy_limits():
 
 def _sphere42():
     t = (1 + math.sqrt(5)) / 2
-    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
-                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], float)
+    v = np.array(
+        [
+            [-1, t, 0],
+            [1, t, 0],
+            [-1, -t, 0],
+            [1, -t, 0],
+            [0, -1, t],
+            [0, 1, t],
+            [0, -1, -t],
+            [0, 1, -t],
+            [t, 0, -1],
+            [t, 0, 1],
+            [-t, 0, -1],
+            [-t, 0, 1],
+        ],
+        float,
+    )
     d = np.linalg.norm(v[:, None] - v[None], axis=-1)
     i, j = np.nonzero(np.triu(np.abs(d - d[d > 0].min()) < 1e-9))
     p = np.vstack([v, 0.5 * (v[i] + v[j])])
     return 0.8912656 * p / np.linalg.norm(p, axis=1)[:, None]
 
 
-@pytest.mark.parametrize("L", [6.0, pytest.param(12.0, marks=pytest.mark.slow),
-                               pytest.param(20.0, marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "L", [6.0, pytest.param(12.0, marks=pytest.mark.slow), pytest.param(20.0, marks=pytest.mark.slow)]
+)
 def test_sphere42_follows_hasimoto_series(L):
     """docs/validation.md#periodic-arrays: U/U0 = 1 - 2.8373 R/L + 4.19 (R/L)^3 - 27.4 (R/L)^6 with
     R = R_h = 1.0000 of sphere42 (U0 its free-space speed 1/(6 pi R_h)); the 42-blob model is
@@ -84,11 +101,12 @@ def test_sphere42_follows_hasimoto_series(L):
     c = r - r.mean(axis=0)
     K = np.zeros((126, 6))
     for i in range(42):
-        K[3 * i:3 * i + 3, :3] = np.eye(3)
-        K[3 * i:3 * i + 3, 3:] = -np.array([[0, -c[i, 2], c[i, 1]], [c[i, 2], 0, -c[i, 0]],
-                                             [-c[i, 1], c[i, 0], 0]])
+        K[3 * i : 3 * i + 3, :3] = np.eye(3)
+        K[3 * i : 3 * i + 3, 3:] = -np.array(
+            [[0, -c[i, 2], c[i, 1]], [c[i, 2], 0, -c[i, 0]], [-c[i, 1], c[i, 0], 0]]
+        )
     N = np.linalg.inv(K.T @ np.linalg.solve(Mfull, K))
     U = N[2, 2] * 6 * math.pi
     x = 1.0 / L
-    series = 1 - 2.8373 * x + 4.19 * x ** 3 - 27.4 * x ** 6
+    series = 1 - 2.8373 * x + 4.19 * x**3 - 27.4 * x**6
     assert abs(U - series) < 2e-4

@@ -1,5 +1,6 @@
 """1, 2 and 4 ranks give the same M f (to 1e-12 relative), for both grid layouts, with and
 without real-space halos."""
+
 import os
 import shutil
 import subprocess
@@ -32,8 +33,7 @@ def test_ranks_agree(tmp_path):
     periodic_mpi_script.main(tmp_path / "u_1.npy", MPI.COMM_SELF)
     ref = np.load(tmp_path / "u_1.npy")
     # rows: 400 blobs distributed, 400 replicated, 900 distributed with real-space halos
-    parts = {"distributed": slice(0, 400), "replicated": slice(400, 800),
-             "halo": slice(800, 1700)}
+    parts = {"distributed": slice(0, 400), "replicated": slice(400, 800), "halo": slice(800, 1700)}
     r = ref[parts["replicated"]]
     assert np.linalg.norm(ref[parts["distributed"]] - r) / np.linalg.norm(r) < 1e-12
     for n in (2, 4):

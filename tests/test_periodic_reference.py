@@ -1,4 +1,5 @@
 """Periodic RPY backend against the independent classical Ewald sum and exact invariances."""
+
 import math
 import sys
 from pathlib import Path
@@ -82,7 +83,7 @@ def test_symmetry_and_shift_invariance():
     b.update(x, a)
     Mf, Mg = b.apply(f), b.apply(g)
     assert abs(np.vdot(g, Mf) - np.vdot(f, Mg)) < 1e-12 * np.linalg.norm(Mf) * np.linalg.norm(g)
-    b.update(x + np.array([0.3171, -1.77, 2.5]), a)         # same parameters, shifted blobs
+    b.update(x + np.array([0.3171, -1.77, 2.5]), a)  # same parameters, shifted blobs
     assert rel(b.apply(f), Mf) < 1e-6
 
 
@@ -102,14 +103,16 @@ def test_large_box_pair_approaches_free_space():
             d = x[i] - x[j]
             r = np.linalg.norm(d)
             e = d / r
-            if r >= 2 * a:        # docs/validation.md#exact-identities
-                M = (np.eye(3) * (1 + 2 * a * a / (3 * r * r)) + np.outer(e, e) * (1 - 2 * a * a / (r * r))) / (8 * math.pi * r)
+            if r >= 2 * a:  # docs/validation.md#exact-identities
+                M = (
+                    np.eye(3) * (1 + 2 * a * a / (3 * r * r)) + np.outer(e, e) * (1 - 2 * a * a / (r * r))
+                ) / (8 * math.pi * r)
             else:
                 M = mu0 * ((1 - 9 * r / (32 * a)) * np.eye(3) + 3 * r / (32 * a) * np.outer(e, e))
             free[i] += M @ f[j]
     corr = free - 2.837297479480619 / (6 * math.pi * L) * f.sum(axis=0)
     assert rel(u, corr) < 2e-6
-    assert rel(u, free) > 1e-3          # the a/L correction matters at this accuracy
+    assert rel(u, free) > 1e-3  # the a/L correction matters at this accuracy
 
 
 def test_empty_and_zero_force():
@@ -134,10 +137,18 @@ def test_unequal_radii_all_overlap_regimes(tol):
     """Pairs with r < |a_i - a_j| (one blob inside the other), |a_i - a_j| < r < a_i + a_j and
     r > a_i + a_j, against the reference (Zuk et al. 2014 closed forms in both codes)."""
     L, radii = 4.0, [0.1, 0.3]
-    x = np.array([[1.0, 1.0, 1.0], [1.03, 1.01, 0.99],        # r = 0.033 < 0.2
-                  [2.5, 2.5, 2.5], [2.5, 2.8, 2.6],           # 0.2 < r = 0.32 < 0.4
-                  [3.5, 0.5, 2.0], [3.5, 0.5, 2.33],          # 0.33 > 0.2 (equal-ish sizes)
-                  [0.1, 3.9, 0.2], [3.95, 3.9, 0.2]])         # across the boundary
+    x = np.array(
+        [
+            [1.0, 1.0, 1.0],
+            [1.03, 1.01, 0.99],  # r = 0.033 < 0.2
+            [2.5, 2.5, 2.5],
+            [2.5, 2.8, 2.6],  # 0.2 < r = 0.32 < 0.4
+            [3.5, 0.5, 2.0],
+            [3.5, 0.5, 2.33],  # 0.33 > 0.2 (equal-ish sizes)
+            [0.1, 3.9, 0.2],
+            [3.95, 3.9, 0.2],
+        ]
+    )  # across the boundary
     a = np.array([0.1, 0.3, 0.3, 0.1, 0.1, 0.1, 0.3, 0.3])
     f = np.random.default_rng(4).standard_normal(x.shape)
     f -= f.mean(axis=0)

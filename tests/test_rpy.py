@@ -1,4 +1,5 @@
 """Free-space RPY kernel against the closed forms of docs/validation.md#exact-identities."""
+
 import numpy as np
 import pytest
 
@@ -39,7 +40,7 @@ def test_unequal_radii_continuous_and_reduces():
 
 def test_positive_definite_with_overlaps():
     rng = np.random.default_rng(0)
-    r = rng.random((120, 3)) * 1.5          # dense cloud: many overlaps
+    r = rng.random((120, 3)) * 1.5  # dense cloud: many overlaps
     a = np.where(rng.random(120) < 0.5, 0.2435531, 0.1746)
     M = rpy_matrix(r, a)
     assert np.allclose(M, M.T, atol=1e-15)

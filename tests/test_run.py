@@ -1,4 +1,5 @@
 """Sedimentation runs: restart equals an uninterrupted run, signals, determinism, ranks, errors."""
+
 import os
 import signal
 import subprocess
@@ -10,12 +11,27 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, run_pyrmb
-from pyrmb.campaign.local import children   # rank processes of an mpirun (from /proc)
+from pyrmb.campaign.local import children  # rank processes of an mpirun (from /proc)
 
 #: A small periodic case: 8 spheres at phi = 0.1, loose Ewald tolerance, 12 rk2a steps.
-BASE = ["run", "-rmb_shapes", "sphere42:8", "-rmb_phi", "0.1", "-rmb_seed", "3",
-        "-rmb_mobility", "periodic", "-rmb_ewald_tol", "1e-4", "-rmb_dt", "0.2", "-rmb_quiet",
-        "-mob_ksp_rtol", "1e-8"]
+BASE = [
+    "run",
+    "-rmb_shapes",
+    "sphere42:8",
+    "-rmb_phi",
+    "0.1",
+    "-rmb_seed",
+    "3",
+    "-rmb_mobility",
+    "periodic",
+    "-rmb_ewald_tol",
+    "1e-4",
+    "-rmb_dt",
+    "0.2",
+    "-rmb_quiet",
+    "-mob_ksp_rtol",
+    "1e-8",
+]
 
 
 def frames(folder):
@@ -24,8 +40,11 @@ def frames(folder):
 
 
 def run(folder, steps, n=1, extra=()):
-    return run_pyrmb(BASE + ["-rmb_output", str(folder), "-rmb_steps", str(steps),
-                             "-rmb_checkpoint_every", "4", *extra], n=n, check=True)
+    return run_pyrmb(
+        BASE + ["-rmb_output", str(folder), "-rmb_steps", str(steps), "-rmb_checkpoint_every", "4", *extra],
+        n=n,
+        check=True,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -46,8 +65,11 @@ def reference2(tmp_path_factory):
 def start_and_wait(folder, n, checkpoint_every, min_frames):
     """Start a 12-step run in the background; return the Popen once `min_frames` frames are on
     disk (and a checkpoint, if one is due before that)."""
-    cmd = [sys.executable, "-m", "pyrmb"] + BASE + ["-rmb_output", str(folder), "-rmb_steps", "12",
-                                                     "-rmb_checkpoint_every", str(checkpoint_every)]
+    cmd = (
+        [sys.executable, "-m", "pyrmb"]
+        + BASE
+        + ["-rmb_output", str(folder), "-rmb_steps", "12", "-rmb_checkpoint_every", str(checkpoint_every)]
+    )
     if n > 1:
         cmd = ["mpirun", "-n", str(n), "--oversubscribe"] + cmd
     env = dict(os.environ, NUMBA_NUM_THREADS="1" if n > 1 else os.environ.get("NUMBA_NUM_THREADS", "2"))
@@ -61,7 +83,9 @@ def start_and_wait(folder, n, checkpoint_every, min_frames):
                 n_frames = f["frames/step"].shape[0]
         except (OSError, KeyError):
             continue
-        if n_frames >= min_frames and (not need_checkpoint or os.path.exists(os.path.join(folder, "checkpoint.h5"))):
+        if n_frames >= min_frames and (
+            not need_checkpoint or os.path.exists(os.path.join(folder, "checkpoint.h5"))
+        ):
             return proc
     proc.kill()
     raise AssertionError("the background run did not write its frames in time")
@@ -80,7 +104,7 @@ RANKS = [1, pytest.param(2, marks=pytest.mark.mpi)]
 
 @pytest.mark.parametrize("n", RANKS)
 def test_restart_after_sigkill_between_checkpoints(reference, reference2, tmp_path, n):
-    proc = start_and_wait(tmp_path, n, checkpoint_every=4, min_frames=7)   # checkpoint 4, frames to 6+
+    proc = start_and_wait(tmp_path, n, checkpoint_every=4, min_frames=7)  # checkpoint 4, frames to 6+
     signal_ranks(proc, n, signal.SIGKILL)
     proc.communicate(timeout=120)
     assert proc.returncode != 0
@@ -93,10 +117,10 @@ def test_sigterm_checkpoints_and_restart(reference, reference2, tmp_path, n):
     proc = start_and_wait(tmp_path, n, checkpoint_every=100, min_frames=3)
     signal_ranks(proc, n, signal.SIGTERM)
     out, err = proc.communicate(timeout=120)
-    assert proc.returncode == 4, err                  # EXIT_INTERRUPTED (mpirun passes it on)
+    assert proc.returncode == 4, err  # EXIT_INTERRUPTED (mpirun passes it on)
     assert "interrupted by signal" in out + err
     with h5py.File(os.path.join(tmp_path, "checkpoint.h5"), "r") as f:
-        assert f.attrs["step"] < 12          # it stopped early, with a checkpoint
+        assert f.attrs["step"] < 12  # it stopped early, with a checkpoint
     run(tmp_path, 12, n=n, extra=["-rmb_restart"])
     assert_same_frames(reference if n == 1 else reference2, frames(tmp_path), rtol=1e-12)
 
@@ -111,7 +135,7 @@ def assert_same_frames(a, b, rtol):
 def test_frames_and_unit_quaternions(reference):
     assert list(reference["step"]) == list(range(13))
     assert np.allclose(np.linalg.norm(reference["theta"], axis=2), 1.0, atol=1e-12)
-    assert np.all(reference["u"][:, :, 2].mean(axis=1) < 0)      # it sediments
+    assert np.all(reference["u"][:, :, 2].mean(axis=1) < 0)  # it sediments
 
 
 def test_same_seed_same_trajectory(reference, tmp_path):
@@ -120,34 +144,40 @@ def test_same_seed_same_trajectory(reference, tmp_path):
 
 
 def test_restart_after_steps_equals_uninterrupted(reference, tmp_path):
-    run(tmp_path, 6)                                   # checkpoint at step 4 and final step 6
+    run(tmp_path, 6)  # checkpoint at step 4 and final step 6
     run(tmp_path, 12, extra=["-rmb_restart"])
     assert_same_frames(reference, frames(tmp_path), rtol=1e-12)
 
 
 def test_corrupt_newest_checkpoint_falls_back(reference, tmp_path):
-    run(tmp_path, 9)           # checkpoints at 4, 8 and the final 9: prev = 8
+    run(tmp_path, 9)  # checkpoints at 4, 8 and the final 9: prev = 8
     with open(os.path.join(tmp_path, "checkpoint.h5"), "r+b") as fh:
         fh.truncate(100)
     proc = run(tmp_path, 12, extra=["-rmb_restart"])
-    assert "falling back" in (proc.stderr + proc.stdout).lower() or "previous" in (proc.stderr + proc.stdout).lower()
+    assert (
+        "falling back" in (proc.stderr + proc.stdout).lower()
+        or "previous" in (proc.stderr + proc.stdout).lower()
+    )
     assert_same_frames(reference, frames(tmp_path), rtol=1e-12)
 
 
 @pytest.mark.mpi
 def test_two_ranks_agree_and_restart(reference, reference2, tmp_path):
-    assert_same_frames(reference, reference2, rtol=1e-6)       # 1 vs 2 ranks: solver tolerance
+    assert_same_frames(reference, reference2, rtol=1e-6)  # 1 vs 2 ranks: solver tolerance
     run(tmp_path, 6, n=2)
     run(tmp_path, 12, n=2, extra=["-rmb_restart"])
     assert_same_frames(reference2, frames(tmp_path), rtol=1e-12)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["-rmb_phi", "0.7"], "-rmb_phi 0.7"),
-    (["-rmb_dt", "-1"], "-rmb_dt -1: must be > 0"),
-    (["-rmb_dt", "0"], "-rmb_dt 0: must be > 0"),
-    (["-rmb_restart"], "no loadable checkpoint"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["-rmb_phi", "0.7"], "-rmb_phi 0.7"),
+        (["-rmb_dt", "-1"], "-rmb_dt -1: must be > 0"),
+        (["-rmb_dt", "0"], "-rmb_dt 0: must be > 0"),
+        (["-rmb_restart"], "no loadable checkpoint"),
+    ],
+)
 def test_bad_run_input(tmp_path, args, message):
     proc = run_pyrmb(BASE + ["-rmb_output", str(tmp_path / "o"), *args], timeout=120)
     assert proc.returncode == 2 and message in proc.stderr, proc.stderr
@@ -168,12 +198,14 @@ def test_unwritable_output_and_no_overwrite(tmp_path):
 
 def test_restart_with_other_case_refused(tmp_path):
     run(tmp_path, 2)
-    proc = run_pyrmb(BASE + ["-rmb_output", str(tmp_path), "-rmb_steps", "4", "-rmb_restart",
-                             "-rmb_shapes", "sphere42:9"], timeout=120)
+    proc = run_pyrmb(
+        BASE + ["-rmb_output", str(tmp_path), "-rmb_steps", "4", "-rmb_restart", "-rmb_shapes", "sphere42:9"],
+        timeout=120,
+    )
     assert proc.returncode == 2 and "case" in proc.stderr
 
 
 def test_end_time_before_start(tmp_path):
-    run(tmp_path, 4)       # t = 0.8 t_s
+    run(tmp_path, 4)  # t = 0.8 t_s
     proc = run_pyrmb(BASE + ["-rmb_output", str(tmp_path), "-rmb_t_end", "0.5", "-rmb_restart"], timeout=120)
     assert proc.returncode == 2 and "-rmb_t_end 0.5" in proc.stderr

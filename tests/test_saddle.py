@@ -1,4 +1,5 @@
 """The mobility saddle solve (free space) against an independent dense solve, per preset."""
+
 import dataclasses
 import os
 
@@ -26,7 +27,7 @@ def solve(shapes, species, q, theta, F, preset=None, rtol=RTOL):
     opts = PETSc.Options()
     if preset:
         insert_preset(opts, preset, prefix)
-    if not opts.hasName(prefix + "ksp_rtol"):   # a preset's own tolerance wins
+    if not opts.hasName(prefix + "ksp_rtol"):  # a preset's own tolerance wins
         opts.setValue(prefix + "ksp_rtol", str(rtol))
     prob = make_problem(MPI.COMM_WORLD, CONFIG, shapes, species, 0.0, prefix=prefix)
     prob.update(q, theta)
@@ -50,8 +51,9 @@ def rel_err(U, Uref):
     return np.linalg.norm(U - Uref) / np.linalg.norm(Uref)
 
 
-@pytest.mark.parametrize("preset", [p for p in list_presets() if "loose" not in p],
-                         ids=lambda p: os.path.basename(p))
+@pytest.mark.parametrize(
+    "preset", [p for p in list_presets() if "loose" not in p], ids=lambda p: os.path.basename(p)
+)
 def test_presets_agree_with_dense_solve(mixed_cluster, preset):
     shapes, species, q, theta, F, Uref = mixed_cluster
     U, info = solve(shapes, species, q, theta, F, preset)
@@ -121,10 +123,11 @@ def test_update_refreshes_operator_and_preconditioner(mixed_cluster):
 
 def test_two_spheres_paper_and_batchelor():
     from pyrmb.commands.twospheres import compute
+
     U0, rows = compute(MPI.COMM_WORLD, dataclasses.replace(CONFIG, mobility="free"), separations=(2.01, 10.0))
     got = {(o, r): u for o, r, u, *_ in rows}
-    assert got[("horizontal", 2.01)] == pytest.approx(1.41, abs=0.01)          # the paper's value
-    assert got[("horizontal", 10.0)] == pytest.approx(1 + 3 / 40 + 1 / 2000, abs=1e-3)   # Batchelor
+    assert got[("horizontal", 2.01)] == pytest.approx(1.41, abs=0.01)  # the paper's value
+    assert got[("horizontal", 10.0)] == pytest.approx(1 + 3 / 40 + 1 / 2000, abs=1e-3)  # Batchelor
     assert got[("vertical", 10.0)] == pytest.approx(1 + 3 / 20 - 1 / 1000, abs=1e-3)
     # docs/validation.md#two-spheres: 42-blob spheres are within 0.4% of the exact values at 2.01
     assert got[("horizontal", 2.01)] == pytest.approx(1.403397, rel=4e-3)

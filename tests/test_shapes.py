@@ -1,4 +1,5 @@
 """Body models against docs/validation.md#body-models; quaternion identities."""
+
 import numpy as np
 import pytest
 
@@ -24,8 +25,8 @@ def test_cube125_radius_and_isotropy():
     # docs/validation.md#body-models
     assert s.translational_radius / CUBE_SIDE == pytest.approx(0.6655, rel=1e-2)
     N = s.body_mobility
-    assert np.allclose(N[:3, :3], N[0, 0] * np.eye(3), rtol=1e-10, atol=1e-14)     # isotropic
-    assert np.abs(N[:3, 3:]).max() < 1e-12 * N[0, 0]                               # no coupling
+    assert np.allclose(N[:3, :3], N[0, 0] * np.eye(3), rtol=1e-10, atol=1e-14)  # isotropic
+    assert np.abs(N[:3, 3:]).max() < 1e-12 * N[0, 0]  # no coupling
 
 
 def test_cube125h5_radius():
@@ -35,6 +36,7 @@ def test_cube125h5_radius():
 def test_body_factors_are_inverse_of_self_mobility():
     s = load_shape("cube125")
     from pyrmb.rpy import rpy_matrix
+
     M = rpy_matrix(s.r_ref, s.a)
     assert np.allclose(s.factors["Minv"] @ M, np.eye(len(M)), atol=1e-8)
 
@@ -67,7 +69,7 @@ def test_quaternion_rotation_identities():
     rng = np.random.default_rng(3)
     p, q = quat.random_unit(rng, 20), quat.random_unit(rng, 20)
     Rp, Rq = quat.rotation_matrix(p), quat.rotation_matrix(q)
-    assert np.allclose(np.einsum("nij,nkj->nik", Rp, Rp), np.eye(3))      # orthogonal
+    assert np.allclose(np.einsum("nij,nkj->nik", Rp, Rp), np.eye(3))  # orthogonal
     assert np.allclose(np.linalg.det(Rp), 1.0)
     assert np.allclose(quat.rotation_matrix(quat.product(p, q)), Rp @ Rq)  # homomorphism
     axis, angle = np.array([0.0, 0.0, 1.0]), 0.3

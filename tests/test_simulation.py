@@ -8,6 +8,7 @@
 - The TS defaults are set on the TS, not written into the options database, and the user's
   options under the TS prefix win.
 """
+
 import numpy as np
 import pytest
 from mpi4py import MPI
@@ -26,7 +27,7 @@ CONFIG = read_config({"rmb_mobility": "free"})
 #: Solver tolerance of these tests (the dense comparison is at 1e3 times it).
 RTOL = 1e-10
 STEPS = 4
-DT = 2.0          # simulation units (a sphere42 settles at U0 ~ 0.05 R per unit time)
+DT = 2.0  # simulation units (a sphere42 settles at U0 ~ 0.05 R per unit time)
 PREFIX = "simtest_"
 
 
@@ -128,8 +129,14 @@ def test_stop_and_resume_continue_bit_identically(bodies, plain, stop_at):
     assert step == stop_at and first.steps == list(range(stop_at + 1))
     assert first.stopping == [False] * stop_at + [True]
     state = first.states[-1]
-    checkpoint = dict(q=state[:, :3], theta=state[:, 3:], step=stop_at, time=first.times[-1],
-                      lambda_guess=first.guess[0], U_guess=first.guess[1])
+    checkpoint = dict(
+        q=state[:, :3],
+        theta=state[:, 3:],
+        step=stop_at,
+        time=first.times[-1],
+        lambda_guess=first.guess[0],
+        U_guess=first.guess[1],
+    )
     second = Recorder(velocities=True)
     step, _ = run(bodies, second, start=checkpoint)
     assert step == STEPS and second.steps == list(range(stop_at, STEPS + 1))
@@ -172,7 +179,7 @@ def test_ts_defaults_are_set_on_the_ts_and_options_win(bodies, tmp_path):
     sed = dynamics(bodies)
     sim = Simulation(sed, q, theta, DT, t_end=1.0, prefix="simts_")
     assert (sim.ts_type, sim.ts.getRKType(), adapt_type(sim.ts, tmp_path / "a")) == ("rk", "2a", "none")
-    assert opts.getAll() == before                      # nothing written into the database
+    assert opts.getAll() == before  # nothing written into the database
     sim.destroy()
     user = {"simts_ts_rk_type": "3bs", "simts_ts_adapt_type": "basic"}
     for k, v in user.items():

@@ -1,4 +1,5 @@
 """bench step times exactly the run definitions: its reading of runs/*.opts."""
+
 import dataclasses
 
 import pytest
@@ -19,8 +20,11 @@ def test_run_file_values_are_those_petsc_reads(fname):
         every = opts.getAll()
         petsc = {k: v for k, v in every.items() if k not in before}
         config = read_config(petsc)
-        expected = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)
-                    if f"rmb_{f.name}" in petsc and f.name not in IGNORED}
+        expected = {
+            f.name: getattr(config, f.name)
+            for f in dataclasses.fields(config)
+            if f"rmb_{f.name}" in petsc and f.name not in IGNORED
+        }
         assert rmb == expected
         assert mob == {k: v for k, v in petsc.items() if k.startswith("mob_")}
         assert mob["mob_ksp_rtol"] == "1e-5" and rmb["ewald_tol"] == 1e-4

@@ -1,4 +1,5 @@
 """Coarse body-level preconditioner: its dense body mobility and its solves."""
+
 import json
 import math
 
@@ -23,7 +24,7 @@ RADII = [0.7, 1.1]
 
 def spheres(N=30, L=9.0, seed=3):
     rng = np.random.default_rng(seed)
-    x = rng.uniform(-0.5 * L, 1.5 * L, (N, 3))          # any image: the sums wrap
+    x = rng.uniform(-0.5 * L, 1.5 * L, (N, 3))  # any image: the sums wrap
     s = rng.integers(0, 2, N)
     return x, s, L
 
@@ -38,21 +39,21 @@ def test_body_ewald_matches_the_spectral_ewald_backend():
     f = np.random.default_rng(5).standard_normal((len(x), 3))
     u = b.apply(f).ravel()
     b.destroy()
-    assert np.linalg.norm(C @ f.ravel() - u) / np.linalg.norm(u) < 4 * math.exp(-XI_RC ** 2)
+    assert np.linalg.norm(C @ f.ravel() - u) / np.linalg.norm(u) < 4 * math.exp(-(XI_RC**2))
 
 
 def test_body_ewald_rows_are_blocks_of_the_symmetric_matrix():
     x, s, L = spheres()
     be = BodyEwald(L, RADII)
     full = be.rows(x, np.arange(len(x)), s, x, s)
-    part = be.rows(x[7:19], np.arange(7, 19), s[7:19], x, s)       # what a rank builds
+    part = be.rows(x[7:19], np.arange(7, 19), s[7:19], x, s)  # what a rank builds
     assert np.array_equal(part, full[21:57])
     assert np.abs(full - full.T).max() < 1e-14 * np.abs(full).max()
     assert np.linalg.eigvalsh(full).min() > 0.0
 
 
 def test_free_rows_equal_the_dense_rpy_matrix():
-    x, s, _ = spheres(N=12, L=4.0)          # overlapping spheres included
+    x, s, _ = spheres(N=12, L=4.0)  # overlapping spheres included
     a = np.array(RADII)[s]
     ref = rpy_matrix(x, a)
     assert np.abs(free_rows(x, np.arange(12), a, x, a) - ref).max() < 1e-14 * np.abs(ref).max()
@@ -62,8 +63,9 @@ def _solve(mobility, pc, L=0.0, rtol=1e-10):
     shapes = [load_shape("sphere42"), load_shape("cube125")]
     species = np.array([0, 1, 0, 1, 1, 0])
     rng = np.random.default_rng(2)
-    q = np.array([[1.0, 1.0, 1.0], [3.6, 1.2, 0.8], [1.1, 3.7, 1.3], [3.4, 3.5, 3.9],
-                  [1.2, 1.3, 3.8], [3.9, 1.0, 3.6]]) + (2.0 if L else 0.0)
+    q = np.array(
+        [[1.0, 1.0, 1.0], [3.6, 1.2, 0.8], [1.1, 3.7, 1.3], [3.4, 3.5, 3.9], [1.2, 1.3, 3.8], [3.9, 1.0, 3.6]]
+    ) + (2.0 if L else 0.0)
     theta = random_unit(rng, len(species))
     F = rng.standard_normal((len(species), 6))
     c = read_config({"rmb_mobility": mobility, "rmb_ewald_tol": "1e-6"})
@@ -76,7 +78,7 @@ def _solve(mobility, pc, L=0.0, rtol=1e-10):
         opts.delValue(k)
     prob.update(q, theta)
     U1 = prob.solve(F, zero_guess=True)
-    prob.update(q + 0.1, theta)                # a new configuration rebuilds the coarse matrix
+    prob.update(q + 0.1, theta)  # a new configuration rebuilds the coarse matrix
     U2 = prob.solve(F, zero_guess=True)
     prob.destroy()
     return np.vstack([U1, U2])
@@ -97,9 +99,25 @@ def test_coarse_preset_ranks_agree(tmp_path):
     write_text_configuration(path, Configuration(shapes, species, q, theta))
     out = []
     for n in (1, 2):
-        proc = run_pyrmb(["solve", "-rmb_mobility", "periodic", "-rmb_L", "12", "-rmb_config", path,
-                          "-rmb_format", "json", "-options_file", "solvers/body_coarse.opts",
-                          "-mob_ksp_rtol", "1e-9"], n=n, check=True)
+        proc = run_pyrmb(
+            [
+                "solve",
+                "-rmb_mobility",
+                "periodic",
+                "-rmb_L",
+                "12",
+                "-rmb_config",
+                path,
+                "-rmb_format",
+                "json",
+                "-options_file",
+                "solvers/body_coarse.opts",
+                "-mob_ksp_rtol",
+                "1e-9",
+            ],
+            n=n,
+            check=True,
+        )
         out.append(json.loads([ln for ln in proc.stdout.splitlines() if ln.startswith("{")][-1]))
     U1, U2 = (np.array(o["U"]) for o in out)
     assert out[1]["n_ranks"] == 2

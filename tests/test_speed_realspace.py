@@ -1,4 +1,5 @@
 """Real-space neighbour list (cells beyond r_c pruned per target) against brute force."""
+
 import numpy as np
 import pytest
 
@@ -20,7 +21,7 @@ def test_neighbour_list_is_the_brute_force_pair_set(L, rc, nc, span):
     rng = np.random.default_rng(3)
     x = rng.uniform(0.0, L, (700, 3))
     w = L / nc
-    x[:60] = np.round(x[:60] / w) * w % L         # blobs on cell faces, edges and corners
+    x[:60] = np.round(x[:60] / w) * w % L  # blobs on cell faces, edges and corners
     x[60:70] = np.nextafter(x[:10], 0.0)
     radii = [0.2, 0.3]
     s = rng.integers(0, 2, len(x))

@@ -1,6 +1,7 @@
 """Verlet skin of the real-space pair list (docs/numerics.md#real-space-pair-lists): a list kept
 for moved blobs gives exactly (bitwise) the products of a fresh build, and those equal the
 kernel summed pair by pair over the brute-force pair set."""
+
 import os
 import shutil
 import subprocess
@@ -26,7 +27,7 @@ RADII = [0.2, 0.3]
 def cloud(n=500, seed=4):
     rng = np.random.default_rng(seed)
     x = rng.uniform(0.0, L, (n, 3))
-    x[:20, 0] = L - 1e-3                 # next to a face: these cross it and wrap when moved
+    x[:20, 0] = L - 1e-3  # next to a face: these cross it and wrap when moved
     s = rng.integers(0, 2, n)
     return x, s, rng
 
@@ -35,7 +36,7 @@ def moved(x, rng, step):
     """x moved by less than `step` per blob, wrapped into [0, L)."""
     d = rng.standard_normal(x.shape)
     d *= step / np.linalg.norm(d, axis=1, keepdims=True) * rng.uniform(0.0, 1.0, (len(x), 1))
-    d[:20, 0] = np.abs(d[:20, 0])        # the blobs at the face leave the box
+    d[:20, 0] = np.abs(d[:20, 0])  # the blobs at the face leave the box
     y = x + d
     return y - L * np.floor(y / L)
 
@@ -63,7 +64,7 @@ def test_refreshed_list_equals_fresh_build_and_the_pairwise_kernel():
     kept.build(x0, gid, s, x0, s)
     f = rng.standard_normal(x0.shape)
     for _ in range(3):
-        x1 = moved(x0, rng, 0.149)       # every blob by less than skin/2
+        x1 = moved(x0, rng, 0.149)  # every blob by less than skin/2
         kept.refresh(x1, x1)
         fresh = NeighbourList(tb, L, RC, skin=0.3)
         fresh.build(x1, gid, s, x1, s)
@@ -84,13 +85,12 @@ def test_backend_keeps_the_list_within_half_the_skin_and_rebuilds_beyond():
     f = rng.standard_normal(x0.shape)
     for step, refreshes in ((0.9 * half, 1), (0.9 * half, 1), (1.1 * half, 0)):
         x1 = moved(x0, rng, step)
-        x1[0] = x0[0] + [step, 0.0, 0.0]          # one blob at the full step
+        x1[0] = x0[0] + [step, 0.0, 0.0]  # one blob at the full step
         x1 -= L * np.floor(x1 / L)
         before = kept.list_refreshes
         kept.update(x1, a)
         assert kept.list_refreshes - before == refreshes
-        fresh = PeriodicRPY(MPI.COMM_SELF, L, RADII, tol=1e-5, xi=1.5 * XI,
-                            skin_over_rc=0.0)
+        fresh = PeriodicRPY(MPI.COMM_SELF, L, RADII, tol=1e-5, xi=1.5 * XI, skin_over_rc=0.0)
         fresh.update(x1, a)
         assert kept.nlist.n_pairs == fresh.nlist.n_pairs
         assert np.array_equal(kept.apply(f), fresh.apply(f))
@@ -109,10 +109,15 @@ def test_kept_lists_with_halos_agree_across_ranks(tmp_path):
     assert counts1[:2] == [1, 3]
     out = tmp_path / "u2.npy"
     env = dict(os.environ, NUMBA_NUM_THREADS="1", OMPI_MCA_rmaps_base_oversubscribe="1")
-    res = subprocess.run([MPIRUN, "-n", "2", sys.executable, str(SKIN_SCRIPT), str(out)],
-                         env=env, capture_output=True, text=True, timeout=600)
+    res = subprocess.run(
+        [MPIRUN, "-n", "2", sys.executable, str(SKIN_SCRIPT), str(out)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     got = np.load(out)
     u2, counts2 = got[:-1], [int(c) for c in got[-1]]
-    assert counts2 == [1, 3, 1]                     # one build, three refreshes, halos
+    assert counts2 == [1, 3, 1]  # one build, three refreshes, halos
     assert np.linalg.norm(u2 - u1) / np.linalg.norm(u1) < 1e-12

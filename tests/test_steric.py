@@ -1,5 +1,6 @@
 """Steric blob-blob repulsion (pyrmb.steric): pair law, gradient of the energy, Newton's third law,
 exclusion within a body, minimum image against an explicit image sum, cell list against O(N^2)."""
+
 import itertools
 import math
 
@@ -7,8 +8,7 @@ import numpy as np
 import pytest
 
 from pyrmb import quaternion
-from pyrmb.steric import (FORCE_CUTOFF, body_forces_torques, cutoff_distance, steric_energy,
-                          steric_forces)
+from pyrmb.steric import FORCE_CUTOFF, body_forces_torques, cutoff_distance, steric_energy, steric_forces
 
 PSI0, B_OVER_A = 0.011, 0.1
 
@@ -23,8 +23,11 @@ def brute_forces(r, body, radius, L, psi0=PSI0, b_over_a=B_OVER_A, images=0):
     b = b_over_a * d0 / 2
     rc = d0 + b * math.log(1 / FORCE_CUTOFF)
     other = body[:, None] != body[None, :]
-    shifts = [np.zeros(3)] if L is None else \
-        [L * np.array(s) for s in itertools.product(range(-images, images + 1), repeat=3)]
+    shifts = (
+        [np.zeros(3)]
+        if L is None
+        else [L * np.array(s) for s in itertools.product(range(-images, images + 1), repeat=3)]
+    )
     f = np.zeros_like(r)
     for s in shifts:
         d = r[:, None, :] - r[None, :, :] + s
@@ -52,8 +55,12 @@ def random_blobs(n_bodies, per_body, box, seed, a=(0.17, 0.25)):
 def test_pair_law_and_unequal_radii():
     a1, a2 = 0.2, 0.3
     d0, b = a1 + a2, B_OVER_A * (a1 + a2) / 2
-    for dist, expect in [(d0 + b, PSI0 / b * math.exp(-1)), (d0 + 5 * b, PSI0 / b * math.exp(-5)),
-                         (0.5 * d0, PSI0 / b), (d0, PSI0 / b)]:
+    for dist, expect in [
+        (d0 + b, PSI0 / b * math.exp(-1)),
+        (d0 + 5 * b, PSI0 / b * math.exp(-5)),
+        (0.5 * d0, PSI0 / b),
+        (d0, PSI0 / b),
+    ]:
         r = np.array([[0.0, 0, 0], [dist, 0, 0]])
         f = steric_forces(r, [0, 1], [a1, a2], None)
         np.testing.assert_allclose(f, [[-expect, 0, 0], [expect, 0, 0]], rtol=1e-13)
@@ -77,7 +84,7 @@ def test_options_psi0_and_b():
 def test_force_is_minus_gradient_of_energy(L):
     r, body, radius, _ = random_blobs(6, 8, 2.5, seed=1)
     f = steric_forces(r, body, radius, L)
-    assert np.abs(f).max() > 1e-3                       # the configuration has contacts
+    assert np.abs(f).max() > 1e-3  # the configuration has contacts
     h = 1e-6
     for i in range(0, len(r), 5):
         for k in range(3):
@@ -95,7 +102,7 @@ def test_newton_third_law_and_zero_net_torque(L):
     scale = np.abs(f).max()
     assert scale > 0
     np.testing.assert_allclose(f.sum(axis=0), 0, atol=1e-12 * scale * len(r))
-    if L is None:                                       # central pair forces: no net torque
+    if L is None:  # central pair forces: no net torque
         np.testing.assert_allclose(np.cross(r, f).sum(axis=0), 0, atol=1e-11 * scale * len(r))
 
 
@@ -112,9 +119,9 @@ def test_pairs_within_one_body_are_excluded():
 def test_minimum_image_equals_explicit_image_sum():
     L = 4.0
     r, body, radius, _ = random_blobs(8, 6, L, seed=5)
-    r += np.array([L, -2 * L, 0.0]) * (np.arange(len(r)) % 3 == 0)[:, None]   # unwrapped blobs
+    r += np.array([L, -2 * L, 0.0]) * (np.arange(len(r)) % 3 == 0)[:, None]  # unwrapped blobs
     f = steric_forces(r, body, radius, L)
-    ref = brute_forces(r, body, radius, L, images=3)      # blobs sit up to 2L outside
+    ref = brute_forces(r, body, radius, L, images=3)  # blobs sit up to 2L outside
     assert np.abs(ref).max() > 1e-3
     np.testing.assert_allclose(f, ref, rtol=1e-12, atol=1e-15)
 
@@ -139,19 +146,18 @@ def test_sparse_cloud_in_free_space():
 def test_body_forces_and_torques():
     L = 6.0
     rng = np.random.default_rng(7)
-    q = np.array([[0.1, 3.0, 3.0], [3.0, 3.0, 5.9]])     # bodies straddling the boundary
+    q = np.array([[0.1, 3.0, 3.0], [3.0, 3.0, 5.9]])  # bodies straddling the boundary
     ref = rng.normal(scale=0.5, size=(5, 3))
     R = quaternion.rotation_matrix(quaternion.random_unit(rng, 2))
     r = np.concatenate([q[p] + ref @ R[p].T for p in range(2)])
-    r = np.mod(r, L)                                    # blobs wrapped: lever arms need min image
+    r = np.mod(r, L)  # blobs wrapped: lever arms need min image
     body = np.repeat([0, 1], 5)
     f = rng.normal(size=(10, 3))
     F, T = body_forces_torques(f, r, body, q, 2, L)
     for p in range(2):
-        arm = (ref @ R[p].T)
+        arm = ref @ R[p].T
         np.testing.assert_allclose(F[p], f[body == p].sum(axis=0), rtol=1e-13)
-        np.testing.assert_allclose(T[p], np.cross(arm, f[body == p]).sum(axis=0), rtol=1e-12,
-                                   atol=1e-13)
+        np.testing.assert_allclose(T[p], np.cross(arm, f[body == p]).sum(axis=0), rtol=1e-12, atol=1e-13)
     F0, T0 = body_forces_torques(f, r, body, q, 3, None)
     assert F0.shape == T0.shape == (3, 3) and np.all(F0[2] == 0)
 
@@ -159,12 +165,13 @@ def test_body_forces_and_torques():
 def test_large_system_is_fast_and_linear():
     """15,625 blobs (125 cubes of 125 blobs, phi = 0.3): a few tens of ms at most."""
     import time
+
     a = 0.1746
     g = (np.arange(5) - 2) * 2 * a
     ref = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
     L = (125 * 4 * np.pi / 3 / 0.3) ** (1 / 3)
     rng = np.random.default_rng(8)
-    sites = (np.stack(np.meshgrid(*[np.arange(5)] * 3, indexing="ij"), -1).reshape(-1, 3) + 0.5)
+    sites = np.stack(np.meshgrid(*[np.arange(5)] * 3, indexing="ij"), -1).reshape(-1, 3) + 0.5
     q = sites * L / 5 + rng.normal(scale=0.3, size=(125, 3))
     R = quaternion.rotation_matrix(quaternion.random_unit(rng, 125))
     r = (q[:, None, :] + np.einsum("pij,nj->pni", R, ref)).reshape(-1, 3)

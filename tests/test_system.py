@@ -8,6 +8,7 @@
   Schur factorisation, which is algebraically the body-block preconditioner (same iterations);
 - the Ewald tolerance range of the option table is the library's.
 """
+
 import dataclasses
 import json
 import math
@@ -26,7 +27,7 @@ from pyrmb.saddle import DEFAULT_RTOL, MobilityProblem
 from pyrmb.shapes import load_shape
 from pyrmb.system import System
 
-SPHERE_VOLUME = 4.0 * math.pi / 3.0      # R = 1
+SPHERE_VOLUME = 4.0 * math.pi / 3.0  # R = 1
 FREE = read_config({"rmb_mobility": "free"})
 
 
@@ -81,7 +82,7 @@ def test_problems_have_their_own_prefixes(cluster):
         assert default.prefix == "mob_"
         assert loose.ksp.getTolerances()[0] == 1e-2
         assert tight.ksp.getTolerances()[0] == 1e-10
-        assert default.ksp.getTolerances()[0] == DEFAULT_RTOL      # nothing leaked into -mob_
+        assert default.ksp.getTolerances()[0] == DEFAULT_RTOL  # nothing leaked into -mob_
         its = []
         for problem in (loose, tight, default):
             system.update(problem)
@@ -97,8 +98,9 @@ def test_problems_have_their_own_prefixes(cluster):
 
 
 def _cli_iterations(path, extra):
-    proc = run_pyrmb(["solve", "-rmb_mobility", "free", "-rmb_config", path, "-rmb_format", "json",
-                      *extra], check=True)
+    proc = run_pyrmb(
+        ["solve", "-rmb_mobility", "free", "-rmb_config", path, "-rmb_format", "json", *extra], check=True
+    )
     return json.loads(proc.stdout.strip().splitlines()[-1])["iterations"]
 
 
@@ -130,8 +132,7 @@ def test_fieldsplit_defaults_are_the_exact_schur_factorisation(cluster, tmp_path
         assert (block.getType(), block.getPC().getType()) == ("preonly", "python")
         assert (schur.getType(), schur.getPC().getType()) == ("preonly", "pbjacobi")
         # an option of the user's still wins over the default set in code
-        other = system.new_problem(petsc_options={"pc_type": "fieldsplit",
-                                                  "fieldsplit_1_ksp_type": "gmres"})
+        other = system.new_problem(petsc_options={"pc_type": "fieldsplit", "fieldsplit_1_ksp_type": "gmres"})
         assert other.ksp.getPC().getFieldSplitSubKSP()[1].getType() == "gmres"
         other.destroy()
     finally:
@@ -151,6 +152,7 @@ def test_a_preset_outside_mob_is_refused(tmp_path, cluster):
 def test_ewald_tolerance_range_is_the_librarys():
     from pyrmb.periodic import PeriodicRPY
     from pyrmb.periodic.parameters import TOL_MAX, ToleranceError
+
     above = math.nextafter(TOL_MAX, 1.0)
     read_config({"rmb_ewald_tol": repr(TOL_MAX)})
     PeriodicRPY(MPI.COMM_WORLD, 10.0, [0.25], tol=TOL_MAX)

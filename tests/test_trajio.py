@@ -1,4 +1,5 @@
 """Trajectory and checkpoint files (docs/formats.md): writing, reading, restart, atomicity."""
+
 import json
 import os
 import warnings
@@ -10,7 +11,7 @@ import pytest
 
 from pyrmb.errors import UserError
 from pyrmb import trajio
-from pyrmb.trajio import (TrajectoryWriter, load_checkpoint, read_trajectory, write_checkpoint)
+from pyrmb.trajio import TrajectoryWriter, load_checkpoint, read_trajectory, write_checkpoint
 from pyrmb.analysis.synthetic import synthetic_attrs, toy_shape
 
 M = 5
@@ -27,9 +28,16 @@ def _frame(k, m=M):
     rng = np.random.default_rng(k)
     th = rng.standard_normal((m, 4))
     th /= np.linalg.norm(th, axis=1, keepdims=True)
-    return dict(step=10 * k, time=0.5 * k, q=rng.uniform(0, 10, (m, 3)), theta=th,
-                u=rng.standard_normal((m, 3)), omega=rng.standard_normal((m, 3)),
-                iterations=k + 3, residual=1e-7 * k)
+    return dict(
+        step=10 * k,
+        time=0.5 * k,
+        q=rng.uniform(0, 10, (m, 3)),
+        theta=th,
+        u=rng.standard_normal((m, 3)),
+        omega=rng.standard_normal((m, 3)),
+        iterations=k + 3,
+        residual=1e-7 * k,
+    )
 
 
 def _write_frames(w, ks):
@@ -41,7 +49,7 @@ def test_roundtrip_attributes_and_frames(tmp_path):
     w = _writer(tmp_path)
     _write_frames(w, range(4))
     w.close()
-    tr = read_trajectory(tmp_path)          # a folder works too
+    tr = read_trajectory(tmp_path)  # a folder works too
     assert tr.attrs["format"] == "pyrmb-trajectory" and tr.attrs["format_version"] == 1
     assert tr.attrs["frame"].startswith("zero-volume-flux frame")
     assert tr.species_names == ["sphere42", "cube125"]
@@ -92,12 +100,13 @@ def test_sigkill_after_flush_leaves_a_continuable_trajectory(tmp_path):
     """The restart path: frames up to the last flush survive a SIGKILL of the writer."""
     import subprocess
     import sys
+
     code = f"""
 import os, signal, sys
 import numpy as np
 from pyrmb.analysis.synthetic import synthetic_attrs, toy_shape
 from pyrmb.trajio import TrajectoryWriter
-w = TrajectoryWriter({str(tmp_path / 'trajectory.h5')!r}, synthetic_attrs(3, 10.0), [toy_shape()], np.zeros(3, int))
+w = TrajectoryWriter({str(tmp_path / "trajectory.h5")!r}, synthetic_attrs(3, 10.0), [toy_shape()], np.zeros(3, int))
 def frame(k):
     return dict(step=k, time=0.1 * k, q=np.full((3, 3), k), theta=np.tile([1.0, 0, 0, 0], (3, 1)),
                 u=np.zeros((3, 3)), omega=np.zeros((3, 3)), iterations=1, residual=0.0)
@@ -120,7 +129,7 @@ os.kill(os.getpid(), signal.SIGKILL)
 
 def test_leftover_temporary_checkpoint_is_harmless(tmp_path):
     write_checkpoint(tmp_path, _state(10))
-    (tmp_path / "checkpoint.h5.tmp").write_bytes(b"half a file")     # crash while writing
+    (tmp_path / "checkpoint.h5.tmp").write_bytes(b"half a file")  # crash while writing
     assert load_checkpoint(tmp_path)["step"] == 10
     write_checkpoint(tmp_path, _state(20))
     assert load_checkpoint(tmp_path)["step"] == 20
@@ -146,28 +155,31 @@ def test_xdmf_is_wellformed_and_references_existing_datasets(tmp_path):
             assert names == {"theta", "u", "omega", "species"}
             for item in g.iter("DataItem"):
                 if item.get("Format") == "HDF":
-                    ref, _, sel = item.text.strip().partition("|")   # file:/dataset|slab
+                    ref, _, sel = item.text.strip().partition("|")  # file:/dataset|slab
                     fname, dset = ref.split(":")
                     assert fname == "trajectory.h5" and dset in f
                     dims = tuple(int(v) for v in item.get("Dimensions").split())
-                    if sel:                                 # start:stride:count:dataset shape
+                    if sel:  # start:stride:count:dataset shape
                         start, stride, count, full = ([int(v) for v in s.split()] for s in sel.split(":"))
                         assert tuple(full) == f[dset].shape and dims == tuple(count[1:])
                     else:
                         assert dims == f[dset].shape
     _write_frames(w, [3])
-    w.close()                                   # refreshed on close
+    w.close()  # refreshed on close
     assert len(ET.parse(x).getroot().find("Domain/Grid").findall("Grid")) == 4
 
 
 def test_a_live_trajectory_can_be_read_by_another_process(tmp_path):
     import subprocess
     import sys
+
     w = _writer(tmp_path)
     _write_frames(w, range(3))
     w.flush()
-    code = ("import sys; from pyrmb.trajio import read_trajectory; "
-            "t = read_trajectory(sys.argv[1]); print(t.n_frames, t.u.shape)")
+    code = (
+        "import sys; from pyrmb.trajio import read_trajectory; "
+        "t = read_trajectory(sys.argv[1]); print(t.n_frames, t.u.shape)"
+    )
     out = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True)
     w.close()
     assert out.returncode == 0, out.stderr
@@ -205,13 +217,25 @@ def test_trajectory_missing_dataset_is_named(tmp_path):
 # ----------------------------------------------------------------------------------------------
 # checkpoints
 
+
 def _state(step):
     rng = np.random.default_rng(step)
-    return dict(step=step, time=0.1 * step, dt=0.1, ts_type="rk", options="-rmb_phi 0.1",
-                case="sphere42:5 phi=0.1 L=10", n_bodies=M, L=10.0,
-                rng_state=rng.bit_generator.state, frames_written=step // 10,
-                q=rng.uniform(0, 10, (M, 3)), theta=np.tile([1.0, 0, 0, 0], (M, 1)),
-                species=np.zeros(M, np.int32), lambda_guess=rng.standard_normal(3 * 6 * M))
+    return dict(
+        step=step,
+        time=0.1 * step,
+        dt=0.1,
+        ts_type="rk",
+        options="-rmb_phi 0.1",
+        case="sphere42:5 phi=0.1 L=10",
+        n_bodies=M,
+        L=10.0,
+        rng_state=rng.bit_generator.state,
+        frames_written=step // 10,
+        q=rng.uniform(0, 10, (M, 3)),
+        theta=np.tile([1.0, 0, 0, 0], (M, 1)),
+        species=np.zeros(M, np.int32),
+        lambda_guess=rng.standard_normal(3 * 6 * M),
+    )
 
 
 def test_checkpoint_roundtrip_and_previous_kept(tmp_path):
@@ -227,7 +251,7 @@ def test_checkpoint_roundtrip_and_previous_kept(tmp_path):
     np.testing.assert_array_equal(ck["lambda_guess"], s["lambda_guess"])
     assert "U_guess" not in ck
     g = np.random.default_rng()
-    g.bit_generator.state = ck["rng_state"]     # the RNG continues exactly
+    g.bit_generator.state = ck["rng_state"]  # the RNG continues exactly
     assert g.random() == np.random.default_rng(20).random()
     with h5py.File(tmp_path / "checkpoint.h5") as f:
         json.loads(f.attrs["rng_state"])
@@ -244,10 +268,10 @@ def test_corrupt_newest_checkpoint_falls_back(tmp_path, damage):
     elif damage == "garbage":
         p.write_bytes(b"\0" * 100)
     elif damage == "bitflip":
-        with h5py.File(p, "r+") as f:      # valid HDF5, wrong data: caught by the checksum
+        with h5py.File(p, "r+") as f:  # valid HDF5, wrong data: caught by the checksum
             f["q"][0, 0] += 1.0
     else:
-        p.unlink()                          # crash between the two renames
+        p.unlink()  # crash between the two renames
     with pytest.warns(RuntimeWarning, match="falling back"):
         ck = load_checkpoint(tmp_path)
     assert ck["step"] == 10 and ck["path"].endswith("checkpoint.prev.h5")
@@ -297,8 +321,11 @@ def test_checkpoint_state_incomplete(tmp_path):
 def test_trajio_does_not_import_petsc():
     import subprocess
     import sys
-    code = "import sys, pyrmb.trajio, pyrmb.analysis.cli, pyrmb.analysis.plots; " \
-           "print(any(m.startswith(('petsc4py', 'mpi4py')) for m in sys.modules))"
+
+    code = (
+        "import sys, pyrmb.trajio, pyrmb.analysis.cli, pyrmb.analysis.plots; "
+        "print(any(m.startswith(('petsc4py', 'mpi4py')) for m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
     assert trajio.FORMAT_VERSION == 1

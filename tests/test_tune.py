@@ -4,6 +4,7 @@ Small periodic systems (Ewald tolerance 1e-4) from the Monte Carlo of initial_co
 Cubes need L > 4 circumradii for the minimum image, so the denser cube and mixture cases have
 more bodies (12 at phi 0.25, 20 at phi 0.45).
 """
+
 import json
 import math
 
@@ -35,8 +36,12 @@ def species_option(kind, phi):
 
 
 def options(kind, phi, **extra):
-    d = {"rmb_shapes": species_option(kind, phi), "rmb_phi": str(phi), "rmb_ewald_tol": "1e-4",
-         "rmb_seed": "3"}
+    d = {
+        "rmb_shapes": species_option(kind, phi),
+        "rmb_phi": str(phi),
+        "rmb_ewald_tol": "1e-4",
+        "rmb_seed": "3",
+    }
     d.update({f"rmb_{k}": str(v) for k, v in extra.items()})
     return d
 
@@ -54,26 +59,36 @@ def check_agreement(rows):
         assert err <= ERROR_FACTOR * r["rtol"], (r["preset"], err, r["rtol"])
 
 
-_PREFIX = iter(range(10 ** 6))
+_PREFIX = iter(range(10**6))
 
 
 def run_in_process(opts, **kw):
     c = read_config(opts)
     conf, L, _ = initial_configuration(c)
-    rows, prefixes = tune_rows(MPI.COMM_WORLD, conf, L, cases_from_config(c), repeats=0,
-                               prefix_base=f"tt{next(_PREFIX)}x", **kw)
+    rows, prefixes = tune_rows(
+        MPI.COMM_WORLD, conf, L, cases_from_config(c), repeats=0, prefix_base=f"tt{next(_PREFIX)}x", **kw
+    )
     return rows, prefixes, conf, L
 
 
-CASES = [pytest.param(kind, phi, marks=() if (kind, phi) in FAST else pytest.mark.slow, id=f"{kind}-{phi}")
-         for kind in SHAPES for phi in COUNTS]
+CASES = [
+    pytest.param(kind, phi, marks=() if (kind, phi) in FAST else pytest.mark.slow, id=f"{kind}-{phi}")
+    for kind in SHAPES
+    for phi in COUNTS
+]
 
 
 @pytest.mark.parametrize("kind,phi", CASES)
 def test_presets_agree_one_rank(kind, phi):
     rows, _, conf, _ = run_in_process(options(kind, phi))
-    assert {r["preset"] for r in rows} >= {"body_block.opts", "fieldsplit_schur.opts", "none.opts",
-                                          "tight.opts", "loose.opts", "gmres_right.opts"}
+    assert {r["preset"] for r in rows} >= {
+        "body_block.opts",
+        "fieldsplit_schur.opts",
+        "none.opts",
+        "tight.opts",
+        "loose.opts",
+        "gmres_right.opts",
+    }
     check_agreement(rows)
     by = {r["preset"]: r for r in rows}
     # fieldsplit Schur full is algebraically the body-block preconditioner
@@ -81,9 +96,11 @@ def test_presets_agree_one_rank(kind, phi):
     assert by["none.opts"]["iterations"] > by["body_block.opts"]["iterations"]
 
 
-TWO_RANK = [pytest.param("spheres", 0.05, id="spheres-0.05"),
-            pytest.param("cubes", 0.25, marks=pytest.mark.slow, id="cubes-0.25"),
-            pytest.param("mixture", 0.45, marks=pytest.mark.slow, id="mixture-0.45")]
+TWO_RANK = [
+    pytest.param("spheres", 0.05, id="spheres-0.05"),
+    pytest.param("cubes", 0.25, marks=pytest.mark.slow, id="cubes-0.25"),
+    pytest.param("mixture", 0.45, marks=pytest.mark.slow, id="mixture-0.45"),
+]
 
 
 @pytest.mark.parametrize("kind,phi", TWO_RANK)
@@ -98,7 +115,10 @@ def test_presets_agree_two_ranks(pyrmb_cli, kind, phi):
     check_agreement(out["rows"])
     # and the same velocities as one rank (the same Monte Carlo configuration)
     rows1, _, _, _ = run_in_process(dict(opts, rmb_tune_presets="tight"))
-    U1, U2 = np.array(rows1[0]["U"]), np.array([r for r in out["rows"] if r["preset"] == "tight.opts"][0]["U"])
+    U1, U2 = (
+        np.array(rows1[0]["U"]),
+        np.array([r for r in out["rows"] if r["preset"] == "tight.opts"][0]["U"]),
+    )
     assert np.abs(U2 - U1).max() <= 1e-8 * np.abs(U1).max()
 
 
@@ -129,7 +149,7 @@ def _two_step_solves(tol, prefix, kind="mixture", step=0.5):
 
 def test_reuse_tolerance_zero_is_no_reuse():
     U_a, its_a, ref_a, angle = _two_step_solves(0.0, "reuse_a_")
-    U_b, its_b, ref_b, _ = _two_step_solves(1e-300, "reuse_b_")   # the reuse path, all refreshed
+    U_b, its_b, ref_b, _ = _two_step_solves(1e-300, "reuse_b_")  # the reuse path, all refreshed
     assert angle > 0.01
     assert ref_a == ref_b == len(U_a)
     assert its_a == its_b
@@ -152,7 +172,7 @@ def test_tune_time_step_experiment():
     r = rows[0]
     for key in ("step_its_zero", "step_its_warm", "step_its_zero_reuse", "step_its_warm_reuse"):
         assert r[key] > 0
-    assert r["step_its_warm"] < r["step_its_zero"]          # the warm start pays
+    assert r["step_its_warm"] < r["step_its_zero"]  # the warm start pays
 
 
 # --------------------------------------------------------------------------- bad input
@@ -172,16 +192,37 @@ def test_non_numeric_sweep_value(pyrmb_cli):
 
 def test_unknown_petsc_option_is_reported():
     rows, prefixes, _, _ = run_in_process(
-        options("spheres", 0.05, shapes="sphere42:3", tune_presets="loose",
-                tune_sweep="mob_ksp_gmres_restrat=30"),
-        mob_options=(("ksp_no_such_option", "1"),))
+        options(
+            "spheres", 0.05, shapes="sphere42:3", tune_presets="loose", tune_sweep="mob_ksp_gmres_restrat=30"
+        ),
+        mob_options=(("ksp_no_such_option", "1"),),
+    )
     left = dict(options_left(prefixes))
     assert left == {f"{prefixes[0]}ksp_gmres_restrat": "30", f"{prefixes[0]}ksp_no_such_option": "1"}
 
 
 def test_unknown_petsc_option_cli(pyrmb_cli):
-    proc = pyrmb_cli(["tune", "-rmb_shapes", "sphere42:2", "-rmb_phi", "0.05", "-rmb_ewald_tol", "1e-3",
-                      "-rmb_tune_presets", "loose", "-rmb_tune_repeats", "0", "-rmb_tune_step", "0",
-                      "-mob_ksp_gmres_restrat", "30"], check=True)
-    assert "Option left: name:-tune0_ksp_gmres_restrat value: 30  (-mob_ksp_gmres_restrat of loose.opts)" \
+    proc = pyrmb_cli(
+        [
+            "tune",
+            "-rmb_shapes",
+            "sphere42:2",
+            "-rmb_phi",
+            "0.05",
+            "-rmb_ewald_tol",
+            "1e-3",
+            "-rmb_tune_presets",
+            "loose",
+            "-rmb_tune_repeats",
+            "0",
+            "-rmb_tune_step",
+            "0",
+            "-mob_ksp_gmres_restrat",
+            "30",
+        ],
+        check=True,
+    )
+    assert (
+        "Option left: name:-tune0_ksp_gmres_restrat value: 30  (-mob_ksp_gmres_restrat of loose.opts)"
         in proc.stdout
+    )

@@ -9,8 +9,23 @@ Modules: ``observables`` (numerics on arrays; re-exports ``averaging``, ``pair_s
 ``mixture_figures`` and ``overview`` draw them), ``snapshot`` (pictures of the bodies), ``cli``
 (the commands), ``synthetic`` (trajectories with known answers, for tests and benchmarks).
 """
-from pyrmb.analysis.ensemble import (CaseResult, Ensemble, analyze_ensemble, analyze_folders,
-                                     group_by_case, load_ensemble, sweep_table)
 
-__all__ = ["CaseResult", "Ensemble", "analyze_ensemble", "analyze_folders", "group_by_case",
-           "load_ensemble", "sweep_table"]
+from pyrmb.analysis.ensemble import (
+    CaseResult,
+    Ensemble,
+    analyze_ensemble,
+    analyze_folders,
+    group_by_case,
+    load_ensemble,
+    sweep_table,
+)
+
+__all__ = [
+    "CaseResult",
+    "Ensemble",
+    "analyze_ensemble",
+    "analyze_folders",
+    "group_by_case",
+    "load_ensemble",
+    "sweep_table",
+]

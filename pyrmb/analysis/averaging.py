@@ -5,14 +5,22 @@ is the mean over runs with the error std(ddof=1)/sqrt(runs); a single run's erro
 consecutive time batches; the steady state starts where the MSER rule cuts the ensemble mean
 U_sed(t).  Plain numpy on arrays; no trajectory access.
 """
+
 from __future__ import annotations
 
 import math
 
 import numpy as np
 
-__all__ = ["MSER_BATCHES", "batch_error", "ensemble_mean", "common_time_grid", "ensemble_series",
-           "detect_transient", "transient_index"]
+__all__ = [
+    "MSER_BATCHES",
+    "batch_error",
+    "ensemble_mean",
+    "common_time_grid",
+    "ensemble_series",
+    "detect_transient",
+    "transient_index",
+]
 
 #: Batch means of the MSER transient rule (docs/numerics.md#transient-mser).
 MSER_BATCHES = 200
@@ -107,7 +115,7 @@ def ensemble_series(times: list, series: list):
             cols.append(s[: t.shape[0]])
         else:
             cols.append(np.stack([np.interp(t, tr, s[:, g]) for g in range(s.shape[1])], axis=1))
-    stack = np.stack(cols)                       # (R, T, G)
+    stack = np.stack(cols)  # (R, T, G)
     mean = stack.mean(axis=0)
     if stack.shape[0] >= 2:
         se = stack.std(axis=0, ddof=1) / math.sqrt(stack.shape[0])
@@ -148,11 +156,11 @@ def detect_transient(t, x, max_fraction: float = 0.5, n_batches: int = MSER_BATC
     b = max(1, n // n_batches)
     nb = n // b
     y = x[: nb * b].reshape(nb, b).mean(axis=1)
-    s1 = np.cumsum(y[::-1])[::-1]                 # sum_{j>=d} y_j
+    s1 = np.cumsum(y[::-1])[::-1]  # sum_{j>=d} y_j
     s2 = np.cumsum((y * y)[::-1])[::-1]
     cnt = nb - np.arange(nb)
     sse = s2 - s1 * s1 / cnt
-    mser = sse / cnt ** 2
+    mser = sse / cnt**2
     dmax = max(1, int(max_fraction * nb))
     d = int(np.argmin(mser[:dmax]))
     return float(t[d * b])

@@ -5,6 +5,7 @@ A run folder holds ``trajectory.h5``.  Runs of one case share the root attribute
 differs.  :func:`group_by_case` sorts many folders into ensembles for phi sweeps, and
 :func:`analyze_ensemble` turns one ensemble into a :class:`CaseResult`.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -18,14 +19,34 @@ from pyrmb.errors import UserError
 from pyrmb.trajio import TRAJECTORY_NAME, Trajectory, read_trajectory
 from pyrmb.analysis import observables as obs
 
-__all__ = ["Ensemble", "CaseResult", "find_runs", "load_ensemble", "group_by_case",
-           "check_same_case", "analyze_ensemble", "analyze_folders", "sweep_table",
-           "is_campaign", "campaign_ensembles", "richardson_zaki_rows",
-           "COMPARED_ATTRS"]
+__all__ = [
+    "Ensemble",
+    "CaseResult",
+    "find_runs",
+    "load_ensemble",
+    "group_by_case",
+    "check_same_case",
+    "analyze_ensemble",
+    "analyze_folders",
+    "sweep_table",
+    "is_campaign",
+    "campaign_ensembles",
+    "richardson_zaki_rows",
+    "COMPARED_ATTRS",
+]
 
 #: (attribute, relative tolerance or None for exact equality) compared between runs of a case.
-COMPARED_ATTRS = (("case", None), ("n_bodies", None), ("species_names", None), ("mobility", None),
-                  ("phi", 1e-6), ("L", 1e-6), ("eta", 1e-6), ("gravity", 1e-6), ("U0", 1e-2))
+COMPARED_ATTRS = (
+    ("case", None),
+    ("n_bodies", None),
+    ("species_names", None),
+    ("mobility", None),
+    ("phi", 1e-6),
+    ("L", 1e-6),
+    ("eta", 1e-6),
+    ("gravity", 1e-6),
+    ("U0", 1e-2),
+)
 
 
 def find_runs(paths) -> list[Path]:
@@ -112,11 +133,15 @@ def check_same_case(trajs) -> None:
         for name, rtol in COMPARED_ATTRS:
             a, b = ref.attrs.get(name), t.attrs.get(name)
             if a is None or b is None or not _same(a, b, rtol):
-                raise UserError(f"runs of different cases in one ensemble: attribute {name!r} is "
-                                f"{a!r} in {ref.path} but {b!r} in {t.path}")
+                raise UserError(
+                    f"runs of different cases in one ensemble: attribute {name!r} is "
+                    f"{a!r} in {ref.path} but {b!r} in {t.path}"
+                )
         if not np.array_equal(np.bincount(ref.species), np.bincount(t.species)):
-            raise UserError(f"runs of different cases in one ensemble: species counts differ "
-                            f"between {ref.path} and {t.path}")
+            raise UserError(
+                f"runs of different cases in one ensemble: species counts differ "
+                f"between {ref.path} and {t.path}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -213,22 +238,22 @@ class CaseResult:
     n_runs: int
     n_bodies: int
     groups: tuple
-    t0: float                    # end of the discarded transient, t_s
-    t0_source: str               # "detected" or "given"
-    t_end: float                 # end of the shortest run, t_s
-    t: np.ndarray                # (T,)
-    used_t: np.ndarray           # (T, G) ensemble mean U_sed(t)/U0
+    t0: float  # end of the discarded transient, t_s
+    t0_source: str  # "detected" or "given"
+    t_end: float  # end of the shortest run, t_s
+    t: np.ndarray  # (T,)
+    used_t: np.ndarray  # (T, G) ensemble mean U_sed(t)/U0
     used_t_se: np.ndarray
-    stats: dict                  # name -> (G,) ensemble mean
-    stats_se: dict               # name -> (G,) standard error
-    pdf_edges: np.ndarray        # (B+1,) of U_z / U_sed
-    pdf: np.ndarray              # (G, B) probability density
+    stats: dict  # name -> (G,) ensemble mean
+    stats_se: dict  # name -> (G,) standard error
+    pdf_edges: np.ndarray  # (B+1,) of U_z / U_sed
+    pdf: np.ndarray  # (G, B) probability density
     pdf_se: np.ndarray
-    rdf: dict | None = None      # r_edges, g (G, Nr), g_se, gzr_r_edges, gzr_z_edges, gzr, gzr_se
-    ratio: tuple | None = None   # (names (a, b), mean U_a/U_b, se) for two species
+    rdf: dict | None = None  # r_edges, g (G, Nr), g_se, gzr_r_edges, gzr_z_edges, gzr, gzr_se
+    ratio: tuple | None = None  # (names (a, b), mean U_a/U_b, se) for two species
     run_paths: tuple = ()
-    species: tuple = ()          # names of the species present
-    pairs: tuple = ()            # two bodies in free space: per run dict(r, cos, U, U_se, run)
+    species: tuple = ()  # names of the species present
+    pairs: tuple = ()  # two bodies in free space: per run dict(r, cos, U, U_se, run)
 
     @property
     def tag(self) -> str:
@@ -247,9 +272,15 @@ def _rdf_frames(n_after: int, max_frames: int) -> np.ndarray:
     return np.unique(np.linspace(0, n_after - 1, max_frames).round().astype(np.int64))
 
 
-def analyze_ensemble(ens: Ensemble, transient: float | None = None, bins: int = 80,
-                     dr: float = 0.05, rdf_frames: int = 400, gzr_bins=(40, 80),
-                     pair: bool = True) -> CaseResult:
+def analyze_ensemble(
+    ens: Ensemble,
+    transient: float | None = None,
+    bins: int = 80,
+    dr: float = 0.05,
+    rdf_frames: int = 400,
+    gzr_bins=(40, 80),
+    pair: bool = True,
+) -> CaseResult:
     """All observables of one case.
 
     Parameters
@@ -289,8 +320,9 @@ def analyze_ensemble(ens: Ensemble, transient: float | None = None, bins: int = 
             raise UserError(f"--transient {transient}: must be >= 0")
         if transient >= t_end:
             short = min(trajs, key=lambda tr: tr.time[-1]).path
-            raise UserError(f"--transient {transient:g} t_s is not shorter than the run "
-                            f"({t_end:g} t_s in {short})")
+            raise UserError(
+                f"--transient {transient:g} t_s is not shorter than the run ({t_end:g} t_s in {short})"
+            )
         t0, src = float(transient), "given"
     else:
         t0, src = obs.detect_transient(t, used_t[:, 0]), "detected"
@@ -304,8 +336,10 @@ def analyze_ensemble(ens: Ensemble, transient: float | None = None, bins: int = 
         v, b = obs.steady_statistics(m, i0)
         bad = [groups[g] for g in range(len(groups)) if not v["U_sed"][g] > 0]
         if bad:
-            raise UserError(f"{tr.path}: mean settling speed <= 0 for {', '.join(bad)} after t0 = "
-                            f"{t0:g} t_s; U_sed-normalised statistics are undefined")
+            raise UserError(
+                f"{tr.path}: mean settling speed <= 0 for {', '.join(bad)} after t0 = "
+                f"{t0:g} t_s; U_sed-normalised statistics are undefined"
+            )
         per_run.append(v)
         batch.append(b)
     stats, stats_se = {}, {}
@@ -319,10 +353,12 @@ def analyze_ensemble(ens: Ensemble, transient: float | None = None, bins: int = 
     width = edges[1] - edges[0]
     dens = []
     for tr, m, i0, v in zip(trajs, moms, idx0, per_run):
-        if len(trajs) == 1:        # single run: time batches give the error bar
+        if len(trajs) == 1:  # single run: time batches give the error bar
             cuts = np.linspace(i0, tr.n_frames, min(5, tr.n_frames - i0) + 1).round().astype(int)
-            parts = [obs.velocity_histogram(tr, a, mask, v["U_sed"] * m.U0, edges, i1=b)
-                     for a, b in zip(cuts[:-1], cuts[1:])]
+            parts = [
+                obs.velocity_histogram(tr, a, mask, v["U_sed"] * m.U0, edges, i1=b)
+                for a, b in zip(cuts[:-1], cuts[1:])
+            ]
             counts, n = sum(p[0] for p in parts), sum(p[1] for p in parts)
             dens.append(counts / (n[:, None] * width))
             batch_dens = np.stack([c / (k[:, None] * width) for c, k in parts])
@@ -338,18 +374,26 @@ def analyze_ensemble(ens: Ensemble, transient: float | None = None, bins: int = 
         for tr, i0 in zip(trajs, idx0):
             sel = _rdf_frames(tr.n_frames - i0, rdf_frames) + i0
             q = tr.read_frames("q", sel)
-            if len(trajs) == 1:        # single run: time batches for an error estimate
+            if len(trajs) == 1:  # single run: time batches for an error estimate
                 for part in np.array_split(np.arange(q.shape[0]), min(5, q.shape[0])):
-                    res.append(obs.pair_distribution(q[part], ens.L, dr=dr, gzr_bins=gzr_bins,
-                                                     pair_groups=pg))
+                    res.append(
+                        obs.pair_distribution(q[part], ens.L, dr=dr, gzr_bins=gzr_bins, pair_groups=pg)
+                    )
             else:
                 res.append(obs.pair_distribution(q, ens.L, dr=dr, gzr_bins=gzr_bins, pair_groups=pg))
         g_mean, g_se = obs.ensemble_mean(np.stack([r["g"] for r in res]))
         z_mean, z_se = obs.ensemble_mean(np.stack([r["gzr"] for r in res]))
-        rdf = {"r_edges": res[0]["r_edges"], "g": g_mean, "g_se": g_se,
-               "gzr_r_edges": res[0]["gzr_r_edges"], "gzr_z_edges": res[0]["gzr_z_edges"],
-               "gzr": z_mean, "gzr_se": z_se, "n_bodies": res[0]["n_bodies"],
-               "V": ens.L ** 3}
+        rdf = {
+            "r_edges": res[0]["r_edges"],
+            "g": g_mean,
+            "g_se": g_se,
+            "gzr_r_edges": res[0]["gzr_r_edges"],
+            "gzr_z_edges": res[0]["gzr_z_edges"],
+            "gzr": z_mean,
+            "gzr_se": z_se,
+            "n_bodies": res[0]["n_bodies"],
+            "V": ens.L**3,
+        }
 
     ratio = None
     if len(groups) == 3:
@@ -365,23 +409,51 @@ def analyze_ensemble(ens: Ensemble, transient: float | None = None, bins: int = 
             d = d[1] - d[0]
             r = float(np.linalg.norm(d))
             u = m.used[:, 0]
-            pairs.append({"r": r, "cos": abs(float(d[2])) / r if r > 0 else float("nan"),
-                          "U": float(u.mean()), "U_se": float(obs.batch_error(
-                              np.array([c.mean() for c in np.array_split(u, min(10, u.size))])[:, None])[0]),
-                          "run": str(tr.path)})
+            pairs.append(
+                {
+                    "r": r,
+                    "cos": abs(float(d[2])) / r if r > 0 else float("nan"),
+                    "U": float(u.mean()),
+                    "U_se": float(
+                        obs.batch_error(
+                            np.array([c.mean() for c in np.array_split(u, min(10, u.size))])[:, None]
+                        )[0]
+                    ),
+                    "run": str(tr.path),
+                }
+            )
 
-    return CaseResult(case=ens.case, family=ens.family, phi=ens.phi, L=ens.L, n_runs=ens.n_runs,
-                      n_bodies=trajs[0].n_bodies, groups=tuple(groups), t0=t0, t0_source=src,
-                      t_end=t_end, t=t, used_t=used_t, used_t_se=used_t_se, stats=stats,
-                      stats_se=stats_se, pdf_edges=edges, pdf=pdf, pdf_se=pdf_se, rdf=rdf,
-                      ratio=ratio, run_paths=tuple(str(tr.path) for tr in trajs),
-                      species=tuple(trajs[0].species_names[i] for i in np.unique(trajs[0].species)),
-                      pairs=tuple(pairs))
+    return CaseResult(
+        case=ens.case,
+        family=ens.family,
+        phi=ens.phi,
+        L=ens.L,
+        n_runs=ens.n_runs,
+        n_bodies=trajs[0].n_bodies,
+        groups=tuple(groups),
+        t0=t0,
+        t0_source=src,
+        t_end=t_end,
+        t=t,
+        used_t=used_t,
+        used_t_se=used_t_se,
+        stats=stats,
+        stats_se=stats_se,
+        pdf_edges=edges,
+        pdf=pdf,
+        pdf_se=pdf_se,
+        rdf=rdf,
+        ratio=ratio,
+        run_paths=tuple(str(tr.path) for tr in trajs),
+        species=tuple(trajs[0].species_names[i] for i in np.unique(trajs[0].species)),
+        pairs=tuple(pairs),
+    )
 
 
 def is_campaign(path) -> bool:
     """Whether a path is a campaign folder: it holds ``campaign.json`` (python -m pyrmb campaign)."""
     from pyrmb.campaign.state import STATE_NAME
+
     return (Path(path) / STATE_NAME).is_file()
 
 
@@ -405,6 +477,7 @@ def campaign_ensembles(folder, include_unfinished: bool = False) -> tuple[list, 
         One line on the runs used.
     """
     from pyrmb.campaign.state import counts, load_state
+
     st = load_state(folder)
     groups: dict[tuple, list] = {}
     left_out = 0
@@ -415,11 +488,14 @@ def campaign_ensembles(folder, include_unfinished: bool = False) -> tuple[list, 
         else:
             left_out += 1
     c = counts(st)
-    note = (f"campaign {folder}: {len(st['runs'])} runs ({', '.join(f'{v} {k}' for k, v in c.items())}); "
-            f"analysing {sum(map(len, groups.values()))} runs in {len(groups)} (case, phi) ensembles")
+    note = (
+        f"campaign {folder}: {len(st['runs'])} runs ({', '.join(f'{v} {k}' for k, v in c.items())}); "
+        f"analysing {sum(map(len, groups.values()))} runs in {len(groups)} (case, phi) ensembles"
+    )
     if left_out:
-        note += (f"; {left_out} unfinished run(s) left out" +
-                 ("" if include_unfinished else " (--include-unfinished adds those with a trajectory)"))
+        note += f"; {left_out} unfinished run(s) left out" + (
+            "" if include_unfinished else " (--include-unfinished adds those with a trajectory)"
+        )
     if not groups:
         raise UserError(note.replace("analysing 0 runs in 0 (case, phi) ensembles", "no run to analyse"))
     out = []
@@ -430,8 +506,9 @@ def campaign_ensembles(folder, include_unfinished: bool = False) -> tuple[list, 
     return out, note
 
 
-def analyze_folders(paths, include_unfinished: bool = False, notes: list | None = None,
-                    **kw) -> list[CaseResult]:
+def analyze_folders(
+    paths, include_unfinished: bool = False, notes: list | None = None, **kw
+) -> list[CaseResult]:
     """Analyse every case of the given paths.
 
     Campaign folders (:func:`is_campaign`) give one result per campaign case and phi, labelled
@@ -486,7 +563,7 @@ def sweep_table(results: list, group: str = "all") -> dict:
     """
     fam: dict[str, list] = {}
     for r in results:
-        if group in r.groups and r.L > 0:          # free-space runs are not part of a sweep
+        if group in r.groups and r.L > 0:  # free-space runs are not part of a sweep
             fam.setdefault(r.family, []).append(r)
     out = {}
     for f, rs in fam.items():
@@ -499,7 +576,7 @@ def sweep_table(results: list, group: str = "all") -> dict:
         err = d["U_sed_se"] if np.all(np.isfinite(d["U_sed_se"]) & (d["U_sed_se"] > 0)) else None
         if np.any((d["phi"] > 0) & (d["phi"] < 1) & (d["U_sed"] > 0)):
             d["n_RZ"], d["n_RZ_se"] = obs.fit_richardson_zaki(d["phi"], d["U_sed"], err)
-        else:                       # free space (phi = 0) or no settling: nothing to fit
+        else:  # free space (phi = 0) or no settling: nothing to fit
             d["n_RZ"], d["n_RZ_se"] = float("nan"), float("nan")
         out[f] = d
     return out
@@ -522,6 +599,15 @@ def richardson_zaki_rows(results) -> list[tuple]:
     rows = []
     for g in sorted({g for r in results for g in r.groups}, key=lambda g: (g != "all", g)):
         for fam, d in sweep_table(results, g).items():
-            rows.append((fam, g, d["n_RZ"], d["n_RZ_se"], int(d["phi"].size),
-                         float(d["phi"].min()), float(d["phi"].max())))
+            rows.append(
+                (
+                    fam,
+                    g,
+                    d["n_RZ"],
+                    d["n_RZ_se"],
+                    int(d["phi"].size),
+                    float(d["phi"].min()),
+                    float(d["phi"].max()),
+                )
+            )
     return rows

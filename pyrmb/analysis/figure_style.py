@@ -4,6 +4,7 @@ Importing this module selects matplotlib's Agg backend (no display) and applies 
 figure functions of :mod:`pyrmb.analysis.plots` and :mod:`pyrmb.analysis.snapshot` write every
 figure through :func:`save`.
 """
+
 from __future__ import annotations
 
 import csv
@@ -17,8 +18,23 @@ import numpy as np  # noqa: E402
 
 from pyrmb.errors import UserError  # noqa: E402
 
-__all__ = ["NotApplicable", "FIG_DPI", "STYLE", "PANEL", "X_PHI", "Y_USED", "Y_GR", "plt",
-           "legend", "panel_label", "save", "grid", "error_bars", "families", "case_label"]
+__all__ = [
+    "NotApplicable",
+    "FIG_DPI",
+    "STYLE",
+    "PANEL",
+    "X_PHI",
+    "Y_USED",
+    "Y_GR",
+    "plt",
+    "legend",
+    "panel_label",
+    "save",
+    "grid",
+    "error_bars",
+    "families",
+    "case_label",
+]
 
 X_PHI = r"volume fraction $\phi$"
 Y_USED = r"$U_\mathrm{sed} / U_0$"
@@ -28,10 +44,23 @@ Y_GR = r"$g(r)$ (relative to an ideal gas)"
 FIG_DPI = 200
 #: One style for every figure: sizes in points at the figure's size in inches (panels are about
 #: 4 x 3.2 in, so a figure is legible printed at that size or shown at 100 %).
-STYLE = {"font.size": 10, "axes.labelsize": 10, "axes.titlesize": 10, "xtick.labelsize": 9,
-         "ytick.labelsize": 9, "legend.fontsize": 8, "legend.framealpha": 0.85,
-         "lines.linewidth": 1.3, "lines.markersize": 4.5, "axes.grid": True, "grid.alpha": 0.3,
-         "grid.linewidth": 0.6, "figure.dpi": 100, "savefig.dpi": FIG_DPI, "font.family": "DejaVu Sans"}
+STYLE = {
+    "font.size": 10,
+    "axes.labelsize": 10,
+    "axes.titlesize": 10,
+    "xtick.labelsize": 9,
+    "ytick.labelsize": 9,
+    "legend.fontsize": 8,
+    "legend.framealpha": 0.85,
+    "lines.linewidth": 1.3,
+    "lines.markersize": 4.5,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "grid.linewidth": 0.6,
+    "figure.dpi": 100,
+    "savefig.dpi": FIG_DPI,
+    "font.family": "DejaVu Sans",
+}
 plt.rcParams.update(STYLE)
 #: Size of one panel in inches.
 PANEL = (4.0, 3.2)
@@ -65,8 +94,16 @@ def panel_label(ax, tag, title=None) -> None:
     title : str, optional
         The axes' title.
     """
-    ax.text(-0.02, 1.02, f"({tag})", transform=ax.transAxes, ha="right", va="bottom",
-            fontweight="bold", fontsize=11)
+    ax.text(
+        -0.02,
+        1.02,
+        f"({tag})",
+        transform=ax.transAxes,
+        ha="right",
+        va="bottom",
+        fontweight="bold",
+        fontsize=11,
+    )
     if title:
         ax.set_title(title)
 

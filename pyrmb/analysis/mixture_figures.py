@@ -4,13 +4,23 @@
 U_sed and the ratio of the species, sigma and Gamma, the PDF and N_Uz, and g(r) within each
 species; :func:`pyrmb.analysis.plots.plot_bidisperse` writes each one before the next is drawn.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
 from pyrmb.analysis.ensemble import sweep_table
-from pyrmb.analysis.figure_style import (X_PHI, Y_GR, Y_USED, NotApplicable, error_bars, families,
-                                         grid, legend, plt)
+from pyrmb.analysis.figure_style import (
+    X_PHI,
+    Y_GR,
+    Y_USED,
+    NotApplicable,
+    error_bars,
+    families,
+    grid,
+    legend,
+    plt,
+)
 from pyrmb.analysis.panels import PDF_HEADER, SIGMA_HEADER, nuz_axes, pdf_axes, sigma_axes
 
 __all__ = ["mixture_figures", "USED_HEADER", "RDF_HEADER", "SAME_PHI_ATOL"]
@@ -31,9 +41,19 @@ def _used_figure(mix, species, sw_mono):
     for g in ("all",) + tuple(species):
         for fam, d in sweep_table(mix, g).items():
             lab = "whole suspension" if g == "all" else g
-            ax.errorbar(d["phi"], d["U_sed"], yerr=error_bars(d["U_sed_se"]), fmt="o-", ms=4,
-                        capsize=2, label=f"{lab} ({fam})")
-            rows.extend(("U_sed/U0", f"{lab} ({fam})", p, v, s) for p, v, s in zip(d["phi"], d["U_sed"], d["U_sed_se"]))
+            ax.errorbar(
+                d["phi"],
+                d["U_sed"],
+                yerr=error_bars(d["U_sed_se"]),
+                fmt="o-",
+                ms=4,
+                capsize=2,
+                label=f"{lab} ({fam})",
+            )
+            rows.extend(
+                ("U_sed/U0", f"{lab} ({fam})", p, v, s)
+                for p, v, s in zip(d["phi"], d["U_sed"], d["U_sed_se"])
+            )
     ax.set_xlabel(X_PHI)
     ax.set_ylabel(Y_USED)
     legend(ax)
@@ -69,8 +89,15 @@ def _used_figure(mix, species, sw_mono):
     if axd.has_data():
         legend(axd)
     else:
-        axd.text(0.5, 0.5, "no monodisperse run\nof the first species\nat the same $\\phi$",
-                 ha="center", va="center", transform=axd.transAxes, fontsize=8)
+        axd.text(
+            0.5,
+            0.5,
+            "no monodisperse run\nof the first species\nat the same $\\phi$",
+            ha="center",
+            va="center",
+            transform=axd.transAxes,
+            fontsize=8,
+        )
     fig.tight_layout()
     return fig, rows
 
@@ -109,8 +136,9 @@ def _rdf_figure(mr):
         x = 0.5 * (e[1:] + e[:-1])
         for g, name in enumerate(r.groups):
             ax.plot(x, r.rdf["g"][g], lw=1, label=r.group_label(g) if g else "all pairs")
-            rows.extend((r.family, r.phi, name, xi, gi, si)
-                        for xi, gi, si in zip(x, r.rdf["g"][g], r.rdf["g_se"][g]))
+            rows.extend(
+                (r.family, r.phi, name, xi, gi, si) for xi, gi, si in zip(x, r.rdf["g"][g], r.rdf["g_se"][g])
+            )
         ax.axhline(1.0, color="k", lw=0.6, ls=":")
         ax.set_xlabel(r"$r / R$")
         ax.set_ylabel(Y_GR)
@@ -151,8 +179,7 @@ def mixture_figures(results):
     species = []
     for r in mix:
         species.extend(g for g in r.groups[1:] if g not in species)
-    mono = [r for r in results if len(r.groups) == 1 and r.L > 0 and r.species
-            and r.species[0] in species]
+    mono = [r for r in results if len(r.groups) == 1 and r.L > 0 and r.species and r.species[0] in species]
     sw_mono = sweep_table(mono, "all")
     fig, rows = _used_figure(mix, species, sw_mono)
     yield "used", fig, USED_HEADER, rows

@@ -24,28 +24,59 @@ one pass collects per-frame moments (from which U_sed(t), sigma and N_Uz follow 
 transient), a second pass histograms U_z / U_sed for the PDF.  Pair statistics use at most
 ``max_frames`` evenly spaced frames after the transient.
 """
+
 from __future__ import annotations
 
 import dataclasses
 
 import numpy as np
 
-from pyrmb.analysis.averaging import (MSER_BATCHES, batch_error, common_time_grid,
-                                      detect_transient, ensemble_mean, ensemble_series,
-                                      transient_index)
+from pyrmb.analysis.averaging import (
+    MSER_BATCHES,
+    batch_error,
+    common_time_grid,
+    detect_transient,
+    ensemble_mean,
+    ensemble_series,
+    transient_index,
+)
 from pyrmb.analysis.pair_statistics import coordination_number, pair_distribution
-from pyrmb.analysis.settling_laws import (batchelor, fit_richardson_zaki, hayakawa_ichiki,
-                                          richardson_zaki, sqrt_phi_guide,
-                                          upward_fraction_gaussian)
+from pyrmb.analysis.settling_laws import (
+    batchelor,
+    fit_richardson_zaki,
+    hayakawa_ichiki,
+    richardson_zaki,
+    sqrt_phi_guide,
+    upward_fraction_gaussian,
+)
 from pyrmb.errors import UserError
 
 __all__ = [
-    "BLOCK_FRAMES", "N_BATCHES", "MSER_BATCHES", "PDF_HALF_WIDTH_SIGMAS", "STAT_NAMES",
-    "FrameMoments", "group_masks", "frame_moments",
-    "moments_from_velocities", "steady_statistics", "ensemble_mean", "batch_error",
-    "common_time_grid", "ensemble_series", "detect_transient", "transient_index",
-    "velocity_histogram", "pdf_edges", "pair_distribution", "coordination_number",
-    "batchelor", "hayakawa_ichiki", "richardson_zaki", "fit_richardson_zaki", "sqrt_phi_guide",
+    "BLOCK_FRAMES",
+    "N_BATCHES",
+    "MSER_BATCHES",
+    "PDF_HALF_WIDTH_SIGMAS",
+    "STAT_NAMES",
+    "FrameMoments",
+    "group_masks",
+    "frame_moments",
+    "moments_from_velocities",
+    "steady_statistics",
+    "ensemble_mean",
+    "batch_error",
+    "common_time_grid",
+    "ensemble_series",
+    "detect_transient",
+    "transient_index",
+    "velocity_histogram",
+    "pdf_edges",
+    "pair_distribution",
+    "coordination_number",
+    "batchelor",
+    "hayakawa_ichiki",
+    "richardson_zaki",
+    "fit_richardson_zaki",
+    "sqrt_phi_guide",
     "upward_fraction_gaussian",
 ]
 
@@ -118,6 +149,7 @@ class FrameMoments:
     groups : tuple of str
         The group names.
     """
+
     t: np.ndarray
     m1: np.ndarray
     m2c: np.ndarray
@@ -155,10 +187,10 @@ def moments_from_velocities(u, mask, c=None):
         <u_x^2 + u_y^2> and <[u_z > 0]>.
     """
     u = np.asarray(u, dtype=np.float64)
-    weights = mask / mask.sum(axis=0)                # (M, G), columns sum to 1
+    weights = mask / mask.sum(axis=0)  # (M, G), columns sum to 1
     w = -u[..., 2]
     m1 = w @ weights
-    if c is None:   # one reference speed for all groups, so (w - c)^2 needs no (T, M, G) array
+    if c is None:  # one reference speed for all groups, so (w - c)^2 needs no (T, M, G) array
         c = float(w.mean()) if w.size else 0.0
     wc = w - c
     m2c = (wc * wc) @ weights
@@ -205,7 +237,7 @@ def frame_moments(traj, groups=None, mask=None, block=BLOCK_FRAMES) -> FrameMome
         b = min(T, a + block)
         m1, m2c, c, p2, up = moments_from_velocities(traj.read("u", a, b), mask, c)
         out["m1"][a:b], out["m2c"][a:b], out["p2"][a:b], out["up"][a:b] = m1, m2c, p2, up
-    t = np.asarray(traj.time, dtype=np.float64) * U0   # t / t_s with R = 1
+    t = np.asarray(traj.time, dtype=np.float64) * U0  # t / t_s with R = 1
     return FrameMoments(t=t, c=float(c), U0=U0, groups=tuple(groups), **out)
 
 
@@ -223,8 +255,13 @@ def _stats(m1, m2c, c, p2, up, U0):
         sp = np.sqrt(var) / ubar
         sq = np.sqrt(p2.mean(axis=0)) / ubar
         gamma = sp / sq
-    return {"U_sed": ubar / U0, "sigma_par": sp, "sigma_perp": sq, "Gamma": gamma,
-            "N_Uz": 100.0 * up.mean(axis=0)}
+    return {
+        "U_sed": ubar / U0,
+        "sigma_par": sp,
+        "sigma_perp": sq,
+        "Gamma": gamma,
+        "N_Uz": 100.0 * up.mean(axis=0),
+    }
 
 
 STAT_NAMES = ("U_sed", "sigma_par", "sigma_perp", "Gamma", "N_Uz")

@@ -3,6 +3,7 @@
 :func:`overview_figure` composes the panels of :mod:`pyrmb.analysis.panels`;
 :func:`pyrmb.analysis.plots.plot_overview` writes it.
 """
+
 from __future__ import annotations
 
 from pyrmb.analysis import observables as obs
@@ -13,9 +14,16 @@ from pyrmb.analysis.panels import nuz_axes, pdf_axes, rdf_axes, sigma_axes, used
 __all__ = ["overview_figure", "PANEL_TITLES"]
 
 #: Titles of the panels (a)-(h).
-PANEL_TITLES = ("settling velocity", "hindered settling", "vertical velocity PDF", "microstructure",
-                "fluctuations along gravity", "fluctuations across gravity", "anisotropy",
-                "bodies moving up")
+PANEL_TITLES = (
+    "settling velocity",
+    "hindered settling",
+    "vertical velocity PDF",
+    "microstructure",
+    "fluctuations along gravity",
+    "fluctuations across gravity",
+    "anisotropy",
+    "bodies moving up",
+)
 
 
 def overview_figure(results):
@@ -39,8 +47,8 @@ def overview_figure(results):
     """
     fig, axes = plt.subplots(2, 4, figsize=(4 * PANEL[0], 2 * PANEL[1] + 0.5))
     ax = axes.ravel()
-    for r in results:                                           # (a) U_sed(t), whole suspension
-        line, = ax[0].plot(r.t, r.used_t[:, 0], lw=1.0, label=case_label(r))
+    for r in results:  # (a) U_sed(t), whole suspension
+        (line,) = ax[0].plot(r.t, r.used_t[:, 0], lw=1.0, label=case_label(r))
         ax[0].axhline(r.stats["U_sed"][0], color=line.get_color(), ls=":", lw=0.8)
     ax[0].set_xlabel(r"$t / t_s$")
     ax[0].set_ylabel(Y_USED)
@@ -50,26 +58,40 @@ def overview_figure(results):
     rdf = [r for r in results if r.rdf is not None]
     scratch = []
     if sw:
-        used_phi_axes(ax[1], sw, scratch)                       # (b)
-        sigma_axes(ax[4:7], sw, scratch)                        # (e), (f), (g)
-        nuz_axes(ax[7], sw, scratch)                            # (h)
-    for fam, rs in families(periodic).items():                  # (c)
+        used_phi_axes(ax[1], sw, scratch)  # (b)
+        sigma_axes(ax[4:7], sw, scratch)  # (e), (f), (g)
+        nuz_axes(ax[7], sw, scratch)  # (h)
+    for fam, rs in families(periodic).items():  # (c)
         pdf_axes(ax[2], rs, lambda r: 0, scratch, fam, label=case_label)
     ax[2].set_title("")
-    for fam, rs in families(rdf).items():                       # (d)
+    for fam, rs in families(rdf).items():  # (d)
         rdf_axes(ax[3], rs, scratch, fam, label=case_label)
-    for a, what, ok in ((ax[1], "a phi sweep", sw), (ax[2], "the PDF", periodic),
-                        (ax[3], "g(r)", rdf), (ax[4], "a phi sweep", sw), (ax[5], "a phi sweep", sw),
-                        (ax[6], "a phi sweep", sw), (ax[7], "a phi sweep", sw)):
+    for a, what, ok in (
+        (ax[1], "a phi sweep", sw),
+        (ax[2], "the PDF", periodic),
+        (ax[3], "g(r)", rdf),
+        (ax[4], "a phi sweep", sw),
+        (ax[5], "a phi sweep", sw),
+        (ax[6], "a phi sweep", sw),
+        (ax[7], "a phi sweep", sw),
+    ):
         if not ok:
             a.set_axis_off()
-            a.text(0.5, 0.5, f"{what} needs runs\nin a periodic box", ha="center", va="center",
-                   transform=a.transAxes)
+            a.text(
+                0.5,
+                0.5,
+                f"{what} needs runs\nin a periodic box",
+                ha="center",
+                va="center",
+                transform=a.transAxes,
+            )
     for a, tag, title in zip(ax, "abcdefgh", PANEL_TITLES):
         panel_label(a, tag, title)
     fig.tight_layout()
     names = obs.STAT_NAMES
-    rows = [(r.case, r.family, r.phi, r.n_runs, *[x for k in names for x in (r.stats[k][0], r.stats_se[k][0])])
-            for r in results]
+    rows = [
+        (r.case, r.family, r.phi, r.n_runs, *[x for k in names for x in (r.stats[k][0], r.stats_se[k][0])])
+        for r in results
+    ]
     header = ["case", "family", "phi", "n_runs"] + [x for k in names for x in (k, k + "_stderr")]
     return fig, header, rows

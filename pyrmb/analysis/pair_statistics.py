@@ -3,6 +3,7 @@
 The definitions are in docs/numerics.md#pair-distributions.  Plain numpy on position arrays; the
 caller picks the frames (:mod:`pyrmb.analysis.ensemble` takes evenly spaced steady frames).
 """
+
 from __future__ import annotations
 
 import math
@@ -20,8 +21,7 @@ def _shell_volumes(r_edges) -> np.ndarray:
     return 4.0 * np.pi / 3.0 * (r_edges[1:] ** 3 - r_edges[:-1] ** 3)
 
 
-def pair_distribution(q, L, dr=0.05, rmax=None, gzr_bins=(40, 80), pair_groups=None,
-                      chunk_pairs=2_000_000):
+def pair_distribution(q, L, dr=0.05, rmax=None, gzr_bins=(40, 80), pair_groups=None, chunk_pairs=2_000_000):
     """Radial g(r) and cylindrical g(z, r) of positions in a periodic box.
 
     Minimum-image displacements of all pairs i < j; g(r) = 2 n_pairs(r) / (F N(N-1)/V * V_shell)
@@ -76,14 +76,14 @@ def pair_distribution(q, L, dr=0.05, rmax=None, gzr_bins=(40, 80), pair_groups=N
         pair_groups = [np.ones(M, dtype=bool)]
     iu, ju = np.triu_indices(M, 1)
     P = iu.size
-    pg = np.stack([m[iu] & m[ju] for m in pair_groups])        # (G, P)
+    pg = np.stack([m[iu] & m[ju] for m in pair_groups])  # (G, P)
     G = pg.shape[0]
     counts = np.zeros((G, nr))
     gzr_counts = np.zeros(nzc * nrc)
     fchunk = max(1, chunk_pairs // P)
     for a in range(0, F, fchunk):
-        qa = q[a: a + fchunk]
-        d = qa[:, ju] - qa[:, iu]                                # (f, P, 3)
+        qa = q[a : a + fchunk]
+        d = qa[:, ju] - qa[:, iu]  # (f, P, 3)
         d -= L * np.round(d / L)
         rh2 = d[..., 0] ** 2 + d[..., 1] ** 2
         r = np.sqrt(rh2 + d[..., 2] ** 2)
@@ -101,17 +101,25 @@ def pair_distribution(q, L, dr=0.05, rmax=None, gzr_bins=(40, 80), pair_groups=N
             iz = np.floor((zz + rmax) / (2 * rmax / nzc)).astype(np.int64)
             sel = ok & (iz >= 0) & (iz < nzc)
             gzr_counts += np.bincount(iz[sel] * nrc + ir[sel], minlength=nzc * nrc)
-    V = L ** 3
+    V = L**3
     shell = _shell_volumes(r_edges)
     ng = np.array([m.sum() for m in pair_groups], dtype=np.float64)
-    dens = F * ng * (ng - 1.0) / V                               # F N(N-1)/V per group
+    dens = F * ng * (ng - 1.0) / V  # F N(N-1)/V per group
     with np.errstate(divide="ignore", invalid="ignore"):
         g = 2.0 * counts / (dens[:, None] * shell[None, :])
     ann = np.pi * (gr_edges[1:] ** 2 - gr_edges[:-1] ** 2)
     dz_w = gz_edges[1] - gz_edges[0]
     gzr = gzr_counts.reshape(nzc, nrc) / (F * M * (M - 1.0) / V * ann[None, :] * dz_w)
-    return {"r_edges": r_edges, "g": g, "counts": counts, "gzr_r_edges": gr_edges,
-            "gzr_z_edges": gz_edges, "gzr": gzr, "n_frames": F, "n_bodies": ng}
+    return {
+        "r_edges": r_edges,
+        "g": g,
+        "counts": counts,
+        "gzr_r_edges": gr_edges,
+        "gzr_z_edges": gz_edges,
+        "gzr": gzr,
+        "n_frames": F,
+        "n_bodies": ng,
+    }
 
 
 def coordination_number(r_edges, g, n_bodies, V, r_lo, r_hi) -> float:

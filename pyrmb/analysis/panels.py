@@ -5,6 +5,7 @@ CSV of the figure), so the paper's figures (:mod:`pyrmb.analysis.plots`) and the
 compose the same panels.  The quantities are defined in docs/numerics.md#analysis-definitions;
 the curves beside them in docs/numerics.md#settling-laws and docs/validation.md#two-spheres.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,12 +14,32 @@ from pyrmb.analysis import observables as obs
 from pyrmb.analysis.figure_style import X_PHI, Y_GR, Y_USED, error_bars, legend
 from pyrmb.reference_values import TWO_SPHERES_EXACT
 
-__all__ = ["SIGMA_HEADER", "PDF_HEADER", "used_t_axes", "used_phi_axes", "sigma_axes", "pdf_axes", "nuz_axes", "rdf_axes",
-           "gzr_axes", "pairs_axes", "domain_size_axes", "phi_label"]
+__all__ = [
+    "SIGMA_HEADER",
+    "PDF_HEADER",
+    "used_t_axes",
+    "used_phi_axes",
+    "sigma_axes",
+    "pdf_axes",
+    "nuz_axes",
+    "rdf_axes",
+    "gzr_axes",
+    "pairs_axes",
+    "domain_size_axes",
+    "phi_label",
+]
 
 #: CSV columns of the rows of :func:`sigma_axes`.
-SIGMA_HEADER = ["series", "phi", "sigma_par", "sigma_par_stderr", "sigma_perp", "sigma_perp_stderr",
-                "Gamma", "Gamma_stderr"]
+SIGMA_HEADER = [
+    "series",
+    "phi",
+    "sigma_par",
+    "sigma_par_stderr",
+    "sigma_perp",
+    "sigma_perp_stderr",
+    "Gamma",
+    "Gamma_stderr",
+]
 #: CSV columns of the rows of :func:`pdf_axes` and :func:`nuz_axes`.
 PDF_HEADER = ["quantity", "series", "phi", "x (-u_z/U_sed for pdf, phi for N_Uz)", "value", "stderr"]
 
@@ -41,12 +62,12 @@ def used_t_axes(ax, r, rows, max_points) -> None:
     max_points : int
         At most this many frames are drawn: every k-th one.
     """
-    k = max(1, -(-r.t.size // max_points))          # every k-th frame is drawn
+    k = max(1, -(-r.t.size // max_points))  # every k-th frame is drawn
     t = r.t[::k]
     for g, name in enumerate(r.groups):
         y, se = r.used_t[::k, g], r.used_t_se[::k, g]
         e = error_bars(se)
-        line, = ax.plot(t, y, lw=1.0, label=r.group_label(g))
+        (line,) = ax.plot(t, y, lw=1.0, label=r.group_label(g))
         ax.fill_between(t, y - e, y + e, color=line.get_color(), alpha=0.25, lw=0)
         ax.axhline(r.stats["U_sed"][g], color=line.get_color(), ls=":", lw=0.8)
         rows.extend((r.case, name, ti, v, s) for ti, v, s in zip(t, y, se))
@@ -73,15 +94,32 @@ def used_phi_axes(ax, sw, rows) -> None:
     pmax = max(d["phi"].max() for d in sw.values())
     p = np.linspace(0.0, max(pmax * 1.1, 0.05), 200)
     for fam, d in sw.items():
-        eb = ax.errorbar(d["phi"], d["U_sed"], yerr=error_bars(d["U_sed_se"]), fmt="o-", ms=4,
-                         capsize=2, label=f"{fam}")
+        eb = ax.errorbar(
+            d["phi"], d["U_sed"], yerr=error_bars(d["U_sed_se"]), fmt="o-", ms=4, capsize=2, label=f"{fam}"
+        )
         n, ne = d["n_RZ"], d["n_RZ_se"]
-        ax.plot(p, obs.richardson_zaki(p, n), ls="--", color=eb[0].get_color(), lw=1,
-                label=f"Richardson-Zaki, n = {n:.2f} $\\pm$ {ne:.2f}")
+        ax.plot(
+            p,
+            obs.richardson_zaki(p, n),
+            ls="--",
+            color=eb[0].get_color(),
+            lw=1,
+            label=f"Richardson-Zaki, n = {n:.2f} $\\pm$ {ne:.2f}",
+        )
         for i in range(d["phi"].size):
-            rows.append((fam, d["phi"][i], d["U_sed"][i], d["U_sed_se"][i], n, ne,
-                         float(obs.richardson_zaki(d["phi"][i], n)), float(obs.batchelor(d["phi"][i])),
-                         float(obs.hayakawa_ichiki(d["phi"][i]))))
+            rows.append(
+                (
+                    fam,
+                    d["phi"][i],
+                    d["U_sed"][i],
+                    d["U_sed_se"][i],
+                    n,
+                    ne,
+                    float(obs.richardson_zaki(d["phi"][i], n)),
+                    float(obs.batchelor(d["phi"][i])),
+                    float(obs.hayakawa_ichiki(d["phi"][i])),
+                )
+            )
     pb = p[obs.batchelor(p) > 0]
     ax.plot(pb, obs.batchelor(pb), "k:", lw=1, label=r"Batchelor $1 - 6.55\phi$")
     ax.plot(p, obs.hayakawa_ichiki(p), "k-.", lw=1, label="Hayakawa-Ichiki")
@@ -112,19 +150,41 @@ def sigma_axes(axes, sw, rows, label_suffix="", guide=True, fmt="o-") -> None:
     for fam, d in sw.items():
         lab = f"{fam}{label_suffix}"
         for ax, k in zip(axes, ("sigma_par", "sigma_perp", "Gamma")):
-            eb = ax.errorbar(d["phi"], d[k], yerr=error_bars(d[k + "_se"]), fmt=fmt, ms=4, capsize=2,
-                             label=lab)
+            eb = ax.errorbar(
+                d["phi"], d[k], yerr=error_bars(d[k + "_se"]), fmt=fmt, ms=4, capsize=2, label=lab
+            )
             if k != "Gamma" and guide:
                 c = obs.sqrt_phi_guide(d["phi"], d[k])
                 pp = np.linspace(0, min(d["phi"].max(), max(0.1, 3 * d["phi"].min())), 100)
-                ax.plot(pp, c * np.sqrt(pp), ls=":", color=eb[0].get_color(), lw=1,
-                        label=f"{c:.2f} $\\phi^{{1/2}}$")
+                ax.plot(
+                    pp,
+                    c * np.sqrt(pp),
+                    ls=":",
+                    color=eb[0].get_color(),
+                    lw=1,
+                    label=f"{c:.2f} $\\phi^{{1/2}}$",
+                )
         for i in range(d["phi"].size):
-            rows.append((lab, d["phi"][i], d["sigma_par"][i], d["sigma_par_se"][i], d["sigma_perp"][i],
-                         d["sigma_perp_se"][i], d["Gamma"][i], d["Gamma_se"][i]))
-    for ax, y in zip(axes, (r"$\sigma_\parallel = \Delta U_z / U_\mathrm{sed}$",
-                            r"$\sigma_\perp = \Delta U_{xy} / U_\mathrm{sed}$",
-                            r"$\Gamma = \sigma_\parallel / \sigma_\perp$")):
+            rows.append(
+                (
+                    lab,
+                    d["phi"][i],
+                    d["sigma_par"][i],
+                    d["sigma_par_se"][i],
+                    d["sigma_perp"][i],
+                    d["sigma_perp_se"][i],
+                    d["Gamma"][i],
+                    d["Gamma_se"][i],
+                )
+            )
+    for ax, y in zip(
+        axes,
+        (
+            r"$\sigma_\parallel = \Delta U_z / U_\mathrm{sed}$",
+            r"$\sigma_\perp = \Delta U_{xy} / U_\mathrm{sed}$",
+            r"$\Gamma = \sigma_\parallel / \sigma_\perp$",
+        ),
+    ):
         ax.set_xlabel(X_PHI)
         ax.set_ylabel(y)
         legend(ax)
@@ -176,9 +236,18 @@ def nuz_axes(ax, sw, rows, suffix="", fmt="o-") -> None:
         matplotlib format of the points.
     """
     for fam, d in sw.items():
-        ax.errorbar(d["phi"], d["N_Uz"], yerr=error_bars(d["N_Uz_se"]), fmt=fmt, ms=4, capsize=2,
-                    label=f"{fam}{suffix}")
-        rows.extend(("N_Uz", f"{fam}{suffix}", p, p, v, s) for p, v, s in zip(d["phi"], d["N_Uz"], d["N_Uz_se"]))
+        ax.errorbar(
+            d["phi"],
+            d["N_Uz"],
+            yerr=error_bars(d["N_Uz_se"]),
+            fmt=fmt,
+            ms=4,
+            capsize=2,
+            label=f"{fam}{suffix}",
+        )
+        rows.extend(
+            ("N_Uz", f"{fam}{suffix}", p, p, v, s) for p, v, s in zip(d["phi"], d["N_Uz"], d["N_Uz_se"])
+        )
     ax.set_xlabel(X_PHI)
     ax.set_ylabel(r"$N_{U_z}$ (% moving against gravity)")
     legend(ax)
@@ -232,8 +301,9 @@ def gzr_axes(fig, ax, r, fam, rows) -> None:
     re_, ze = r.rdf["gzr_r_edges"], r.rdf["gzr_z_edges"]
     vmax = max(2.0, float(np.nanpercentile(r.rdf["gzr"], GZR_VMAX_PERCENTILE)))
     ax.grid(False)
-    im = ax.pcolormesh(re_, ze, r.rdf["gzr"], cmap="viridis", shading="flat", vmin=0.0, vmax=vmax,
-                       rasterized=True)
+    im = ax.pcolormesh(
+        re_, ze, r.rdf["gzr"], cmap="viridis", shading="flat", vmin=0.0, vmax=vmax, rasterized=True
+    )
     fig.colorbar(im, ax=ax, label=r"$g(z, r)$")
     ax.set_aspect("equal")
     ax.set_xlabel(r"$r / R$ (horizontal)")
@@ -241,8 +311,7 @@ def gzr_axes(fig, ax, r, fam, rows) -> None:
     ax.set_title(f"{fam}, $\\phi$ = {r.phi:.3g}")
     rc, zc = 0.5 * (re_[1:] + re_[:-1]), 0.5 * (ze[1:] + ze[:-1])
     for a, z in enumerate(zc):
-        rows.extend((fam, r.phi, z, x, r.rdf["gzr"][a, b], r.rdf["gzr_se"][a, b])
-                    for b, x in enumerate(rc))
+        rows.extend((fam, r.phi, z, x, r.rdf["gzr"][a, b], r.rdf["gzr_se"][a, b]) for b, x in enumerate(rc))
 
 
 #: |cos| of the angle between the line of centres and the vertical above which a pair counts as
@@ -269,14 +338,21 @@ def pairs_axes(ax, pts, rows) -> None:
     rr = np.linspace(2.0, max(10.0, max(p["r"] for p in pts)), 200)
     hi, lo = PAIR_VERTICAL_COS, PAIR_HORIZONTAL_COS
     for label, sel, far, mk in (
-            ("vertical", lambda c: c > hi, 1 + 1.5 / rr - 1 / rr ** 3, "o"),
-            ("horizontal", lambda c: c < lo, 1 + 0.75 / rr + 0.5 / rr ** 3, "s"),
-            ("oblique", lambda c: lo <= c <= hi, None, "^")):
+        ("vertical", lambda c: c > hi, 1 + 1.5 / rr - 1 / rr**3, "o"),
+        ("horizontal", lambda c: c < lo, 1 + 0.75 / rr + 0.5 / rr**3, "s"),
+        ("oblique", lambda c: lo <= c <= hi, None, "^"),
+    ):
         ps = sorted([p for p in pts if sel(p["cos"])], key=lambda p: p["r"])
         if ps:
-            eb = ax.errorbar([p["r"] for p in ps], [p["U"] for p in ps],
-                             yerr=error_bars([p["U_se"] for p in ps]), fmt=mk, ms=5, capsize=2,
-                             label=f"{label} (pyrmb)")
+            eb = ax.errorbar(
+                [p["r"] for p in ps],
+                [p["U"] for p in ps],
+                yerr=error_bars([p["U_se"] for p in ps]),
+                fmt=mk,
+                ms=5,
+                capsize=2,
+                label=f"{label} (pyrmb)",
+            )
             rows.extend((label, p["r"], p["cos"], p["U"], p["U_se"], p["run"]) for p in ps)
             color = eb[0].get_color()
         else:
@@ -284,8 +360,14 @@ def pairs_axes(ax, pts, rows) -> None:
         if far is not None:
             ax.plot(rr, far, ls="--", lw=1, color=color, label=f"{label}, far field O(r$^{{-3}}$)")
             exact = TWO_SPHERES_EXACT[label]
-            ax.plot(list(exact), list(exact.values()), "k" + mk, mfc="none", ms=6,
-                    label=f"{label}, exact rigid spheres")
+            ax.plot(
+                list(exact),
+                list(exact.values()),
+                "k" + mk,
+                mfc="none",
+                ms=6,
+                label=f"{label}, exact rigid spheres",
+            )
     ax.axhline(1.0, color="k", lw=0.6, ls=":")
     ax.set_xlabel(r"$r / R$")
     ax.set_ylabel(r"$U_\mathrm{sed} / U_0$")
@@ -314,8 +396,13 @@ def domain_size_axes(ax, species, phi, rs, rows) -> None:
     x = M ** (-1.0 / 3.0)
     slope, icpt = np.polyfit(x, U, 1)
     mm = np.geomspace(M.min(), M.max(), 50)
-    ax.plot(mm, icpt + slope * mm ** (-1 / 3), "k--", lw=1,
-            label=f"$U_\\infty$ + c $M^{{-1/3}}$, $U_\\infty$ = {icpt:.3f}")
+    ax.plot(
+        mm,
+        icpt + slope * mm ** (-1 / 3),
+        "k--",
+        lw=1,
+        label=f"$U_\\infty$ + c $M^{{-1/3}}$, $U_\\infty$ = {icpt:.3f}",
+    )
     ax.set_xscale("log")
     ax.set_xlabel("number of bodies $M$")
     ax.set_ylabel(Y_USED)

@@ -31,20 +31,46 @@ and the writing of the files are :mod:`pyrmb.analysis.figure_style` (re-exported
 panels :mod:`pyrmb.analysis.panels`, the mixture figures :mod:`pyrmb.analysis.mixture_figures`.
 Every figure is written through this module's ``save``.
 """
+
 from __future__ import annotations
 
 from pyrmb.analysis.ensemble import sweep_table
-from pyrmb.analysis.figure_style import (FIG_DPI, STYLE, NotApplicable, families, grid,
-                                         panel_label, plt, save)
+from pyrmb.analysis.figure_style import FIG_DPI, STYLE, NotApplicable, families, grid, panel_label, plt, save
 from pyrmb.analysis.mixture_figures import mixture_figures
 from pyrmb.analysis.overview import overview_figure
-from pyrmb.analysis.panels import (PDF_HEADER, SIGMA_HEADER, domain_size_axes, gzr_axes, nuz_axes,
-                                   pairs_axes, pdf_axes, rdf_axes, sigma_axes, used_phi_axes,
-                                   used_t_axes)
+from pyrmb.analysis.panels import (
+    PDF_HEADER,
+    SIGMA_HEADER,
+    domain_size_axes,
+    gzr_axes,
+    nuz_axes,
+    pairs_axes,
+    pdf_axes,
+    rdf_axes,
+    sigma_axes,
+    used_phi_axes,
+    used_t_axes,
+)
 
-__all__ = ["NotApplicable", "FIGURES", "FIG_DPI", "STYLE", "panel_label", "plot_overview",
-           "plot_pairs", "plot_domain_size", "plot_used_t", "plot_used_phi", "plot_sigma",
-           "plot_pdf", "plot_rdf", "plot_gzr", "plot_bidisperse", "save", "plt"]
+__all__ = [
+    "NotApplicable",
+    "FIGURES",
+    "FIG_DPI",
+    "STYLE",
+    "panel_label",
+    "plot_overview",
+    "plot_pairs",
+    "plot_domain_size",
+    "plot_used_t",
+    "plot_used_phi",
+    "plot_sigma",
+    "plot_pdf",
+    "plot_rdf",
+    "plot_gzr",
+    "plot_bidisperse",
+    "save",
+    "plt",
+]
 
 
 def plot_used_t(results, out_dir, stem="usedt", max_points=4000):
@@ -104,8 +130,23 @@ def plot_used_phi(results, out_dir, stem="usedphi", group="all"):
     rows = []
     used_phi_axes(ax, sw, rows)
     fig.tight_layout()
-    return save(fig, out_dir, stem, ["family", "phi", "U_sed/U0", "stderr", "n_RZ", "n_RZ_stderr",
-                                     "richardson_zaki", "batchelor", "hayakawa_ichiki"], rows)
+    return save(
+        fig,
+        out_dir,
+        stem,
+        [
+            "family",
+            "phi",
+            "U_sed/U0",
+            "stderr",
+            "n_RZ",
+            "n_RZ_stderr",
+            "richardson_zaki",
+            "batchelor",
+            "hayakawa_ichiki",
+        ],
+        rows,
+    )
 
 
 def plot_sigma(results, out_dir, stem="sigma", group="all"):
@@ -289,8 +330,13 @@ def plot_pairs(results, out_dir, stem="pairs"):
     rows = []
     pairs_axes(ax, pts, rows)
     fig.tight_layout()
-    return save(fig, out_dir, stem, ["orientation", "r/R", "|cos(angle to vertical)|", "U_sed/U0",
-                                     "stderr", "run"], rows)
+    return save(
+        fig,
+        out_dir,
+        stem,
+        ["orientation", "r/R", "|cos(angle to vertical)|", "U_sed/U0", "stderr", "run"],
+        rows,
+    )
 
 
 def plot_domain_size(results, out_dir, stem="domainsize"):
@@ -316,8 +362,9 @@ def plot_domain_size(results, out_dir, stem="domainsize"):
     for r in results:
         if r.L > 0:
             keys.setdefault((r.species, round(r.phi, 6)), []).append(r)
-    keys = {k: sorted(v, key=lambda r: r.n_bodies) for k, v in keys.items()
-            if len({r.n_bodies for r in v}) >= 2}
+    keys = {
+        k: sorted(v, key=lambda r: r.n_bodies) for k, v in keys.items() if len({r.n_bodies for r in v}) >= 2
+    }
     if not keys:
         raise NotApplicable("no volume fraction with runs of at least two body numbers M")
     fig, axes = grid(len(keys), ncols=min(3, len(keys)), size=(4.2, 3.4))
@@ -325,8 +372,9 @@ def plot_domain_size(results, out_dir, stem="domainsize"):
     for ax, ((species, phi), rs) in zip(axes, keys.items()):
         domain_size_axes(ax, species, phi, rs, rows)
     fig.tight_layout()
-    return save(fig, out_dir, stem, ["species", "phi", "M", "U_sed/U0", "stderr",
-                                     "U_inf (fit in M^-1/3)"], rows)
+    return save(
+        fig, out_dir, stem, ["species", "phi", "M", "U_sed/U0", "stderr", "U_inf (fit in M^-1/3)"], rows
+    )
 
 
 def plot_overview(results, out_dir, stem="overview"):

@@ -4,6 +4,7 @@ The formulas and their sources are in docs/numerics.md#settling-laws and
 docs/validation.md#hindered-settling (``tests/test_analysis.py::test_settling_laws`` asserts
 them).  Plain numpy; no trajectory access.
 """
+
 from __future__ import annotations
 
 import math
@@ -12,9 +13,17 @@ import numpy as np
 
 from pyrmb.errors import UserError
 
-__all__ = ["BATCHELOR_SLOPE", "HAYAKAWA_ICHIKI_COEFFICIENT", "SQRT_PHI_GUIDE_PHI_MAX",
-           "batchelor", "hayakawa_ichiki", "richardson_zaki", "fit_richardson_zaki",
-           "sqrt_phi_guide", "upward_fraction_gaussian"]
+__all__ = [
+    "BATCHELOR_SLOPE",
+    "HAYAKAWA_ICHIKI_COEFFICIENT",
+    "SQRT_PHI_GUIDE_PHI_MAX",
+    "batchelor",
+    "hayakawa_ichiki",
+    "richardson_zaki",
+    "fit_richardson_zaki",
+    "sqrt_phi_guide",
+    "upward_fraction_gaussian",
+]
 
 #: Batchelor (1972): U/U0 = 1 - 6.55 phi for dilute random spheres (docs/validation.md#hindered-settling).
 BATCHELOR_SLOPE = 6.55
@@ -112,8 +121,9 @@ def fit_richardson_zaki(phi, U, U_err=None) -> tuple[float, float]:
         raise UserError("Richardson-Zaki fit needs points with 0 < phi < 1 and U_sed > 0")
     x = np.log1p(-phi[ok])
     y = np.log(U[ok])
-    weighted = U_err is not None and np.all(np.isfinite(np.asarray(U_err)[ok])) \
-        and np.all(np.asarray(U_err)[ok] > 0)
+    weighted = (
+        U_err is not None and np.all(np.isfinite(np.asarray(U_err)[ok])) and np.all(np.asarray(U_err)[ok] > 0)
+    )
     w = (U[ok] / np.asarray(U_err)[ok]) ** 2 if weighted else np.ones_like(x)
     sxx = np.sum(w * x * x)
     n = float(np.sum(w * x * y) / sxx)

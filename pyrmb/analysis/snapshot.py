@@ -10,6 +10,7 @@ up), both with the periodic box [0, L]^3.
 
 Output per frame k: ``snapshot_<run>_<k>.png``/``.pdf`` and a ``.csv`` of the drawn state.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -22,8 +23,7 @@ from pyrmb.quaternion import rotation_matrix
 from pyrmb.surfaces import body_surface
 from pyrmb.trajio import read_trajectory
 
-__all__ = ["View", "VIEWS", "view_basis", "project_bodies", "draw_bodies", "plot_snapshots",
-           "frame_indices"]
+__all__ = ["View", "VIEWS", "view_basis", "project_bodies", "draw_bodies", "plot_snapshots", "frame_indices"]
 
 #: Light direction in view coordinates (right, up, towards the viewer), and the shading
 #: ambient + diffuse * max(0, n . light) applied to the colour of u_z.
@@ -54,8 +54,7 @@ class View:
     ylabel: str = ""
 
 
-VIEWS = {"oblique": View(-58.0, 22.0),
-         "side": View(-90.0, 0.0, r"$x / R$", r"$z / R$ (against gravity)")}
+VIEWS = {"oblique": View(-58.0, 22.0), "side": View(-90.0, 0.0, r"$x / R$", r"$z / R$ (against gravity)")}
 
 
 def view_basis(view: View):
@@ -104,8 +103,8 @@ def project_bodies(q, theta, species, surfaces, view: View):
         ``faceted`` (n,) bool.
     """
     e1, e2, d = view_basis(view)
-    P = np.stack([e1, e2], axis=1)                       # (3, 2)
-    R = rotation_matrix(theta)                           # (M, 3, 3)
+    P = np.stack([e1, e2], axis=1)  # (3, 2)
+    R = rotation_matrix(theta)  # (M, 3, 3)
     out = {k: [] for k in ("polygons", "depth", "body", "normal", "marked", "faceted")}
     kmax = max(max(len(f) for f in s.faces) for s in surfaces)
     for s_idx, surf in enumerate(surfaces):
@@ -113,9 +112,9 @@ def project_bodies(q, theta, species, surfaces, view: View):
         if b.size == 0:
             continue
         F = _padded(surf.faces, kmax)
-        W = q[b, None, :] + np.einsum("bij,nj->bni", R[b], surf.vertices)   # (B, n, 3)
-        N = np.einsum("bij,fj->bfi", R[b], surf.normals)                   # (B, f, 3)
-        faces_w = W[:, F]                                                  # (B, f, k, 3)
+        W = q[b, None, :] + np.einsum("bij,nj->bni", R[b], surf.vertices)  # (B, n, 3)
+        N = np.einsum("bij,fj->bfi", R[b], surf.normals)  # (B, f, 3)
+        faces_w = W[:, F]  # (B, f, k, 3)
         vis = N @ d > 1e-9
         mark = (~surf.faceted) & (surf.normals[:, 0] > np.cos(MARK_ANGLE))
         out["polygons"].append((faces_w @ P)[vis])
@@ -167,6 +166,7 @@ def draw_bodies(ax, q, theta, u_z, species, surfaces, L, view: View, norm, cmap)
         The face data drawn (see :func:`project_bodies`).
     """
     from matplotlib.collections import LineCollection, PolyCollection
+
     e1, e2, d = view_basis(view)
     P = np.stack([e1, e2], axis=1)
     faces = project_bodies(q, theta, species, surfaces, view)
@@ -186,8 +186,9 @@ def draw_bodies(ax, q, theta, u_z, species, surfaces, L, view: View, norm, cmap)
         corners = np.array([[i, j, k] for i in (0, L) for j in (0, L) for k in (0, L)]) @ P
     else:
         corners = faces["polygons"].reshape(-1, 2)
-    ax.add_collection(PolyCollection(faces["polygons"], facecolors=rgb, edgecolors=edge,
-                                     linewidths=0.3, zorder=2))
+    ax.add_collection(
+        PolyCollection(faces["polygons"], facecolors=rgb, edgecolors=edge, linewidths=0.3, zorder=2)
+    )
     lo, hi = corners.min(axis=0), corners.max(axis=0)
     pad = 0.04 * (hi - lo).max()
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
@@ -204,8 +205,13 @@ def _axis_triad(ax, view: View):
         v = np.array([e1[i], e2[i]]) * 0.08
         if np.hypot(*v) < 1e-3:
             continue
-        ax.annotate("", xy=o + v, xytext=o, xycoords="axes fraction",
-                    arrowprops=dict(arrowstyle="-|>", lw=0.8, color="0.2"))
+        ax.annotate(
+            "",
+            xy=o + v,
+            xytext=o,
+            xycoords="axes fraction",
+            arrowprops=dict(arrowstyle="-|>", lw=0.8, color="0.2"),
+        )
         ax.text(*(o + 1.35 * v), name, transform=ax.transAxes, ha="center", va="center", fontsize=8)
 
 
@@ -231,8 +237,9 @@ def frame_indices(n_frames: int, frames) -> list[int]:
     for k in frames:
         j = int(k) + n_frames if int(k) < 0 else int(k)
         if not 0 <= j < n_frames:
-            raise UserError(f"--frame {k}: the run has {n_frames} frames (0..{n_frames - 1}, "
-                            "or -1 for the last)")
+            raise UserError(
+                f"--frame {k}: the run has {n_frames} frames (0..{n_frames - 1}, or -1 for the last)"
+            )
         out.append(j)
     return sorted(set(out))
 
@@ -257,6 +264,7 @@ def plot_snapshots(runs, out_dir, frames=(-1,), stem="snapshot"):
     """
     from matplotlib.colors import TwoSlopeNorm
     from pyrmb.analysis.ensemble import find_runs
+
     paths = []
     traj_files = find_runs(runs)
     for path in traj_files:
@@ -264,8 +272,7 @@ def plot_snapshots(runs, out_dir, frames=(-1,), stem="snapshot"):
         if tr.n_frames == 0:
             raise NotApplicable(f"{tr.path}: no frames to draw")
         surfaces = [body_surface(s.r_ref, s.volume) for s in tr.shapes]
-        label = tr.path.parent.name if len(traj_files) == 1 else \
-            "_".join(tr.path.parent.parts[-2:])
+        label = tr.path.parent.name if len(traj_files) == 1 else "_".join(tr.path.parent.parts[-2:])
         for k in frame_indices(tr.n_frames, frames):
             q = tr.read("q", k, k + 1)[0]
             theta = tr.read("theta", k, k + 1)[0]
@@ -274,8 +281,9 @@ def plot_snapshots(runs, out_dir, frames=(-1,), stem="snapshot"):
                 q = np.mod(q, tr.L)
             m = max(float(np.abs(u_z).max()), 1e-12)
             norm, cmap = TwoSlopeNorm(0.0, -m, m), plt.get_cmap("RdBu_r")
-            fig, axes = plt.subplots(1, 2, figsize=(10.0, 4.8), layout="constrained",
-                                     gridspec_kw=dict(width_ratios=(1.15, 1.0)))
+            fig, axes = plt.subplots(
+                1, 2, figsize=(10.0, 4.8), layout="constrained", gridspec_kw=dict(width_ratios=(1.15, 1.0))
+            )
             for ax, (name, view), tag in zip(axes, VIEWS.items(), "ab"):
                 draw_bodies(ax, q, theta, u_z, tr.species, surfaces, tr.L, view, norm, cmap)
                 ax.grid(False)
@@ -289,10 +297,19 @@ def plot_snapshots(runs, out_dir, frames=(-1,), stem="snapshot"):
             sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
             fig.colorbar(sm, ax=axes, shrink=0.85, label=r"$u_z / U_0$ (> 0: moving up)")
             t_ts = float(tr.time[k]) * tr.U0
-            fig.suptitle(f"{tr.case}: frame {k}, $t$ = {t_ts:.4g} $t_s$, "
-                         f"{tr.n_bodies} bodies" + (f", box side $L$ = {tr.L:.4g} $R$" if tr.L > 0 else ""),
-                         fontsize=10)
-            rows = [(i, tr.species_names[tr.species[i]], *q[i], *theta[i], u_z[i]) for i in range(tr.n_bodies)]
-            paths += save(fig, out_dir, f"{stem}_{label}_{k}",
-                          ["body", "shape", "x/R", "y/R", "z/R", "qw", "qx", "qy", "qz", "u_z/U0"], rows)
+            fig.suptitle(
+                f"{tr.case}: frame {k}, $t$ = {t_ts:.4g} $t_s$, "
+                f"{tr.n_bodies} bodies" + (f", box side $L$ = {tr.L:.4g} $R$" if tr.L > 0 else ""),
+                fontsize=10,
+            )
+            rows = [
+                (i, tr.species_names[tr.species[i]], *q[i], *theta[i], u_z[i]) for i in range(tr.n_bodies)
+            ]
+            paths += save(
+                fig,
+                out_dir,
+                f"{stem}_{label}_{k}",
+                ["body", "shape", "x/R", "y/R", "z/R", "qw", "qx", "qy", "qz", "u_z/U0"],
+                rows,
+            )
     return paths

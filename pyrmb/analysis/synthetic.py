@@ -9,6 +9,7 @@ U_sed/U0 = mean/U0, sigma_par = sd_par/mean, sigma_perp = sqrt(2) sd_perp/mean, 
 
 ``python -m pyrmb.analysis.synthetic DIR [M T]`` writes one run (used for the timing benchmark).
 """
+
 from __future__ import annotations
 
 import sys
@@ -66,12 +67,24 @@ def synthetic_attrs(M, L, phi=None, case=None, U0=1.0, dt=0.1, seed=0, shapes_la
     dict
     """
     shapes_label = shapes_label or f"sphere42:{M}"
-    phi = M * SPHERE_VOLUME / L ** 3 if phi is None and L > 0 else (phi or 0.0)
+    phi = M * SPHERE_VOLUME / L**3 if phi is None and L > 0 else (phi or 0.0)
     case = case or f"{shapes_label} phi={phi:.4g} L={L:.4g}"
-    return {"code_version": "synthetic", "n_ranks": 1, "L": float(L), "phi": float(phi),
-            "eta": 1.0, "gravity": 1.0, "U0": float(U0), "U_St": float(U0) * 1.2,
-            "options": "-synthetic", "seed": int(seed), "dt": float(dt), "ts_type": "rk",
-            "mobility": "periodic" if L > 0 else "free", "case": case}
+    return {
+        "code_version": "synthetic",
+        "n_ranks": 1,
+        "L": float(L),
+        "phi": float(phi),
+        "eta": 1.0,
+        "gravity": 1.0,
+        "U0": float(U0),
+        "U_St": float(U0) * 1.2,
+        "options": "-synthetic",
+        "seed": int(seed),
+        "dt": float(dt),
+        "ts_type": "rk",
+        "mobility": "periodic" if L > 0 else "free",
+        "case": case,
+    }
 
 
 def lattice_positions(n, spacing):
@@ -86,10 +99,26 @@ def lattice_positions(n, spacing):
     return np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
 
 
-def write_synthetic_run(folder, M=27, T=200, L=12.0, mean=1.0, sd_par=0.3, sd_perp=0.2,
-                        dt=0.1, seed=0, U0=1.0, species=None, shapes=None, positions="uniform",
-                        transient_amp=0.0, transient_tau=1.0, case=None, phi=None,
-                        block=2000) -> Path:
+def write_synthetic_run(
+    folder,
+    M=27,
+    T=200,
+    L=12.0,
+    mean=1.0,
+    sd_par=0.3,
+    sd_perp=0.2,
+    dt=0.1,
+    seed=0,
+    U0=1.0,
+    species=None,
+    shapes=None,
+    positions="uniform",
+    transient_amp=0.0,
+    transient_tau=1.0,
+    case=None,
+    phi=None,
+    block=2000,
+) -> Path:
     """Write ``folder/trajectory.h5`` with the statistics described in the module docstring.
 
     Parameters
@@ -127,8 +156,13 @@ def write_synthetic_run(folder, M=27, T=200, L=12.0, mean=1.0, sd_par=0.3, sd_pe
     rng = np.random.default_rng(seed)
     species = np.zeros(M, dtype=np.int64) if species is None else np.asarray(species)
     if shapes is None:
-        shapes = [toy_shape("sphere42", U0=U0)] if species.max() == 0 else \
-                 [toy_shape(n, U0=U0) for n in ("sphere42", "cube125", "third", "fourth")[: species.max() + 1]]
+        shapes = (
+            [toy_shape("sphere42", U0=U0)]
+            if species.max() == 0
+            else [
+                toy_shape(n, U0=U0) for n in ("sphere42", "cube125", "third", "fourth")[: species.max() + 1]
+            ]
+        )
     mean_b = np.broadcast_to(np.asarray(mean, float), (len(shapes),))[species]
     spar_b = np.broadcast_to(np.asarray(sd_par, float), (len(shapes),))[species]
     sperp_b = np.broadcast_to(np.asarray(sd_perp, float), (len(shapes),))[species]
@@ -137,7 +171,7 @@ def write_synthetic_run(folder, M=27, T=200, L=12.0, mean=1.0, sd_par=0.3, sd_pe
     fixed = None
     if isinstance(positions, str) and positions == "lattice":
         n = round(M ** (1 / 3))
-        if n ** 3 != M:
+        if n**3 != M:
             raise ValueError("lattice positions need M = n^3")
         fixed = lattice_positions(n, L / n)
     elif not isinstance(positions, str):
@@ -160,8 +194,16 @@ def write_synthetic_run(folder, M=27, T=200, L=12.0, mean=1.0, sd_par=0.3, sd_pe
             else:
                 q = rng.uniform(0.0, L if L > 0 else 10.0, size=(nb, M, 3))
             omega = 0.01 * rng.standard_normal((nb, M, 3))
-            w.extend(steps, t, q, np.broadcast_to(theta, (nb, M, 4)), u, omega,
-                     np.full(nb, 5, dtype=np.int32), np.full(nb, 1e-7))
+            w.extend(
+                steps,
+                t,
+                q,
+                np.broadcast_to(theta, (nb, M, 4)),
+                u,
+                omega,
+                np.full(nb, 5, dtype=np.int32),
+                np.full(nb, 1e-7),
+            )
     finally:
         w.close()
     return folder / TRAJECTORY_NAME

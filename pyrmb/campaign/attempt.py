@@ -5,6 +5,7 @@ that died before its first checkpoint are renamed ``<name>.partial<k>`` (never d
 run starts afresh.  A checkpoint that already reaches the end of the run makes it done without
 a launch (a campaign process killed between the end of a run and its record).
 """
+
 from __future__ import annotations
 
 import re
@@ -16,8 +17,17 @@ from pyrmb import trajio
 from pyrmb.errors import UserError
 from pyrmb.campaign.state import now, this_host
 
-__all__ = ["EXIT_INTERRUPTED", "run_argv", "prepare", "record_complete", "record_start", "record_end",
-           "read_progress", "failure_message", "eligible"]
+__all__ = [
+    "EXIT_INTERRUPTED",
+    "run_argv",
+    "prepare",
+    "record_complete",
+    "record_start",
+    "record_end",
+    "read_progress",
+    "failure_message",
+    "eligible",
+]
 
 #: Exit status of an interrupted run (pyrmb.commands.run.EXIT_INTERRUPTED; not imported, since
 #: that module imports petsc4py).
@@ -44,8 +54,14 @@ def run_argv(d, rec) -> list:
         argv.append("-" + name)
         if value is not None:
             argv.append(value)
-    return argv + ["-rmb_phi", repr(float(rec["phi"])), "-rmb_seed", str(rec["seed"]),
-                   "-rmb_output", str((Path(d) / rec["folder"]).resolve())]
+    return argv + [
+        "-rmb_phi",
+        repr(float(rec["phi"])),
+        "-rmb_seed",
+        str(rec["seed"]),
+        "-rmb_output",
+        str((Path(d) / rec["folder"]).resolve()),
+    ]
 
 
 def _checkpoint(folder):
@@ -97,11 +113,12 @@ def prepare(d, rec) -> tuple:
         argv.append("-rmb_restart")
         note = f"restart from step {ck['step']}"
     else:
-        moved = trajio.run_files(folder)      # every file a run writes, as the run guard sees them
+        moved = trajio.run_files(folder)  # every file a run writes, as the run guard sees them
         if moved:
             trajio.set_aside(folder, moved, k=attempt)
-        note = "fresh start" + (f" (no loadable checkpoint; {', '.join(moved)} renamed "
-                                f"*.partial{attempt})" if moved else "")
+        note = "fresh start" + (
+            f" (no loadable checkpoint; {', '.join(moved)} renamed *.partial{attempt})" if moved else ""
+        )
     return argv, f"{rec['folder']}/run.{attempt}.log", note
 
 
@@ -112,8 +129,15 @@ def record_complete(rec) -> None:
 
 def record_start(rec, log, pid) -> None:
     """Mark a run running: attempt count, log, process id, host and start time."""
-    rec.update(status="running", attempts=rec["attempts"] + 1, log=log, pid=pid,
-               host=this_host(), started=now(), interrupted=False)
+    rec.update(
+        status="running",
+        attempts=rec["attempts"] + 1,
+        log=log,
+        pid=pid,
+        host=this_host(),
+        started=now(),
+        interrupted=False,
+    )
 
 
 def record_end(rec, rc, stopped: bool, retries: int, log_file, wall: float) -> str:
@@ -153,8 +177,15 @@ def record_end(rec, rc, stopped: bool, retries: int, log_file, wall: float) -> s
     if stopped or rc == EXIT_INTERRUPTED:
         rec.update(status="pending", interrupted=True)
         return "interrupted"
-    rec["failures"].append({"attempt": rec["attempts"], "exit_status": rc, "log": rec["log"],
-                            "time": now(), "message": failure_message(log_file)})
+    rec["failures"].append(
+        {
+            "attempt": rec["attempts"],
+            "exit_status": rc,
+            "log": rec["log"],
+            "time": now(),
+            "message": failure_message(log_file),
+        }
+    )
     rec["interrupted"] = False
     rec["status"] = "pending" if len(rec["failures"]) <= retries else "failed"
     return "retry" if rec["status"] == "pending" else "failed"

@@ -19,6 +19,7 @@ environment) exits with status 1 and no output (Open MPI 4.1 here).  So ``python
 campaign`` comes here without importing pyrmb.commands, whose modules import petsc4py, and the
 runs get the environment of ``os.environ``.
 """
+
 import logging
 import os
 import shlex
@@ -41,8 +42,11 @@ def _usage():
     -------
     str
     """
-    rows = [f"  -rmb_{o.name:<24s} {o.kind:<5s} default {str(o.default)!r:<24s} {o.help}"
-            for o in OPTIONS if o.name.startswith("campaign_")]
+    rows = [
+        f"  -rmb_{o.name:<24s} {o.kind:<5s} default {str(o.default)!r:<24s} {o.help}"
+        for o in OPTIONS
+        if o.name.startswith("campaign_")
+    ]
     return __doc__ + "\nCampaign options:\n" + "\n".join(rows)
 
 
@@ -59,7 +63,7 @@ def main(argv) -> int:
     int
         The exit status (0 all runs done, 1 runs failed, 2 bad input, 4 stopped by a signal).
     """
-    configure("campaign", replace=False)     # python -m pyrmb configured it
+    configure("campaign", replace=False)  # python -m pyrmb configured it
     if any(a in ("-help", "-h", "--help") for a in argv):
         _log.info(_usage())
         return 0
@@ -72,18 +76,23 @@ def main(argv) -> int:
 
 def _main(argv) -> int:
     from pyrmb.campaign import local, plan, slurm, state
+
     inv = plan.parse_command_line(argv)
     s = inv.settings
     if "output" not in inv.given:
         raise UserError("give the campaign folder with -rmb_output DIR")
     d = s.output
     if any(c.isspace() for c in str(Path(d).resolve())):
-        raise UserError(f"-rmb_output {d}: the path {Path(d).resolve()} holds white space, which "
-                        "a PETSc option value of the runs cannot carry; choose another folder")
+        raise UserError(
+            f"-rmb_output {d}: the path {Path(d).resolve()} holds white space, which "
+            "a PETSc option value of the runs cannot carry; choose another folder"
+        )
     if s.campaign_task >= 0 or s.campaign_status:
         if inv.case_files:
-            raise UserError(f"{'-rmb_campaign_task' if s.campaign_task >= 0 else '-rmb_campaign_status'}"
-                            f" reads the runs from {d}/campaign.json; give no options files")
+            raise UserError(
+                f"{'-rmb_campaign_task' if s.campaign_task >= 0 else '-rmb_campaign_status'}"
+                f" reads the runs from {d}/campaign.json; give no options files"
+            )
         if s.campaign_task >= 0:
             return slurm.run_task(d, s.campaign_task)
         st = state.load_state(d)
@@ -92,19 +101,25 @@ def _main(argv) -> int:
         _log.info(state.status_table(st))
         return 0
     if os.environ.get("OMPI_COMM_WORLD_SIZE") or os.environ.get("PMI_SIZE"):
-        raise UserError("run the campaign command without mpirun/srun; it starts the runs' "
-                        "ranks itself (-rmb_campaign_ranks)")
+        raise UserError(
+            "run the campaign command without mpirun/srun; it starts the runs' "
+            "ranks itself (-rmb_campaign_ranks)"
+        )
     cores = local.available_cores()
     ranks = s.campaign_ranks
     jobs = s.campaign_jobs or max(1, cores // ranks)
     if jobs * ranks > cores and not s.campaign_oversubscribe and not s.campaign_slurm:
-        raise UserError(f"-rmb_campaign_jobs {jobs} x -rmb_campaign_ranks {ranks} = {jobs * ranks} "
-                        f"ranks, but this machine has {cores} cores; lower them or add "
-                        "-rmb_campaign_oversubscribe")
+        raise UserError(
+            f"-rmb_campaign_jobs {jobs} x -rmb_campaign_ranks {ranks} = {jobs * ranks} "
+            f"ranks, but this machine has {cores} cores; lower them or add "
+            "-rmb_campaign_oversubscribe"
+        )
     launcher = shlex.split(s.campaign_launcher)
     if ranks > 1 and not s.campaign_slurm and not (launcher and shutil.which(launcher[0])):
-        raise UserError(f"-rmb_campaign_launcher {s.campaign_launcher}: "
-                        f"'{(launcher or [''])[0]}' is not a program on PATH")
+        raise UserError(
+            f"-rmb_campaign_launcher {s.campaign_launcher}: "
+            f"'{(launcher or [''])[0]}' is not a program on PATH"
+        )
     if s.campaign_slurm:
         slurm.check_time(s.campaign_time)
     p = plan.build_plan(inv)
@@ -112,12 +127,16 @@ def _main(argv) -> int:
     with state.session_lock(d):
         state.save_state(d, st)
         if s.campaign_slurm:
-            path = slurm.write_script(s.campaign_slurm, d, st, ranks, s.campaign_jobs,
-                                      s.campaign_time, s.campaign_signal)
-            _log.info(f"wrote {path}: {len(st['runs'])} array tasks of {ranks} rank(s); submit with "
-                      f"'sbatch {path}' (again to continue), follow with 'python -m pyrmb campaign "
-                      f"-rmb_output {d} -rmb_campaign_status'")
+            path = slurm.write_script(
+                s.campaign_slurm, d, st, ranks, s.campaign_jobs, s.campaign_time, s.campaign_signal
+            )
+            _log.info(
+                f"wrote {path}: {len(st['runs'])} array tasks of {ranks} rank(s); submit with "
+                f"'sbatch {path}' (again to continue), follow with 'python -m pyrmb campaign "
+                f"-rmb_output {d} -rmb_campaign_status'"
+            )
             return 0
-        runner = local.LocalRunner(d, st, jobs, ranks, s.campaign_retries, s.campaign_launcher,
-                                   s.campaign_oversubscribe)
+        runner = local.LocalRunner(
+            d, st, jobs, ranks, s.campaign_retries, s.campaign_launcher, s.campaign_oversubscribe
+        )
         return runner.run()

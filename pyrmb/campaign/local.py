@@ -9,6 +9,7 @@ batch system does; Open MPI's mpirun does not pass it on), each finishes its ste
 and exits with status 4; the campaign records them as pending and exits with status 4.  A
 second signal kills the runs at once (they continue from their last checkpoint next time).
 """
+
 from __future__ import annotations
 
 import logging
@@ -39,7 +40,7 @@ def available_cores() -> int:
     """Cores this process may run on (its CPU affinity)."""
     try:
         return len(os.sched_getaffinity(0))
-    except AttributeError:       # pragma: no cover - not Linux
+    except AttributeError:  # pragma: no cover - not Linux
         return os.cpu_count() or 1
 
 
@@ -78,8 +79,10 @@ def _check_not_alive(d, rec):
     except OSError:
         return
     if str((Path(d) / rec["folder"]).resolve()) in cmd:
-        raise UserError(f"run {rec['id']} is still running as process {pid} (left by an earlier "
-                        "campaign process); wait for it or stop it first")
+        raise UserError(
+            f"run {rec['id']} is still running as process {pid} (left by an earlier "
+            "campaign process); wait for it or stop it first"
+        )
 
 
 def _stamp() -> str:
@@ -124,7 +127,7 @@ class LocalRunner:
         self.jobs, self.ranks, self.retries = jobs, ranks, retries
         self.launcher = shlex.split(launcher)
         self.oversubscribe = oversubscribe
-        self.running = {}        # index -> (Popen, log file handle, t0)
+        self.running = {}  # index -> (Popen, log file handle, t0)
         self.stop_signal = None
         self.killed = False
         self.signalled = self.kill_sent = False
@@ -140,8 +143,12 @@ class LocalRunner:
     def _command(self, argv):
         if self.ranks == 1:
             return argv
-        return self.launcher + ["-n", str(self.ranks)] + (
-            ["--oversubscribe"] if self.oversubscribe else []) + argv
+        return (
+            self.launcher
+            + ["-n", str(self.ranks)]
+            + (["--oversubscribe"] if self.oversubscribe else [])
+            + argv
+        )
 
     def _start(self, i):
         rec = self.state["runs"][i]
@@ -153,37 +160,52 @@ class LocalRunner:
             return
         cmd = self._command(argv)
         fh = open(self.d / log, "w")
-        fh.write(f"# pyrmb campaign: attempt {rec['attempts'] + 1} of {rec['id']}, {note}\n"
-                 f"# argv: {cmd}\n")
+        fh.write(f"# pyrmb campaign: attempt {rec['attempts'] + 1} of {rec['id']}, {note}\n# argv: {cmd}\n")
         fh.flush()
-        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                env=self._env(), start_new_session=True)
+        proc = subprocess.Popen(
+            cmd,
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            env=self._env(),
+            start_new_session=True,
+        )
         attempt.record_start(rec, log, proc.pid)
         self.running[i] = (proc, fh, time.monotonic())
         save_state(self.d, self.state)
-        _log.info(f"[{_stamp()}] start  {rec['id']} (attempt {rec['attempts']}, {self.ranks} "
-                  f"rank(s), {note}); log {self.d / log}")
+        _log.info(
+            f"[{_stamp()}] start  {rec['id']} (attempt {rec['attempts']}, {self.ranks} "
+            f"rank(s), {note}); log {self.d / log}"
+        )
 
     def _finish(self, i, rc):
         proc, fh, t0 = self.running.pop(i)
         fh.close()
         rec = self.state["runs"][i]
         wall = time.monotonic() - t0
-        outcome = attempt.record_end(rec, rc, self.stop_signal is not None, self.retries,
-                                     self.d / rec["log"], wall)
+        outcome = attempt.record_end(
+            rec, rc, self.stop_signal is not None, self.retries, self.d / rec["log"], wall
+        )
         save_state(self.d, self.state)
         log = self.d / rec["log"]
         if outcome == "done":
             _log.info(f"[{_stamp()}] done   {rec['id']} in {_duration(wall)} | {self._progress()}")
         elif outcome == "interrupted":
-            _log.info(f"[{_stamp()}] stopped {rec['id']} at step {rec['step']} (exit {rc}); it "
-                      f"continues from its checkpoint next time")
+            _log.info(
+                f"[{_stamp()}] stopped {rec['id']} at step {rec['step']} (exit {rc}); it "
+                f"continues from its checkpoint next time"
+            )
         else:
             f = rec["failures"][-1]
-            more = (f"retry {len(rec['failures'])} of {self.retries}" if outcome == "retry"
-                    else f"no retries left (-rmb_campaign_retries {self.retries})")
-            _log.info(f"[{_stamp()}] FAILED {rec['id']} exit {rc} (attempt {rec['attempts']}; "
-                      f"{more}): {f['message']} | log {log} | {self._progress()}")
+            more = (
+                f"retry {len(rec['failures'])} of {self.retries}"
+                if outcome == "retry"
+                else f"no retries left (-rmb_campaign_retries {self.retries})"
+            )
+            _log.info(
+                f"[{_stamp()}] FAILED {rec['id']} exit {rc} (attempt {rec['attempts']}; "
+                f"{more}): {f['message']} | log {log} | {self._progress()}"
+            )
         return outcome
 
     # -------------------------------------------------------------- signals
@@ -197,8 +219,10 @@ class LocalRunner:
     def _deliver(self):
         if self.stop_signal is not None and not self.signalled:
             self.signalled = True
-            _log.info(f"[{_stamp()}] signal {self.stop_signal}: stopping {len(self.running)} "
-                      "run(s), each checkpoints; a second signal kills them")
+            _log.info(
+                f"[{_stamp()}] signal {self.stop_signal}: stopping {len(self.running)} "
+                "run(s), each checkpoints; a second signal kills them"
+            )
             self._signal_runs(signal.SIGTERM)
         if self.killed and not self.kill_sent:
             self.kill_sent = True
@@ -240,8 +264,11 @@ class LocalRunner:
         for r in runs:
             # a finished run: its wall time over all attempts per step (start-up included);
             # otherwise the step time of the run's own progress lines
-            sps = (r["wall_seconds"] / r["steps_total"] if r["status"] == "done"
-                   and r["wall_seconds"] and r["steps_total"] else r.get("s_per_step"))
+            sps = (
+                r["wall_seconds"] / r["steps_total"]
+                if r["status"] == "done" and r["wall_seconds"] and r["steps_total"]
+                else r.get("s_per_step")
+            )
             if sps:
                 by_case.setdefault(r["case"], []).append(sps)
                 every.append(sps)
@@ -257,9 +284,11 @@ class LocalRunner:
     def _progress(self):
         c = counts(self.state)
         eta = self.eta_seconds()
-        return (f"{c['done']}/{len(self.state['runs'])} done, {c['running']} running, "
-                f"{c['pending']} pending, {c['failed']} failed | ETA "
-                + ("unknown (no step time measured yet)" if eta is None else _duration(eta)))
+        return (
+            f"{c['done']}/{len(self.state['runs'])} done, {c['running']} running, "
+            f"{c['pending']} pending, {c['failed']} failed | ETA "
+            + ("unknown (no step time measured yet)" if eta is None else _duration(eta))
+        )
 
     # -------------------------------------------------------------- main loop
     def run(self) -> int:
@@ -271,8 +300,8 @@ class LocalRunner:
             The exit status: 0 all done, 1 runs failed, 4 stopped (or runs still pending).
         """
         runs = self.state["runs"]
-        for r in runs:                        # a 'running' record of a dead process, or a
-            if r["status"] == "running":     # failed run given more retries
+        for r in runs:  # a 'running' record of a dead process, or a
+            if r["status"] == "running":  # failed run given more retries
                 _check_not_alive(self.d, r)
                 r.update(status="pending", interrupted=True, pid=None)
             if r["status"] == "failed" and attempt.eligible(r, self.retries):
@@ -280,9 +309,11 @@ class LocalRunner:
         save_state(self.d, self.state)
         queue = [i for i, r in enumerate(runs) if attempt.eligible(r, self.retries)]
         c = counts(self.state)
-        _log.info(f"[{_stamp()}] campaign {self.d}: {len(runs)} runs, {c['done']} done, "
-                  f"{len(queue)} to run, {c['failed']} failed; {self.jobs} at once on "
-                  f"{self.ranks} rank(s) each")
+        _log.info(
+            f"[{_stamp()}] campaign {self.d}: {len(runs)} runs, {c['done']} done, "
+            f"{len(queue)} to run, {c['failed']} failed; {self.jobs} at once on "
+            f"{self.ranks} rank(s) each"
+        )
         old = {s: signal.signal(s, self._handler) for s in (signal.SIGTERM, signal.SIGINT)}
         try:
             while (queue and self.stop_signal is None) or self.running:
@@ -302,12 +333,15 @@ class LocalRunner:
                 signal.signal(s, h)
         c = counts(self.state)
         if self.stop_signal is not None:
-            _log.info(f"[{_stamp()}] campaign stopped by signal {self.stop_signal}: {c['done']} "
-                      f"done, {c['pending']} pending, {c['failed']} failed; repeat the same "
-                      "command to continue")
+            _log.info(
+                f"[{_stamp()}] campaign stopped by signal {self.stop_signal}: {c['done']} "
+                f"done, {c['pending']} pending, {c['failed']} failed; repeat the same "
+                "command to continue"
+            )
             return attempt.EXIT_INTERRUPTED
-        _log.info(f"[{_stamp()}] campaign {self.d}: {c['done']} of {len(runs)} runs done, "
-                  f"{c['failed']} failed")
+        _log.info(
+            f"[{_stamp()}] campaign {self.d}: {c['done']} of {len(runs)} runs done, {c['failed']} failed"
+        )
         if c["failed"]:
             return EXIT_RUNS_FAILED
         return attempt.EXIT_INTERRUPTED if c["pending"] else 0

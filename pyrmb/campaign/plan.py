@@ -13,6 +13,7 @@ The options are read here without PETSc, with its options-file rules: ``#`` star
 number.  Every case's merged ``-rmb_*`` options are checked by :func:`pyrmb.options.read_config`,
 so an unknown or misspelt option is an error naming it before any run starts.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -23,11 +24,22 @@ from pathlib import Path
 from pyrmb import value_lists
 from pyrmb.errors import UserError
 from pyrmb.options import read_config
-from pyrmb.packing import PHI_MAX   # largest volume fraction the Monte Carlo makes
+from pyrmb.packing import PHI_MAX  # largest volume fraction the Monte Carlo makes
 
-__all__ = ["Case", "Run", "Plan", "Invocation", "parse_options", "read_options_file",
-           "parse_command_line", "parse_phi_list", "parse_seeds", "build_plan", "run_folder",
-           "total_steps"]
+__all__ = [
+    "Case",
+    "Run",
+    "Plan",
+    "Invocation",
+    "parse_options",
+    "read_options_file",
+    "parse_command_line",
+    "parse_phi_list",
+    "parse_seeds",
+    "build_plan",
+    "run_folder",
+    "total_steps",
+]
 
 CAMPAIGN_PREFIX = "rmb_campaign_"
 #: Options the campaign sets itself for every run (never passed on from the cases).
@@ -60,8 +72,9 @@ def parse_options(words, source="the command line", depth=0) -> list:
             if value is None:
                 raise UserError(f"{source}: -options_file needs a file name")
             if depth >= MAX_INCLUDE_DEPTH:
-                raise UserError(f"{source}: -options_file {value}: nested more than "
-                                f"{MAX_INCLUDE_DEPTH} deep (a cycle?)")
+                raise UserError(
+                    f"{source}: -options_file {value}: nested more than {MAX_INCLUDE_DEPTH} deep (a cycle?)"
+                )
             out += read_options_file(value, depth + 1)
             continue
         out.append((name, value))
@@ -140,8 +153,8 @@ def parse_seeds(text: str) -> list:
 class Case:
     name: str
     file: str
-    options: tuple          # ((name, value or None), ...) without the campaign-controlled ones
-    config: object          # pyrmb.options.Config of the case (first phi and seed)
+    options: tuple  # ((name, value or None), ...) without the campaign-controlled ones
+    config: object  # pyrmb.options.Config of the case (first phi and seed)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -158,27 +171,29 @@ class Run:
 @dataclasses.dataclass(frozen=True)
 class Invocation:
     """What the command line says: case files, common options and the campaign settings."""
+
     case_files: tuple
-    common: tuple           # ((name, value), ...) for every run
-    settings: object        # Config of the command line alone (the -rmb_campaign_* values)
-    given: frozenset        # names of the -rmb_* options given on the command line
+    common: tuple  # ((name, value), ...) for every run
+    settings: object  # Config of the command line alone (the -rmb_campaign_* values)
+    given: frozenset  # names of the -rmb_* options given on the command line
 
 
 @dataclasses.dataclass(frozen=True)
 class Plan:
-    cases: tuple            # (Case, ...)
-    phi: dict               # case name -> [phi, ...]
-    seeds: dict             # case name -> [seed, ...]
-    runs: tuple             # (Run, ...): seed-major, so every (case, phi) gets a seed early
+    cases: tuple  # (Case, ...)
+    phi: dict  # case name -> [phi, ...]
+    seeds: dict  # case name -> [seed, ...]
+    runs: tuple  # (Run, ...): seed-major, so every (case, phi) gets a seed early
     common: tuple
 
     def expansion(self) -> dict:
         """The JSON identity of the campaign (compared when a folder is reused)."""
-        return {"cases": {c.name: {"file": c.file, "options": [list(o) for o in c.options]}
-                          for c in self.cases},
-                "common": [list(o) for o in self.common],
-                "phi": {k: list(v) for k, v in self.phi.items()},
-                "seeds": {k: list(v) for k, v in self.seeds.items()}}
+        return {
+            "cases": {c.name: {"file": c.file, "options": [list(o) for o in c.options]} for c in self.cases},
+            "common": [list(o) for o in self.common],
+            "phi": {k: list(v) for k, v in self.phi.items()},
+            "seeds": {k: list(v) for k, v in self.seeds.items()},
+        }
 
 
 def run_folder(phi: float, seed: int) -> str:
@@ -194,8 +209,11 @@ def parse_command_line(argv) -> Invocation:
     common = parse_options(argv)
     merged = _merge(common)
     settings = read_config({k: v for k, v in merged.items() if k.startswith("rmb_")})
-    common = tuple((k, v) for k, v in merged.items()
-                   if k.lower() not in RUN_CONTROLLED and not k.lower().startswith(CAMPAIGN_PREFIX))
+    common = tuple(
+        (k, v)
+        for k, v in merged.items()
+        if k.lower() not in RUN_CONTROLLED and not k.lower().startswith(CAMPAIGN_PREFIX)
+    )
     given = frozenset(k[4:] for k in merged if k.startswith("rmb_"))
     return Invocation(tuple(files), common, settings, given)
 
@@ -203,9 +221,11 @@ def parse_command_line(argv) -> Invocation:
 def build_plan(inv: Invocation) -> Plan:
     """The runs of the campaign; UserError for a bad case file, option or value."""
     if not inv.case_files:
-        raise UserError("no case: give one or more options files first, one per case, e.g. "
-                        "python -m pyrmb campaign runs/spheres.opts -rmb_campaign_phi 0.1,0.24 "
-                        "-rmb_campaign_seeds 1:3 -rmb_output out/campaign")
+        raise UserError(
+            "no case: give one or more options files first, one per case, e.g. "
+            "python -m pyrmb campaign runs/spheres.opts -rmb_campaign_phi 0.1,0.24 "
+            "-rmb_campaign_seeds 1:3 -rmb_output out/campaign"
+        )
     s = inv.settings
     phi_all = parse_phi_list(s.campaign_phi) if s.campaign_phi else None
     seeds_all = parse_seeds(s.campaign_seeds) if s.campaign_seeds else None
@@ -213,8 +233,10 @@ def build_plan(inv: Invocation) -> Plan:
     for path in inv.case_files:
         name = Path(path).stem
         if not _CASE_NAME.match(name):
-            raise UserError(f"{path}: the case name '{name}' (from the file name) may hold only "
-                            "letters, digits and . _ + -")
+            raise UserError(
+                f"{path}: the case name '{name}' (from the file name) may hold only "
+                "letters, digits and . _ + -"
+            )
         if name in phi:
             raise UserError(f"{path}: a second case named '{name}'; rename one of the files")
         own = read_options_file(path)
@@ -222,8 +244,11 @@ def build_plan(inv: Invocation) -> Plan:
         if bad:
             raise UserError(f"{path}: -{bad[0]} belongs on the campaign command line, not in a case")
         merged = _merge(own + list(inv.common))
-        run_opts = tuple((k, v) for k, v in merged.items() if k.lower() not in RUN_CONTROLLED
-                         and not k.lower().startswith(CAMPAIGN_PREFIX))
+        run_opts = tuple(
+            (k, v)
+            for k, v in merged.items()
+            if k.lower() not in RUN_CONTROLLED and not k.lower().startswith(CAMPAIGN_PREFIX)
+        )
         cfg_in = {k: v for k, v in merged.items() if k.startswith("rmb_")}
         try:
             cfg = read_config(cfg_in)
@@ -232,12 +257,18 @@ def build_plan(inv: Invocation) -> Plan:
         phi[name] = phi_all or [cfg.phi]
         seeds[name] = seeds_all or [cfg.seed]
         if not phi[name][0] > 0 and cfg.L <= 0:
-            raise UserError(f"case {path}: no volume fraction; give -rmb_campaign_phi (or -rmb_phi "
-                            "in the case)")
+            raise UserError(
+                f"case {path}: no volume fraction; give -rmb_campaign_phi (or -rmb_phi in the case)"
+            )
         cases.append(Case(name, str(path), run_opts, cfg))
     n_seeds = max(len(v) for v in seeds.values())
-    runs = tuple(Run(c.name, p, seeds[c.name][k]) for k in range(n_seeds) for c in cases
-                 if k < len(seeds[c.name]) for p in phi[c.name])
+    runs = tuple(
+        Run(c.name, p, seeds[c.name][k])
+        for k in range(n_seeds)
+        for c in cases
+        if k < len(seeds[c.name])
+        for p in phi[c.name]
+    )
     return Plan(tuple(cases), phi, seeds, runs, tuple(inv.common))
 
 

@@ -8,6 +8,7 @@ S seconds before the time limit: each run checkpoints and exits with status 4, s
 the same script again continues the unfinished runs.  A failed run is retried by the next
 submission, at most ``-rmb_campaign_retries`` times in all.
 """
+
 from __future__ import annotations
 
 import logging
@@ -47,8 +48,9 @@ def check_time(time_limit) -> None:
         If it is not one.
     """
     if not _TIME.match(time_limit):
-        raise UserError(f"-rmb_campaign_time {time_limit}: not a SLURM time (minutes, "
-                        "[days-]hours:minutes:seconds)")
+        raise UserError(
+            f"-rmb_campaign_time {time_limit}: not a SLURM time (minutes, [days-]hours:minutes:seconds)"
+        )
 
 
 def write_script(path, d, state, ranks, jobs, time_limit, signal_seconds) -> Path:
@@ -132,8 +134,10 @@ def run_task(d, index, ranks=None) -> int:
     if not 0 <= index < n:
         raise UserError(f"-rmb_campaign_task {index}: the campaign in {d} has runs 0-{n - 1}")
     if not shutil.which("srun"):
-        raise UserError("-rmb_campaign_task: srun is not on PATH (this is the command of a SLURM "
-                        "array task; locally, run the campaign without -rmb_campaign_task)")
+        raise UserError(
+            "-rmb_campaign_task: srun is not on PATH (this is the command of a SLURM "
+            "array task; locally, run the campaign without -rmb_campaign_task)"
+        )
     settings = state["settings"]
     ranks = ranks or settings["ranks"]
     retries = settings["retries"]
@@ -144,8 +148,10 @@ def run_task(d, index, ranks=None) -> int:
                 _log.info(f"run {index} {rec['id']}: done; nothing to do")
                 return 0
             if not attempt.eligible(rec, retries):
-                _log.info(f"run {index} {rec['id']}: failed {len(rec['failures'])} times "
-                          f"(-rmb_campaign_retries {retries}); last: {rec['failures'][-1]['message']}")
+                _log.info(
+                    f"run {index} {rec['id']}: failed {len(rec['failures'])} times "
+                    f"(-rmb_campaign_retries {retries}); last: {rec['failures'][-1]['message']}"
+                )
                 return 1
             argv, log, note = attempt.prepare(d, rec)
             if argv is None:
@@ -154,8 +160,10 @@ def run_task(d, index, ranks=None) -> int:
                 return 0
             cmd = ["srun", f"--ntasks={ranks}", "--kill-on-bad-exit=1"] + argv
             fh = open(Path(d) / log, "w")
-            fh.write(f"# pyrmb campaign: attempt {rec['attempts'] + 1} of {rec['id']}, {note}, "
-                     f"SLURM job {os.environ.get('SLURM_JOB_ID', '?')}\n# argv: {cmd}\n")
+            fh.write(
+                f"# pyrmb campaign: attempt {rec['attempts'] + 1} of {rec['id']}, {note}, "
+                f"SLURM job {os.environ.get('SLURM_JOB_ID', '?')}\n# argv: {cmd}\n"
+            )
             fh.flush()
             proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
             attempt.record_start(rec, log, proc.pid)
@@ -163,8 +171,10 @@ def run_task(d, index, ranks=None) -> int:
         _log.info(f"run {index} {rec['id']}: started ({note}); log {Path(d) / log}")
         stopped = []
         # SLURM signals the ranks itself; a signal to this task only waits for them
-        old = {s: signal.signal(s, lambda signum, frame: stopped.append(signum))
-               for s in (signal.SIGTERM, signal.SIGINT)}
+        old = {
+            s: signal.signal(s, lambda signum, frame: stopped.append(signum))
+            for s in (signal.SIGTERM, signal.SIGINT)
+        }
         t0 = time.monotonic()
         try:
             rc = proc.wait()
@@ -174,8 +184,11 @@ def run_task(d, index, ranks=None) -> int:
             fh.close()
         with update_state(d) as st:
             rec = st["runs"][index]
-            outcome = attempt.record_end(rec, rc, bool(stopped), retries, Path(d) / log,
-                                         time.monotonic() - t0)
-        _log.info(f"run {index} {rec['id']}: {outcome} (exit {rc})"
-                  + (f": {rec['failures'][-1]['message']}" if outcome in ("retry", "failed") else ""))
+            outcome = attempt.record_end(
+                rec, rc, bool(stopped), retries, Path(d) / log, time.monotonic() - t0
+            )
+        _log.info(
+            f"run {index} {rec['id']}: {outcome} (exit {rc})"
+            + (f": {rec['failures'][-1]['message']}" if outcome in ("retry", "failed") else "")
+        )
         return 0 if outcome == "done" else (attempt.EXIT_INTERRUPTED if outcome == "interrupted" else rc)

@@ -13,6 +13,7 @@ The file is JSON (see README 'Campaigns')::
 Paths (``folder``, ``log``) are relative to DIR.  Every write goes to a temporary file that is
 fsynced and renamed over the old one, so a crash leaves either the old or the new file.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -26,8 +27,20 @@ from pathlib import Path
 from pyrmb.errors import UserError
 from pyrmb.campaign.plan import run_folder, total_steps
 
-__all__ = ["STATE_NAME", "STATUSES", "load_state", "save_state", "new_state", "open_campaign",
-           "session_lock", "update_state", "counts", "status_table", "run_path", "now"]
+__all__ = [
+    "STATE_NAME",
+    "STATUSES",
+    "load_state",
+    "save_state",
+    "new_state",
+    "open_campaign",
+    "session_lock",
+    "update_state",
+    "counts",
+    "status_table",
+    "run_path",
+    "now",
+]
 
 STATE_NAME = "campaign.json"
 LOCK_NAME = ".campaign.lock"
@@ -35,8 +48,22 @@ UPDATE_LOCK_NAME = ".campaign.json.lock"
 FORMAT = "pyrmb-campaign"
 FORMAT_VERSION = 1
 STATUSES = ("pending", "running", "done", "failed")
-RUN_KEYS = ("id", "case", "phi", "seed", "folder", "options", "steps_total", "t_end", "status",
-            "attempts", "exit_status", "log", "failures", "interrupted")
+RUN_KEYS = (
+    "id",
+    "case",
+    "phi",
+    "seed",
+    "folder",
+    "options",
+    "steps_total",
+    "t_end",
+    "status",
+    "attempts",
+    "exit_status",
+    "log",
+    "failures",
+    "interrupted",
+)
 
 
 def now() -> str:
@@ -134,8 +161,13 @@ def save_state(d, state) -> Path:
 
 def _settings(s) -> dict:
     """The campaign's own settings (jobs, ranks, retries, oversubscribe, launcher) as a dict."""
-    return {"jobs": s.campaign_jobs, "ranks": s.campaign_ranks, "retries": s.campaign_retries,
-            "oversubscribe": s.campaign_oversubscribe, "launcher": s.campaign_launcher}
+    return {
+        "jobs": s.campaign_jobs,
+        "ranks": s.campaign_ranks,
+        "retries": s.campaign_retries,
+        "oversubscribe": s.campaign_oversubscribe,
+        "launcher": s.campaign_launcher,
+    }
 
 
 def new_state(plan, settings, argv) -> dict:
@@ -157,32 +189,62 @@ def new_state(plan, settings, argv) -> dict:
     runs = []
     for r in plan.runs:
         cfg = cases[r.case].config
-        runs.append({"id": r.id, "case": r.case, "phi": r.phi, "seed": r.seed,
-                     "folder": f"{r.case}/{run_folder(r.phi, r.seed)}",
-                     "options": [list(o) for o in cases[r.case].options],
-                     "steps_total": total_steps(cfg), "t_end": cfg.t_end, "status": "pending",
-                     "attempts": 0, "exit_status": None, "log": None, "failures": [],
-                     "interrupted": False, "step": 0, "s_per_step": None, "wall_seconds": 0.0,
-                     "pid": None, "host": None})
-    return {"format": FORMAT, "format_version": FORMAT_VERSION, "created": now(), "updated": now(),
-            "command": list(argv), "expansion": plan.expansion(), "settings": _settings(settings),
-            "runs": runs}
+        runs.append(
+            {
+                "id": r.id,
+                "case": r.case,
+                "phi": r.phi,
+                "seed": r.seed,
+                "folder": f"{r.case}/{run_folder(r.phi, r.seed)}",
+                "options": [list(o) for o in cases[r.case].options],
+                "steps_total": total_steps(cfg),
+                "t_end": cfg.t_end,
+                "status": "pending",
+                "attempts": 0,
+                "exit_status": None,
+                "log": None,
+                "failures": [],
+                "interrupted": False,
+                "step": 0,
+                "s_per_step": None,
+                "wall_seconds": 0.0,
+                "pid": None,
+                "host": None,
+            }
+        )
+    return {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "created": now(),
+        "updated": now(),
+        "command": list(argv),
+        "expansion": plan.expansion(),
+        "settings": _settings(settings),
+        "runs": runs,
+    }
 
 
 def _first_difference(old: dict, new: dict) -> str:
     if set(old["cases"]) != set(new["cases"]):
         return f"its cases are {', '.join(old['cases'])}; these options give {', '.join(new['cases'])}"
     for name in new["cases"]:
-        a, b = dict(map(tuple, old["cases"][name]["options"])), dict(map(tuple, new["cases"][name]["options"]))
+        a, b = (
+            dict(map(tuple, old["cases"][name]["options"])),
+            dict(map(tuple, new["cases"][name]["options"])),
+        )
         for k in sorted(set(a) | set(b)):
             if a.get(k, "(unset)") != b.get(k, "(unset)"):
-                return (f"case {name}: -{k} is {a.get(k, '(unset)')} there, "
-                        f"{b.get(k, '(unset)')} in these options")
+                return (
+                    f"case {name}: -{k} is {a.get(k, '(unset)')} there, "
+                    f"{b.get(k, '(unset)')} in these options"
+                )
     for key, flag in (("phi", "-rmb_campaign_phi"), ("seeds", "-rmb_campaign_seeds")):
         for name in new[key]:
             if old[key].get(name) != new[key][name]:
-                return (f"{flag} of case {name}: {','.join(map(str, old[key].get(name) or []))} there, "
-                        f"{','.join(map(str, new[key][name]))} here")
+                return (
+                    f"{flag} of case {name}: {','.join(map(str, old[key].get(name) or []))} there, "
+                    f"{','.join(map(str, new[key][name]))} here"
+                )
     return "the common options differ"
 
 
@@ -212,14 +274,18 @@ def open_campaign(d, plan, settings, argv) -> dict:
     expansion = json.loads(json.dumps(plan.expansion()))
     if state is None:
         if d.exists() and any(f.name not in (LOCK_NAME, UPDATE_LOCK_NAME) for f in d.iterdir()):
-            raise UserError(f"-rmb_output {d}: the folder holds files but no {STATE_NAME}; nothing "
-                            "was changed: give a new or empty folder")
+            raise UserError(
+                f"-rmb_output {d}: the folder holds files but no {STATE_NAME}; nothing "
+                "was changed: give a new or empty folder"
+            )
         d.mkdir(parents=True, exist_ok=True)
         return new_state(plan, settings, argv)
     if json.dumps(state["expansion"], sort_keys=True) != json.dumps(expansion, sort_keys=True):
-        raise UserError(f"-rmb_output {d} holds a different campaign ("
-                        f"{_first_difference(state['expansion'], expansion)}); nothing was "
-                        "changed: give another folder, or the campaign's own options")
+        raise UserError(
+            f"-rmb_output {d} holds a different campaign ("
+            f"{_first_difference(state['expansion'], expansion)}); nothing was "
+            "changed: give another folder, or the campaign's own options"
+        )
     state["settings"] = _settings(settings)
     return state
 
@@ -244,8 +310,10 @@ def session_lock(d, shared=False):
         try:
             fcntl.flock(fh, (fcntl.LOCK_SH if shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise UserError(f"-rmb_output {d}: another campaign process is working in this folder "
-                            f"({LOCK_NAME} is locked); wait for it or stop it") from None
+            raise UserError(
+                f"-rmb_output {d}: another campaign process is working in this folder "
+                f"({LOCK_NAME} is locked); wait for it or stop it"
+            ) from None
         yield
     finally:
         fh.close()
@@ -302,9 +370,17 @@ def status_table(state) -> str:
     rows = [("#", "run", "status", "attempts", "exit", "step", "log")]
     for i, r in enumerate(state["runs"]):
         st = r["status"] + (" (interrupted)" if r["interrupted"] and r["status"] == "pending" else "")
-        rows.append((str(i), r["id"], st, str(r["attempts"]),
-                     "" if r["exit_status"] is None else str(r["exit_status"]),
-                     f"{r.get('step', 0)}/{r['steps_total']}", r["log"] or ""))
+        rows.append(
+            (
+                str(i),
+                r["id"],
+                st,
+                str(r["attempts"]),
+                "" if r["exit_status"] is None else str(r["exit_status"]),
+                f"{r.get('step', 0)}/{r['steps_total']}",
+                r["log"] or "",
+            )
+        )
     w = [max(len(x[i]) for x in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(x[i].ljust(w[i]) for i in range(len(w))).rstrip() for x in rows]
     c = counts(state)

@@ -1,4 +1,5 @@
 """Subcommands of python -m pyrmb: name -> function(app) -> exit status."""
+
 from . import bench, init, mainjob, run, sample, solve, tune, twospheres
 
 COMMANDS = {

@@ -1,26 +1,30 @@
 """python -m pyrmb bench solve|mobility|all: benchmarks that print figures.
 
-  bench solve      free-space products and solves under every solvers/*.opts preset
-  bench step       ms per rk2a step of runs/spheres.opts and runs/cubes.opts at phi 0.1, 0.4
-                   (--cases sphere0.1,cube0.4 --steps N --warmup N)
-  bench mobility   periodic (spectral Ewald) products: parameters, cost split, scaling in N
-                   (extra flags after the word: --max-blobs N --layout distributed|replicated)
+bench solve      free-space products and solves under every solvers/*.opts preset
+bench step       ms per rk2a step of runs/spheres.opts and runs/cubes.opts at phi 0.1, 0.4
+                 (--cases sphere0.1,cube0.4 --steps N --warmup N)
+bench mobility   periodic (spectral Ewald) products: parameters, cost split, scaling in N
+                 (extra flags after the word: --max-blobs N --layout distributed|replicated)
 """
+
 from ..errors import UserError
 
 
 def _solve(app, extra):
     from . import bench_solve
+
     return bench_solve.main(app)
 
 
 def _step(app, extra):
     from . import bench_step
+
     return bench_step.main(app, extra)
 
 
 def _mobility(app, extra):
     from . import bench_mobility
+
     return bench_mobility.main(app, extra)
 
 

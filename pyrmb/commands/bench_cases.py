@@ -4,6 +4,7 @@
 The dispatcher :mod:`pyrmb.commands.bench` and its sub-benchmarks all import from here, so no
 sub-benchmark imports the dispatcher that imports it.
 """
+
 import dataclasses
 import resource
 
@@ -53,8 +54,10 @@ def periodic_case(app, shapes, phi, tol):
     """
     from ..initial import initial_configuration
     from ..system import make_problem
-    c = dataclasses.replace(app.config, shapes=shapes, phi=phi, L=0.0, config="",
-                            mobility="periodic", ewald_tol=tol, seed=1)
+
+    c = dataclasses.replace(
+        app.config, shapes=shapes, phi=phi, L=0.0, config="", mobility="periodic", ewald_tol=tol, seed=1
+    )
     conf, L, _ = initial_configuration(c)
     problem = make_problem(app.comm, c, conf.shapes, conf.species, L)
     lay = problem.layout

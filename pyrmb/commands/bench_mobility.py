@@ -3,6 +3,7 @@
 The second table: 125 spheres / 125 cubes at phi 0.1 and 0.4 (MC states), Ewald tolerance 1e-3
 and 1e-6, body-block FGMRES to rtol 1e-6 from a zero guess: iterations and ms per solve.
 """
+
 import time
 
 from mpi4py import MPI
@@ -15,6 +16,7 @@ TOLERANCES = (1e-3, 1e-6)
 
 def main(app, extra):
     from ..periodic import bench
+
     bench.main(app.comm, extra)
     app.say("\n# full mobility solves: body-block FGMRES, rtol 1e-6, zero initial guess, MC configurations")
     app.say(f"  {'bodies':<13s} {'phi':>4s} {'tol':>6s} {'its':>4s} {'ms/solve':>9s} {'ms/product':>10s}")
@@ -23,12 +25,14 @@ def main(app, extra):
             c, conf, L, problem = periodic_case(app, shapes, phi, tol)
             loads = external_loads(c, conf.n_bodies, None, conf.shapes, conf.species)
             F = problem.layout.local(loads)
-            problem.solve(F, zero_guess=True)             # warm-up (numba, FFTW plans)
+            problem.solve(F, zero_guess=True)  # warm-up (numba, FFTW plans)
             app.comm.Barrier()
             t0 = time.perf_counter()
             problem.solve(F, zero_guess=True)
             dt = app.comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
             its, products = problem.last["iterations"], problem.last["products"]
-            app.say(f"  {shapes:<13s} {phi:4.2f} {tol:6.0e} {its:4d} {1e3 * dt:9.1f} {1e3 * dt / products:10.1f}")
+            app.say(
+                f"  {shapes:<13s} {phi:4.2f} {tol:6.0e} {its:4d} {1e3 * dt:9.1f} {1e3 * dt / products:10.1f}"
+            )
             problem.destroy()
     return 0

@@ -3,6 +3,7 @@
 For a random non-overlapping cluster at local phi = 0.1: ms per mobility product, GMRES
 iterations to rtol 1e-6 and seconds per solve under every solvers/*.opts preset, peak memory.
 """
+
 import dataclasses
 import os
 import time
@@ -24,8 +25,10 @@ SKIP = ("loose.opts", "tight.opts")
 
 def main(app):
     config = dataclasses.replace(app.config, mobility="free")
-    app.say(f"# bench solve: free-space RPY, random cluster at local phi = {CLUSTER_PHI}, "
-            f"{app.size} rank(s), NUMBA threads {os.environ.get('NUMBA_NUM_THREADS', 'default')}")
+    app.say(
+        f"# bench solve: free-space RPY, random cluster at local phi = {CLUSTER_PHI}, "
+        f"{app.size} rank(s), NUMBA threads {os.environ.get('NUMBA_NUM_THREADS', 'default')}"
+    )
     for name, count in CASES:
         shape = load_shape(name)
         q, theta, species = random_cluster([shape], [count], CLUSTER_PHI, seed=1)
@@ -34,7 +37,7 @@ def main(app):
         problem = system.update()
         x, y = problem.M.createVecs()
         x.setRandom()
-        problem.M.mult(x, y)                       # warm-up (numba compile)
+        problem.M.mult(x, y)  # warm-up (numba compile)
         reps = 3
         t0 = time.perf_counter()
         for _ in range(reps):

@@ -19,6 +19,7 @@ the run files' (``-mob_pc_python_type ...`` compares preconditioners, ``-rmb_dt 
 
 The module imports pyrmb absolutely.
 """
+
 import argparse
 import dataclasses
 import os
@@ -37,8 +38,12 @@ from pyrmb.simulation import Simulation
 from pyrmb.system import System
 
 #: (label, run file, phi) of the benchmark cases (README, Performance).
-CASES = (("sphere0.1", "spheres.opts", 0.1), ("sphere0.4", "spheres.opts", 0.4),
-         ("cube0.1", "cubes.opts", 0.1), ("cube0.4", "cubes.opts", 0.4))
+CASES = (
+    ("sphere0.1", "spheres.opts", 0.1),
+    ("sphere0.4", "spheres.opts", 0.4),
+    ("cube0.1", "cubes.opts", 0.1),
+    ("cube0.4", "cubes.opts", 0.4),
+)
 WARMUP = 10
 STEPS = 5
 PHASES = ("real", "spread", "fft", "scale", "interp", "comm")
@@ -49,6 +54,7 @@ IGNORED = ("t_end", "steps", "frame_every", "checkpoint_every", "output", "progr
 def runs_dir():
     """runs/ of the source tree this pyrmb is imported from."""
     import pyrmb
+
     return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(pyrmb.__file__))), "runs")
 
 
@@ -80,14 +86,21 @@ def main(app, extra=()):
     chosen = args.cases.split(",")
     unknown = [c for c in chosen if c not in [k[0] for k in CASES]]
     if unknown:
-        raise UserError(f"bench step --cases {args.cases}: unknown {unknown}; "
-                        f"choose from {', '.join(k[0] for k in CASES)}")
+        raise UserError(
+            f"bench step --cases {args.cases}: unknown {unknown}; "
+            f"choose from {', '.join(k[0] for k in CASES)}"
+        )
     opts = PETSc.Options()
-    app.say(f"# bench step: runs/*.opts settings, rk2a (2 solves/step), {args.steps} timed steps "
-            f"after {args.warmup}, {app.size} rank(s), warm-started solves; times max over ranks")
-    app.say(f"  {'case':<10s} {'ms/step':>8s} {'update':>7s} {'forces':>7s} {'solve':>7s} "
-            f"{'pc':>6s} {'prod/sol':>8s} {'its/sol':>7s} | " + " ".join(f"{p:>6s}" for p in PHASES)
-            + " | peak MB per rank")
+    app.say(
+        f"# bench step: runs/*.opts settings, rk2a (2 solves/step), {args.steps} timed steps "
+        f"after {args.warmup}, {app.size} rank(s), warm-started solves; times max over ranks"
+    )
+    app.say(
+        f"  {'case':<10s} {'ms/step':>8s} {'update':>7s} {'forces':>7s} {'solve':>7s} "
+        f"{'pc':>6s} {'prod/sol':>8s} {'its/sol':>7s} | "
+        + " ".join(f"{p:>6s}" for p in PHASES)
+        + " | peak MB per rank"
+    )
     for label, fname, phi in CASES:
         if label not in chosen:
             continue
@@ -97,16 +110,23 @@ def main(app, extra=()):
         for k in added:
             opts.setValue(k, mob[k])
         try:
-            r = time_case(app, dataclasses.replace(app.config, **rmb, phi=phi, L=0.0, config="",
-                                                   seed=1), args.warmup, args.steps)
+            r = time_case(
+                app,
+                dataclasses.replace(app.config, **rmb, phi=phi, L=0.0, config="", seed=1),
+                args.warmup,
+                args.steps,
+            )
         finally:
             for k in added:
                 opts.delValue(k)
         peaks = app.comm.allgather(peak_memory_mb())
-        app.say(f"  {label:<10s} {r['ms']:8.1f} {r['update']:7.1f} {r['forces']:7.1f} "
-                f"{r['solve']:7.1f} {r['pc']:6.1f} {r['products']:8.2f} {r['its']:7.2f} | "
-                + " ".join(f"{r['phase'][p]:6.1f}" for p in PHASES)
-                + " | " + " ".join(f"{m:.0f}" for m in peaks))
+        app.say(
+            f"  {label:<10s} {r['ms']:8.1f} {r['update']:7.1f} {r['forces']:7.1f} "
+            f"{r['solve']:7.1f} {r['pc']:6.1f} {r['products']:8.2f} {r['its']:7.2f} | "
+            + " ".join(f"{r['phase'][p]:6.1f}" for p in PHASES)
+            + " | "
+            + " ".join(f"{m:.0f}" for m in peaks)
+        )
     return 0
 
 
@@ -119,8 +139,7 @@ class _StepClock(Observer):
         self.start = None
 
     def _counters(self, sed):
-        return np.concatenate([sed.seconds, [sed.products, sed.iterations, sed.n_solves,
-                                             self.pc_seconds[0]]])
+        return np.concatenate([sed.seconds, [sed.products, sed.iterations, sed.n_solves, self.pc_seconds[0]]])
 
     def on_step(self, sim, step, t, y):
         if step == self.warmup:
@@ -145,6 +164,7 @@ def _time_preconditioner(problem, seconds):
             out = _inner(*a, **kw)
             seconds[0] += time.perf_counter() - t0
             return out
+
         setattr(problem, name, timed)
 
 
@@ -169,8 +189,8 @@ def time_case(app, c, warmup, steps):
     """
     system = System.from_config(app.comm, c, ewald_options=False)
     conf, L = system.conf, system.box
-    U0 = system.reference_speeds()[0][0]             # of the run's own force
-    t_s = 1.0 / U0                                   # t_s = R/U0 with R = 1, as in run
+    U0 = system.reference_speeds()[0][0]  # of the run's own force
+    t_s = 1.0 / U0  # t_s = R/U0 with R = 1, as in run
     problem = system.problem
     sed = Sedimentation(problem, system.local(system.loads), L, c.psi0, c.steric_b)
     pc_seconds = [0.0]
@@ -182,7 +202,14 @@ def time_case(app, c, warmup, steps):
     sim.destroy()
     system.destroy()
     update, forces, solve, products, its, solves, pc = clock.used
-    mx = lambda v: app.comm.allreduce(v, op=MPI.MAX) * 1e3 / steps   # noqa: E731
-    return dict(ms=mx(clock.wall), update=mx(update), forces=mx(forces), solve=mx(solve),
-                pc=mx(pc), products=products / max(solves, 1), its=its / max(solves, 1),
-                phase={p: mx(t[p]) for p in PHASES})
+    mx = lambda v: app.comm.allreduce(v, op=MPI.MAX) * 1e3 / steps  # noqa: E731
+    return dict(
+        ms=mx(clock.wall),
+        update=mx(update),
+        forces=mx(forces),
+        solve=mx(solve),
+        pc=mx(pc),
+        products=products / max(solves, 1),
+        its=its / max(solves, 1),
+        phase={p: mx(t[p]) for p in PHASES},
+    )

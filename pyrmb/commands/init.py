@@ -3,6 +3,7 @@
   python -m pyrmb init -rmb_shapes sphere42:125 -rmb_phi 0.3 -rmb_seed 4 -rmb_output out/init
 writes out/init/initial.txt (shape x y z qw qx qy qz per line), usable with -rmb_config.
 """
+
 import logging
 import os
 
@@ -33,7 +34,9 @@ def main(app):
         with writing(app.config.output):
             os.makedirs(app.config.output, exist_ok=True)
         write_text_configuration(path, conf)
+
     app.rank0(write)
-    _log.info(f"# {report}\n# box side L = {L:.10g}; wrote {path} "
-              f"(use it with -rmb_config {path} -rmb_L {L:.10g})")
+    _log.info(
+        f"# {report}\n# box side L = {L:.10g}; wrote {path} (use it with -rmb_config {path} -rmb_L {L:.10g})"
+    )
     return 0

@@ -4,6 +4,7 @@ Output in -rmb_output (default out/demo): trajectory.h5, checkpoint.h5, the Para
 (trajectory.xdmf, trajectory_shapes.vtm, trajectory_box.xdmf) and the analysis (tables, figures,
 the overview page and a snapshot of the last frame).  An existing demo output folder is replaced.
 """
+
 import dataclasses
 import os
 import shutil
@@ -27,6 +28,7 @@ def main(app):
     run.main(app)
     if app.rank == 0 and app.config.plots:
         from ..analysis import cli
+
         print(f"# analysis of {out}", flush=True)
         cli.main_analyze([out, "-o", os.path.join(out, "analysis")])
         # the paper's figures, the overview page and a picture of the last frame

@@ -16,4 +16,5 @@ def main(command, argv):
         The exit status.
     """
     from ..analysis import cli
+
     return {"analyze": cli.main_analyze, "plot": cli.main_plot}[command](argv)

@@ -5,6 +5,7 @@ mobility problem and the dynamics, a ``simulation.Simulation`` with its stop cri
 observers of ``pyrmb.observers`` (frames, checkpoints, progress, signals).  See
 docs/numerics.md#time-stepping and docs/formats.md.
 """
+
 import os
 import time
 import warnings
@@ -30,26 +31,35 @@ def main(app):
     conf, box = system.conf, system.box
     refs = system.reference_speeds()
     U0 = refs[0][0]
-    t_s = 1.0 / U0                       # t_s = R / U0 with R = 1 (species 0)
-    app.say(f"# {conf.n_bodies} bodies ({system.case}), U0 = {U0:.6g}, U_St = {refs[0][1]:.6g}, t_s = {t_s:.6g}"
-            f"; {app.size} rank(s)")
+    t_s = 1.0 / U0  # t_s = R / U0 with R = 1 (species 0)
+    app.say(
+        f"# {conf.n_bodies} bodies ({system.case}), U0 = {U0:.6g}, U_St = {refs[0][1]:.6g}, t_s = {t_s:.6g}"
+        f"; {app.size} rank(s)"
+    )
     sed = Sedimentation(system.problem, system.local(system.loads), box, c.psi0, c.steric_b)
     step0, t0 = (restart["step"], restart["time"]) if restart else (0, 0.0)
     t_end, max_steps = stop_criteria(c, t_s, step0, t0, changed)
     wall0 = time.time()
     stop = dict(t_end=t_end, max_steps=max_steps, prefix=TS_PREFIX)
-    sim = (Simulation.resume(sed, restart, c.dt * t_s, **stop) if restart is not None
-           else Simulation(sed, conf.q, conf.theta, c.dt * t_s, **stop))
+    sim = (
+        Simulation.resume(sed, restart, c.dt * t_s, **stop)
+        if restart is not None
+        else Simulation(sed, conf.q, conf.theta, c.dt * t_s, **stop)
+    )
     signals = SignalGuard()
     sim.add(*run_observers(app, sim, system, refs, t_s, restart, changed), signals)
     sim.run()
     if sim.failed is not None:
         raise UserError(failure_message(sim.failed))
-    app.say(f"# done: step {sim.step}, t = {sim.time / t_s:.6g} t_s, {sed.n_solves} solves, "
-            f"{sed.iterations} GMRES iterations, wall {time.time() - wall0:.1f} s; output in {c.output}")
+    app.say(
+        f"# done: step {sim.step}, t = {sim.time / t_s:.6g} t_s, {sed.n_solves} solves, "
+        f"{sed.iterations} GMRES iterations, wall {time.time() - wall0:.1f} s; output in {c.output}"
+    )
     if signals.received:
-        app.say(f"pyrmb run: interrupted by signal {signals.received} at step {sim.step}; "
-                f"checkpoint written, continue with -rmb_restart")
+        app.say(
+            f"pyrmb run: interrupted by signal {signals.received} at step {sim.step}; "
+            f"checkpoint written, continue with -rmb_restart"
+        )
         app.comm.Barrier()
         raise SystemExit(EXIT_INTERRUPTED)
     sim.destroy()
@@ -85,8 +95,10 @@ def starting_state(app):
     changed = {}
     if restart is not None:
         if restart["case"] != case:
-            raise UserError(f"-rmb_restart: the checkpoint in {c.output} is of case '{restart['case']}', "
-                            f"these options give '{case}' (shapes, body count, L and mobility must match)")
+            raise UserError(
+                f"-rmb_restart: the checkpoint in {c.output} is of case '{restart['case']}', "
+                f"these options give '{case}' (shapes, body count, L and mobility must match)"
+            )
         changed = check_restart_options(restart, run_options(app.opts.getAll()))
         system = system.with_state(restart["q"], restart["theta"], restart["species"])
         report = f"restart from {restart['path']} at step {restart['step']}"
@@ -121,21 +133,63 @@ def run_observers(app, sim, system, refs, t_s, restart, changed):
     list of Observer
     """
     c = app.config
-    text = options_string(run_options(app.opts.getAll()))     # with what make_problem added
+    text = options_string(run_options(app.opts.getAll()))  # with what make_problem added
     conf, L, case, box = system.conf, system.L, system.case, system.box
     guard = WriteGuard(app.comm, last_checkpoint=restart["step"] if restart else None)
-    attrs = dict(code_version=__version__, n_ranks=app.size, L=box, phi=system.phi, eta=c.eta,
-                 gravity=-c.force[2], force=c.force, torque=c.torque, U0=refs[0][0], U_St=refs[0][1],
-                 options=text, seed=c.seed, dt=c.dt * t_s, ts_type=sim.ts_type,
-                 mobility=c.mobility, case=case, t_s=t_s, box_L=L)
-    shapes = [dict(name=s.name, a=s.a, volume=s.volume, U0=u0, U_St=ust, r_ref=s.r_ref)
-              for s, (u0, ust) in zip(conf.shapes, refs)]
-    resume = (None if restart is None else dict(frames=restart["frames_written"], step=restart["step"],
-                                                time=restart["time"], changed=changed))
-    frames = FrameWriter(os.path.join(c.output, trajio.TRAJECTORY_NAME), attrs, shapes, conf.species,
-                         c.frame_every, guard, text, resume)
-    checkpoints = Checkpointer(c.output, guard, frames, c.checkpoint_every, c.checkpoint_minutes,
-                               restart is None, text, case, L, c.seed, conf.species)
+    attrs = dict(
+        code_version=__version__,
+        n_ranks=app.size,
+        L=box,
+        phi=system.phi,
+        eta=c.eta,
+        gravity=-c.force[2],
+        force=c.force,
+        torque=c.torque,
+        U0=refs[0][0],
+        U_St=refs[0][1],
+        options=text,
+        seed=c.seed,
+        dt=c.dt * t_s,
+        ts_type=sim.ts_type,
+        mobility=c.mobility,
+        case=case,
+        t_s=t_s,
+        box_L=L,
+    )
+    shapes = [
+        dict(name=s.name, a=s.a, volume=s.volume, U0=u0, U_St=ust, r_ref=s.r_ref)
+        for s, (u0, ust) in zip(conf.shapes, refs)
+    ]
+    resume = (
+        None
+        if restart is None
+        else dict(
+            frames=restart["frames_written"], step=restart["step"], time=restart["time"], changed=changed
+        )
+    )
+    frames = FrameWriter(
+        os.path.join(c.output, trajio.TRAJECTORY_NAME),
+        attrs,
+        shapes,
+        conf.species,
+        c.frame_every,
+        guard,
+        text,
+        resume,
+    )
+    checkpoints = Checkpointer(
+        c.output,
+        guard,
+        frames,
+        c.checkpoint_every,
+        c.checkpoint_minutes,
+        restart is None,
+        text,
+        case,
+        L,
+        c.seed,
+        conf.species,
+    )
     progress = [] if c.quiet else [Progress(app.say, t_s, c.progress_every)]
     # frames after progress: a frame's solve counts in the GMRES figures of the next step
     return [UnusedOptionsWarning(app), checkpoints, *progress, frames]
@@ -179,7 +233,7 @@ def stop_criteria(c, t_s, step0, t0, changed):
         raise UserError(f"-rmb_t_end {c.t_end}: the run is already at t = {t0 / t_s:.6g} t_s")
     if c.t_end > 0:
         return c.t_end * t_s, None
-    if "-rmb_dt" in changed:                          # -rmb_steps counts steps of the new dt
+    if "-rmb_dt" in changed:  # -rmb_steps counts steps of the new dt
         return t0 + max(c.steps - step0, 0) * c.dt * t_s, max(c.steps, step0)
     return c.steps * c.dt * t_s, max(c.steps, step0)
 
@@ -209,9 +263,12 @@ def options_string(options):
 
 def failure_message(failure):
     """The error line of a failed write (observers.WriteFailure), with the step to continue from."""
-    last = (f"the last good checkpoint is at step {failure.last_checkpoint} (continue with "
-            "-rmb_restart once the cause is fixed)" if failure.last_checkpoint is not None
-            else "no checkpoint was written")
+    last = (
+        f"the last good checkpoint is at step {failure.last_checkpoint} (continue with "
+        "-rmb_restart once the cause is fixed)"
+        if failure.last_checkpoint is not None
+        else "no checkpoint was written"
+    )
     return f"{failure.error}; {last}"
 
 
@@ -236,8 +293,10 @@ def prepare_output(out, restart):
         except UserError as exc:
             if not files:
                 raise
-            raise UserError(f"{exc}; run without -rmb_restart to start afresh (the files "
-                            f"{', '.join(files)} are then kept as *{trajio.PARTIAL}<k>)") from None
+            raise UserError(
+                f"{exc}; run without -rmb_restart to start afresh (the files "
+                f"{', '.join(files)} are then kept as *{trajio.PARTIAL}<k>)"
+            ) from None
     if not files:
         return None
     try:
@@ -247,11 +306,15 @@ def prepare_output(out, restart):
     except UserError as exc:
         with writing(out):
             k = trajio.set_aside(out, files)
-        return {"note": f"-rmb_output {out}: the run there has no loadable checkpoint ({exc}); "
-                        f"starting afresh, its files {', '.join(files)} kept as *{trajio.PARTIAL}{k}"}
-    raise UserError(f"-rmb_output {out}: holds a run already ({', '.join(files)}; last checkpoint "
-                    f"at step {ck['step']}): continue it with -rmb_restart, or choose another "
-                    "folder; nothing was overwritten")
+        return {
+            "note": f"-rmb_output {out}: the run there has no loadable checkpoint ({exc}); "
+            f"starting afresh, its files {', '.join(files)} kept as *{trajio.PARTIAL}{k}"
+        }
+    raise UserError(
+        f"-rmb_output {out}: holds a run already ({', '.join(files)}; last checkpoint "
+        f"at step {ck['step']}): continue it with -rmb_restart, or choose another "
+        "folder; nothing was overwritten"
+    )
 
 
 def check_restart_options(restart, options):
@@ -259,8 +322,10 @@ def check_restart_options(restart, options):
     changed physics option with its old and new value."""
     physics, numerics = restart_changes(parse_options_string(restart["options"]), options)
     if physics:
-        raise UserError("-rmb_restart: these options change the physics of the run in "
-                        f"{os.path.dirname(restart['path'])}: "
-                        + "; ".join(f"{k} {a} in the checkpoint, {b} now" for k, a, b in physics)
-                        + " (start a new run to change them)")
+        raise UserError(
+            "-rmb_restart: these options change the physics of the run in "
+            f"{os.path.dirname(restart['path'])}: "
+            + "; ".join(f"{k} {a} in the checkpoint, {b} now" for k, a, b in physics)
+            + " (start a new run to change them)"
+        )
     return {k: [a, b] for k, a, b in numerics}

@@ -3,6 +3,7 @@
 Prints a table, or -rmb_format json ({"U": [[ux,uy,uz,wx,wy,wz], ...], "iterations": n, ...})
 or -rmb_format csv (body,shape,ux,uy,uz,wx,wy,wz).
 """
+
 import json
 
 from ..configuration import read_configuration
@@ -21,18 +22,37 @@ def main(app):
     info = system.problem.last
     if app.rank == 0:
         if c.format == "json":
-            print(json.dumps({"U": U.tolist(), "iterations": int(info["iterations"]),
-                              "residual": float(info["residual"]), "mobility": c.mobility,
-                              "L": L, "n_bodies": conf.n_bodies, "n_ranks": app.size}))
+            print(
+                json.dumps(
+                    {
+                        "U": U.tolist(),
+                        "iterations": int(info["iterations"]),
+                        "residual": float(info["residual"]),
+                        "mobility": c.mobility,
+                        "L": L,
+                        "n_bodies": conf.n_bodies,
+                        "n_ranks": app.size,
+                    }
+                )
+            )
         elif c.format == "csv":
             print("body,shape,ux,uy,uz,wx,wy,wz")
             for p, row in enumerate(U):
                 print(f"{p},{conf.shapes[conf.species[p]].name}," + ",".join(f"{v:.17g}" for v in row))
         else:
-            print(f"# {conf.n_bodies} bodies, mobility {c.mobility}" + (f", L = {L:.6g}" if L else "")
-                  + f", {info['iterations']} iterations, residual {info['residual']:.3e}, {app.size} ranks")
-            print(f"# {'body':>5s} {'shape':>10s} " + " ".join(f"{h:>14s}" for h in ("ux", "uy", "uz", "wx", "wy", "wz")))
+            print(
+                f"# {conf.n_bodies} bodies, mobility {c.mobility}"
+                + (f", L = {L:.6g}" if L else "")
+                + f", {info['iterations']} iterations, residual {info['residual']:.3e}, {app.size} ranks"
+            )
+            print(
+                f"# {'body':>5s} {'shape':>10s} "
+                + " ".join(f"{h:>14s}" for h in ("ux", "uy", "uz", "wx", "wy", "wz"))
+            )
             for p, row in enumerate(U):
-                print(f"  {p:5d} {conf.shapes[conf.species[p]].name:>10s} " + " ".join(f"{v:14.7e}" for v in row))
+                print(
+                    f"  {p:5d} {conf.shapes[conf.species[p]].name:>10s} "
+                    + " ".join(f"{v:14.7e}" for v in row)
+                )
     system.destroy()
     return 0

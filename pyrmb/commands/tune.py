@@ -32,6 +32,7 @@ as -options_left would: they are read from PETSc's own list (PetscOptionsLeftGet
 The experiment is pyrmb.tuning (library code), the table/json/csv report
 pyrmb.commands.tune_report; this module reads the options into Cases and drives them.
 """
+
 import dataclasses
 import math
 import os
@@ -52,8 +53,21 @@ DEFAULT_PRESET = "body_block"
 SWEEPABLE_RMB = ("ewald_tol", "ewald_xi")
 #: Endings of PETSc option names whose values must be numbers (checked before any solve; other
 #: bad values are reported by PETSc when the KSP reads them).
-NUMERIC_SUFFIXES = ("rtol", "atol", "divtol", "max_it", "restart", "_scale", "_omega", "_levels",
-                    "haptol", "_its", "_size", "_damping", "_tol")
+NUMERIC_SUFFIXES = (
+    "rtol",
+    "atol",
+    "divtol",
+    "max_it",
+    "restart",
+    "_scale",
+    "_omega",
+    "_levels",
+    "haptol",
+    "_its",
+    "_size",
+    "_damping",
+    "_tol",
+)
 
 
 # --------------------------------------------------------------------------- input
@@ -76,11 +90,15 @@ def parse_sweep(text):
     if key.startswith("rmb_"):
         name = key[4:]
         if name not in SWEEPABLE_RMB:
-            raise UserError(f"{flag}: only {', '.join('rmb_' + n for n in SWEEPABLE_RMB)} or -mob_* "
-                            "PETSc options can be swept")
+            raise UserError(
+                f"{flag}: only {', '.join('rmb_' + n for n in SWEEPABLE_RMB)} or -mob_* "
+                "PETSc options can be swept"
+            )
     elif not key.startswith("mob_"):
-        raise UserError(f"{flag}: the key must be a -mob_* PETSc option of the mobility solver "
-                        f"(e.g. mob_{key}) or one of {', '.join('rmb_' + n for n in SWEEPABLE_RMB)}")
+        raise UserError(
+            f"{flag}: the key must be a -mob_* PETSc option of the mobility solver "
+            f"(e.g. mob_{key}) or one of {', '.join('rmb_' + n for n in SWEEPABLE_RMB)}"
+        )
     numeric = [_number(v) is not None for v in values]
     needs_number = key.startswith("rmb_") or key.endswith(NUMERIC_SUFFIXES) or any(numeric)
     if needs_number:
@@ -117,28 +135,38 @@ def cases_from_config(c):
 
 def command_line_mob_options(opts):
     """-mob_* options of the database (command line, options files), applied to every preset."""
-    return tuple((k[4:], "" if v is None else str(v)) for k, v in sorted(opts.getAll().items())
-                 if k.startswith("mob_"))
-
+    return tuple(
+        (k[4:], "" if v is None else str(v)) for k, v in sorted(opts.getAll().items()) if k.startswith("mob_")
+    )
 
 
 def _rejected(exc):
     """The UserError of a Case whose options PETSc rejected (OptionsRejected)."""
     given = " ".join(f"-mob_{k} {v}" for k, v in exc.case.options)
-    return UserError(f"{given + ' on ' if given else ''}preset {os.path.basename(exc.case.path)}: "
-                     f"PETSc rejected the options (PETSc error {exc.ierr}; PETSc's message is "
-                     "printed above)")
+    return UserError(
+        f"{given + ' on ' if given else ''}preset {os.path.basename(exc.case.path)}: "
+        f"PETSc rejected the options (PETSc error {exc.ierr}; PETSc's message is "
+        "printed above)"
+    )
 
 
 def main(app):
     c = app.config
-    cases = cases_from_config(c)                     # bad presets/sweeps fail before any work
-    system = System.from_config(app.comm, c, ewald_options=False)    # the configuration
+    cases = cases_from_config(c)  # bad presets/sweeps fail before any work
+    system = System.from_config(app.comm, c, ewald_options=False)  # the configuration
     mob_options = command_line_mob_options(app.opts)
     reuse_tol = c.reuse_pc_tol if c.reuse_pc_tol > 0 else math.inf
     try:
-        rows, prefixes = tune_rows(app.comm, system.conf, system.L, cases, c.tune_repeats,
-                                   c.tune_step, mob_options, reuse_tol=reuse_tol)
+        rows, prefixes = tune_rows(
+            app.comm,
+            system.conf,
+            system.L,
+            cases,
+            c.tune_repeats,
+            c.tune_step,
+            mob_options,
+            reuse_tol=reuse_tol,
+        )
     except OptionsRejected as exc:
         raise _rejected(exc) from exc
     left = options_left(prefixes)

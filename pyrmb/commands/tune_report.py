@@ -5,6 +5,7 @@ reference, ms per solve and per iteration), the time-step table with step > 0, a
 PETSc never used (as -options_left prints them); format_json: the rows with the run's context;
 format_csv: the rows without the velocities.
 """
+
 import csv
 import io
 import json
@@ -13,11 +14,17 @@ import math
 __all__ = ["format_table", "format_json", "format_csv", "table_header", "left_lines"]
 
 #: Columns of the main table: (key, header, width, format of the value).
-COLUMNS = (("preset", "preset", -32, "s"), ("ksp_type", "KSP", -7, "s"), ("pc_type", "PC", -28, "s"),
-           ("iterations", "its", 5, "d"), ("true_residual", "true res", 9, ".2e"),
-           ("error", "err vs ref", 10, ".2e"), ("ms_per_solve", "ms/solve", 9, ".1f"),
-           ("ms_per_solve_min", "min", 9, ".1f"), ("ms_per_iteration", "ms/it", 7, ".2f"))
-
+COLUMNS = (
+    ("preset", "preset", -32, "s"),
+    ("ksp_type", "KSP", -7, "s"),
+    ("pc_type", "PC", -28, "s"),
+    ("iterations", "its", 5, "d"),
+    ("true_residual", "true res", 9, ".2e"),
+    ("error", "err vs ref", 10, ".2e"),
+    ("ms_per_solve", "ms/solve", 9, ".1f"),
+    ("ms_per_solve_min", "min", 9, ".1f"),
+    ("ms_per_iteration", "ms/it", 7, ".2f"),
+)
 
 
 def _species_string(system):
@@ -42,14 +49,20 @@ def format_table(rows, header, left, step, reuse_tol=math.inf):
         out.append("  ".join(cells))
     out.append(f"# reference (smallest rtol): {rows[0]['reference']}; '!' = did not converge")
     if step > 0:
-        out.append(f"\n# time step: fastest body moved {step:g} R (dt = {rows[0]['step_dt']:.4g}), "
-                   f"max rotation {rows[0]['step_angle']:.2e} rad; iterations (ms) from a zero "
-                   "guess / warm-started, fresh / reused preconditioner rotations (reuse: "
-                   f"{rows[0]['step_pc_refreshed']} bodies refreshed, {reuse_text})")
-        out.append(f"{'preset':<{-wide}s}  {'zero':>14s}  {'warm':>14s}  {'zero+reuse':>14s}  {'warm+reuse':>14s}")
+        out.append(
+            f"\n# time step: fastest body moved {step:g} R (dt = {rows[0]['step_dt']:.4g}), "
+            f"max rotation {rows[0]['step_angle']:.2e} rad; iterations (ms) from a zero "
+            "guess / warm-started, fresh / reused preconditioner rotations (reuse: "
+            f"{rows[0]['step_pc_refreshed']} bodies refreshed, {reuse_text})"
+        )
+        out.append(
+            f"{'preset':<{-wide}s}  {'zero':>14s}  {'warm':>14s}  {'zero+reuse':>14s}  {'warm+reuse':>14s}"
+        )
         for r in rows:
-            cells = [f"{r['step_its_' + v]:4d} ({r['step_ms_' + v]:7.1f})"
-                     for v in ("zero", "warm", "zero_reuse", "warm_reuse")]
+            cells = [
+                f"{r['step_its_' + v]:4d} ({r['step_ms_' + v]:7.1f})"
+                for v in ("zero", "warm", "zero_reuse", "warm_reuse")
+            ]
             out.append(f"{r['preset']:<{-wide}s}  " + "  ".join(f"{c:>14s}" for c in cells))
     out.extend(left_lines(left, rows))
     return "\n".join(out)
@@ -64,8 +77,11 @@ def left_lines(left, rows):
     for name, value in left:
         k, _, rest = name.partition("_")
         where = rows[int(k[4:])]["preset"] if k[4:].isdigit() and int(k[4:]) < len(rows) else "?"
-        lines.append(f"# Option left: name:-{name}" + (f" value: {value}" if value else " (no value)")
-                     + f"  (-mob_{rest} of {where})")
+        lines.append(
+            f"# Option left: name:-{name}"
+            + (f" value: {value}" if value else " (no value)")
+            + f"  (-mob_{rest} of {where})"
+        )
     return lines
 
 
@@ -77,7 +93,6 @@ def format_csv(rows):
     for r in rows:
         w.writerow(["" if r[k] is None else r[k] for k in keys])
     return buf.getvalue().rstrip("\n")
-
 
 
 def format_json(rows, system, n_ranks, left):
@@ -98,11 +113,22 @@ def format_json(rows, system, n_ranks, left):
     str
     """
     c = system.config
-    return json.dumps({"n_bodies": system.n_bodies, "shapes": _species_string(system), "L": system.L,
-                       "phi": system.phi, "mobility": c.mobility, "n_ranks": n_ranks,
-                       "repeats": c.tune_repeats, "step": c.tune_step, "configuration": system.report,
-                       "reference": rows[0]["reference"], "rows": rows,
-                       "options_left": None if left is None else [f"-{n}" for n, _ in left]})
+    return json.dumps(
+        {
+            "n_bodies": system.n_bodies,
+            "shapes": _species_string(system),
+            "L": system.L,
+            "phi": system.phi,
+            "mobility": c.mobility,
+            "n_ranks": n_ranks,
+            "repeats": c.tune_repeats,
+            "step": c.tune_step,
+            "configuration": system.report,
+            "reference": rows[0]["reference"],
+            "rows": rows,
+            "options_left": None if left is None else [f"-{n}" for n, _ in left],
+        }
+    )
 
 
 def table_header(system, n_ranks):
@@ -119,7 +145,10 @@ def table_header(system, n_ranks):
     """
     c, L = system.config, system.L
     ewald = f", Ewald tol {c.ewald_tol:g}" if c.mobility == "periodic" else ""
-    return (f"# pyrmb tune: {system.n_bodies} bodies ({_species_string(system)}), mobility {c.mobility}"
-            + (f", L = {L:.5g}, phi = {system.phi:.3f}" if L > 0 else "") + ewald
-            + f"; {n_ranks} rank(s); {c.tune_repeats} timed solve(s) after one warm-up, zero guess\n"
-            f"# configuration: {system.report}")
+    return (
+        f"# pyrmb tune: {system.n_bodies} bodies ({_species_string(system)}), mobility {c.mobility}"
+        + (f", L = {L:.5g}, phi = {system.phi:.3f}" if L > 0 else "")
+        + ewald
+        + f"; {n_ranks} rank(s); {c.tune_repeats} timed solve(s) after one warm-up, zero guess\n"
+        f"# configuration: {system.report}"
+    )

@@ -4,6 +4,7 @@ U/U0 against r/R for horizontal and vertical lines of centres, next to the exact
 and Batchelor's far field (docs/validation.md#two-spheres).  Writes twospheres.csv and
 twospheres.png.
 """
+
 import dataclasses
 import os
 
@@ -46,23 +47,34 @@ def pair_velocities(comm, config, shape, r, orientation):
     U = lay.allgather_bodies(problem.solve(lay.local(F)))
     its = problem.last["iterations"]
     system.destroy()
-    return -down * U[:, 2].mean(), down * U[0, 4], its        # speed along F; Omega_y as if F were down
+    return -down * U[:, 2].mean(), down * U[0, 4], its  # speed along F; Omega_y as if F were down
 
 
 def compute(comm, config, separations=SEPARATIONS):
     config = dataclasses.replace(config, mobility="free")
     fx, fy, fz = config.force
     if fx != 0 or fy != 0 or fz == 0:
-        raise UserError(f"-rmb_force {fx:g},{fy:g},{fz:g}: twospheres needs a vertical non-zero "
-                        "force (its lines of centres are vertical and horizontal)")
+        raise UserError(
+            f"-rmb_force {fx:g},{fy:g},{fz:g}: twospheres needs a vertical non-zero "
+            "force (its lines of centres are vertical and horizontal)"
+        )
     shape = load_shape("sphere42", eta=config.eta)
     U0 = reference_speeds(config, [shape], 0.0)[0][0]
     rows = []
     for orientation in ("horizontal", "vertical"):
         for r in separations:
             Uz, wy, its = pair_velocities(comm, config, shape, r, orientation)
-            rows.append((orientation, r, Uz / U0, far_field(r, orientation),
-                         EXACT[orientation].get(r, np.nan), wy / U0, its))
+            rows.append(
+                (
+                    orientation,
+                    r,
+                    Uz / U0,
+                    far_field(r, orientation),
+                    EXACT[orientation].get(r, np.nan),
+                    wy / U0,
+                    its,
+                )
+            )
     return U0, rows
 
 
@@ -70,10 +82,14 @@ def main(app):
     c = app.config
     out = c.output if c.output != _default("output") else DEFAULT_OUTPUT
     U0, rows = compute(app.comm, c)
-    app.say(f"# Two sphere42 bodies settling in free space (f = {abs(c.force[2]):g} each), U0 = {U0:.7g} "
-            "(isolated sphere)")
-    app.say(f"# {'orientation':>11s} {'r/R':>6s} {'U/U0':>10s} {'far field':>10s} {'exact':>10s} "
-            f"{'Omega_y R/U0':>13s} {'its':>4s}")
+    app.say(
+        f"# Two sphere42 bodies settling in free space (f = {abs(c.force[2]):g} each), U0 = {U0:.7g} "
+        "(isolated sphere)"
+    )
+    app.say(
+        f"# {'orientation':>11s} {'r/R':>6s} {'U/U0':>10s} {'far field':>10s} {'exact':>10s} "
+        f"{'Omega_y R/U0':>13s} {'its':>4s}"
+    )
     for o, r, u, ff, ex, w, its in rows:
         app.say(f"  {o:>11s} {r:6.2f} {u:10.6f} {ff:10.6f} {ex:10.6f} {w:13.6f} {its:4d}")
     csv, png = os.path.join(out, "twospheres.csv"), os.path.join(out, "twospheres.png")
@@ -81,11 +97,15 @@ def main(app):
     def write():
         with writing(out):
             os.makedirs(out, exist_ok=True)
-        write_atomically(csv, "orientation,r_over_R,U_over_U0,batchelor_far_field,exact,Omega_y_R_over_U0,"
-                         "iterations\n" + "".join(",".join(str(v) for v in row) + "\n" for row in rows))
+        write_atomically(
+            csv,
+            "orientation,r_over_R,U_over_U0,batchelor_far_field,exact,Omega_y_R_over_U0,"
+            "iterations\n" + "".join(",".join(str(v) for v in row) + "\n" for row in rows),
+        )
         if c.plots:
             with writing(png):
                 _plot(rows, png)
+
     app.rank0(write)
     app.say(f"# wrote {csv}" + (f" and {png}" if c.plots else ""))
     return 0
@@ -97,8 +117,10 @@ def _default(name):
 
 def _plot(rows, path):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(figsize=(5.5, 4))
     rr = np.linspace(2.0, 10.5, 200)
     for o, mk, col in (("horizontal", "o", "C0"), ("vertical", "s", "C1")):
@@ -106,14 +128,20 @@ def _plot(rows, path):
         ax.plot([s[1] for s in sel], [s[2] for s in sel], mk, color=col, label=f"pyrmb sphere42, {o}")
         ax.plot(rr, far_field(rr, o), "--", color=col, lw=1, label=f"Batchelor far field, {o}")
         ex = sorted(EXACT[o].items())
-        ax.plot([e[0] for e in ex], [e[1] for e in ex], "x", color="k", ms=7,
-                label="exact two-sphere" if o == "horizontal" else None)
+        ax.plot(
+            [e[0] for e in ex],
+            [e[1] for e in ex],
+            "x",
+            color="k",
+            ms=7,
+            label="exact two-sphere" if o == "horizontal" else None,
+        )
     ax.set_xlabel("r / R")
     ax.set_ylabel("U_sed / U_0")
     ax.set_title("Two spheres settling in unbounded fluid")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    tmp = f"{path}.tmp"                # renamed into place: never a half-written PNG
+    tmp = f"{path}.tmp"  # renamed into place: never a half-written PNG
     try:
         fig.savefig(tmp, dpi=120, format="png")
         os.replace(tmp, path)

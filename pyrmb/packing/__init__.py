@@ -38,12 +38,35 @@ Modules (each public name is re-exported here; import from pyrmb.packing):
   starts       random sequential insertion and lattice starting states
   equilibrium  equilibrium_configuration, Packing and the volume-fraction limits
 """
-from .equilibrium import (LATTICE_PHI, MELT_PHI, MELT_SWEEPS, MIN_IMAGE_FACTOR, PHI_MAX,
-                          Packing, PackingError, equilibrium_configuration)
+
+from .equilibrium import (
+    LATTICE_PHI,
+    MELT_PHI,
+    MELT_SWEEPS,
+    MIN_IMAGE_FACTOR,
+    PHI_MAX,
+    Packing,
+    PackingError,
+    equilibrium_configuration,
+)
 from .geometry import CUBE_SIDE, UNBOUNDED_L, HardShape, box_side, overlap_depths, overlaps
 from .montecarlo import TARGET_ACCEPTANCE, HardParticleMC
 
-__all__ = ["HardShape", "Packing", "PackingError", "HardParticleMC", "equilibrium_configuration", "overlaps",
-           "overlap_depths", "UNBOUNDED_L",
-           "box_side", "CUBE_SIDE", "PHI_MAX", "MIN_IMAGE_FACTOR", "LATTICE_PHI", "MELT_PHI",
-           "MELT_SWEEPS", "TARGET_ACCEPTANCE"]
+__all__ = [
+    "HardShape",
+    "Packing",
+    "PackingError",
+    "HardParticleMC",
+    "equilibrium_configuration",
+    "overlaps",
+    "overlap_depths",
+    "UNBOUNDED_L",
+    "box_side",
+    "CUBE_SIDE",
+    "PHI_MAX",
+    "MIN_IMAGE_FACTOR",
+    "LATTICE_PHI",
+    "MELT_PHI",
+    "MELT_SWEEPS",
+    "TARGET_ACCEPTANCE",
+]

@@ -5,6 +5,7 @@ insertion) from a lattice; above MELT_PHI the lattice is built in a larger box, 
 compressed to L; then `sweeps` MC sweeps at the target density, the final state checked exactly
 for overlaps (see the package docstring of pyrmb.packing).
 """
+
 import math
 from dataclasses import dataclass
 
@@ -15,8 +16,16 @@ from .kernels import _overlap_pairs_brute
 from .montecarlo import HardParticleMC
 from .starts import insertion_state, lattice_state
 
-__all__ = ["Packing", "PackingError", "equilibrium_configuration", "PHI_MAX", "LATTICE_PHI", "MELT_PHI",
-           "MELT_SWEEPS", "MIN_IMAGE_FACTOR"]
+__all__ = [
+    "Packing",
+    "PackingError",
+    "equilibrium_configuration",
+    "PHI_MAX",
+    "LATTICE_PHI",
+    "MELT_PHI",
+    "MELT_SWEEPS",
+    "MIN_IMAGE_FACTOR",
+]
 
 #: Allowed volume fractions (0, PHI_MAX]; a denser state than MC reaches is a PackingError too.
 PHI_MAX = 0.55
@@ -68,15 +77,15 @@ class Packing:
     L: float
     phi: float
     seed: int
-    start: str                    # 'insertion', 'sc lattice', 'fcc lattice at phi 0.3 + compression'
-    sweeps: int                   # MC sweeps at the target density
-    compression_sweeps: int       # MC sweeps spent melting and compressing (0 if none)
-    acceptance: float             # translation acceptance, frozen-step part
-    rotation_acceptance: float    # rotation acceptance (nan without cubes)
-    step: float                   # final translation step (half-side of the proposal cube)
-    rot_step: float               # final rotation step (rad)
-    min_gap: float                # min over pairs of the separation (a lower bound for cube pairs)
-    rms_displacement: float       # rms displacement of the centres over the target-density sweeps
+    start: str  # 'insertion', 'sc lattice', 'fcc lattice at phi 0.3 + compression'
+    sweeps: int  # MC sweeps at the target density
+    compression_sweeps: int  # MC sweeps spent melting and compressing (0 if none)
+    acceptance: float  # translation acceptance, frozen-step part
+    rotation_acceptance: float  # rotation acceptance (nan without cubes)
+    step: float  # final translation step (half-side of the proposal cube)
+    rot_step: float  # final rotation step (rad)
+    min_gap: float  # min over pairs of the separation (a lower bound for cube pairs)
+    rms_displacement: float  # rms displacement of the centres over the target-density sweeps
 
     @property
     def n(self):
@@ -85,12 +94,17 @@ class Packing:
 
     def summary(self):
         """One line describing the state and how it was reached."""
-        rot = "" if math.isnan(self.rotation_acceptance) else \
-            f", rotation acceptance {self.rotation_acceptance:.2f} (step {self.rot_step:.3g} rad)"
-        return (f"{self.n} bodies, phi = {self.phi:.4f}, L = {self.L:.4f}, start: {self.start}, "
-                f"{self.sweeps} sweeps (+{self.compression_sweeps} compressing), translation "
-                f"acceptance {self.acceptance:.2f} (step {self.step:.3g}){rot}, min gap "
-                f"{self.min_gap:.3g}, rms displacement {self.rms_displacement:.3g}, no overlaps")
+        rot = (
+            ""
+            if math.isnan(self.rotation_acceptance)
+            else f", rotation acceptance {self.rotation_acceptance:.2f} (step {self.rot_step:.3g} rad)"
+        )
+        return (
+            f"{self.n} bodies, phi = {self.phi:.4f}, L = {self.L:.4f}, start: {self.start}, "
+            f"{self.sweeps} sweeps (+{self.compression_sweeps} compressing), translation "
+            f"acceptance {self.acceptance:.2f} (step {self.step:.3g}){rot}, min gap "
+            f"{self.min_gap:.3g}, rms displacement {self.rms_displacement:.3g}, no overlaps"
+        )
 
 
 def _describe(shapes, counts):
@@ -152,17 +166,19 @@ def equilibrium_configuration(shapes, counts, L, seed, sweeps=300, max_compressi
         raise ValueError("shapes and counts must have the same length, counts >= 0, sum >= 1")
     L = float(L)
     vol = sum(c * s.volume for s, c in zip(shapes, counts))
-    phi = vol / L ** 3 if L > 0 else math.inf
+    phi = vol / L**3 if L > 0 else math.inf
     what = _describe(shapes, counts)
     if not (0.0 < phi <= PHI_MAX * (1 + 1e-9)):
-        raise PackingError(phi, f"volume fraction of {what} outside the allowed range "
-                                f"(0, {PHI_MAX}]")
+        raise PackingError(phi, f"volume fraction of {what} outside the allowed range (0, {PHI_MAX}]")
     circ_max = max(s.circumradius for s, c in zip(shapes, counts) if c)
     M = sum(counts)
     if L <= MIN_IMAGE_FACTOR * circ_max:
-        raise PackingError(phi, f"box side L = {L:.4g} for {what} is too small (the minimum image "
-                                f"needs L > {MIN_IMAGE_FACTOR:g} x circumradius = "
-                                f"{MIN_IMAGE_FACTOR * circ_max:.4g}); use more bodies or a lower phi")
+        raise PackingError(
+            phi,
+            f"box side L = {L:.4g} for {what} is too small (the minimum image "
+            f"needs L > {MIN_IMAGE_FACTOR:g} x circumradius = "
+            f"{MIN_IMAGE_FACTOR * circ_max:.4g}); use more bodies or a lower phi",
+        )
     rng = np.random.default_rng(seed)
     species = rng.permutation(np.repeat(np.arange(len(shapes)), counts))
     has_cubes = any(shapes[s].kind == "cube" for s in set(species.tolist()))
@@ -177,8 +193,7 @@ def equilibrium_configuration(shapes, counts, L, seed, sweeps=300, max_compressi
         L_melt = L * (phi / phi0) ** (1.0 / 3.0) if phi0 < phi * (1 - 1e-9) else L
         q0, theta0, grow, lattice = lattice_state(shapes, species, L_melt, rng)
         L0 = L_melt * grow
-        start = f"{lattice} lattice" + (f" at phi {vol / L0 ** 3:.3g} + compression"
-                                        if L0 > L else "")
+        start = f"{lattice} lattice" + (f" at phi {vol / L0**3:.3g} + compression" if L0 > L else "")
     else:
         q0, theta0 = state
     mc = HardParticleMC(shapes, species, q0, theta0, L0, rng)
@@ -190,9 +205,10 @@ def equilibrium_configuration(shapes, counts, L, seed, sweeps=300, max_compressi
         try:
             compression += mc.compress(L, max_cycles=max_compression_sweeps)
         except RuntimeError:
-            phi_got = vol / mc.L ** 3
-            raise PackingError(phi, f"beyond what MC reaches for {what} (compression stalled at "
-                                    f"phi = {phi_got:.4g})") from None
+            phi_got = vol / mc.L**3
+            raise PackingError(
+                phi, f"beyond what MC reaches for {what} (compression stalled at phi = {phi_got:.4g})"
+            ) from None
     n_adapt = sweeps // 2
     mc.disp[:] = 0.0
     mc.adapt(n_adapt)
@@ -203,9 +219,22 @@ def equilibrium_configuration(shapes, counts, L, seed, sweeps=300, max_compressi
     theta = quaternion.normalise(mc.theta)
     acc = t[1] / t[0] if t[0] else math.nan
     racc = t[3] / t[2] if (has_cubes and t[2]) else math.nan
-    rms = float(np.sqrt(np.mean(np.sum(mc.disp ** 2, axis=1))))
-    return Packing(q=mc.q.copy(), theta=theta, species=species.copy(), shapes=shapes, L=L,
-                   phi=phi, seed=int(seed), start=start, sweeps=int(sweeps),
-                   compression_sweeps=int(compression), acceptance=float(acc),
-                   rotation_acceptance=float(racc), step=mc.step, rot_step=mc.rot_step,
-                   min_gap=float(gmin) if M > 1 else math.inf, rms_displacement=rms)
+    rms = float(np.sqrt(np.mean(np.sum(mc.disp**2, axis=1))))
+    return Packing(
+        q=mc.q.copy(),
+        theta=theta,
+        species=species.copy(),
+        shapes=shapes,
+        L=L,
+        phi=phi,
+        seed=int(seed),
+        start=start,
+        sweeps=int(sweeps),
+        compression_sweeps=int(compression),
+        acceptance=float(acc),
+        rotation_acceptance=float(racc),
+        step=mc.step,
+        rot_step=mc.rot_step,
+        min_gap=float(gmin) if M > 1 else math.inf,
+        rms_displacement=rms,
+    )

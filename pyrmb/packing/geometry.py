@@ -3,6 +3,7 @@
 A hard sphere has size = radius, a hard cube size = side (any orientation); overlaps are tested
 with the minimum image in a periodic cube of side L (the kernels are in pyrmb.packing.kernels).
 """
+
 import math
 from dataclasses import dataclass
 
@@ -12,8 +13,16 @@ from .. import quaternion
 from ..shapes import CUBE_SIDE
 from .kernels import _KINDS, _overlap_pairs_brute
 
-__all__ = ["HardShape", "box_side", "overlaps", "overlap_depths", "particle_arrays", "cell_grid",
-           "CUBE_SIDE", "UNBOUNDED_L"]
+__all__ = [
+    "HardShape",
+    "box_side",
+    "overlaps",
+    "overlap_depths",
+    "particle_arrays",
+    "cell_grid",
+    "CUBE_SIDE",
+    "UNBOUNDED_L",
+]
 
 
 @dataclass(frozen=True)
@@ -54,7 +63,7 @@ class HardShape:
     @property
     def volume(self):
         """Volume, in units of R^3."""
-        return 4.0 * math.pi / 3.0 * self.size ** 3 if self.kind == "sphere" else self.size ** 3
+        return 4.0 * math.pi / 3.0 * self.size**3 if self.kind == "sphere" else self.size**3
 
     @property
     def circumradius(self):
@@ -70,7 +79,6 @@ class HardShape:
     def half(self):
         """Radius for spheres, half-side for cubes (the kernels' size parameter)."""
         return self.size if self.kind == "sphere" else 0.5 * self.size
-
 
 
 def box_side(shapes, counts, phi):
@@ -139,8 +147,8 @@ def cell_grid(L, circ, half, n):
     reach = 2.0 * float(np.max(circ))
     nc = max(1, min(int(L / reach), int(round((4 * n + 27) ** (1.0 / 3.0)))))  # dilute: few cells
     c = L / nc
-    rin = float(np.min(half))                 # inscribed-sphere radius (half-side for cubes)
-    cap = int((c + 2 * rin) ** 3 / (4.0 / 3.0 * math.pi * rin ** 3)) + 4
+    rin = float(np.min(half))  # inscribed-sphere radius (half-side for cubes)
+    cap = int((c + 2 * rin) ** 3 / (4.0 / 3.0 * math.pi * rin**3)) + 4
     return nc, min(n, cap)
 
 
@@ -190,6 +198,7 @@ def overlap_depths(q, theta, species, shapes, L):
     species = np.asarray(species, dtype=np.int64)
     kind, half, circ = particle_arrays(shapes, species)
     R = np.ascontiguousarray(quaternion.rotation_matrix(np.asarray(theta, dtype=float)))
-    pairs, _ = _overlap_pairs_brute(np.ascontiguousarray(q, dtype=float), R, kind, half, circ,
-                                    float(L) if L > 0 else UNBOUNDED_L)
+    pairs, _ = _overlap_pairs_brute(
+        np.ascontiguousarray(q, dtype=float), R, kind, half, circ, float(L) if L > 0 else UNBOUNDED_L
+    )
     return [(int(i), int(j), -float(g)) for i, j, g in pairs]

@@ -8,6 +8,7 @@ could silently keep a stale compiled copy of it.
 Arrays: q (M, 3) centres, R (M, 3, 3) rotation matrices (columns: body axes), kind (M,) _SPHERE or
 _CUBE, half (M,) radius or half-side, circ (M,) circumradius; L the box side (minimum image).
 """
+
 import math
 
 import numba
@@ -15,7 +16,7 @@ import numpy as np
 
 _SPHERE, _CUBE = 0, 1
 _KINDS = {"sphere": _SPHERE, "cube": _CUBE}
-_EPS = 1e-12            # added to |R_ij| in the separating-axis test (parallel edges)
+_EPS = 1e-12  # added to |R_ij| in the separating-axis test (parallel edges)
 
 
 # ------------------------------------------------------------------ geometry
@@ -42,8 +43,7 @@ def _relative_frame(d, R, ia, ib, C, Ca, t):
     for k in range(3):
         t[k] = R[ia, 0, k] * d[0] + R[ia, 1, k] * d[1] + R[ia, 2, k] * d[2]
         for m in range(3):
-            C[k, m] = (R[ia, 0, k] * R[ib, 0, m] + R[ia, 1, k] * R[ib, 1, m]
-                       + R[ia, 2, k] * R[ib, 2, m])
+            C[k, m] = R[ia, 0, k] * R[ib, 0, m] + R[ia, 1, k] * R[ib, 1, m] + R[ia, 2, k] * R[ib, 2, m]
             Ca[k, m] = abs(C[k, m]) + _EPS
 
 
@@ -71,14 +71,14 @@ def _sat_separation(d, R, ia, ib, ea, eb, C, Ca, t):
     """
     _relative_frame(d, R, ia, ib, C, Ca, t)
     best = -1e300
-    for k in range(3):                                       # faces of A
+    for k in range(3):  # faces of A
         s = abs(t[k]) - (ea + eb * (Ca[k, 0] + Ca[k, 1] + Ca[k, 2]))
         best = max(best, s)
-    for m in range(3):                                       # faces of B
+    for m in range(3):  # faces of B
         tb = t[0] * C[0, m] + t[1] * C[1, m] + t[2] * C[2, m]
         s = abs(tb) - (ea * (Ca[0, m] + Ca[1, m] + Ca[2, m]) + eb)
         best = max(best, s)
-    for i in range(3):                                       # edge x edge
+    for i in range(3):  # edge x edge
         i1 = (i + 1) % 3
         i2 = (i + 2) % 3
         for j in range(3):
@@ -88,7 +88,7 @@ def _sat_separation(d, R, ia, ib, ea, eb, C, Ca, t):
             rb = eb * (Ca[i, j2] + Ca[i, j1])
             s = abs(t[i2] * C[i1, j] - t[i1] * C[i2, j]) - (ra + rb)
             norm2 = 1.0 - C[i, j] * C[i, j]
-            if norm2 > 1e-12:          # parallel edges: covered by the face axes
+            if norm2 > 1e-12:  # parallel edges: covered by the face axes
                 best = max(best, s / math.sqrt(norm2))
     return best
 
@@ -159,7 +159,7 @@ def _pair_gap(i, j, q, R, kind, half, circ, L, exact, d, t, C, Ca):
     d[2] = dz
     if ki == _CUBE and kj == _CUBE:
         return _sat_separation(d, R, i, j, half[i], half[j], C, Ca, t)
-    if ki == _SPHERE:                   # d = c_cube - c_sphere
+    if ki == _SPHERE:  # d = c_cube - c_sphere
         for k in range(3):
             d[k] = -d[k]
         return _sphere_cube_gap(d, R, j, half[i], half[j])
@@ -342,8 +342,7 @@ def _collides(i, q, R, kind, half, circ, L, nc, members, count, d, t, C, Ca):
                 c = (((c0 + a) % nc) * nc + (c1 + b) % nc) * nc + (c2 + g) % nc
                 for p in range(count[c]):
                     j = members[c, p]
-                    if j != i and _pair_gap(i, j, q, R, kind, half, circ, L, False,
-                                            d, t, C, Ca) <= 0.0:
+                    if j != i and _pair_gap(i, j, q, R, kind, half, circ, L, False, d, t, C, Ca) <= 0.0:
                         return True
     return False
 
@@ -362,8 +361,9 @@ def _any_overlap_cells(q, R, kind, half, circ, L, nc, cap):
 
 
 @numba.njit(cache=True)
-def _mc_moves(q, theta, R, disp, kind, half, circ, L, nc, members, count, cell_of,
-              pick, u, step, rot_step, tally):
+def _mc_moves(
+    q, theta, R, disp, kind, half, circ, L, nc, members, count, cell_of, pick, u, step, rot_step, tally
+):
     """Metropolis trial moves of hard particles, in place.
 
     Parameters
@@ -436,7 +436,6 @@ def _mc_moves(q, theta, R, disp, kind, half, circ, L, nc, members, count, cell_o
             cell_of[i] = c_new
 
 
-
 # ------------------------------------------------------------------ random insertion
 
 
@@ -460,4 +459,3 @@ def _first_free(i, cand, q, R, kind, half, circ, L, nc, members, count):
         if not _collides(i, q, R, kind, half, circ, L, nc, members, count, d, t, C, Ca):
             return k
     return -1
-

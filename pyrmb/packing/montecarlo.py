@@ -6,6 +6,7 @@ symmetric).  A sweep is M trial moves of randomly chosen particles, tested again
 `adapt` tunes the steps toward TARGET_ACCEPTANCE, `compress` shrinks the box by exact critical
 scales (the moves and overlap tests are the kernels of pyrmb.packing.kernels).
 """
+
 import math
 
 import numpy as np
@@ -101,9 +102,25 @@ class HardParticleMC:
             t = k * self.n
             pick = self.rng.integers(0, self.n, size=t)
             u = self.rng.random((t, 5))
-            _mc_moves(self.q, self.theta, self.R, self.disp, self.kind, self.half, self.circ,
-                      self.L, self.nc, self.members, self.count, self.cell_of, pick, u,
-                      self.step, self.rot_step, self.tally)
+            _mc_moves(
+                self.q,
+                self.theta,
+                self.R,
+                self.disp,
+                self.kind,
+                self.half,
+                self.circ,
+                self.L,
+                self.nc,
+                self.members,
+                self.count,
+                self.cell_of,
+                pick,
+                u,
+                self.step,
+                self.rot_step,
+                self.tally,
+            )
             done += k
         return self.tally - before
 
@@ -125,8 +142,7 @@ class HardParticleMC:
             if t[0]:
                 self.step = min(0.5 * self.L, max(1e-6, self.step * _factor(t[1] / t[0], target)))
             if t[2]:
-                self.rot_step = min(math.pi, max(1e-6, self.rot_step
-                                                 * _factor(t[3] / t[2], target)))
+                self.rot_step = min(math.pi, max(1e-6, self.rot_step * _factor(t[3] / t[2], target)))
             done += k
 
     def any_overlap(self, q=None, L=None):
@@ -200,4 +216,3 @@ class HardParticleMC:
 def _factor(acc, target):
     """Step rescaling factor from an acceptance ratio, clipped to [0.5, 1.5]."""
     return min(1.5, max(0.5, acc / target)) if acc > 0 else 0.5
-

@@ -5,14 +5,14 @@ orientations.  A lattice start fills a simple cubic, bcc or fcc lattice (the one
 room) to the count with the species shuffled over randomly chosen sites; cubes get random
 orientations where they fit and stay aligned elsewhere.
 """
+
 import math
 
 import numpy as np
 
 from .. import quaternion
 from .geometry import cell_grid, particle_arrays
-from .kernels import (_CUBE, _any_overlap_cells, _build_cells, _cell_index, _collides,
-                      _first_free, _work)
+from .kernels import _CUBE, _any_overlap_cells, _build_cells, _cell_index, _collides, _first_free, _work
 
 __all__ = ["lattice_state", "insertion_state"]
 
@@ -20,12 +20,14 @@ __all__ = ["lattice_state", "insertion_state"]
 def _lattices(n_sites_min):
     """Candidate lattices: (name, unit-cell basis in cell units, cells per side)."""
     out = []
-    for name, basis in (("sc", [[0, 0, 0]]),
-                        ("bcc", [[0, 0, 0], [.5, .5, .5]]),
-                        ("fcc", [[0, 0, 0], [.5, .5, 0], [.5, 0, .5], [0, .5, .5]])):
+    for name, basis in (
+        ("sc", [[0, 0, 0]]),
+        ("bcc", [[0, 0, 0], [0.5, 0.5, 0.5]]),
+        ("fcc", [[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]]),
+    ):
         basis = np.array(basis, dtype=float)
         n = int(math.ceil((n_sites_min / len(basis)) ** (1.0 / 3.0) - 1e-9))
-        while len(basis) * n ** 3 < n_sites_min:
+        while len(basis) * n**3 < n_sites_min:
             n += 1
         out.append((name, basis, n))
     return out
@@ -63,7 +65,7 @@ def lattice_state(shapes, species, L, rng):
         cells = np.stack(np.meshgrid(*[np.arange(n)] * 3, indexing="ij"), -1).reshape(-1, 3)
         sites = (cells[:, None, :] + basis[None, :, :] + 0.25).reshape(-1, 3) / n
         chosen = np.sort(rng.choice(len(sites), size=M, replace=False))
-        frac = sites[chosen]                               # fractional coordinates
+        frac = sites[chosen]  # fractional coordinates
         theta = np.tile(quaternion.IDENTITY, (M, 1))
         grow = _fit_factor(frac, kind, half, circ, L, theta)
         if best is None or grow < best[0]:
@@ -78,7 +80,7 @@ def lattice_state(shapes, species, L, rng):
     trial = quaternion.random_unit(rng, M)
     for i in range(M):
         if kind[i] != _CUBE:
-            theta[i] = trial[i]        # spheres: any orientation
+            theta[i] = trial[i]  # spheres: any orientation
             continue
         old = R[i].copy()
         R[i] = quaternion.rotation_matrix(trial[i])
@@ -96,8 +98,7 @@ def _fit_factor(frac, kind, half, circ, L, theta):
 
     def ok(g):
         nc, cap = cell_grid(L * g, circ, half, M)
-        return not _any_overlap_cells(np.ascontiguousarray(frac * L * g), R, kind, half, circ,
-                                      L * g, nc, cap)
+        return not _any_overlap_cells(np.ascontiguousarray(frac * L * g), R, kind, half, circ, L * g, nc, cap)
 
     if ok(1.0):
         return 1.0
@@ -128,8 +129,8 @@ def insertion_state(shapes, species, L, rng, attempts=20000):
     theta = quaternion.random_unit(rng, M)
     R = np.ascontiguousarray(quaternion.rotation_matrix(theta))
     nc, cap = cell_grid(L, circ, half, M)
-    members = np.empty((nc ** 3, cap), dtype=np.int64)
-    count = np.zeros(nc ** 3, dtype=np.int64)
+    members = np.empty((nc**3, cap), dtype=np.int64)
+    count = np.zeros(nc**3, dtype=np.int64)
     order = np.argsort(-circ, kind="stable")
     for i in order:
         for _ in range(max(1, attempts // 256)):

@@ -3,6 +3,7 @@
 ``PeriodicRPY`` is the backend; ``choose_parameters`` the parameter recipe; ``bench.main`` the
 benchmark (``python -m pyrmb bench mobility``).
 """
+
 from pyrmb.periodic.backend import PeriodicRPY
 from pyrmb.periodic.parameters import EwaldParameters, check_box, choose_parameters
 

@@ -24,6 +24,7 @@ blob has moved by half the skin (Verlet list, docs/numerics.md#real-space-pair-l
 configuration selects the pairs within r_c again, so a kept list gives exactly the pairs and sums
 of a fresh build.
 """
+
 import time
 
 import numpy as np
@@ -48,10 +49,14 @@ class _Events:
     def __init__(self):
         try:
             from petsc4py import PETSc
-            self.ev = {p: PETSc.Log.Event(f"rmb_{n}") for p, n in
-                       zip(_PHASES, ("real_space", "spreading", "fft", "kscaling",
-                                     "interpolation", "ewald_comm"))}
-        except ImportError:                       # pragma: no cover
+
+            self.ev = {
+                p: PETSc.Log.Event(f"rmb_{n}")
+                for p, n in zip(
+                    _PHASES, ("real_space", "spreading", "fft", "kscaling", "interpolation", "ewald_comm")
+                )
+            }
+        except ImportError:  # pragma: no cover
             self.ev = {}
         self.t = dict.fromkeys(_PHASES, 0.0)
         self.n_apply = 0
@@ -85,15 +90,27 @@ class PeriodicRPY:
         the list at every configuration).
     """
 
-    def __init__(self, comm, L, radii, eta=1.0, tol=1e-6, xi=None, grid="distributed",
-                 n_blobs=None, threads=None, params=None, skin_over_rc=None):
+    def __init__(
+        self,
+        comm,
+        L,
+        radii,
+        eta=1.0,
+        tol=1e-6,
+        xi=None,
+        grid="distributed",
+        n_blobs=None,
+        threads=None,
+        params=None,
+        skin_over_rc=None,
+    ):
         if grid not in ("distributed", "replicated"):
             raise UserError(f"unknown Ewald grid layout {grid!r}: distributed or replicated")
         check_tolerance(tol)
         self.comm, self.L, self.eta, self.tol, self.xi_opt = comm, float(L), float(eta), tol, xi
         self.radii = np.array(sorted(set(float(a) for a in np.atleast_1d(radii))))
         self.layout = grid
-        self.threads = 1 if threads is None else int(threads)   # FFTW threads (measured: 1)
+        self.threads = 1 if threads is None else int(threads)  # FFTW threads (measured: 1)
         self.params = None
         self.events = _Events()
         self._ready = False
@@ -104,16 +121,23 @@ class PeriodicRPY:
             self._build(params)
         elif n_blobs is not None:
             self._setup(int(n_blobs))
-        elif xi is not None:                      # a given xi is checked against L now
+        elif xi is not None:  # a given xi is checked against L now
             choose_parameters(self.L, self.radii, tol, 1, eta, xi, memory_limit=float("inf"))
 
     # ------------------------------------------------------------------ set-up
     def _setup(self, n_total):
         rep = self.layout == "replicated"
-        p = choose_parameters(self.L, self.radii, self.tol, n_total, self.eta, self.xi_opt,
-                              nranks=self.comm.size, replicated=rep)
-        if self.params is not None and (p.M, p.P, p.xi) == (self.params.M, self.params.P,
-                                                           self.params.xi):
+        p = choose_parameters(
+            self.L,
+            self.radii,
+            self.tol,
+            n_total,
+            self.eta,
+            self.xi_opt,
+            nranks=self.comm.size,
+            replicated=rep,
+        )
+        if self.params is not None and (p.M, p.P, p.xi) == (self.params.M, self.params.P, self.params.xi):
             self.params = p
             return
         self._build(p)
@@ -123,15 +147,13 @@ class PeriodicRPY:
         rep = self.layout == "replicated"
         self.params = p
         table = RealSpaceTable(self.radii, p.xi, p.r_c * 1.001 + 1e-12, self.eta)
-        self.nlist = NeighbourList(table, self.L, p.r_c, self.eta,
-                                   skin=self.skin_over_rc * p.r_c)
-        self._list_at = None                     # (positions, counts) of the last list build
+        self.nlist = NeighbourList(table, self.L, p.r_c, self.eta, skin=self.skin_over_rc * p.r_c)
+        self._list_at = None  # (positions, counts) of the last list build
         self.halo = self.rmig = None
         if getattr(self, "wave", None) is not None:
             self.wave.destroy()
         wcomm = MPI.COMM_SELF if rep else self.comm
-        self.wave = WaveSpace(wcomm, p.M, self.L, self.radii, p.xi, p.eta_g, self.eta,
-                              threads=self.threads)
+        self.wave = WaveSpace(wcomm, p.M, self.L, self.radii, p.xi, p.eta_g, self.eta, threads=self.threads)
         self.g = (p.P - 1) // 2
         if not rep:
             self.ghosts = GhostExchange(self.comm, p.M, self.wave.x0, self.wave.x1, self.g)
@@ -185,7 +207,8 @@ class PeriodicRPY:
             self.w, self.idx, centre = gridding.gaussian_weights(xw, L, p.M, p.P, p.sigma)
             self.wsp = sp
             self.order, self.bstart = gridding.colour_blocks(
-                centre, p.M, p.P, gridding.node_key(self.idx, p.P))
+                centre, p.M, p.P, gridding.node_key(self.idx, p.P)
+            )
             ev.end("spread")
             xt, st = xw, sp
         else:
@@ -196,13 +219,15 @@ class PeriodicRPY:
             st = self.wsp = self.mig.forward(sp)
             ev.end("comm")
             ev.begin("spread")
-            self.w, self.idx, cm = gridding.gaussian_weights(xt, L, p.M, p.P, p.sigma,
-                                                             x0=self.wave.x0, wrap_x=False)
+            self.w, self.idx, cm = gridding.gaussian_weights(
+                xt, L, p.M, p.P, p.sigma, x0=self.wave.x0, wrap_x=False
+            )
             loc = cm - self.wave.x0
             if xt.shape[0] and (loc.min() < 0 or loc.max() >= self.wave.nx):
                 raise RuntimeError("blob migrated to a rank that does not own its plane")
             self.order, self.bstart = gridding.colour_blocks(
-                loc, self.wave.nx, p.P, gridding.node_key(self.idx, p.P))
+                loc, self.wave.nx, p.P, gridding.node_key(self.idx, p.P)
+            )
             ev.end("spread")
         self._real_space(xw, sp, xt, st)
         self._pairs_total = int(self.comm.allreduce(self.nlist.n_pairs))
@@ -230,7 +255,7 @@ class PeriodicRPY:
         reuse = False
         if ref is not None and ref[1] == self.counts:
             d = xw - ref[0]
-            d -= L * np.rint(d / L)                   # displacement at its minimum image
+            d -= L * np.rint(d / L)  # displacement at its minimum image
             moved = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d), initial=0.0)))
             reuse = 2.0 * self.comm.allreduce(moved, op=MPI.MAX) < nl.skin
         ev.begin("comm")
@@ -241,17 +266,18 @@ class PeriodicRPY:
             xr = xw
             xs = self._allgather(xw, self.counts)
         else:
-            gid = int(sum(self.counts[:self.comm.rank])) + np.arange(xw.shape[0], dtype=np.int64)
+            gid = int(sum(self.counts[: self.comm.rank])) + np.arange(xw.shape[0], dtype=np.int64)
             self.halo = self.rmig = None
             send = None
             reusable = nl.skin > 0.0
             if self.layout == "distributed" and nl.nc >= 3:
                 send = halo_rows(xt, self.slabs, p.h, nl.r_list, L, self.comm.rank)
-                if send is None:                      # the skin's halo would cover the box
+                if send is None:  # the skin's halo would cover the box
                     send = halo_rows(xt, self.slabs, p.h, p.r_c, L, self.comm.rank)
                     reusable = False
-            use_halo = self.comm.allreduce(send is not None, op=MPI.LAND) \
-                if self.layout == "distributed" else False
+            use_halo = (
+                self.comm.allreduce(send is not None, op=MPI.LAND) if self.layout == "distributed" else False
+            )
             reusable = self.comm.allreduce(reusable, op=MPI.LAND)
             if use_halo:
                 self.halo = Halo(self.comm, send)
@@ -266,7 +292,7 @@ class PeriodicRPY:
                 xr, sr = xw, sp
                 xs = self._allgather(xw, self.counts)
                 ss = self._allgather(sp, self.counts)
-                skey = None                           # the sources are in global order
+                skey = None  # the sources are in global order
                 gt = gid
         ev.end("comm")
         ev.begin("real")
@@ -331,7 +357,7 @@ class PeriodicRPY:
         if rep:
             u += uw
         elif self.halo is not None and self.rmig is self.mig:
-            u += uw                                   # real and wave parts on the same blobs
+            u += uw  # real and wave parts on the same blobs
             ev.begin("comm")
             u = self.mig.backward(u)
             ev.end("comm")
@@ -351,9 +377,11 @@ class PeriodicRPY:
         if self.params is not None:
             d.update(self.params.as_dict())
             d["pairs"] = self._pairs_total if self._ready else None
-            d["real_space"] = (("halo" if self.comm.size > 1 else "local") if self.halo
-                               is not None else "gather") if self._ready \
+            d["real_space"] = (
+                (("halo" if self.comm.size > 1 else "local") if self.halo is not None else "gather")
+                if self._ready
                 else None
+            )
         return d
 
     def view(self):
@@ -362,16 +390,18 @@ class PeriodicRPY:
         if "xi" not in d:
             return "periodic RPY (spectral Ewald): parameters chosen at the first update"
         c = d["cost_ms"]
-        return "\n".join([
-            f"periodic RPY (positively split Ewald), layout {d['layout']}, {d['ranks']} rank(s)",
-            f"  L = {d['L']:.6g}, blob radii {d['radii']}, eta = {d['eta']:g}, tol = {d['tol']:g}",
-            f"  xi = {d['xi']:.6g} ({'given' if d['xi_given'] else 'automatic'}), "
-            f"r_c = {d['r_c']:.6g}, grid {d['M_grid']}^3 (h = {d['h']:.4g}), "
-            f"Gaussian support P = {d['P']}, sigma = {d['sigma']:.4g}, eta_g = {d['eta_g']:.3f}",
-            f"  real-space pairs ~ {d['pairs_est']:.3g} (built: {d.get('pairs')}, "
-            f"{d.get('real_space')})",
-            f"  predicted ms per product: real {c['real']:.3g}, spreading {c['spread']:.3g}, "
-            f"FFT {c['fft']:.3g}, interpolation {c['interp']:.3g}, total {c['total']:.3g}"])
+        return "\n".join(
+            [
+                f"periodic RPY (positively split Ewald), layout {d['layout']}, {d['ranks']} rank(s)",
+                f"  L = {d['L']:.6g}, blob radii {d['radii']}, eta = {d['eta']:g}, tol = {d['tol']:g}",
+                f"  xi = {d['xi']:.6g} ({'given' if d['xi_given'] else 'automatic'}), "
+                f"r_c = {d['r_c']:.6g}, grid {d['M_grid']}^3 (h = {d['h']:.4g}), "
+                f"Gaussian support P = {d['P']}, sigma = {d['sigma']:.4g}, eta_g = {d['eta_g']:.3f}",
+                f"  real-space pairs ~ {d['pairs_est']:.3g} (built: {d.get('pairs')}, {d.get('real_space')})",
+                f"  predicted ms per product: real {c['real']:.3g}, spreading {c['spread']:.3g}, "
+                f"FFT {c['fft']:.3g}, interpolation {c['interp']:.3g}, total {c['total']:.3g}",
+            ]
+        )
 
     def timings(self, reset=False):
         """Accumulated seconds per phase on this rank and the number of products."""
@@ -383,8 +413,19 @@ class PeriodicRPY:
         return t
 
     @classmethod
-    def tune(cls, comm, L, radii, r, radius, eta=1.0, tol=1e-6, factors=(0.7, 0.85, 1.0, 1.2,
-             1.45), repeats=3, **kw):
+    def tune(
+        cls,
+        comm,
+        L,
+        radii,
+        r,
+        radius,
+        eta=1.0,
+        tol=1e-6,
+        factors=(0.7, 0.85, 1.0, 1.2, 1.45),
+        repeats=3,
+        **kw,
+    ):
         """Time a few xi around the default at fixed tol; return (fastest backend, table)."""
         n_total = comm.allreduce(np.asarray(r).reshape(-1, 3).shape[0])
         base = choose_parameters(L, radii, tol, n_total, eta).xi

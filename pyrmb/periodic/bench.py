@@ -11,6 +11,7 @@ Bodies sit on a cubic lattice with random jitter and random orientations (overla
 neighbouring cubes at phi = 0.4 are possible and irrelevant for the cost).  Options:
 ``--max-blobs N`` (default 1e6), ``--layout distributed|replicated``, ``--repeats R``.
 """
+
 import argparse
 import math
 import resource
@@ -29,9 +30,23 @@ CUBE125_A = 0.1746
 def sphere42():
     """Icosahedron refined once by edge midpoints, projected on the sphere of radius Rg."""
     t = (1 + math.sqrt(5)) / 2
-    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
-                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]],
-                 dtype=float)
+    v = np.array(
+        [
+            [-1, t, 0],
+            [1, t, 0],
+            [-1, -t, 0],
+            [1, -t, 0],
+            [0, -1, t],
+            [0, 1, t],
+            [0, -1, -t],
+            [0, 1, -t],
+            [t, 0, -1],
+            [t, 0, 1],
+            [-t, 0, -1],
+            [-t, 0, 1],
+        ],
+        dtype=float,
+    )
     d = np.linalg.norm(v[:, None] - v[None], axis=-1)
     edge = d[d > 0].min()
     i, j = np.nonzero(np.triu(np.abs(d - edge) < 1e-9))
@@ -59,12 +74,12 @@ def suspension(shape, n_bodies, phi, seed=0):
 
 
 def _time_products(comm, b, f, repeats):
-    b.apply(f)                                   # warm-up (numba, FFTW plans)
+    b.apply(f)  # warm-up (numba, FFTW plans)
     comm.Barrier()
     t0 = time.perf_counter()
     b.apply(f)
     t1 = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
-    n = int(min(max(math.ceil(1.0 / max(t1, 1e-6)), repeats), 50))   # same count on all ranks
+    n = int(min(max(math.ceil(1.0 / max(t1, 1e-6)), repeats), 50))  # same count on all ranks
     b.timings(reset=True)
     comm.Barrier()
     t0 = time.perf_counter()
@@ -73,8 +88,9 @@ def _time_products(comm, b, f, repeats):
     comm.Barrier()
     dt = (time.perf_counter() - t0) / n
     t = b.timings(reset=True)
-    split = {k: comm.allreduce(t[k], op=MPI.MAX) / n for k in
-             ("real", "spread", "fft", "scale", "interp", "comm")}
+    split = {
+        k: comm.allreduce(t[k], op=MPI.MAX) / n for k in ("real", "spread", "fft", "scale", "interp", "comm")
+    }
     return comm.allreduce(dt, op=MPI.MAX), split
 
 
@@ -99,8 +115,18 @@ def run_case(comm, shape, n_bodies, phi, tol, layout, repeats, seed=0):
     dt, split = _time_products(comm, b, f, repeats)
     d = b.describe()
     b.destroy()
-    return dict(shape=shape, N=x.shape[0], L=L, phi=phi, tol=tol, t_init=t_init, t_update=t_upd,
-                ms=dt * 1e3, split={k: v * 1e3 for k, v in split.items()}, params=d)
+    return dict(
+        shape=shape,
+        N=x.shape[0],
+        L=L,
+        phi=phi,
+        tol=tol,
+        t_init=t_init,
+        t_update=t_upd,
+        ms=dt * 1e3,
+        split={k: v * 1e3 for k, v in split.items()},
+        params=d,
+    )
 
 
 def main(comm=None, argv=()):
@@ -112,23 +138,30 @@ def main(comm=None, argv=()):
     ap.add_argument("--skip-table", action="store_true")
     args = ap.parse_args(list(argv))
     say = print if comm.rank == 0 else (lambda *a, **k: None)
-    say(f"# periodic RPY mobility product, {comm.size} rank(s), layout {args.layout}, "
-        "frame: zero box-averaged velocity (k = 0 dropped)")
+    say(
+        f"# periodic RPY mobility product, {comm.size} rank(s), layout {args.layout}, "
+        "frame: zero box-averaged velocity (k = 0 dropped)"
+    )
     if not args.skip_table:
-        say(f"{'bodies':>13} {'N':>6} {'phi':>4} {'tol':>6} {'xi':>6} {'M':>4} {'P':>3} "
+        say(
+            f"{'bodies':>13} {'N':>6} {'phi':>4} {'tol':>6} {'xi':>6} {'M':>4} {'P':>3} "
             f"{'r_c':>6} {'pairs/N':>7} {'ms':>8} {'real':>7} {'spread':>7} {'fft':>7} "
-            f"{'scale':>6} {'interp':>7} {'comm':>6} {'upd_ms':>7}")
+            f"{'scale':>6} {'interp':>7} {'comm':>6} {'upd_ms':>7}"
+        )
         for shape in ("sphere42", "cube125"):
             for phi in (0.1, 0.4):
                 for tol in (1e-3, 1e-6):
                     r = run_case(comm, shape, 125, phi, tol, args.layout, args.repeats)
                     p, s = r["params"], r["split"]
-                    say(f"{'125 ' + shape:>13} {r['N']:>6} {phi:>4} {tol:>6.0e} {p['xi']:>6.3f} "
+                    say(
+                        f"{'125 ' + shape:>13} {r['N']:>6} {phi:>4} {tol:>6.0e} {p['xi']:>6.3f} "
                         f"{p['M_grid']:>4} {p['P']:>3} {p['r_c']:>6.3f} "
                         f"{p['pairs'] / r['N']:>7.1f} "
                         f"{r['ms']:>8.2f} {s['real']:>7.2f} {s['spread']:>7.2f} {s['fft']:>7.2f} "
                         f"{s['scale']:>6.2f} {s['interp']:>7.2f} {s['comm']:>6.2f} "
-                        f"{r['t_update'] * 1e3:>7.1f}", flush=True)
+                        f"{r['t_update'] * 1e3:>7.1f}",
+                        flush=True,
+                    )
     say("# scaling: sphere42 bodies, phi = 0.1, tol = 1e-3")
     say(f"{'N':>9} {'L':>7} {'xi':>6} {'M':>4} {'ms':>10} {'upd_ms':>9}")
     Ns, ts = [], []
@@ -139,8 +172,11 @@ def main(comm=None, argv=()):
         r = run_case(comm, "sphere42", nb, 0.1, 1e-3, args.layout, args.repeats)
         Ns.append(r["N"])
         ts.append(r["ms"])
-        say(f"{r['N']:>9} {r['L']:>7.2f} {r['params']['xi']:>6.3f} {r['params']['M_grid']:>4} "
-            f"{r['ms']:>10.2f} {r['t_update'] * 1e3:>9.1f}", flush=True)
+        say(
+            f"{r['N']:>9} {r['L']:>7.2f} {r['params']['xi']:>6.3f} {r['params']['M_grid']:>4} "
+            f"{r['ms']:>10.2f} {r['t_update'] * 1e3:>9.1f}",
+            flush=True,
+        )
     if len(Ns) > 1:
         slope = np.polyfit(np.log(Ns), np.log(ts), 1)[0]
         say(f"# log-log slope of ms per product vs N: {slope:.2f}")
@@ -150,4 +186,5 @@ def main(comm=None, argv=()):
 
 if __name__ == "__main__":
     import sys
+
     main(MPI.COMM_WORLD, sys.argv[1:])

@@ -17,6 +17,7 @@ table's self value 1/(6 pi eta a) - F_W(0).  xi = XI_RC / r_c makes the real par
 exp(-XI_RC^2) at r_c, and the k-sum is cut where H < exp(-XI_RC^2): both truncations are below
 about 1e-3 relative, enough for a preconditioner.
 """
+
 import math
 
 import numpy as np
@@ -78,7 +79,7 @@ class BodyEwald:
         self.rc = 0.5 * self.L
         self.xi = XI_RC / self.rc
         self.table = RealSpaceTable(self.radii, self.xi, self.rc * 1.001, self.eta)
-        kmax = 2.0 * self.xi * XI_RC                  # H(kmax) ~ exp(-XI_RC^2)
+        kmax = 2.0 * self.xi * XI_RC  # H(kmax) ~ exp(-XI_RC^2)
         nmax = int(math.ceil(kmax * self.L / (2.0 * math.pi)))
         n = np.arange(-nmax, nmax + 1)
         nv = np.stack(np.meshgrid(n, n, n, indexing="ij"), -1).reshape(-1, 3)
@@ -88,20 +89,32 @@ class BodyEwald:
         k2 = np.einsum("kd,kd->k", k, k)
         keep = k2 <= kmax * kmax
         self.k, k2 = k[keep], k2[keep]
-        q = k2 / (4.0 * self.xi ** 2)
-        w = 2.0 * (1.0 + q) * np.exp(-q) / (self.eta * k2) / self.L ** 3     # 2: the -k half
+        q = k2 / (4.0 * self.xi**2)
+        w = 2.0 * (1.0 + q) * np.exp(-q) / (self.eta * k2) / self.L**3  # 2: the -k half
         khat = self.k / np.sqrt(k2)[:, None]
         self.wP = w[:, None, None] * (np.eye(3)[None] - khat[:, :, None] * khat[:, None, :])
-        self.sinc = np.sinc(np.sqrt(k2)[None, :] * self.radii[:, None] / math.pi)   # (ns, K)
+        self.sinc = np.sinc(np.sqrt(k2)[None, :] * self.radii[:, None] / math.pi)  # (ns, K)
 
     def rows(self, xt, it, st, x, s):
         nt, N = xt.shape[0], x.shape[0]
         tb = self.table
         out = np.zeros((nt, 3, N, 3))
-        _real_blocks(np.ascontiguousarray(xt, dtype=float), np.asarray(it, dtype=np.int64),
-                     np.asarray(st, dtype=np.int64), np.ascontiguousarray(x, dtype=float),
-                     np.asarray(s, dtype=np.int64), self.L, self.rc, tb.radii, tb.F, tb.G,
-                     tb.inv_dr, tb.self_value, self.eta, out)
+        _real_blocks(
+            np.ascontiguousarray(xt, dtype=float),
+            np.asarray(it, dtype=np.int64),
+            np.asarray(st, dtype=np.int64),
+            np.ascontiguousarray(x, dtype=float),
+            np.asarray(s, dtype=np.int64),
+            self.L,
+            self.rc,
+            tb.radii,
+            tb.F,
+            tb.G,
+            tb.inv_dr,
+            tb.self_value,
+            self.eta,
+            out,
+        )
         # wave part: cos(k.(x_i - x_j)) = c_i c_j + s_i s_j, sinc factors folded in
         pt, ps = xt @ self.k.T, x @ self.k.T
         ct, snt = np.cos(pt) * self.sinc[st], np.sin(pt) * self.sinc[st]
@@ -140,7 +153,13 @@ def _free_blocks(xt, it, at, xs, as_, eta, out):
 def free_rows(xt, it, at, x, a, eta=1.0):
     """(3 n_t, 3 N) rows of the free-space RPY mobility of spheres (radii at, a) at xt, x."""
     out = np.zeros((xt.shape[0], 3, x.shape[0], 3))
-    _free_blocks(np.ascontiguousarray(xt, dtype=float), np.asarray(it, dtype=np.int64),
-                 np.asarray(at, dtype=float), np.ascontiguousarray(x, dtype=float),
-                 np.asarray(a, dtype=float), float(eta), out)
+    _free_blocks(
+        np.ascontiguousarray(xt, dtype=float),
+        np.asarray(it, dtype=np.int64),
+        np.asarray(at, dtype=float),
+        np.ascontiguousarray(x, dtype=float),
+        np.asarray(a, dtype=float),
+        float(eta),
+        out,
+    )
     return out.reshape(3 * xt.shape[0], 3 * x.shape[0])

@@ -14,6 +14,7 @@ extent to be at least the stencil width, while thin slabs (4 ranks, P = 17, a 30
 fewer planes than the g = 8 ghost planes; this exchange maps each ghost plane to its owner
 whatever the slab widths.
 """
+
 import numpy as np
 from mpi4py import MPI
 
@@ -71,7 +72,7 @@ class GhostExchange:
         k = 0
         for planes in out_planes:
             for p in planes:
-                sendbuf[k:k + plane] = grid[:, p].ravel()
+                sendbuf[k : k + plane] = grid[:, p].ravel()
                 k += plane
         recvbuf = np.empty(int(rc.sum()))
         self.comm.Alltoallv([sendbuf, (sc, sd), MPI.DOUBLE], [recvbuf, (rc, rd), MPI.DOUBLE])
@@ -87,7 +88,7 @@ class GhostExchange:
             k = 0
             for planes in self.recv:
                 for d in planes:
-                    grid[:, d] += buf[k:k + plane].reshape(shape)
+                    grid[:, d] += buf[k : k + plane].reshape(shape)
                     k += plane
 
     def fill(self, grid):
@@ -100,7 +101,7 @@ class GhostExchange:
             k = 0
             for planes in self.send:
                 for p in planes:
-                    grid[:, p] = buf[k:k + plane].reshape(shape)
+                    grid[:, p] = buf[k : k + plane].reshape(shape)
                     k += plane
 
 
@@ -133,8 +134,11 @@ class Halo:
 
     def __init__(self, comm, send):
         self.comm = comm
-        self.idx = np.concatenate([np.asarray(s, dtype=np.int64) for s in send]) \
-            if send else np.zeros(0, dtype=np.int64)
+        self.idx = (
+            np.concatenate([np.asarray(s, dtype=np.int64) for s in send])
+            if send
+            else np.zeros(0, dtype=np.int64)
+        )
         self.scount = np.array([len(s) for s in send], dtype=np.int64)
         self.rcount = np.empty(comm.size, dtype=np.int64)
         comm.Alltoall(self.scount, self.rcount)

@@ -13,6 +13,7 @@ Grids are stored interleaved, shape (n_species, nx, ny, nz, 3).  Spreading runs 
 blocks of x-planes at least P-1 planes wide, even blocks first and odd blocks second, so that no
 two threads ever write the same node.
 """
+
 import math
 
 import numpy as np
@@ -62,8 +63,19 @@ def gaussian_weights(x, L, M, P, sigma, x0=0, wrap_x=True):
     w = np.empty((n, 3, P))
     idx = np.empty((n, 3, P), dtype=np.int32)
     centre = np.empty(n, dtype=np.int64)
-    _weights(np.ascontiguousarray(x, dtype=float), float(L), int(M), L / M, int(P),
-             float(sigma), int(x0), bool(wrap_x), w, idx, centre)
+    _weights(
+        np.ascontiguousarray(x, dtype=float),
+        float(L),
+        int(M),
+        L / M,
+        int(P),
+        float(sigma),
+        int(x0),
+        bool(wrap_x),
+        w,
+        idx,
+        centre,
+    )
     return w, idx, centre
 
 
@@ -144,7 +156,7 @@ def _interp(order, w, idx, sp, grid, scale, u):
             wx = w[n, 0, p]
             for q in range(P):
                 row = grid[s, ix, idx[n, 1, q]]
-                s0 = 0.0                      # row sums: independent dependency chains
+                s0 = 0.0  # row sums: independent dependency chains
                 s1 = 0.0
                 s2 = 0.0
                 for r in range(P):
@@ -165,5 +177,5 @@ def _interp(order, w, idx, sp, grid, scale, u):
 def interpolate(order, w, idx, species, grid, h):
     """u_n = h^3 sum over nodes of Gaussian weight * grid velocity (blobs visited in order)."""
     u = np.empty((w.shape[0], 3))
-    _interp(order, w, idx, species, grid, h ** 3, u)
+    _interp(order, w, idx, species, grid, h**3, u)
     return u

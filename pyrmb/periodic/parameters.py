@@ -20,6 +20,7 @@ Given the relative tolerance eps of M F:
   (``predicted_cost_ms``, constants ``COST_NS`` measured on the development machine) among
   0.6 ... 1.45 times it.  ``PeriodicRPY.tune`` times a few xi instead.
 """
+
 import math
 import os
 from dataclasses import dataclass, field
@@ -53,8 +54,10 @@ def next_smooth(n):
 def check_box(L, extent):
     """A body of largest extent (diameter) `extent` must fit in the box."""
     if not L > extent:
-        raise UserError(f"box side L = {L:g} is smaller than a body (extent {extent:g}): "
-                        "increase -rmb_L or lower -rmb_phi")
+        raise UserError(
+            f"box side L = {L:g} is smaller than a body (extent {extent:g}): "
+            "increase -rmb_L or lower -rmb_phi"
+        )
 
 
 @dataclass(frozen=True)
@@ -80,24 +83,41 @@ class EwaldParameters:
 
     @property
     def n_pairs(self):
-        rho = self.n_blobs / self.L ** 3
-        return self.n_blobs * max(rho * 4.0 * math.pi / 3.0 * self.r_c ** 3, 0.0)
+        rho = self.n_blobs / self.L**3
+        return self.n_blobs * max(rho * 4.0 * math.pi / 3.0 * self.r_c**3, 0.0)
 
     def as_dict(self):
-        return {"L": self.L, "radii": list(self.radii), "eta": self.eta, "tol": self.tol,
-                "xi": self.xi, "xi_given": self.xi_given, "M_grid": self.M, "P": self.P,
-                "m": self.m, "sigma": self.sigma, "eta_g": self.eta_g, "r_c": self.r_c,
-                "h": self.h, "n_blobs": self.n_blobs, "pairs_est": self.n_pairs,
-                "cost_ms": dict(self.cost_ms)}
+        return {
+            "L": self.L,
+            "radii": list(self.radii),
+            "eta": self.eta,
+            "tol": self.tol,
+            "xi": self.xi,
+            "xi_given": self.xi_given,
+            "M_grid": self.M,
+            "P": self.P,
+            "m": self.m,
+            "sigma": self.sigma,
+            "eta_g": self.eta_g,
+            "r_c": self.r_c,
+            "h": self.h,
+            "n_blobs": self.n_blobs,
+            "pairs_est": self.n_pairs,
+            "cost_ms": dict(self.cost_ms),
+        }
 
 
 def predicted_cost_ms(n, M, P, n_pairs, n_species, nranks=1):
     """Rough cost split of one product (ms), with the COST_NS constants."""
-    fft = 2 * 3 * n_species * 2.5 * M ** 3 * math.log2(max(M ** 3, 2)) * COST_NS["fft"]
-    grid = 3 * n * P ** 3 * COST_NS["grid"]
+    fft = 2 * 3 * n_species * 2.5 * M**3 * math.log2(max(M**3, 2)) * COST_NS["fft"]
+    grid = 3 * n * P**3 * COST_NS["grid"]
     real = n_pairs * COST_NS["pair"]
-    c = {"real": real * 1e-6 / nranks, "spread": 0.5 * grid * 1e-6 / nranks,
-         "fft": fft * 1e-6 / nranks, "interp": 0.5 * grid * 1e-6 / nranks}
+    c = {
+        "real": real * 1e-6 / nranks,
+        "spread": 0.5 * grid * 1e-6 / nranks,
+        "fft": fft * 1e-6 / nranks,
+        "interp": 0.5 * grid * 1e-6 / nranks,
+    }
     c["total"] = sum(c.values())
     return c
 
@@ -165,8 +185,9 @@ def check_tolerance(tol):
         raise ToleranceError(tol)
 
 
-def choose_parameters(L, radii, tol, n_blobs, eta=1.0, xi=None, nranks=1, replicated=False,
-                      memory_limit=None):
+def choose_parameters(
+    L, radii, tol, n_blobs, eta=1.0, xi=None, nranks=1, replicated=False, memory_limit=None
+):
     """EwaldParameters for box L, blob radii, tolerance tol and n_blobs blobs in all."""
     check_tolerance(tol)
     radii = tuple(sorted(set(float(a) for a in radii)))
@@ -174,38 +195,42 @@ def choose_parameters(L, radii, tol, n_blobs, eta=1.0, xi=None, nranks=1, replic
         raise UserError("blob radii must be positive")
     amax = max(radii)
     if not L > 2.0 * amax:
-        raise UserError(f"box side L = {L:g} is smaller than a blob (diameter {2 * amax:g}): "
-                        "increase -rmb_L or lower -rmb_phi")
+        raise UserError(
+            f"box side L = {L:g} is smaller than a blob (diameter {2 * amax:g}): "
+            "increase -rmb_L or lower -rmb_phi"
+        )
     if xi is not None and not xi > 0.0:
         raise UserError(f"-rmb_ewald_xi {xi:g} must be positive")
     n_blobs = max(int(n_blobs), 1)
     ns = len(radii)
     s = math.sqrt(math.log(1.0 / tol))
-    rho = n_blobs / L ** 3
+    rho = n_blobs / L**3
 
     def build(x):
         rc = cutoff_radius(x, radii, tol, eta)
         M, P, m, sigma, eta_g = _grid_for(x, tol, L)
-        p = EwaldParameters(L, radii, eta, tol, x, xi is not None, M, P, m, sigma, eta_g, rc,
-                            n_blobs)
+        p = EwaldParameters(L, radii, eta, tol, x, xi is not None, M, P, m, sigma, eta_g, rc, n_blobs)
         cost = predicted_cost_ms(n_blobs, M, P, p.n_pairs, ns, nranks)
-        return EwaldParameters(L, radii, eta, tol, x, xi is not None, M, P, m, sigma, eta_g,
-                               rc, n_blobs, cost)
+        return EwaldParameters(
+            L, radii, eta, tol, x, xi is not None, M, P, m, sigma, eta_g, rc, n_blobs, cost
+        )
 
     if xi is not None:
         p = build(float(xi))
         if p.r_c >= 0.5 * L:
-            raise UserError(f"real-space cut-off r_c = {p.r_c:.4g} >= L/2 = {0.5 * L:.4g} with "
-                            f"-rmb_ewald_xi {xi:g}: raise -rmb_ewald_xi (or -rmb_L)")
+            raise UserError(
+                f"real-space cut-off r_c = {p.r_c:.4g} >= L/2 = {0.5 * L:.4g} with "
+                f"-rmb_ewald_xi {xi:g}: raise -rmb_ewald_xi (or -rmb_L)"
+            )
     else:
         x0 = max(1.15 * rho ** (1.0 / 3.0), (s + 1.0) / (0.45 * L))
         p = build(x0)
-        for _ in range(12):                       # small boxes: keep r_c below L/2 if possible
+        for _ in range(12):  # small boxes: keep r_c below L/2 if possible
             if p.r_c < 0.5 * L or p.r_c - 2.0 * amax < 0.25 * L:
                 break
             p = build(p.xi * 1.25)
         best = p
-        for f in (0.6, 0.7, 0.85, 1.2, 1.45):     # cost balance among neighbours
+        for f in (0.6, 0.7, 0.85, 1.2, 1.45):  # cost balance among neighbours
             x = p.xi * f
             if f < 1.0 and x < (s + 1.0) / (0.45 * L):
                 continue
@@ -215,10 +240,14 @@ def choose_parameters(L, radii, tol, n_blobs, eta=1.0, xi=None, nranks=1, replic
         p = best
     limit = _memory_limit() if memory_limit is None else memory_limit
     # real-space candidate slots: (1 + skin/r_c)^3 per pair (docs/numerics.md#real-space-pair-lists)
-    need = grid_bytes(p.M, ns, p.P, nranks, replicated) \
+    need = (
+        grid_bytes(p.M, ns, p.P, nranks, replicated)
         + p.n_pairs / nranks * SLOT_BYTES * (1.0 + SKIN_OVER_RC) ** 3
+    )
     if need > limit:
-        raise UserError(f"the Ewald grid {p.M}^3 and {p.n_pairs:.3g} real-space pairs need "
-                        f"{need / 1e9:.3g} GB per rank (limit {limit / 1e9:.3g} GB): loosen "
-                        "-rmb_ewald_tol or change -rmb_ewald_xi, or use more ranks")
+        raise UserError(
+            f"the Ewald grid {p.M}^3 and {p.n_pairs:.3g} real-space pairs need "
+            f"{need / 1e9:.3g} GB per rank (limit {limit / 1e9:.3g} GB): loosen "
+            "-rmb_ewald_tol or change -rmb_ewald_xi, or use more ranks"
+        )
     return p

@@ -34,6 +34,7 @@ with the two scalar coefficients F and (G - F)/r^2 of each pair is built in ``bu
 reused by every ``apply()``.  The cell search finds the candidates within r_c + skin (a Verlet
 list, docs/numerics.md#real-space-pair-lists); ``refresh()`` rescans them for moved blobs.
 """
+
 import math
 
 import numpy as np
@@ -46,11 +47,10 @@ SKIN_OVER_RC = 0.15
 #: Bytes per candidate slot: source index and shift, and the pair's index, shift, F, (G - F)/r^2.
 SLOT_BYTES = 4 + 3 + 4 + 3 + 16
 
-__all__ = ["rpy_FG", "screened_FG", "RealSpaceTable", "real_kernel_FG", "cutoff_radius",
-           "NeighbourList"]
+__all__ = ["rpy_FG", "screened_FG", "RealSpaceTable", "real_kernel_FG", "cutoff_radius", "NeighbourList"]
 
 _NTAB = 16384
-RC_FACTOR = 0.02        # |F|, |G| < RC_FACTOR tol mu0 beyond r_c
+RC_FACTOR = 0.02  # |F|, |G| < RC_FACTOR tol mu0 beyond r_c
 
 
 @njit(cache=True)
@@ -95,7 +95,7 @@ def _spherical_parts(x):
 def screened_FG(r, ai, aj, xi, eta=1.0):
     """F_W(r), G_W(r): free-space transform of the screened wave kernel (radial quadrature)."""
     r = np.atleast_1d(np.asarray(r, dtype=float))
-    kmax = 2.0 * xi * math.sqrt(46.0)          # Hs(kmax) < 1e-18
+    kmax = 2.0 * xi * math.sqrt(46.0)  # Hs(kmax) < 1e-18
     freq = float(np.max(np.abs(r))) + ai + aj
     npan = int(math.ceil(kmax * freq / math.pi)) * 2 + 32
     xg, wg = np.polynomial.legendre.leggauss(16)
@@ -105,15 +105,15 @@ def screened_FG(r, ai, aj, xi, eta=1.0):
     w = (half[:, None] * wg[None, :]).ravel()
     q = k * k / (4.0 * xi * xi)
     phi = np.sinc(k * ai / math.pi) * np.sinc(k * aj / math.pi) * (1.0 + q) * np.exp(-q) / eta
-    pw = phi * w / (2.0 * math.pi ** 2)
+    pw = phi * w / (2.0 * math.pi**2)
     F = np.empty_like(r)
     G = np.empty_like(r)
     chunk = max(1, 4_000_000 // k.size)
     for i0 in range(0, r.size, chunk):
-        rr = np.abs(r[i0:i0 + chunk])
+        rr = np.abs(r[i0 : i0 + chunk])
         fa, ga = _spherical_parts(rr[:, None] * k[None, :])
-        F[i0:i0 + chunk] = fa @ pw
-        G[i0:i0 + chunk] = ga @ pw
+        F[i0 : i0 + chunk] = fa @ pw
+        G[i0 : i0 + chunk] = ga @ pw
     return F, G
 
 
@@ -157,7 +157,7 @@ class RealSpaceTable:
         ns = self.radii.size
         self.dr = r_max / (n - 1)
         self.inv_dr = 1.0 / self.dr
-        r = (np.arange(n + 3) - 1.0) * self.dr       # one node below 0, two beyond r_max
+        r = (np.arange(n + 3) - 1.0) * self.dr  # one node below 0, two beyond r_max
         self.F = np.empty((ns, ns, n + 3))
         self.G = np.empty((ns, ns, n + 3))
         for i in range(ns):
@@ -165,8 +165,9 @@ class RealSpaceTable:
                 F, G = screened_FG(r, self.radii[i], self.radii[j], xi, eta)
                 self.F[i, j] = self.F[j, i] = F
                 self.G[i, j] = self.G[j, i] = G
-        self.self_value = np.array([1.0 / (6.0 * math.pi * eta * a) - self.F[s, s, 1]
-                                    for s, a in enumerate(self.radii)])
+        self.self_value = np.array(
+            [1.0 / (6.0 * math.pi * eta * a) - self.F[s, s, 1] for s, a in enumerate(self.radii)]
+        )
 
 
 @njit(cache=True, inline="always")
@@ -178,10 +179,8 @@ def _table_FG(Ftab, Gtab, si, sj, inv_dr, r):
     l1 = (x + 1.0) * (x - 1.0) * (x - 2.0) / 2.0
     l2 = -(x + 1.0) * x * (x - 2.0) / 2.0
     l3 = (x + 1.0) * x * (x - 1.0) / 6.0
-    F = (l0 * Ftab[si, sj, k] + l1 * Ftab[si, sj, k + 1] + l2 * Ftab[si, sj, k + 2]
-         + l3 * Ftab[si, sj, k + 3])
-    G = (l0 * Gtab[si, sj, k] + l1 * Gtab[si, sj, k + 1] + l2 * Gtab[si, sj, k + 2]
-         + l3 * Gtab[si, sj, k + 3])
+    F = l0 * Ftab[si, sj, k] + l1 * Ftab[si, sj, k + 1] + l2 * Ftab[si, sj, k + 2] + l3 * Ftab[si, sj, k + 3]
+    G = l0 * Gtab[si, sj, k] + l1 * Gtab[si, sj, k + 1] + l2 * Gtab[si, sj, k + 2] + l3 * Gtab[si, sj, k + 3]
     return F, G
 
 
@@ -212,9 +211,9 @@ def _build(xt, gt, xs, L, rc, nc, span, cstart, corder, start, nbr, shift, fill)
     """
     nt = xt.shape[0]
     rc2 = rc * rc
-    hL = 0.5 * L                       # positions in [0, L): one image shift at most
+    hL = 0.5 * L  # positions in [0, L): one image shift at most
     w = L / nc
-    slack = 1e-9 * L                   # cell assignment round-off: never prune a cell wrongly
+    slack = 1e-9 * L  # cell assignment round-off: never prune a cell wrongly
     nimg = int(math.ceil(rc / L)) + 1
     for t in prange(nt):
         n = 0
@@ -231,14 +230,13 @@ def _build(xt, gt, xs, L, rc, nc, span, cstart, corder, start, nbr, shift, fill)
                     for dz in range(-span, span + 1):
                         gz = _cell_gap(z0, cz + dz, w, slack)
                         if gx * gx + gy * gy + gz * gz >= rc2:
-                            continue               # the whole cell is beyond rc
+                            continue  # the whole cell is beyond rc
                         c = (((cx + dx) % nc) * nc + (cy + dy) % nc) * nc + (cz + dz) % nc
                         for e in range(cstart[c], cstart[c + 1]):
                             j = corder[e]
                             if j == gt[t]:
                                 continue
-                            sx, sy, sz, r2 = _min_image(x0, y0, z0, xs[j, 0], xs[j, 1],
-                                                        xs[j, 2], L, hL)
+                            sx, sy, sz, r2 = _min_image(x0, y0, z0, xs[j, 0], xs[j, 1], xs[j, 2], L, hL)
                             if r2 < rc2:
                                 if fill:
                                     nbr[pos + n] = j
@@ -306,8 +304,7 @@ def _canonical_order(start, nbr, shift, skey):
             continue
         key = np.empty(b - a, dtype=np.int64)
         for e in range(a, b):
-            key[e - a] = (skey[nbr[e]] * 3 + shift[e, 0] + 1) * 9 \
-                + (shift[e, 1] + 1) * 3 + shift[e, 2] + 1
+            key[e - a] = (skey[nbr[e]] * 3 + shift[e, 0] + 1) * 9 + (shift[e, 1] + 1) * 3 + shift[e, 2] + 1
         o = np.argsort(key, kind="mergesort")
         nb = nbr[a:b].copy()
         sh = shift[a:b].copy()
@@ -319,8 +316,28 @@ def _canonical_order(start, nbr, shift, skey):
 
 
 @njit(parallel=True, cache=True)
-def _activate(xt, st, xs, ss, L, rc, reshift, cstart, cnbr, cshift, radii, Ftab, Gtab, inv_dr,
-              eta, pend, nbr, shift, cF, cD):
+def _activate(
+    xt,
+    st,
+    xs,
+    ss,
+    L,
+    rc,
+    reshift,
+    cstart,
+    cnbr,
+    cshift,
+    radii,
+    Ftab,
+    Gtab,
+    inv_dr,
+    eta,
+    pend,
+    nbr,
+    shift,
+    cF,
+    cD,
+):
     """The pairs within r_c among the candidates of every target t, written in candidate order
     into its segment [cstart[t], pend[t]) of nbr, shift, cF (F) and cD ((G - F)/r^2).
 
@@ -359,7 +376,7 @@ def _activate(xt, st, xs, ss, L, rc, reshift, cstart, cnbr, cshift, radii, Ftab,
 def _apply(xt, st, selfv, src, L, start, pend, nbr, shift, cF, cD, ft, u):
     """Target t's pairs are entries [start[t], pend[t]); src (n_s, 6): source positions and
     forces side by side (one cache line per source)."""
-    for t in prange(xt.shape[0]):   # targets in cell order: neighbours stay in cache
+    for t in prange(xt.shape[0]):  # targets in cell order: neighbours stay in cache
         s = selfv[st[t]]
         ux = s * ft[t, 0]
         uy = s * ft[t, 1]
@@ -371,7 +388,7 @@ def _apply(xt, st, selfv, src, L, start, pend, nbr, shift, cF, cD, ft, u):
             rz = xt[t, 2] - src[j, 2] + shift[e, 2] * L
             fx, fy, fz = src[j, 3], src[j, 4], src[j, 5]
             F = cF[e]
-            proj = cD[e] * (rx * fx + ry * fy + rz * fz)     # cD = (G - F)/r^2
+            proj = cD[e] * (rx * fx + ry * fy + rz * fz)  # cD = (G - F)/r^2
             ux += F * fx + proj * rx
             uy += F * fy + proj * ry
             uz += F * fz + proj * rz
@@ -438,11 +455,10 @@ class NeighbourList:
             cell = np.minimum((xs / L * nc).astype(np.int64), nc - 1)
             cid = (cell[:, 0] * nc + cell[:, 1]) * nc + cell[:, 2]
             corder = np.argsort(cid, kind="stable").astype(np.int64)
-            cstart = np.zeros(nc ** 3 + 1, dtype=np.int64)
-            np.cumsum(np.bincount(cid, minlength=nc ** 3), out=cstart[1:])
+            cstart = np.zeros(nc**3 + 1, dtype=np.int64)
+            np.cumsum(np.bincount(cid, minlength=nc**3), out=cstart[1:])
             tcell = np.minimum((xt / L * nc).astype(np.int64), nc - 1)
-            self.torder = np.argsort((tcell[:, 0] * nc + tcell[:, 1]) * nc + tcell[:, 2],
-                                     kind="stable")
+            self.torder = np.argsort((tcell[:, 0] * nc + tcell[:, 1]) * nc + tcell[:, 2], kind="stable")
             xt, gt, st = xt[self.torder], gt[self.torder], st[self.torder]
             # sources stored in cell order as well
             inv = np.empty_like(corder)
@@ -465,10 +481,8 @@ class NeighbourList:
         self.cnbr = np.empty(int(start[-1]), dtype=np.int32)
         self.cshift = np.empty((int(start[-1]), 3), dtype=np.int8)
         _build(*args, start, self.cnbr, self.cshift, True)
-        key = np.arange(xs.shape[0], dtype=np.int64) if skey is None else \
-            np.asarray(skey, dtype=np.int64)
-        _canonical_order(start, self.cnbr, self.cshift,
-                         key[self.sorder] if self.sorder is not None else key)
+        key = np.arange(xs.shape[0], dtype=np.int64) if skey is None else np.asarray(skey, dtype=np.int64)
+        _canonical_order(start, self.cnbr, self.cshift, key[self.sorder] if self.sorder is not None else key)
         self.n_candidates = int(start[-1])
         self.src = np.empty((xs.shape[0], 6))
         self._select(xt, xs)
@@ -489,12 +503,32 @@ class NeighbourList:
         ncand = self.n_candidates
         buf = getattr(self, "_buf", None)
         if buf is None or buf[0].size < ncand:
-            buf = self._buf = (np.empty(ncand, dtype=np.int32), np.empty((ncand, 3), dtype=np.int8),
-                               np.empty(ncand), np.empty(ncand))
+            buf = self._buf = (
+                np.empty(ncand, dtype=np.int32),
+                np.empty((ncand, 3), dtype=np.int8),
+                np.empty(ncand),
+                np.empty(ncand),
+            )
         self._pend = np.empty(xt.shape[0], dtype=np.int64)
-        _activate(xt, self.st, xs, self.ss, self.L, self.rc, self.nc >= 3, self.cstart,
-                  self.cnbr, self.cshift, tb.radii, tb.F, tb.G, tb.inv_dr, self.eta, self._pend,
-                  *buf)
+        _activate(
+            xt,
+            self.st,
+            xs,
+            self.ss,
+            self.L,
+            self.rc,
+            self.nc >= 3,
+            self.cstart,
+            self.cnbr,
+            self.cshift,
+            tb.radii,
+            tb.F,
+            tb.G,
+            tb.inv_dr,
+            self.eta,
+            self._pend,
+            *buf,
+        )
         self.n_pairs = int(np.sum(self._pend - self.cstart[:-1]))
 
     def _compact(self):
@@ -505,12 +539,17 @@ class NeighbourList:
         keep = np.repeat(self.cstart[:-1] - start[:-1], n) + np.arange(int(start[-1]))
         return (start,) + tuple(b[keep] for b in self._buf)
 
-    start = property(lambda self: self._compact()[0],
-                     doc="Offsets (n_t + 1,) of the targets' pairs in nbr, shift, cF, cD.")
-    nbr = property(lambda self: self._compact()[1],
-                   doc="Source index (stored order) of every pair within r_c, target by target.")
-    shift = property(lambda self: self._compact()[2],
-                     doc="Image shift (n_pairs, 3): r_t - r_j + shift L is the pair vector.")
+    start = property(
+        lambda self: self._compact()[0], doc="Offsets (n_t + 1,) of the targets' pairs in nbr, shift, cF, cD."
+    )
+    nbr = property(
+        lambda self: self._compact()[1],
+        doc="Source index (stored order) of every pair within r_c, target by target.",
+    )
+    shift = property(
+        lambda self: self._compact()[2],
+        doc="Image shift (n_pairs, 3): r_t - r_j + shift L is the pair vector.",
+    )
     cF = property(lambda self: self._compact()[3], doc="F(r) of every pair.")
     cD = property(lambda self: self._compact()[4], doc="(G(r) - F(r))/r^2 of every pair.")
 
@@ -522,8 +561,18 @@ class NeighbourList:
             ft = ft[self.torder]
             fs = fs[self.sorder]
         self.src[:, 3:] = fs
-        _apply(self.xt, self.st, self.table.self_value, self.src, self.L, self.cstart,
-               self._pend, *self._buf, ft, u)
+        _apply(
+            self.xt,
+            self.st,
+            self.table.self_value,
+            self.src,
+            self.L,
+            self.cstart,
+            self._pend,
+            *self._buf,
+            ft,
+            u,
+        )
         if self.torder is not None:
             out = np.empty_like(u)
             out[self.torder] = u

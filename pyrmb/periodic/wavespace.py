@@ -15,6 +15,7 @@ carry less than the tolerance because the grid resolves k_c = 2 xi sqrt(ln 1/tol
 The grid is slab-distributed along x by mpi4py-fft's PFFT on the given communicator (the
 transformed array is distributed along y); on COMM_SELF it is the replicated-grid oracle.
 """
+
 import math
 
 import numpy as np
@@ -104,8 +105,16 @@ class WaveSpace:
         self.radii = np.asarray(radii, dtype=float)
         self.xi, self.eta_g, self.eta = float(xi), float(eta_g), float(eta)
         ns = self.radii.size
-        self.fft = PFFT(comm, (M, M, M), axes=(0, 1, 2), dtype=float, backend="fftw",
-                        grid=(-1,), threads=threads, planner_effort="FFTW_ESTIMATE")
+        self.fft = PFFT(
+            comm,
+            (M, M, M),
+            axes=(0, 1, 2),
+            dtype=float,
+            backend="fftw",
+            grid=(-1,),
+            threads=threads,
+            planner_effort="FFTW_ESTIMATE",
+        )
         # FFTW_ESTIMATE: plans that do not depend on timings, so runs repeat bit for bit (restart)
         sin_, sout = self.fft.local_slice(False), self.fft.local_slice(True)
         self.x0, self.x1 = sin_[0].start, sin_[0].stop
@@ -113,7 +122,7 @@ class WaveSpace:
         kfull = np.fft.fftfreq(M, 1.0 / M)
         kr = np.arange(M // 2 + 1, dtype=float)
         dk = 2.0 * math.pi / L
-        nyq = (M % 2 == 0)
+        nyq = M % 2 == 0
         self.kx = dk * kfull[sout[0]]
         self.ky = dk * kfull[sout[1]]
         self.kz = dk * kr[sout[2]]
@@ -124,15 +133,27 @@ class WaveSpace:
         self.fh = np.empty((ns, 3) + oshape, dtype=complex)
         self.base = np.empty(oshape)
         self.sinc = np.empty((ns,) + oshape)
-        _factors(self.kx, self.ky, self.kz, self.nyx, self.nyy, self.nyz, self.radii, self.xi,
-                 self.eta_g, self.eta, self.base, self.sinc)
+        _factors(
+            self.kx,
+            self.ky,
+            self.kz,
+            self.nyx,
+            self.nyy,
+            self.nyz,
+            self.radii,
+            self.xi,
+            self.eta_g,
+            self.eta,
+            self.base,
+            self.sinc,
+        )
         self.timings = {}
 
     def forward(self, grid, g):
         """Transform the owned planes grid[:, g:g+nx, :, :, c] of every species and component."""
         for s in range(self.fh.shape[0]):
             for c in range(3):
-                self.fft.forward(grid[s, g:g + self.nx, :, :, c], self.fh[s, c])
+                self.fft.forward(grid[s, g : g + self.nx, :, :, c], self.fh[s, c])
 
     def scale(self):
         _scale(self.fh, self.kx, self.ky, self.kz, self.base, self.sinc)
@@ -140,7 +161,7 @@ class WaveSpace:
     def backward(self, grid, g):
         for s in range(self.fh.shape[0]):
             for c in range(3):
-                grid[s, g:g + self.nx, :, :, c] = self.fft.backward(self.fh[s, c])
+                grid[s, g : g + self.nx, :, :, c] = self.fft.backward(self.fh[s, c])
 
     def destroy(self):
         self.fft.destroy()

@@ -24,14 +24,27 @@ every public name of its modules:
 ``write_xdmf(h5path)`` (re)writes the XDMF 3 companion so ParaView opens the trajectory; it
 lives in :mod:`pyrmb.xdmf` and is re-exported here.
 """
+
 from pyrmb.trajio.checkpoint import load_checkpoint, write_checkpoint
 from pyrmb.trajio.guard import PARTIAL, RUN_FILE_PREFIXES, run_files, set_aside
 from pyrmb.trajio.reader import RecordedShape, Trajectory, read_segments, read_trajectory
-from pyrmb.trajio.spec import (CHECKPOINT_ATTRS, CHECKPOINT_DATASETS, CHECKPOINT_FORMAT,
-                               CHECKPOINT_NAME, CHECKPOINT_OPTIONAL, CHECKPOINT_PREV_NAME,
-                               CHECKPOINT_TMP_NAME, FORMAT_VERSION, FRAME_CONVENTION,
-                               REQUIRED_ATTRS, SHAPE_KEYS, TRAJECTORY_FORMAT, TRAJECTORY_NAME,
-                               XDMF_NAME, open_read)
+from pyrmb.trajio.spec import (
+    CHECKPOINT_ATTRS,
+    CHECKPOINT_DATASETS,
+    CHECKPOINT_FORMAT,
+    CHECKPOINT_NAME,
+    CHECKPOINT_OPTIONAL,
+    CHECKPOINT_PREV_NAME,
+    CHECKPOINT_TMP_NAME,
+    FORMAT_VERSION,
+    FRAME_CONVENTION,
+    REQUIRED_ATTRS,
+    SHAPE_KEYS,
+    TRAJECTORY_FORMAT,
+    TRAJECTORY_NAME,
+    XDMF_NAME,
+    open_read,
+)
 from pyrmb.trajio.writer import TrajectoryWriter
 from pyrmb.xdmf import XDMF_MAX_FRAMES, write_xdmf
 
@@ -39,11 +52,31 @@ from pyrmb.xdmf import XDMF_MAX_FRAMES, write_xdmf
 _open_read = open_read
 
 __all__ = [
-    "TRAJECTORY_FORMAT", "CHECKPOINT_FORMAT", "FORMAT_VERSION", "FRAME_CONVENTION",
-    "TRAJECTORY_NAME", "CHECKPOINT_NAME", "CHECKPOINT_PREV_NAME", "CHECKPOINT_TMP_NAME",
-    "XDMF_NAME", "XDMF_MAX_FRAMES", "REQUIRED_ATTRS", "SHAPE_KEYS", "CHECKPOINT_ATTRS",
-    "CHECKPOINT_DATASETS", "CHECKPOINT_OPTIONAL",
-    "TrajectoryWriter", "Trajectory", "RecordedShape", "read_trajectory", "read_segments",
-    "write_xdmf", "write_checkpoint", "load_checkpoint", "run_files", "set_aside", "PARTIAL",
+    "TRAJECTORY_FORMAT",
+    "CHECKPOINT_FORMAT",
+    "FORMAT_VERSION",
+    "FRAME_CONVENTION",
+    "TRAJECTORY_NAME",
+    "CHECKPOINT_NAME",
+    "CHECKPOINT_PREV_NAME",
+    "CHECKPOINT_TMP_NAME",
+    "XDMF_NAME",
+    "XDMF_MAX_FRAMES",
+    "REQUIRED_ATTRS",
+    "SHAPE_KEYS",
+    "CHECKPOINT_ATTRS",
+    "CHECKPOINT_DATASETS",
+    "CHECKPOINT_OPTIONAL",
+    "TrajectoryWriter",
+    "Trajectory",
+    "RecordedShape",
+    "read_trajectory",
+    "read_segments",
+    "write_xdmf",
+    "write_checkpoint",
+    "load_checkpoint",
+    "run_files",
+    "set_aside",
+    "PARTIAL",
     "RUN_FILE_PREFIXES",
 ]

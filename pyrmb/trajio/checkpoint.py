@@ -5,6 +5,7 @@ fsynced, and renamed into place after the old one became ``checkpoint.prev.h5``,
 any moment leaves at least one complete checkpoint; the loader falls back to the previous one
 when the newest is missing, truncated or corrupt.
 """
+
 from __future__ import annotations
 
 import json
@@ -18,9 +19,17 @@ import h5py
 import numpy as np
 
 from pyrmb.errors import UserError, writing
-from pyrmb.trajio.spec import (CHECKPOINT_ATTRS, CHECKPOINT_DATASETS, CHECKPOINT_FORMAT,
-                               CHECKPOINT_NAME, CHECKPOINT_OPTIONAL, CHECKPOINT_PREV_NAME,
-                               CHECKPOINT_TMP_NAME, FORMAT_VERSION, decode)
+from pyrmb.trajio.spec import (
+    CHECKPOINT_ATTRS,
+    CHECKPOINT_DATASETS,
+    CHECKPOINT_FORMAT,
+    CHECKPOINT_NAME,
+    CHECKPOINT_OPTIONAL,
+    CHECKPOINT_PREV_NAME,
+    CHECKPOINT_TMP_NAME,
+    FORMAT_VERSION,
+    decode,
+)
 
 __all__ = ["write_checkpoint", "load_checkpoint"]
 
@@ -84,8 +93,9 @@ def write_checkpoint(folder, state: dict) -> Path:
     missing = [k for k in CHECKPOINT_ATTRS + CHECKPOINT_DATASETS if k not in state]
     if missing:
         raise ValueError(f"write_checkpoint: state lacks {', '.join(missing)}")
-    arrays = {k: np.asarray(state[k]) for k in CHECKPOINT_DATASETS + CHECKPOINT_OPTIONAL
-              if state.get(k) is not None}
+    arrays = {
+        k: np.asarray(state[k]) for k in CHECKPOINT_DATASETS + CHECKPOINT_OPTIONAL if state.get(k) is not None
+    }
     m = int(state["n_bodies"])
     if arrays["q"].shape != (m, 3) or arrays["theta"].shape != (m, 4) or arrays["species"].shape != (m,):
         raise ValueError("write_checkpoint: q, theta, species must have shapes (M,3), (M,4), (M,)")
@@ -105,7 +115,7 @@ def write_checkpoint(folder, state: dict) -> Path:
                 f.flush()
             _fsync(tmp)
         except OSError:
-            tmp.unlink(missing_ok=True)       # the good checkpoints stay as they are
+            tmp.unlink(missing_ok=True)  # the good checkpoints stay as they are
             raise
     new, prev = folder / CHECKPOINT_NAME, folder / CHECKPOINT_PREV_NAME
     with writing(new):
@@ -190,11 +200,16 @@ def load_checkpoint(folder, expect: dict | None = None) -> dict:
     ck = _load_newest(Path(folder))
     for k, v in (expect or {}).items():
         have = ck.get(k)
-        same = (math.isclose(float(have), float(v), rel_tol=EXPECT_RTOL, abs_tol=0.0)
-                if isinstance(v, (float, np.floating)) else have == v)
+        same = (
+            math.isclose(float(have), float(v), rel_tol=EXPECT_RTOL, abs_tol=0.0)
+            if isinstance(v, (float, np.floating))
+            else have == v
+        )
         if not same:
-            raise UserError(f"-rmb_restart: the checkpoint {ck['path']} is from a different run: "
-                            f"{k} = {have!r} there, {v!r} now")
+            raise UserError(
+                f"-rmb_restart: the checkpoint {ck['path']} is from a different run: "
+                f"{k} = {have!r} there, {v!r} now"
+            )
     return ck
 
 
@@ -210,9 +225,11 @@ def _load_newest(folder: Path) -> dict:
         except UserError as e:
             errors.append(str(e))
             continue
-        if i > 0:     # one warning (the commands print it as one line)
-            msg = (f"newest checkpoint not loadable ({errors[0]}); "
-                   f"falling back to the previous one {p} (step {ck['step']})")
+        if i > 0:  # one warning (the commands print it as one line)
+            msg = (
+                f"newest checkpoint not loadable ({errors[0]}); "
+                f"falling back to the previous one {p} (step {ck['step']})"
+            )
             warnings.warn(msg, RuntimeWarning, stacklevel=3)
         return ck
     raise UserError(f"-rmb_restart: no loadable checkpoint in {folder} ({'; '.join(errors)})")

@@ -4,6 +4,7 @@ A fresh start refuses a folder that holds a run already (:func:`run_files`), unl
 start afresh, and then keeps the old files under new names (:func:`set_aside`) so nothing is
 lost.  The campaign sets a dead attempt's files aside the same way.
 """
+
 from __future__ import annotations
 
 import os
@@ -12,7 +13,11 @@ __all__ = ["RUN_FILE_PREFIXES", "PARTIAL", "run_files", "set_aside"]
 
 #: Every file a run writes in its folder starts with one of these (trajectory.h5, its XDMF and
 #: other companions, checkpoint.h5, checkpoint.prev.h5, temporary files).
-RUN_FILE_PREFIXES = ("trajectory.", "trajectory_", "checkpoint.")   # trajectory_shapes*, trajectory_box.xdmf: pyrmb.xdmf
+RUN_FILE_PREFIXES = (
+    "trajectory.",
+    "trajectory_",
+    "checkpoint.",
+)  # trajectory_shapes*, trajectory_box.xdmf: pyrmb.xdmf
 #: Infix of the names of run files set aside by a fresh start (``trajectory.h5.partial1``).
 PARTIAL = ".partial"
 

@@ -4,6 +4,7 @@ The layout is specified in ``docs/formats.md``.  Every reader opens the file rea
 the HDF5 lock (:func:`pyrmb.trajio.spec.open_read`), so the analysis can follow a running
 simulation.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -14,11 +15,19 @@ from pathlib import Path
 import numpy as np
 
 from pyrmb.errors import UserError
-from pyrmb.trajio.spec import (FORMAT_VERSION, FRAME_FIELDS, REQUIRED_ATTRS, SEGMENT_FIELDS,
-                               SHAPE_ATTRS, TRAJECTORY_FORMAT, TRAJECTORY_NAME, decode, open_read)
+from pyrmb.trajio.spec import (
+    FORMAT_VERSION,
+    FRAME_FIELDS,
+    REQUIRED_ATTRS,
+    SEGMENT_FIELDS,
+    SHAPE_ATTRS,
+    TRAJECTORY_FORMAT,
+    TRAJECTORY_NAME,
+    decode,
+    open_read,
+)
 
-__all__ = ["RecordedShape", "Trajectory", "read_trajectory", "read_segments",
-           "check_trajectory_file"]
+__all__ = ["RecordedShape", "Trajectory", "read_trajectory", "read_segments", "check_trajectory_file"]
 
 
 def check_trajectory_file(path: Path) -> None:
@@ -70,6 +79,7 @@ class RecordedShape:
     r_ref : ndarray, shape (n_blobs, 3)
         Blob positions in the body frame, in units of R.
     """
+
     name: str
     index: int
     a: float
@@ -105,6 +115,7 @@ class Trajectory:
     residual : ndarray, shape (T,)
         Final residual norm of that solve.
     """
+
     path: Path
     attrs: dict
     shapes: tuple
@@ -115,8 +126,10 @@ class Trajectory:
     residual: np.ndarray
 
     def __repr__(self) -> str:
-        return (f"Trajectory({str(self.path)!r}, case={self.attrs.get('case')!r}, "
-                f"M={self.n_bodies}, T={self.n_frames})")
+        return (
+            f"Trajectory({str(self.path)!r}, case={self.attrs.get('case')!r}, "
+            f"M={self.n_bodies}, T={self.n_frames})"
+        )
 
     @property
     def n_frames(self) -> int:
@@ -244,8 +257,10 @@ def read_trajectory(path) -> Trajectory:
         attrs = {k: decode(v) for k, v in f.attrs.items()}
         version = attrs.get("format_version")
         if version is None or int(version) > FORMAT_VERSION:
-            raise UserError(f"{path}: format_version {version} is not supported by this pyrmb "
-                            f"(reads version <= {FORMAT_VERSION})")
+            raise UserError(
+                f"{path}: format_version {version} is not supported by this pyrmb "
+                f"(reads version <= {FORMAT_VERSION})"
+            )
         for k in REQUIRED_ATTRS + ("n_bodies", "species_names"):
             if k not in attrs:
                 raise UserError(f"{path}: root attribute {k!r} is missing")
@@ -262,16 +277,28 @@ def read_trajectory(path) -> Trajectory:
                     raise UserError(f"{path}: attribute {k!r} of /shapes/{name} is missing")
             if "r_ref" not in g:
                 raise UserError(f"{path}: dataset /shapes/{name}/r_ref is missing")
-            shapes.append(RecordedShape(name=name, index=i, r_ref=g["r_ref"][:],
-                                        **{k: float(g.attrs[k]) for k in SHAPE_ATTRS}))
+            shapes.append(
+                RecordedShape(
+                    name=name, index=i, r_ref=g["r_ref"][:], **{k: float(g.attrs[k]) for k in SHAPE_ATTRS}
+                )
+            )
         fr = f["frames"]
         n = min(fr[k].shape[0] for k in FRAME_FIELDS)  # consistent even after a crash mid-append
         species = f["species"][:].astype(np.int64)
         if species.shape[0] != int(attrs["n_bodies"]):
-            raise UserError(f"{path}: /species has {species.shape[0]} entries, n_bodies = {attrs['n_bodies']}")
-        traj = Trajectory(path=path, attrs=attrs, shapes=tuple(shapes), species=species,
-                          step=fr["step"][:n], time=fr["time"][:n],
-                          iterations=fr["iterations"][:n], residual=fr["residual"][:n])
+            raise UserError(
+                f"{path}: /species has {species.shape[0]} entries, n_bodies = {attrs['n_bodies']}"
+            )
+        traj = Trajectory(
+            path=path,
+            attrs=attrs,
+            shapes=tuple(shapes),
+            species=species,
+            step=fr["step"][:n],
+            time=fr["time"][:n],
+            iterations=fr["iterations"][:n],
+            residual=fr["residual"][:n],
+        )
     return traj
 
 
@@ -295,13 +322,19 @@ def read_segments(path) -> list:
     check_trajectory_file(path)
     with open_read(path) as f:
         if "segments" not in f:
-            return [dict(step=0, time=0.0, frame=0, options=decode(f.attrs.get("options", "")),
-                         changed={})]
+            return [dict(step=0, time=0.0, frame=0, options=decode(f.attrs.get("options", "")), changed={})]
         g = f["segments"]
         cols = {k: g[k][:] for k in SEGMENT_FIELDS}
     rows = []
     for i in range(len(cols["step"])):
         opts, changed = (decode(cols[k][i]) for k in ("options", "changed"))
-        rows.append(dict(step=int(cols["step"][i]), time=float(cols["time"][i]),
-                         frame=int(cols["frame"][i]), options=opts, changed=json.loads(changed)))
+        rows.append(
+            dict(
+                step=int(cols["step"][i]),
+                time=float(cols["time"][i]),
+                frame=int(cols["frame"][i]),
+                options=opts,
+                changed=json.loads(changed),
+            )
+        )
     return rows

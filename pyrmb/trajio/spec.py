@@ -4,6 +4,7 @@ Everything here is specified in ``docs/formats.md`` (``tests/test_formats.py`` c
 files the writers produce with it).  Also the small h5py helpers that the writers and readers
 of :mod:`pyrmb.trajio` share: attribute conversion both ways and the lock-free read-only open.
 """
+
 from __future__ import annotations
 
 import json
@@ -12,11 +13,26 @@ import h5py
 import numpy as np
 
 __all__ = [
-    "TRAJECTORY_FORMAT", "CHECKPOINT_FORMAT", "FORMAT_VERSION", "FRAME_CONVENTION",
-    "TRAJECTORY_NAME", "XDMF_NAME", "CHECKPOINT_NAME", "CHECKPOINT_PREV_NAME",
-    "CHECKPOINT_TMP_NAME", "REQUIRED_ATTRS", "SHAPE_KEYS", "SHAPE_ATTRS", "FRAME_FIELDS",
-    "SEGMENT_FIELDS", "CHECKPOINT_ATTRS", "CHECKPOINT_DATASETS", "CHECKPOINT_OPTIONAL",
-    "attr_value", "decode", "open_read",
+    "TRAJECTORY_FORMAT",
+    "CHECKPOINT_FORMAT",
+    "FORMAT_VERSION",
+    "FRAME_CONVENTION",
+    "TRAJECTORY_NAME",
+    "XDMF_NAME",
+    "CHECKPOINT_NAME",
+    "CHECKPOINT_PREV_NAME",
+    "CHECKPOINT_TMP_NAME",
+    "REQUIRED_ATTRS",
+    "SHAPE_KEYS",
+    "SHAPE_ATTRS",
+    "FRAME_FIELDS",
+    "SEGMENT_FIELDS",
+    "CHECKPOINT_ATTRS",
+    "CHECKPOINT_DATASETS",
+    "CHECKPOINT_OPTIONAL",
+    "attr_value",
+    "decode",
+    "open_read",
 ]
 
 TRAJECTORY_FORMAT = "pyrmb-trajectory"
@@ -31,8 +47,22 @@ CHECKPOINT_TMP_NAME = "checkpoint.h5.tmp"
 
 #: Root attributes the caller must supply (``format``, ``format_version``, ``species_names``,
 #: ``n_bodies`` and ``frame`` are filled in by the writer when absent).
-REQUIRED_ATTRS = ("code_version", "n_ranks", "L", "phi", "eta", "gravity", "U0", "U_St",
-                  "options", "seed", "dt", "ts_type", "mobility", "case")
+REQUIRED_ATTRS = (
+    "code_version",
+    "n_ranks",
+    "L",
+    "phi",
+    "eta",
+    "gravity",
+    "U0",
+    "U_St",
+    "options",
+    "seed",
+    "dt",
+    "ts_type",
+    "mobility",
+    "case",
+)
 #: Keys of the per-species dicts handed to the writer (``/shapes/<name>``).
 SHAPE_KEYS = ("name", "a", "volume", "U0", "U_St", "r_ref")
 #: The float attributes of ``/shapes/<name>``.
@@ -49,12 +79,27 @@ FRAME_FIELDS = {
     "residual": (lambda m: (), np.float64),
 }
 #: /segments datasets: name -> dtype (one row per fresh start or restart, see docs/formats.md).
-SEGMENT_FIELDS = {"step": np.int64, "time": np.float64, "frame": np.int64,
-                  "options": h5py.string_dtype(), "changed": h5py.string_dtype()}
+SEGMENT_FIELDS = {
+    "step": np.int64,
+    "time": np.float64,
+    "frame": np.int64,
+    "options": h5py.string_dtype(),
+    "changed": h5py.string_dtype(),
+}
 
 #: Root attributes of ``checkpoint.h5``.
-CHECKPOINT_ATTRS = ("step", "time", "dt", "ts_type", "options", "case", "n_bodies", "L",
-                    "rng_state", "frames_written")
+CHECKPOINT_ATTRS = (
+    "step",
+    "time",
+    "dt",
+    "ts_type",
+    "options",
+    "case",
+    "n_bodies",
+    "L",
+    "rng_state",
+    "frames_written",
+)
 #: Datasets every checkpoint holds: q (M, 3), theta (M, 4), species (M,).
 CHECKPOINT_DATASETS = ("q", "theta", "species")
 #: Datasets a checkpoint may hold: the warm start of the next solve.

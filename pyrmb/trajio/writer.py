@@ -4,6 +4,7 @@ The layout is specified in ``docs/formats.md``.  Rank 0 writes; the run driver h
 numpy arrays of all M bodies in global body order.  Every flush also refreshes the ParaView
 companion files (:func:`pyrmb.xdmf.write_xdmf`).
 """
+
 from __future__ import annotations
 
 import json
@@ -16,9 +17,18 @@ import numpy as np
 
 from pyrmb.errors import UserError, writing
 from pyrmb.trajio.reader import check_trajectory_file
-from pyrmb.trajio.spec import (FORMAT_VERSION, FRAME_CONVENTION, FRAME_FIELDS, REQUIRED_ATTRS,
-                               SEGMENT_FIELDS, SHAPE_ATTRS, SHAPE_KEYS, TRAJECTORY_FORMAT,
-                               attr_value, open_read)
+from pyrmb.trajio.spec import (
+    FORMAT_VERSION,
+    FRAME_CONVENTION,
+    FRAME_FIELDS,
+    REQUIRED_ATTRS,
+    SEGMENT_FIELDS,
+    SHAPE_ATTRS,
+    SHAPE_KEYS,
+    TRAJECTORY_FORMAT,
+    attr_value,
+    open_read,
+)
 from pyrmb.xdmf import write_xdmf
 
 __all__ = ["TrajectoryWriter"]
@@ -134,7 +144,9 @@ class TrajectoryWriter:
                 try:
                     f.attrs[k] = attr_value(v)
                 except (TypeError, ValueError) as e:
-                    raise ValueError(f"TrajectoryWriter: attribute {k!r} = {v!r} cannot be stored ({e})") from None
+                    raise ValueError(
+                        f"TrajectoryWriter: attribute {k!r} = {v!r} cannot be stored ({e})"
+                    ) from None
             f.attrs["n_bodies"] = m
             f.attrs["species_names"] = attr_value([str(s["name"]) for s in shapes])
             g = f.create_group("shapes")
@@ -149,8 +161,13 @@ class TrajectoryWriter:
             for name, (tail, dtype) in FRAME_FIELDS.items():
                 shp = tail(m)
                 nbytes = int(np.prod(shp, dtype=np.int64)) * np.dtype(dtype).itemsize
-                fr.create_dataset(name, shape=(0,) + shp, maxshape=(None,) + shp, dtype=dtype,
-                                  chunks=(_chunk_frames(nbytes),) + shp)
+                fr.create_dataset(
+                    name,
+                    shape=(0,) + shp,
+                    maxshape=(None,) + shp,
+                    dtype=dtype,
+                    chunks=(_chunk_frames(nbytes),) + shp,
+                )
             f.flush()
         except BaseException:
             f.close()
@@ -211,8 +228,10 @@ class TrajectoryWriter:
             if truncate_to_frames is not None:
                 k = int(truncate_to_frames)
                 if k < 0 or k > n:
-                    raise UserError(f"{path} has {n} frames, cannot continue after frame {k} "
-                                    "(the checkpoint is newer than the trajectory)")
+                    raise UserError(
+                        f"{path} has {n} frames, cannot continue after frame {k} "
+                        "(the checkpoint is newer than the trajectory)"
+                    )
                 n = k
             for name in FRAME_FIELDS:
                 f["frames"][name].resize(n, axis=0)
@@ -248,8 +267,13 @@ class TrajectoryWriter:
             for name, dtype in SEGMENT_FIELDS.items():
                 g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype)
         keep = int(np.searchsorted(g["step"][:], step, side="left"))
-        row = dict(step=step, time=time, frame=self.n_frames, options=options,
-                   changed=json.dumps(changed or {}, sort_keys=True))
+        row = dict(
+            step=step,
+            time=time,
+            frame=self.n_frames,
+            options=options,
+            changed=json.dumps(changed or {}, sort_keys=True),
+        )
         for name in SEGMENT_FIELDS:
             g[name].resize(keep + 1, axis=0)
             g[name][keep] = row[name]
@@ -275,9 +299,16 @@ class TrajectoryWriter:
         residual : float
             Final residual norm of that solve.
         """
-        self.extend(np.asarray(step)[None], np.asarray(time)[None], np.asarray(q)[None],
-                    np.asarray(theta)[None], np.asarray(u)[None], np.asarray(omega)[None],
-                    np.asarray(iterations)[None], np.asarray(residual)[None])
+        self.extend(
+            np.asarray(step)[None],
+            np.asarray(time)[None],
+            np.asarray(q)[None],
+            np.asarray(theta)[None],
+            np.asarray(u)[None],
+            np.asarray(omega)[None],
+            np.asarray(iterations)[None],
+            np.asarray(residual)[None],
+        )
 
     def extend(self, step, time, q, theta, u, omega, iterations, residual) -> None:
         """Append k frames at once.
@@ -301,8 +332,9 @@ class TrajectoryWriter:
         if self._f is None:
             raise RuntimeError("TrajectoryWriter is closed")
         m = self.n_bodies
-        given = dict(step=step, time=time, q=q, theta=theta, u=u, omega=omega,
-                     iterations=iterations, residual=residual)
+        given = dict(
+            step=step, time=time, q=q, theta=theta, u=u, omega=omega, iterations=iterations, residual=residual
+        )
         values = {name: np.asarray(given[name], dtype=dtype) for name, (_, dtype) in FRAME_FIELDS.items()}
         k = values["step"].shape[0] if values["step"].ndim == 1 else -1
         for name, (tail, _) in FRAME_FIELDS.items():
@@ -312,7 +344,7 @@ class TrajectoryWriter:
         for name in FRAME_FIELDS:
             d = self._frames[name]
             d.resize(n + k, axis=0)
-            d[n:n + k] = values[name]
+            d[n : n + k] = values[name]
         self.n_frames = n + k
 
     def flush(self) -> None:

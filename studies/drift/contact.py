@@ -3,12 +3,13 @@ than 2R, and the smallest centre distance, over frames with t >= T0 (units of t_
 
     python studies/drift/contact.py T0 RUN_DIR ...
 """
+
 import sys
 
 import h5py
 import numpy as np
 
-DR = 0.02          # bin width of g(r), units of R
+DR = 0.02  # bin width of g(r), units of R
 R_MAX = 4.0
 
 
@@ -16,7 +17,7 @@ def pair_distances(x, L):
     """Minimum-image centre distances of all pairs i < j of the bodies x (M, 3) in a box of side L."""
     d = x[:, None] - x[None]
     d -= L * np.round(d / L)
-    return np.sqrt((d ** 2).sum(-1))[np.triu_indices(len(x), 1)]
+    return np.sqrt((d**2).sum(-1))[np.triu_indices(len(x), 1)]
 
 
 def contact(path, t0):
@@ -34,10 +35,10 @@ def contact(path, t0):
         hist += np.histogram(r, edges)[0]
         rmin = min(rmin, r.min())
     shell = 4 / 3 * np.pi * (edges[1:] ** 3 - edges[:-1] ** 3)
-    g = hist / (len(q) * M * (M - 1) / 2 * shell / L ** 3)
+    g = hist / (len(q) * M * (M - 1) / 2 * shell / L**3)
     c = 0.5 * (edges[1:] + edges[:-1])
     k = np.argmax(g)
-    inside = hist[c < 2.0].sum() / hist.sum() * (M * (M - 1) / 2) / M   # pairs closer than 2R per body
+    inside = hist[c < 2.0].sum() / hist.sum() * (M * (M - 1) / 2) / M  # pairs closer than 2R per body
     return c[k], g[k], inside, rmin, len(q)
 
 

@@ -4,6 +4,7 @@ blob extent of the steric model).
 
     python studies/drift/mkinit.py R_EFF SEED OUT.txt
 """
+
 import sys
 
 import numpy as np

@@ -3,6 +3,7 @@ with contact radius R_eff: one mobility solve per seed (Ewald tolerance 1e-4, rt
 
     python studies/drift/static_reff.py R_EFF[,R_EFF...] N_SEEDS [WORK_DIR]
 """
+
 import json
 import os
 import subprocess
@@ -17,9 +18,27 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 def solve(cfg, L):
-    out = subprocess.run([sys.executable, "-m", "pyrmb", "solve", "-rmb_config", cfg, "-rmb_L", repr(L),
-                          "-rmb_ewald_tol", "1e-4", "-mob_ksp_rtol", "1e-6", "-rmb_format", "json"],
-                         check=True, capture_output=True, text=True)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pyrmb",
+            "solve",
+            "-rmb_config",
+            cfg,
+            "-rmb_L",
+            repr(L),
+            "-rmb_ewald_tol",
+            "1e-4",
+            "-mob_ksp_rtol",
+            "1e-6",
+            "-rmb_format",
+            "json",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     return np.array(json.loads(out.stdout)["U"])
 
 
@@ -40,10 +59,16 @@ if __name__ == "__main__":
         for seed in range(1, n_seeds + 1):
             cfg = os.path.join(work, f"init_{r_eff}_{seed}.txt")
             if not os.path.exists(cfg):
-                subprocess.run([sys.executable, os.path.join(HERE, "mkinit.py"), str(r_eff), str(seed), cfg],
-                               check=True, capture_output=True)
+                subprocess.run(
+                    [sys.executable, os.path.join(HERE, "mkinit.py"), str(r_eff), str(seed), cfg],
+                    check=True,
+                    capture_output=True,
+                )
             u.append(-solve(cfg, L)[:, 2].mean() / U0)
             q = np.loadtxt(cfg, usecols=(1, 2, 3))
-            uk.append(low_mode_oseen_sum(q, L) * (1.0 / (6 * np.pi)) / U0)   # / U_St -> / U0
+            uk.append(low_mode_oseen_sum(q, L) * (1.0 / (6 * np.pi)) / U0)  # / U_St -> / U0
         u = np.array(u)
-        print(f"{r_eff:.4f},{u.mean():.4f},{u.std(ddof=1) / np.sqrt(len(u)):.4f},{len(u)},{np.mean(uk):.4f}", flush=True)
+        print(
+            f"{r_eff:.4f},{u.mean():.4f},{u.std(ddof=1) / np.sqrt(len(u)):.4f},{len(u)},{np.mean(uk):.4f}",
+            flush=True,
+        )

@@ -11,10 +11,12 @@ its changes in time are the changes of the box-scale density fluctuations.
 
     python studies/drift/windows.py [--n2max N] OUT_STEM WINDOW RUN_DIR[:label] ...
 """
+
 import sys
 
 import h5py
 import matplotlib
+
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
@@ -22,8 +24,8 @@ import numpy as np
 from contact import pair_distances
 from pyrmb.static_ensemble import low_mode_oseen_sum
 
-N2_MAX = 12          # box modes k = 2 pi n / L with 0 < |n|^2 <= N2_MAX in U_k
-CLOSE = (2.0, 2.3)   # centre distances (units of R) counted as close pairs
+N2_MAX = 12  # box modes k = 2 pi n / L with 0 < |n|^2 <= N2_MAX in U_k
+CLOSE = (2.0, 2.3)  # centre distances (units of R) counted as close pairs
 
 
 def load(path):
@@ -55,7 +57,7 @@ def windows(path, width):
     L, U0, M = a["L"], a["U0"], q.shape[1]
     uz = u[:, :, 2] / U0
     Uk = long_wave(q, L, a["eta"], U0, N2_MAX) * body_force(path, a)
-    shell = 4 / 3 * np.pi * (CLOSE[1] ** 3 - CLOSE[0] ** 3) * M * (M - 1) / 2 / L ** 3
+    shell = 4 / 3 * np.pi * (CLOSE[1] ** 3 - CLOSE[0] ** 3) * M * (M - 1) / 2 / L**3
     rows = []
     for lo in np.arange(0.0, t[-1] + 1e-9, width):
         s = np.where((t >= lo) & (t < lo + width))[0]
@@ -67,9 +69,19 @@ def windows(path, width):
             r = pair_distances(q[i], L)
             close.append(np.count_nonzero((r > CLOSE[0]) & (r < CLOSE[1])))
             dmin.append(r.min())
-        rows.append((lo, lo + width, U, np.sqrt(np.mean((uz[s] + U) ** 2)) / U,
-                     100 * np.mean(uz[s] > 0), np.mean(close) / shell, np.min(dmin),
-                     Uk[s].mean(), U - Uk[s].mean()))
+        rows.append(
+            (
+                lo,
+                lo + width,
+                U,
+                np.sqrt(np.mean((uz[s] + U) ** 2)) / U,
+                100 * np.mean(uz[s] > 0),
+                np.mean(close) / shell,
+                np.min(dmin),
+                Uk[s].mean(),
+                U - Uk[s].mean(),
+            )
+        )
     return np.array(rows)
 
 
@@ -85,17 +97,22 @@ if __name__ == "__main__":
         path, _, label = spec.partition(":")
         label = label or path
         w = windows(path, width)
-        np.savetxt(f"{stem}_{label}.csv", w, delimiter=",", header=HEADER, comments="",
-                   fmt="%.5g")
+        np.savetxt(f"{stem}_{label}.csv", w, delimiter=",", header=HEADER, comments="", fmt="%.5g")
         tc = (w[:, 0] + w[:, 1]) / 2
-        l, = ax[0].plot(tc, w[:, 2], "o-", label=f"{label}: U_sed")
-        ax[0].plot(tc, w[:, 8] + (w[0, 2] - w[0, 8]), "s--", color=l.get_color(),
-                   label=f"{label}: U_sed - U_k (shifted)")
+        (l,) = ax[0].plot(tc, w[:, 2], "o-", label=f"{label}: U_sed")
+        ax[0].plot(
+            tc,
+            w[:, 8] + (w[0, 2] - w[0, 8]),
+            "s--",
+            color=l.get_color(),
+            label=f"{label}: U_sed - U_k (shifted)",
+        )
         ax[1].plot(tc, w[:, 7] - w[0, 7], "o-", color=l.get_color(), label=label)
         ax[2].plot(tc, w[:, 4], "o-", color=l.get_color(), label=label)
     ax[0].set(xlabel="t / t_s", ylabel="U_sed / U0", title="(a) mean settling speed")
-    ax[1].set(xlabel="t / t_s", ylabel="U_k(t) - U_k(0)  [U0]",
-              title=f"(b) long-wave part, modes |n|^2 <= {N2_MAX}")
+    ax[1].set(
+        xlabel="t / t_s", ylabel="U_k(t) - U_k(0)  [U0]", title=f"(b) long-wave part, modes |n|^2 <= {N2_MAX}"
+    )
     ax[2].set(xlabel="t / t_s", ylabel="N_Uz  [%]", title="(c) upward-moving fraction")
     for x in ax:
         x.grid(alpha=0.3)
