@@ -1,4 +1,6 @@
-"""Sedimentation dynamics: the PETSc TS right-hand side and post-step
+"""Sedimentation dynamics: the PETSc TS right-hand side and post-step.
+
+Sedimentation dynamics: the PETSc TS right-hand side and post-step
 (docs/numerics.md#time-stepping).
 
 State Y, 7 per local body: (q, theta).  RHS: forces (gravity + steric) -> mobility solve ->

@@ -14,8 +14,11 @@ __all__ = ["hard_shape", "initial_configuration", "check_overlaps"]
 
 
 def hard_shape(shape):
-    """The hard-particle geometry of a body model for the Monte Carlo
-    (docs/numerics.md#monte-carlo-initial-states)."""
+    """The hard-particle geometry of a body model for the Monte Carlo.
+
+    The hard-particle geometry of a body model for the Monte Carlo
+    (docs/numerics.md#monte-carlo-initial-states).
+    """
     if shape.kind == "cube":
         return HardShape.cube(shape.size)
     return HardShape.sphere(shape.size)
@@ -70,9 +73,12 @@ def initial_configuration(config):
 
 
 def check_overlaps(conf, L, allow=False):
-    """UserError naming the first pair of overlapping bodies (their file lines and the overlap
+    """Check a configuration for overlapping bodies.
+
+    UserError naming the first pair of overlapping bodies (their file lines and the overlap
     depth) judged with the Monte Carlo's hard-particle geometry (hard_shape, pyrmb.packing),
-    with the minimum image in a periodic box of side L > 0; with `allow`, a warning instead."""
+    with the minimum image in a periodic box of side L > 0; with `allow`, a warning instead.
+    """
     hard = [hard_shape(s) for s in conf.shapes]
     found = overlap_depths(conf.q, conf.theta, conf.species, hard, L)
     if not found:

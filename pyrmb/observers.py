@@ -1,4 +1,6 @@
-"""Observers of a Simulation: frames, checkpoints, progress lines, the signal guard
+"""Observers of a Simulation: frames, checkpoints, progress lines, the signal guard.
+
+Observers of a Simulation: frames, checkpoints, progress lines, the signal guard
 (docs/architecture.md#the-run).
 
 An observer is any object with the hooks of ``Observer``; the Simulation calls them, on every
@@ -87,8 +89,11 @@ class WriteGuard:
         self.event = PETSc.Log.Event("rmb_io")
 
     def write(self, sim, fn):
-        """fn() on rank 0 unless the run has failed; a WriteError it raises (or one HDF5
-        reported meanwhile) fails the run on every rank (``sim.fail(WriteFailure)``)."""
+        """Write with fn() on rank 0, failing the run on every rank if it fails.
+
+        fn() on rank 0 unless the run has failed; a WriteError it raises (or one HDF5
+        reported meanwhile) fails the run on every rank (``sim.fail(WriteFailure)``).
+        """
         if sim.failed is not None:
             return
         _, problem = _agreed(self.comm, lambda: (fn(), WriteError.take_pending()), WriteError)
@@ -96,8 +101,11 @@ class WriteGuard:
             sim.fail(WriteFailure(problem, self.last_checkpoint))
 
     def open(self, fn):
-        """fn() on rank 0, its result there (None elsewhere); a UserError it raises (a file
-        that cannot be created) is raised on every rank."""
+        """Open a file with fn() on rank 0, raising its error on every rank.
+
+        fn() on rank 0, its result there (None elsewhere); a UserError it raises (a file
+        that cannot be created) is raised on every rank.
+        """
         result, problem = _agreed(self.comm, fn, UserError)
         if problem:
             raise UserError(problem)
@@ -105,8 +113,11 @@ class WriteGuard:
 
 
 def _agreed(comm, fn, errors):
-    """Call fn() on rank 0; returns ((its result,) there or None, the message of an `errors`
-    exception it raised, the same on every rank, or None)."""
+    """Call fn() on rank 0 and share whether it raised.
+
+    Call fn() on rank 0; returns ((its result,) there or None, the message of an `errors`
+    exception it raised, the same on every rank, or None).
+    """
     result, problem = None, None
     if comm.rank == 0:
         try:
@@ -165,9 +176,12 @@ class FrameWriter(Observer):
         self.writer = self.guard.open(open_writer)
 
     def frames_before(self, step):
-        """Frames on disk with a step number below `step` (rank 0; the checkpoint's
+        """The number of frames on disk before step `step` (rank 0).
+
+        Frames on disk with a step number below `step` (rank 0; the checkpoint's
         ``frames_written``: the frame of the checkpoint's own step is written again by a
-        restart)."""
+        restart).
+        """
         return self.writer.n_frames - (1 if self.last_written == step else 0)
 
     def on_step(self, sim, step, t, y):
@@ -207,7 +221,9 @@ class FrameWriter(Observer):
 
 
 class Checkpointer(Observer):
-    """``checkpoint.h5``: every `every` steps, every `minutes` of wall time, when the run stops
+    """The observer that writes ``checkpoint.h5``.
+
+    ``checkpoint.h5``: every `every` steps, every `minutes` of wall time, when the run stops
     early and at its end (docs/formats.md; ``trajio.write_checkpoint``).
 
     A checkpoint holds the state of all bodies, the step, time and time step, and the guess of
@@ -293,7 +309,9 @@ class Checkpointer(Observer):
 
 
 class Progress(Observer):
-    """A progress line every `every` steps and at the end: time, time step, GMRES iterations
+    """The observer that prints progress lines.
+
+    A progress line every `every` steps and at the end: time, time step, GMRES iterations
     per solve since the last line, wall milliseconds per step, the estimated seconds left.
 
     Parameters
@@ -334,7 +352,9 @@ class Progress(Observer):
 
 
 class SignalGuard(Observer):
-    """SIGTERM/SIGINT end the run cleanly: the step in progress is finished, every rank agrees
+    """The observer that ends the run cleanly on SIGTERM or SIGINT.
+
+    SIGTERM/SIGINT end the run cleanly: the step in progress is finished, every rank agrees
     (a signal that reached any rank counts), and the run stops after that step, so its last
     ``on_step`` (the checkpointer's) sees ``sim.stopping``.
 

@@ -33,6 +33,8 @@ __all__ = [
 
 @dataclass(frozen=True)
 class Option:
+    """One declared -rmb_* option: name, kind, default, help text, choices and range check."""
+
     name: str  # without the leading '-rmb_'
     kind: str  # 'int' | 'real' | 'bool' | 'str' | 'choice' | 'vec3'
     default: object
@@ -390,8 +392,11 @@ INVOCATION_OPTIONS = (
 
 
 def options_file_problem(argv, environ_options=""):
-    """Check every ``-options_file FILE`` of the command line and of PETSC_OPTIONS, and those
-    nested in the files, before PETSc reads them: '-options_file F: ...' or None."""
+    """Check the ``-options_file`` arguments before PETSc reads them.
+
+    Check every ``-options_file FILE`` of the command line and of PETSC_OPTIONS, and those
+    nested in the files, before PETSc reads them: '-options_file F: ...' or None.
+    """
     todo = list(argv) + environ_options.split()
     seen = set()
     while todo:

@@ -40,9 +40,12 @@ class _ProblemPC:
 
 
 class BodyBlockPC(_ProblemPC):
-    """Exact inverse of the block-diagonal saddle matrix (one block per body, free-space
+    """Exact inverse of the block-diagonal saddle matrix, one block per body.
+
+    Exact inverse of the block-diagonal saddle matrix (one block per body, free-space
     self-mobility): lambda~ = M_p^-1 s_p, U_p = -N_p (g_p + K_p^T lambda~),
-    lambda_p = M_p^-1 (s_p + K_p U_p).  Batched per shape with the body-frame factors."""
+    lambda_p = M_p^-1 (s_p + K_p U_p).  Batched per shape with the body-frame factors.
+    """
 
     def apply(self, pc, x, y):
         s, g = self.problem.split(x, readonly=True)

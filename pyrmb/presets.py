@@ -62,6 +62,7 @@ def run_definition(name):
 
 
 def list_presets():
+    """The preset files (``*.opts``) of the solvers folder, sorted."""
     return sorted(glob.glob(os.path.join(solvers_dir(), "*.opts")))
 
 
@@ -138,8 +139,11 @@ def preset_options(path):
 
 
 def insert_preset(opts, path, prefix):
-    """Insert the preset's -mob_* options into the database `opts` under `prefix` instead of
-    mob_; returns the inserted keys.  (A MobilityProblem given ``preset=`` does this itself.)"""
+    """Insert a preset's options into an options database under `prefix`.
+
+    Insert the preset's -mob_* options into the database `opts` under `prefix` instead of
+    mob_; returns the inserted keys.  (A MobilityProblem given ``preset=`` does this itself.)
+    """
     keys = []
     for key, value in preset_options(path):
         opts.setValue(prefix + key, value)

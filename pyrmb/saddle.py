@@ -1,4 +1,6 @@
-"""The mobility problem of rigid multiblobs (paper, eq. linear_system;
+"""The mobility problem of rigid multiblobs.
+
+The mobility problem of rigid multiblobs (paper, eq. linear_system;
 docs/numerics.md#the-saddle-system):
 
     [ M   -K ] [lambda]   [ 0 ]
@@ -208,9 +210,12 @@ class MobilityProblem:
         return ksp
 
     def _configure_fieldsplit(self, pc, prefix):
-        """Splits (lambda, U), Schur type and sub-solver defaults on the objects, then each
+        """Set the fieldsplit defaults on the PC, then read the options.
+
+        Splits (lambda, U), Schur type and sub-solver defaults on the objects, then each
         object's setFromOptions: the user's -PREFIXpc_fieldsplit_* and -PREFIXfieldsplit_[01]_*
-        options override them."""
+        options override them.
+        """
         is_lambda, is_U = self.nest.getNestISs()[0]
         pc.setFieldSplitIS(("0", is_lambda), ("1", is_U))
         pc.setFieldSplitType(PETSc.PC.CompositeType.SCHUR)

@@ -50,9 +50,12 @@ _EXACT_FINAL_TIME = {
 
 
 def _set_adapt_type(ts, name):
-    """TSAdaptSetType(TSGetAdapt(ts), name): petsc4py 3.18 has no TSAdapt class, so PETSc's C
+    """Set the type of the TS's adaptor by name, through ctypes.
+
+    TSAdaptSetType(TSGetAdapt(ts), name): petsc4py 3.18 has no TSAdapt class, so PETSc's C
     functions are called through ctypes (they are resolved in the libraries the petsc4py
-    extension module links)."""
+    extension module links).
+    """
     lib = ctypes.CDLL(PETSc.__file__)
     lib.TSGetAdapt.argtypes = (ctypes.c_void_p, ctypes.POINTER(ctypes.c_void_p))
     lib.TSAdaptSetType.argtypes = (ctypes.c_void_p, ctypes.c_char_p)
@@ -139,7 +142,9 @@ class Simulation:
 
     @classmethod
     def resume(cls, dynamics, checkpoint, dt, **kw):
-        """The Simulation that continues a checkpoint (``trajio.load_checkpoint``): its state,
+        """The Simulation that continues a checkpoint.
+
+        The Simulation that continues a checkpoint (``trajio.load_checkpoint``): its state,
         step, time and, if it has one, the warm-start guess of its next solve.
 
         Parameters
@@ -233,8 +238,11 @@ class Simulation:
         return step >= self.ts.getMaxSteps() or t >= self.ts.getMaxTime() * (1 - END_TIME_RTOL)
 
     def velocities(self, t, y):
-        """(U (m, 6), solve info) at the state (t, y) of an ``on_step`` call (no extra solve:
-        see ``Sedimentation.state_velocities``)."""
+        """The body velocities at the state of an ``on_step`` call.
+
+        (U (m, 6), solve info) at the state (t, y) of an ``on_step`` call (no extra solve:
+        see ``Sedimentation.state_velocities``).
+        """
         return self.dynamics.state_velocities(t, y)
 
     def warm_start(self):
@@ -247,8 +255,11 @@ class Simulation:
         self.observers.extend(observers)
 
     def fail(self, reason):
-        """Stop the run after this step because of `reason` (collective: every rank calls it
-        with the same reason).  No observer's ``on_step`` is called after this."""
+        """Stop the run after this step (collective).
+
+        Stop the run after this step because of `reason` (collective: every rank calls it
+        with the same reason).  No observer's ``on_step`` is called after this.
+        """
         if self.failed is None:
             self.failed = reason
 
@@ -290,8 +301,11 @@ class Simulation:
             obs.on_step(self, step, t, y)
 
     def _post_step(self, ts):
-        """After the dynamics' post-step: stop after this step on a failure or when an observer
-        asks (a reason set here ends TSSolve; its final monitor call is the last on_step)."""
+        """Stop after this step on a failure or when an observer asks.
+
+        After the dynamics' post-step: stop after this step on a failure or when an observer
+        asks (a reason set here ends TSSolve; its final monitor call is the last on_step).
+        """
         self.dynamics.post_step(ts)
         if self.failed is not None:
             ts.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)

@@ -158,8 +158,11 @@ def finite_box_shift(phi, M):
 
 
 def theory_columns(phi, kind):
-    """Batchelor, Hayakawa-Ichiki and Richardson-Zaki (exponent of `kind`, NaN for other kinds)
-    at phi, all over U_St, infinite system -> dict."""
+    """The theory columns of the static table at phi.
+
+    Batchelor, Hayakawa-Ichiki and Richardson-Zaki (exponent of `kind`, NaN for other kinds)
+    at phi, all over U_St, infinite system -> dict.
+    """
     n = RZ_EXPONENT.get(kind)
     return {
         "batchelor": float(batchelor(phi)),
@@ -197,8 +200,11 @@ def _mean_err(x):
 
 
 def summarise(rows, kind):
-    """Per-(phi, M) means over seeds with standard errors and the theory columns -> list of dicts
-    (keys SUMMARY_FIELDS), sorted by phi then M.  rows: dicts with keys SAMPLE_FIELDS."""
+    """Means over seeds per (phi, M), with standard errors and theory columns.
+
+    Per-(phi, M) means over seeds with standard errors and the theory columns -> list of dicts
+    (keys SUMMARY_FIELDS), sorted by phi then M.  rows: dicts with keys SAMPLE_FIELDS.
+    """
     groups = {}
     for r in rows:
         groups.setdefault((float(r["phi"]), int(r["M"])), []).append(r)
@@ -254,8 +260,11 @@ def fit_line(x, y, err=None):
 
 
 def extrapolate(summary, kind):
-    """Per phi with at least two body numbers: the fit U(M) = U_inf + b M^(-1/3) of U/U0 and of
-    U/U_St -> list of dicts (keys EXTRAPOLATION_FIELDS)."""
+    """Extrapolate U_sed to the infinite system per phi.
+
+    Per phi with at least two body numbers: the fit U(M) = U_inf + b M^(-1/3) of U/U0 and of
+    U/U_St -> list of dicts (keys EXTRAPOLATION_FIELDS).
+    """
     out = []
     for phi in sorted({s["phi"] for s in summary}):
         ss = [s for s in summary if s["phi"] == phi]
@@ -305,7 +314,8 @@ def write_table(path, fields, rows, header=""):
 def read_samples(path):
     """(header, rows) of a per-seed file written by append_sample; (None, []) if absent.
 
-    A last line cut short by an interruption is dropped (it is recomputed)."""
+    A last line cut short by an interruption is dropped (it is recomputed).
+    """
     if not os.path.exists(path):
         return None, []
     with open(path) as fh:
@@ -424,8 +434,11 @@ class StaticSampler:
         return packing, L
 
     def _system_for(self, L, species, q, theta):
-        """The System of box L and this species order (made at the first configuration of the
-        key, with -rmb_ewald_tune/-rmb_ewald_view acting on that configuration)."""
+        """The System of box L and this species order, made once per key.
+
+        The System of box L and this species order (made at the first configuration of the
+        key, with -rmb_ewald_tune/-rmb_ewald_view acting on that configuration).
+        """
         from .configuration import Configuration
         from .system import System
 

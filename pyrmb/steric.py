@@ -52,8 +52,11 @@ def cutoff_distance(radius, b_over_a=B_OVER_A):
 
 @numba.njit(cache=True)
 def _cell_list(r, origin, cell, ncell, periodic, L):
-    """Counting sort of blobs into cells: returns (order, start) with the blobs of cell c at
-    order[start[c]:start[c+1]], cells numbered (ix * ny + iy) * nz + iz."""
+    """Counting sort of blobs into cells.
+
+    Counting sort of blobs into cells: returns (order, start) with the blobs of cell c at
+    order[start[c]:start[c+1]], cells numbered (ix * ny + iy) * nz + iz.
+    """
     n = r.shape[0]
     nc = ncell[0] * ncell[1] * ncell[2]
     cid = np.empty(n, dtype=np.int64)
@@ -101,8 +104,11 @@ def _neighbour_offsets(n, periodic):
 
 @numba.njit(cache=True)
 def _pair_kernel(r, body, radius, L, periodic, origin, cell, ncell, psi0, b_over_a, want_energy, f):
-    """Loop over each unordered cell pair once (neighbour c2 >= c1); adds forces into f and
-    returns the total energy (if want_energy)."""
+    """Steric forces (and energy) over the cell pairs.
+
+    Loop over each unordered cell pair once (neighbour c2 >= c1); adds forces into f and
+    returns the total energy (if want_energy).
+    """
     order, start = _cell_list(r, origin, cell, ncell, periodic, L)
     nx, ny, nz = ncell[0], ncell[1], ncell[2]
     mx, ox = _neighbour_offsets(nx, periodic)
@@ -243,8 +249,11 @@ def steric_energy(r, body, radius, L, psi0=PSI0, b_over_a=B_OVER_A):
 
 
 def body_forces_torques(f_blob, r_blob, body, q, n_bodies, L):
-    """Sum blob forces into body forces F (n_bodies, 3) and torques T (n_bodies, 3) about the body
-    centres q (n_bodies, 3); the lever arms r_i - q_p use the minimum image when L is not None."""
+    """Sum blob forces into body forces and torques.
+
+    Sum blob forces into body forces F (n_bodies, 3) and torques T (n_bodies, 3) about the body
+    centres q (n_bodies, 3); the lever arms r_i - q_p use the minimum image when L is not None.
+    """
     f_blob = np.asarray(f_blob, dtype=float)
     body = np.asarray(body, dtype=np.int64)
     arm = np.asarray(r_blob, dtype=float) - np.asarray(q, dtype=float)[body]

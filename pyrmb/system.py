@@ -68,7 +68,7 @@ def box_side(config, shapes, counts, recorded=0.0):
 
 
 def volume_fraction(shapes, species, L):
-    """phi = sum over bodies of V / L^3 (docs/numerics.md#units); 0 when L = 0 (free space).
+    """The volume fraction phi = sum over bodies of V / L^3 (docs/numerics.md#units); 0 when L = 0 (free space).
 
     Parameters
     ----------
@@ -131,8 +131,11 @@ BACKENDS = {"free": _free, "periodic": _periodic}
 
 
 def make_backend(layout, config, L):
-    """The blob mobility backend of -rmb_mobility for `layout` in the box of side L (0: free
-    space), with no -rmb_ewald_tune/-rmb_ewald_view."""
+    """The blob mobility backend of -rmb_mobility.
+
+    The blob mobility backend of -rmb_mobility for `layout` in the box of side L (0: free
+    space), with no -rmb_ewald_tune/-rmb_ewald_view.
+    """
     return BACKENDS[config.mobility](layout, config, L)
 
 
@@ -258,8 +261,11 @@ class System:
 
     @property
     def backend(self):
-        """The blob mobility backend (BACKENDS[-rmb_mobility]) in the box of side `box`;
-        -rmb_ewald_tune and -rmb_ewald_view act on it here (with ewald_options and a state)."""
+        """The blob mobility backend in the box of side `box`, made once.
+
+        The blob mobility backend (BACKENDS[-rmb_mobility]) in the box of side `box`;
+        -rmb_ewald_tune and -rmb_ewald_view act on it here (with ewald_options and a state).
+        """
         if self._backend is None:
             lay = self.layout
             backend = make_backend(lay, self.config, self.box)
@@ -280,7 +286,9 @@ class System:
         return self._problem
 
     def new_problem(self, prefix=None, petsc_options=None, preset=None, pc_reuse_tol=None):
-        """Another mobility problem on the same layout and backend; the caller destroys it
+        """Another mobility problem on the same layout and backend.
+
+        Another mobility problem on the same layout and backend; the caller destroys it
         (before destroy() frees the backend).
 
         Parameters
@@ -306,8 +314,11 @@ class System:
 
     @property
     def loads(self):
-        """Force and torque per body, (M, 6), all bodies: external_loads of the options plus
-        the configuration's extra loads."""
+        """Force and torque per body, (M, 6), all bodies.
+
+        Force and torque per body, (M, 6), all bodies: external_loads of the options plus
+        the configuration's extra loads.
+        """
         return external_loads(self.config, self.n_bodies, self.conf.loads, self.shapes, self.species)
 
     def local(self, values):
@@ -332,7 +343,9 @@ class System:
         return problem
 
     def solve(self, problem=None, zero_guess=False):
-        """Body velocities under `loads`, at the state the problem was last updated to
+        """Body velocities under `loads` (collective).
+
+        Body velocities under `loads`, at the state the problem was last updated to
         (collective).
 
         Parameters
@@ -425,15 +438,21 @@ def _tune_and_view(layout, config, L, backend, q, theta):
 
 
 def body_force(config, shape):
-    """External force (3,) on one body of `shape`: -rmb_force, times the blob count of the shape
-    when -rmb_force_per is 'blob' (docs/reproduction.md#which-reading-of-psi0-b-and-f)."""
+    """The external force (3,) on one body of `shape`.
+
+    External force (3,) on one body of `shape`: -rmb_force, times the blob count of the shape
+    when -rmb_force_per is 'blob' (docs/reproduction.md#which-reading-of-psi0-b-and-f).
+    """
     F = np.asarray(config.force, dtype=float)
     return F * len(shape.r_ref) if config.force_per == "blob" else F
 
 
 def external_loads(config, n, extra=None, shapes=None, species=None):
-    """Force and torque per body, (n, 6): -rmb_force (per body, or per blob with -rmb_force_per
-    blob, which needs `shapes` and `species` (n,)) and -rmb_torque, plus per-body extra loads."""
+    """Force and torque per body, (n, 6), from the options.
+
+    Force and torque per body, (n, 6): -rmb_force (per body, or per blob with -rmb_force_per
+    blob, which needs `shapes` and `species` (n,)) and -rmb_torque, plus per-body extra loads.
+    """
     F = np.zeros((n, 6))
     if config.force_per == "blob":
         if shapes is None or species is None:
@@ -466,7 +485,9 @@ def isolated_velocity(config, shape, L, force=(0.0, 0.0, -1.0)):
 
 
 def reference_speeds(config, shapes, L):
-    """[(U0, U_St)] per species for the run's own external force F (body_force: -rmb_force, per
+    """The reference speeds (U0, U_St) per species.
+
+    [(U0, U_St)] per species for the run's own external force F (body_force: -rmb_force, per
     body or per blob).
 
     U0 is the speed along F of one body of the species alone in the run's box (its own backend:

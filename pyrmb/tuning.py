@@ -43,8 +43,11 @@ __all__ = [
 
 @dataclasses.dataclass(frozen=True)
 class Case:
-    """One row of the table: a preset file, extra mob_* options on top of it, the config of the
-    backend (Ewald tolerance)."""
+    """One row of the tuning table.
+
+    One row of the table: a preset file, extra mob_* options on top of it, the config of the
+    backend (Ewald tolerance).
+    """
 
     label: str
     path: str
@@ -53,8 +56,11 @@ class Case:
 
 
 class OptionsRejected(ValueError):
-    """PETSc rejected the options of `case` (a Case) when its solver was set up; `ierr` is
-    PETSc's error code (PETSc prints its own message)."""
+    """PETSc rejected the options of a case.
+
+    PETSc rejected the options of `case` (a Case) when its solver was set up; `ierr` is
+    PETSc's error code (PETSc prints its own message).
+    """
 
     def __init__(self, case, ierr):
         super().__init__(f"PETSc rejected the options of {case.label} (PETSc error {ierr})")
@@ -64,8 +70,11 @@ class OptionsRejected(ValueError):
 
 # --------------------------------------------------------------------------- PETSc helpers
 def options_left(prefixes):
-    """[(name, value)] of the options under `prefixes` that PETSc never used, from
-    PetscOptionsLeftGet (the list -options_left prints); None if libpetsc cannot be reached."""
+    """The options under `prefixes` that PETSc never used.
+
+    [(name, value)] of the options under `prefixes` that PETSc never used, from
+    PetscOptionsLeftGet (the list -options_left prints); None if libpetsc cannot be reached.
+    """
     try:
         with open("/proc/self/maps") as fh:
             path = next(line.split()[-1] for line in fh if "libpetsc" in line and ".so" in line)
@@ -98,6 +107,7 @@ def true_residual(problem):
 
 
 def pc_name(pc):
+    """The name of a PC for the table: its type, the Python class or the Schur factorization."""
     t = pc.getType()
     if t == "python":
         return f"python({type(pc.getPythonContext()).__name__})"
@@ -111,8 +121,11 @@ def pc_name(pc):
 
 
 def _make_problem(system, case, prefix, mob_options, reuse_tol=0.0):
-    """The case's problem on the system's backend: the preset, then the case's options, then
-    the command line's -mob_* options, under `prefix`."""
+    """The case's mobility problem on the system's backend.
+
+    The case's problem on the system's backend: the preset, then the case's options, then
+    the command line's -mob_* options, under `prefix`.
+    """
     try:
         return system.new_problem(
             prefix=prefix,
@@ -141,8 +154,11 @@ def _timed_solve(comm, problem, F, zero_guess, x0=None):
 
 
 def step_configuration(q, theta, U, step, L):
-    """The configuration after a step in which the fastest body moves `step` (units of R):
-    q + u dt, exp(omega dt) theta; returns (q, theta, dt, max rotation angle)."""
+    """The configuration one step on.
+
+    The configuration after a step in which the fastest body moves `step` (units of R):
+    q + u dt, exp(omega dt) theta; returns (q, theta, dt, max rotation angle).
+    """
     speed = np.linalg.norm(U[:, :3], axis=1).max()
     dt = step / speed if speed > 0 else 0.0
     q2 = q + dt * U[:, :3]
@@ -236,8 +252,11 @@ def tune_rows(
 def _step_experiment(
     comm, layout, system, case, prefix, mob_options, problem, q, theta, F, U, step, L, reuse_tol
 ):
-    """Iterations and ms at the configuration one step on: zero guess / warm start, fresh /
-    reused preconditioner rotations."""
+    """Iterations and ms at the configuration one step on.
+
+    Iterations and ms at the configuration one step on: zero guess / warm start, fresh /
+    reused preconditioner rotations.
+    """
     Ug = layout.allgather_bodies(U)
     qg, thg = layout.allgather_bodies(q), layout.allgather_bodies(theta)
     q2, th2, dt, angle = step_configuration(qg, thg, Ug, step, L)

@@ -1,5 +1,8 @@
-"""A trajectory with chosen positions, orientations and velocities of real shapes (sphere42,
-cube125), for the pictures' tests (matplotlib snapshots and ParaView)."""
+"""A trajectory of real shapes with chosen positions, orientations and velocities.
+
+A trajectory with chosen positions, orientations and velocities of real shapes (sphere42,
+cube125), for the pictures' tests (matplotlib snapshots and ParaView).
+"""
 
 import numpy as np
 
@@ -41,8 +44,11 @@ def write_bodies_run(folder, q, theta, u, species, L, names=("sphere42", "cube12
 
 
 def random_mixture_run(folder, M=27, T=4, L=9.0, seed=3):
-    """M bodies on a jittered lattice, half spheres half cubes, random orientations, random
-    velocities with a settling mean; positions move with the velocities."""
+    """A run of M bodies of both shapes on a jittered lattice.
+
+    M bodies on a jittered lattice, half spheres half cubes, random orientations, random
+    velocities with a settling mean; positions move with the velocities.
+    """
     rng = np.random.default_rng(seed)
     n = round(M ** (1 / 3))
     g = (np.arange(n) + 0.5) * L / n

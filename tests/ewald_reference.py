@@ -35,7 +35,7 @@ def _rpy_zuk(r, ai, aj, eta):
 
 
 def ewald_rpy(x, f, a, L, eta=1.0, xi=None, r_images=None, k_cut=None):
-    """u = M f for blobs at x (N, 3) with radii a (N,) in a periodic box of side L."""
+    """The product u = M f for blobs at x (N, 3) with radii a (N,) in a periodic box of side L."""
     x = np.asarray(x, float)
     f = np.asarray(f, float)
     a = np.broadcast_to(np.asarray(a, float), (x.shape[0],)).copy()

@@ -1,5 +1,8 @@
-"""Analysis on synthetic data with known answers (pyrmb.analysis;
-docs/numerics.md#analysis-definitions)."""
+"""Analysis on synthetic data with known answers.
+
+Analysis on synthetic data with known answers (pyrmb.analysis;
+docs/numerics.md#analysis-definitions).
+"""
 
 import math
 import time

@@ -128,9 +128,12 @@ def test_reinvocation_skips_done_runs(done):
 
 
 def test_stale_records_finished_checkpoint_and_partial_files(done, tmp_path):
-    """A campaign process killed hard: a run recorded as running whose checkpoint is at the end
+    """A campaign process killed hard recovers its runs.
+
+    A campaign process killed hard: a run recorded as running whose checkpoint is at the end
     is done without a launch; a run folder without a loadable checkpoint keeps its files
-    (renamed *.partial<k>) and the run starts afresh."""
+    (renamed *.partial<k>) and the run starts afresh.
+    """
     src, args, _ = done
     d = tmp_path / "c"
     shutil.copytree(src, d)
@@ -572,8 +575,11 @@ def test_missing_launcher_or_srun_is_one_line(done, tmp_path, capsys):
 
 
 def test_slurm_signal_before_the_time_limit_then_resubmission_continues(tmp_path):
-    """SLURM's --signal=TERM@S reaches the ranks (here: the run that the fake srun became); the
-    task records the run as interrupted, and the same script submitted again continues it."""
+    """A SLURM signal before the time limit interrupts a run that a resubmission continues.
+
+    SLURM's --signal=TERM@S reaches the ranks (here: the run that the fake srun became); the
+    task records the run as interrupted, and the same script submitted again continues it.
+    """
     d = tmp_path / "c"
     script = tmp_path / "job.sh"
     case = case_file(tmp_path, "long", steps=LONG_STEPS, checkpoint_every=1000, progress_every=2)

@@ -1,5 +1,8 @@
-"""``analyze`` and ``plot`` over a campaign folder: synthetic runs in the folders of a real
-campaign.json, with U_sed/U0 = (1 - phi)^n known per case."""
+"""``analyze`` and ``plot`` over a campaign folder.
+
+``analyze`` and ``plot`` over a campaign folder: synthetic runs in the folders of a real
+campaign.json, with U_sed/U0 = (1 - phi)^n known per case.
+"""
 
 import csv
 import math

@@ -1,4 +1,6 @@
-"""Bad inputs and faults, each on 1 and 2 ranks: one error line, exit status 2, no
+"""Bad inputs and faults, each on 1 and 2 ranks.
+
+Bad inputs and faults, each on 1 and 2 ranks: one error line, exit status 2, no
 traceback, no MPI_ABORT banner; nothing lost or overwritten; restarts only where they are sound.
 
 Tiny problems: 2-4 sphere42 bodies, free space or a small periodic box, a few steps.
@@ -229,10 +231,13 @@ def copy_run(reference_runs, n, tmp_path):
 
 @pytest.mark.parametrize("n", [1])
 def test_write_failure_during_run_then_restart(reference_runs, tmp_path, n):
-    """The trajectory cannot grow past its first chunk (as on a full disk): one error line with
+    """A trajectory that cannot grow fails the run, and a restart continues.
+
+    The trajectory cannot grow past its first chunk (as on a full disk): one error line with
     the step of the last good checkpoint (step 0), and a restart continues bit-identically.
     One rank only: under mpirun the file-size limit also breaks Open MPI's own shared-memory
-    files; the 2-rank write failure is test_checkpoint_write_failure_keeps_the_good_one."""
+    files; the 2-rank write failure is test_checkpoint_write_failure_keeps_the_good_one.
+    """
     out = tmp_path / "o"
     cmd = [sys.executable, "-m", "pyrmb"] + RUN + ["-rmb_output", str(out), "-rmb_steps", "4"]
     if n > 1:
@@ -262,8 +267,11 @@ def test_write_failure_during_run_then_restart(reference_runs, tmp_path, n):
 
 @pytest.mark.parametrize("n", RANKS)
 def test_checkpoint_write_failure_keeps_the_good_one(reference_runs, tmp_path, n):
-    """A checkpoint that cannot be written (its temporary name is taken by a directory) leaves
-    checkpoint.h5 as it was and names the step of that checkpoint."""
+    """A checkpoint that cannot be written keeps the good one.
+
+    A checkpoint that cannot be written (its temporary name is taken by a directory) leaves
+    checkpoint.h5 as it was and names the step of that checkpoint.
+    """
     run = copy_run(reference_runs, n, tmp_path)
     before = (run / "checkpoint.h5").read_bytes()
     (run / "checkpoint.h5.tmp").mkdir()
@@ -386,9 +394,12 @@ SCALE = 4.0
 
 @pytest.mark.parametrize("n", RANKS)
 def test_force_and_psi0_scaling_leaves_the_run_in_units_of_R_and_t_s(reference_runs, tmp_path, n):
-    """F -> 4 F and psi0 -> 4 psi0 multiply every velocity by 4 (Stokes flow is linear), so
+    """Scaling F and psi0 leaves the run in units of R and t_s unchanged.
+
+    F -> 4 F and psi0 -> 4 psi0 multiply every velocity by 4 (Stokes flow is linear), so
     t_s = R/U0 is 4 times shorter and, in units of R and t_s, the trajectory and every
-    normalised observable are those of the reference run."""
+    normalised observable are those of the reference run.
+    """
     from pyrmb.analysis.ensemble import analyze_folders
 
     out = tmp_path / "scaled"

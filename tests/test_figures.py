@@ -1,5 +1,8 @@
-"""Every figure ``plot`` writes is legible: >= 150 dpi, a readable size, labelled axes (quantity
-and unit, or the scale it is divided by), one style; and the overview page has panels (a)-(h)."""
+"""Every figure ``plot`` writes is legible.
+
+Every figure ``plot`` writes is legible: >= 150 dpi, a readable size, labelled axes (quantity
+and unit, or the scale it is divided by), one style; and the overview page has panels (a)-(h).
+"""
 
 import math
 import re
@@ -24,8 +27,11 @@ UNIT = re.compile(r"/|\(.+\)|fraction|number|%")
 
 @pytest.fixture(scope="module")
 def every_figure(tmp_path_factory):
-    """Run ``plot --figure all --figure snapshot`` on runs for which no figure is skipped, and
-    keep every matplotlib figure handed to ``save`` (before it is closed)."""
+    """Every matplotlib figure that ``plot`` makes.
+
+    Run ``plot --figure all --figure snapshot`` on runs for which no figure is skipped, and
+    keep every matplotlib figure handed to ``save`` (before it is closed).
+    """
     d = tmp_path_factory.mktemp("runs")
     for phi in (0.05, 0.2):
         L = (8 * V / phi) ** (1 / 3)

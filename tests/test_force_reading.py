@@ -1,4 +1,6 @@
-"""-rmb_force_per: the two readings of the paper's 'gravity force per particle f = 1'
+"""The two readings of the paper's gravity force per particle.
+
+-rmb_force_per: the two readings of the paper's 'gravity force per particle f = 1'
 (docs/reproduction.md#which-reading-of-psi0-b-and-f).
 
 Stokes flow is linear, so a force of n f on a body of n blobs with steric strength psi0 gives, in

@@ -102,7 +102,7 @@ def spec():
 
 
 def check_type(kind, value):
-    """Does an attribute value as h5py returns it have the type a spec row names?"""
+    """Whether an attribute value, as h5py returns it, has the type a spec row names."""
     if kind == "str":
         return isinstance(value, str)
     if kind == "JSON str":

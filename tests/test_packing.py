@@ -1,5 +1,8 @@
-"""Hard-particle Monte Carlo (pyrmb.packing): overlap tests checked by independent geometry,
-overlap-free and reproducible packings, option errors, and the hard-sphere contact value."""
+"""Hard-particle Monte Carlo (pyrmb.packing).
+
+Hard-particle Monte Carlo (pyrmb.packing): overlap tests checked by independent geometry,
+overlap-free and reproducible packings, option errors, and the hard-sphere contact value.
+"""
 
 import math
 
@@ -28,8 +31,11 @@ H = CUBE_SIDE
 
 
 def lp_slack(ca, Ra, cb, Rb, e):
-    """max t such that a point lies at depth >= t inside both cubes (half-side e); > 0 iff the
-    interiors intersect.  Linear program in (x, t), independent of the separating-axis test."""
+    """The largest depth of a point inside both cubes, by linear programming.
+
+    max t such that a point lies at depth >= t inside both cubes (half-side e); > 0 iff the
+    interiors intersect.  Linear program in (x, t), independent of the separating-axis test.
+    """
     rows, rhs = [], []
     for c, R in ((ca, Ra), (cb, Rb)):
         for k in range(3):
@@ -61,8 +67,11 @@ def cube_edges(c, R, h):
 
 
 def segments_enter_box(a, b, c, R, e):
-    """Does any segment a->b pass through the open box (centre c, axes R, half-side e)?
-    Liang-Barsky clipping in the box frame."""
+    """Whether any segment a->b passes through the open box.
+
+    Does any segment a->b pass through the open box (centre c, axes R, half-side e)?
+    Liang-Barsky clipping in the box frame.
+    """
     pa = (a - c) @ R
     u = (b - a) @ R
     t0 = np.zeros(len(a))
@@ -82,10 +91,13 @@ def segments_enter_box(a, b, c, R, e):
 
 
 def independent_overlaps(p):
-    """Overlapping pairs of a Packing by geometry written here: sphere pairs by distance, sphere-
+    """Overlapping pairs of a Packing by independent geometry.
+
+    Overlapping pairs of a Packing by geometry written here: sphere pairs by distance, sphere-
     cube pairs by the clamped closest point, cube pairs by edge clipping (two equal convex cubes
     with intersecting interiors have an edge of one crossing the interior of the other, up to
-    measure-zero coplanar contacts)."""
+    measure-zero coplanar contacts).
+    """
     L = p.L
     R = quaternion.rotation_matrix(p.theta)
     tree = cKDTree(np.mod(p.q, L), boxsize=L)
@@ -244,8 +256,11 @@ def test_independent_check_finds_planted_overlaps():
 
 
 def test_dense_cubes_are_orientationally_disordered():
-    """phi = 0.4 (an isotropic fluid for hard cubes): the aligned lattice start must be forgotten.
-    Order parameter over cube pairs: (sum_ab (u_a.v_b)^4 - 9/5) / (3 - 9/5), 1 aligned, 0 random."""
+    """Hard cubes at phi = 0.4 forget their aligned lattice start.
+
+    phi = 0.4 (an isotropic fluid for hard cubes): the aligned lattice start must be forgotten.
+    Order parameter over cube pairs: (sum_ab (u_a.v_b)^4 - 9/5) / (3 - 9/5), 1 aligned, 0 random.
+    """
     L = box_side([CUBE], [125], 0.4)
     p = equilibrium_configuration([CUBE], [125], L, seed=9)
     R = quaternion.rotation_matrix(p.theta)
@@ -254,8 +269,11 @@ def test_dense_cubes_are_orientationally_disordered():
 
 
 def test_dense_spheres_are_not_a_lattice():
-    """phi = 0.5: the compressed state must have lost the lattice order (global bond order
-    Q6 ~ 0.35 for simple cubic, 0.57 for fcc, ~0.05-0.1 for a liquid of 125)."""
+    """Hard spheres compressed to phi = 0.5 lose the lattice order.
+
+    phi = 0.5: the compressed state must have lost the lattice order (global bond order
+    Q6 ~ 0.35 for simple cubic, 0.57 for fcc, ~0.05-0.1 for a liquid of 125).
+    """
     L = box_side([SPHERE], [125], 0.5)
     p = equilibrium_configuration([SPHERE], [125], L, seed=4)
     assert global_q6(p.q, L, 2.6) < 0.15
@@ -316,8 +334,11 @@ def carnahan_starling_contact(phi):
 
 
 def contact_value(n_blocks, sweeps_per_block, seed):
-    """Block estimates of g(2R+) for 125 hard spheres at phi = 0.3: a quadratic fitted to the
-    first 10 bins of width 0.02 and evaluated at contact."""
+    """Block estimates of the hard-sphere contact value g(2R+).
+
+    Block estimates of g(2R+) for 125 hard spheres at phi = 0.3: a quadratic fitted to the
+    first 10 bins of width 0.02 and evaluated at contact.
+    """
     N, phi = 125, 0.3
     L = box_side([SPHERE], [N], phi)
     p = equilibrium_configuration([SPHERE], [N], L, seed=seed)
@@ -340,16 +361,22 @@ def contact_value(n_blocks, sweeps_per_block, seed):
 
 
 def test_hard_sphere_contact_value_fast():
-    """3,000 sweeps: the block spread gives a standard error of ~0.02, so 0.12 is a 5-6 sigma
-    bound that still catches a wrong ensemble (a 10 % error in g(2R+) is 0.25)."""
+    """The contact value g(2R+) at phi = 0.3, short run.
+
+    3,000 sweeps: the block spread gives a standard error of ~0.02, so 0.12 is a 5-6 sigma
+    bound that still catches a wrong ensemble (a 10 % error in g(2R+) is 0.25).
+    """
     g = contact_value(6, 500, seed=21)
     assert abs(g.mean() - carnahan_starling_contact(0.3)) < 0.12, g
 
 
 @pytest.mark.slow
 def test_hard_sphere_contact_value():
-    """30,000 sweeps: within 3 standard errors (10 blocks) plus 1 % for the finite N = 125 and
-    the extrapolation to contact."""
+    """The contact value g(2R+) at phi = 0.3 against Carnahan-Starling.
+
+    30,000 sweeps: within 3 standard errors (10 blocks) plus 1 % for the finite N = 125 and
+    the extrapolation to contact.
+    """
     g = contact_value(10, 3000, seed=31)
     sem = g.std(ddof=1) / math.sqrt(len(g))
     cs = carnahan_starling_contact(0.3)

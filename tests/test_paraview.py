@@ -81,9 +81,12 @@ def test_scene_script_renders_a_png_of_the_requested_size(mixture, tmp_path):
 
 
 def test_cubes_are_turned_by_their_quaternion(tmp_path):
-    """Three cubes seen from +z, parallel projection: the identity shows a square of side h,
+    """ParaView turns cubes by their quaternion.
+
+    Three cubes seen from +z, parallel projection: the identity shows a square of side h,
     45 degrees about z a diamond of diagonal h sqrt(2), 30 degrees about x an h x h(cos + sin)
-    rectangle.  (Reading theta as (x, y, z, w) instead would turn the second one about x.)"""
+    rectangle.  (Reading theta as (x, y, z, w) instead would turn the second one about x.)
+    """
     L, h = 12.0, CUBE_SIDE
     q = np.array([[[2.0, 6.0, 6.0], [6.0, 6.0, 6.0], [10.0, 6.0, 6.0]]])
     theta = np.array(

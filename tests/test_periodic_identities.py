@@ -16,8 +16,11 @@ HASIMOTO = 2.837297479480619
 @pytest.mark.parametrize("tol", [1e-3, 1e-6, 1e-9])
 @pytest.mark.parametrize("aL", [0.01, 0.1, 0.25, 0.4])
 def test_hasimoto_one_blob(tol, aL):
-    """U = mu0 [1 - 2.8373 a/L + 4pi/3 (a/L)^3] F for one blob in a periodic box
-    (docs/validation.md#exact-identities)."""
+    """One blob in a periodic box follows Hasimoto's series.
+
+    U = mu0 [1 - 2.8373 a/L + 4pi/3 (a/L)^3] F for one blob in a periodic box
+    (docs/validation.md#exact-identities).
+    """
     L = 3.0
     a = aL * L
     b = PeriodicRPY(MPI.COMM_WORLD, L, [a], tol=tol)
@@ -40,8 +43,11 @@ def test_self_value_closed_form():
 
 
 def test_real_kernel_decays_and_rpy_limits():
-    """The real kernel vanishes far away; RPY coefficients match the equal-radius form of
-    docs/validation.md#exact-identities."""
+    """The real-space kernel decays and matches the RPY limits.
+
+    The real kernel vanishes far away; RPY coefficients match the equal-radius form of
+    docs/validation.md#exact-identities.
+    """
     a, xi = 0.25, 2.0
     F, G = real_kernel_FG(np.array([4.0, 6.0]), a, a, xi)
     assert np.all(np.abs(F) < 1e-12) and np.all(np.abs(G) < 1e-12)
@@ -85,9 +91,12 @@ def _sphere42():
     "L", [6.0, pytest.param(12.0, marks=pytest.mark.slow), pytest.param(20.0, marks=pytest.mark.slow)]
 )
 def test_sphere42_follows_hasimoto_series(L):
-    """docs/validation.md#periodic-arrays: U/U0 = 1 - 2.8373 R/L + 4.19 (R/L)^3 - 27.4 (R/L)^6 with
+    """sphere42 in a periodic box follows Hasimoto's series.
+
+    docs/validation.md#periodic-arrays: U/U0 = 1 - 2.8373 R/L + 4.19 (R/L)^3 - 27.4 (R/L)^6 with
     R = R_h = 1.0000 of sphere42 (U0 its free-space speed 1/(6 pi R_h)); the 42-blob model is
-    not a rigid sphere; measured deviation 2-4e-5 (R_h = 1.0000 is given to 4 digits)."""
+    not a rigid sphere; measured deviation 2-4e-5 (R_h = 1.0000 is given to 4 digits).
+    """
     a = 0.2435531
     r = _sphere42() + np.array([0.3, 0.7, 0.2]) * L
     b = PeriodicRPY(MPI.COMM_WORLD, L, [a], tol=1e-6)

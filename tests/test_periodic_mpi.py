@@ -1,5 +1,8 @@
-"""1, 2 and 4 ranks give the same M f (to 1e-12 relative), for both grid layouts, with and
-without real-space halos."""
+"""The periodic product M f is the same on 1, 2 and 4 ranks.
+
+1, 2 and 4 ranks give the same M f (to 1e-12 relative), for both grid layouts, with and
+without real-space halos.
+"""
 
 import os
 import shutil

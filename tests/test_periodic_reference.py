@@ -134,8 +134,11 @@ def test_tune_keeps_a_working_backend():
 
 @pytest.mark.parametrize("tol", [1e-3, 1e-9])
 def test_unequal_radii_all_overlap_regimes(tol):
-    """Pairs with r < |a_i - a_j| (one blob inside the other), |a_i - a_j| < r < a_i + a_j and
-    r > a_i + a_j, against the reference (Zuk et al. 2014 closed forms in both codes)."""
+    """Unequal radii in every overlap regime agree with the reference.
+
+    Pairs with r < |a_i - a_j| (one blob inside the other), |a_i - a_j| < r < a_i + a_j and
+    r > a_i + a_j, against the reference (Zuk et al. 2014 closed forms in both codes).
+    """
     L, radii = 4.0, [0.1, 0.3]
     x = np.array(
         [

@@ -63,8 +63,11 @@ def reference2(tmp_path_factory):
 
 
 def start_and_wait(folder, n, checkpoint_every, min_frames):
-    """Start a 12-step run in the background; return the Popen once `min_frames` frames are on
-    disk (and a checkpoint, if one is due before that)."""
+    """Start a 12-step run in the background and wait for its first frames.
+
+    Start a 12-step run in the background; return the Popen once `min_frames` frames are on
+    disk (and a checkpoint, if one is due before that).
+    """
     cmd = (
         [sys.executable, "-m", "pyrmb"]
         + BASE

@@ -178,8 +178,11 @@ def test_two_ranks_and_resumption_agree_with_one_uninterrupted_rank(tmp_path):
 
 
 def test_seed_is_the_t0_state_of_run(tmp_path):
-    """Seed s of sample is frame 0 of `run -rmb_seed s` (steric forces off): same L, U0, U_St,
-    and U_sed as the analysis computes it from the trajectory."""
+    """Seed s of sample is the initial state of ``run -rmb_seed s``.
+
+    Seed s of sample is frame 0 of `run -rmb_seed s` (steric forces off): same L, U0, U_St,
+    and U_sed as the analysis computes it from the trajectory.
+    """
     from pyrmb.analysis.observables import frame_moments, group_masks
     from pyrmb.trajio import read_trajectory
 
@@ -277,13 +280,16 @@ MODEL_COEFFICIENT_ALLOWANCE = 1.5
 
 @pytest.mark.slow
 def test_dilute_static_settling_follows_the_pair_sum(tmp_path):
-    """At phi = 0.01 and N = 8, the O(phi) pair sum in the periodic box gives
+    """Dilute static settling follows the O(phi) pair sum.
+
+    At phi = 0.01 and N = 8, the O(phi) pair sum in the periodic box gives
     U_N/U_St = U0/U_St + k phi (N-1)/N with k = -6.55: each of the N-1 partners takes the share
     phi/N of Batchelor's excluded-volume average, and U0 holds the finite-box shift
     1.76 (phi/N)^(1/3).  The mean over 200 seeds must match within 3 standard errors plus the
     model allowance on k, and 3 standard errors must resolve the hindrance to half of it (the
     seed-to-seed spread, about 1.35 R/L, comes from the box's lowest density modes).  A mean
-    normalised by U_St instead of U0 misses by 0.2, no hindrance at all by 0.07."""
+    normalised by U_St instead of U0 misses by 0.2, no hindrance at all by 0.07.
+    """
     phi, N = 0.01, 8
     out = tmp_path / "dilute"
     run_pyrmb(

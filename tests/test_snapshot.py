@@ -112,8 +112,11 @@ def test_frame_indices():
 
 
 def test_colour_follows_u_z():
-    """Three spheres side by side, u_z = -1, 0, +1 (U0 = 1): the red-minus-blue of the pixels at
-    their centres increases with u_z, negative for the settling one, positive for the rising one."""
+    """The colour of a body follows its u_z.
+
+    Three spheres side by side, u_z = -1, 0, +1 (U0 = 1): the red-minus-blue of the pixels at
+    their centres increases with u_z, negative for the settling one, positive for the rising one.
+    """
     q = [[2.0, 3.0, 3.0], [5.0, 3.0, 3.0], [8.0, 3.0, 3.0]]
     theta = np.tile([1.0, 0, 0, 0], (3, 1))
     u_z = np.array([-1.0, 0.0, 1.0])
@@ -128,9 +131,12 @@ def test_colour_follows_u_z():
 
 
 def test_cube_faces_are_the_rotated_cube():
-    """For random rotations, every visible polygon vertex is a corner R(theta) (+-h/2)^3 + q
+    """The drawn cube faces are those of the rotated cube.
+
+    For random rotations, every visible polygon vertex is a corner R(theta) (+-h/2)^3 + q
     (corners computed with scipy's rotation, scalar-last), and the outline is the hull of the
-    projected corners."""
+    projected corners.
+    """
     h = CUBE_SIDE
     corners = h / 2 * np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)])
     rng = np.random.default_rng(4)
@@ -174,9 +180,12 @@ def test_bodies_drawn_inside_the_box_even_when_stored_outside(tmp_path):
 
 
 def test_surfaces_are_the_bodies():
-    """cube125 -> a cube of side h = (4 pi/3)^(1/3) with 6 square faces; sphere42 -> a closed
+    """The surfaces drawn are those of the bodies.
+
+    cube125 -> a cube of side h = (4 pi/3)^(1/3) with 6 square faces; sphere42 -> a closed
     polyhedron of volume 4 pi/3 whose vertices lie on one sphere; the .vtp files ParaView reads
-    hold those points and faces."""
+    hold those points and faces.
+    """
     import xml.etree.ElementTree as ET
     from pyrmb.surfaces import vtp_text
 

@@ -1,6 +1,9 @@
-"""Verlet skin of the real-space pair list (docs/numerics.md#real-space-pair-lists): a list kept
+"""Verlet skin of the real-space pair list.
+
+Verlet skin of the real-space pair list (docs/numerics.md#real-space-pair-lists): a list kept
 for moved blobs gives exactly (bitwise) the products of a fresh build, and those equal the
-kernel summed pair by pair over the brute-force pair set."""
+kernel summed pair by pair over the brute-force pair set.
+"""
 
 import os
 import shutil
@@ -33,7 +36,7 @@ def cloud(n=500, seed=4):
 
 
 def moved(x, rng, step):
-    """x moved by less than `step` per blob, wrapped into [0, L)."""
+    """The positions x moved by less than `step` per blob, wrapped into [0, L)."""
     d = rng.standard_normal(x.shape)
     d *= step / np.linalg.norm(d, axis=1, keepdims=True) * rng.uniform(0.0, 1.0, (len(x), 1))
     d[:20, 0] = np.abs(d[:20, 0])  # the blobs at the face leave the box
@@ -42,8 +45,11 @@ def moved(x, rng, step):
 
 
 def brute_velocity(x, s, f, tb):
-    """u_t = mu_self f_t + sum over pairs within r_c of F f_j + (G - F)/r^2 (r.f_j) r, with the
-    coefficients evaluated pair by pair (no list)."""
+    """Real-space velocities summed pair by pair, without a list.
+
+    u_t = mu_self f_t + sum over pairs within r_c of F f_j + (G - F)/r^2 (r.f_j) r, with the
+    coefficients evaluated pair by pair (no list).
+    """
     d = x[:, None, :] - x[None, :, :]
     d -= L * np.rint(d / L)
     r2 = np.einsum("tjd,tjd->tj", d, d)
@@ -103,8 +109,11 @@ def test_backend_keeps_the_list_within_half_the_skin_and_rebuilds_beyond():
 @pytest.mark.mpi
 @pytest.mark.skipif(MPIRUN is None, reason="mpirun not found")
 def test_kept_lists_with_halos_agree_across_ranks(tmp_path):
-    """2 ranks with real-space halos keep the list of the build (its slab layout) while the
-    blobs migrate between slabs: the products equal those of one rank to 1e-12 relative."""
+    """Kept pair lists with real-space halos agree across ranks.
+
+    2 ranks with real-space halos keep the list of the build (its slab layout) while the
+    blobs migrate between slabs: the products equal those of one rank to 1e-12 relative.
+    """
     u1, counts1 = skin_mpi_script.run(MPI.COMM_SELF)
     assert counts1[:2] == [1, 3]
     out = tmp_path / "u2.npy"

@@ -1,5 +1,8 @@
-"""Steric blob-blob repulsion (pyrmb.steric): pair law, gradient of the energy, Newton's third law,
-exclusion within a body, minimum image against an explicit image sum, cell list against O(N^2)."""
+"""Steric blob-blob repulsion (pyrmb.steric).
+
+Steric blob-blob repulsion (pyrmb.steric): pair law, gradient of the energy, Newton's third law,
+exclusion within a body, minimum image against an explicit image sum, cell list against O(N^2).
+"""
 
 import itertools
 import math
@@ -14,8 +17,11 @@ PSI0, B_OVER_A = 0.011, 0.1
 
 
 def brute_forces(r, body, radius, L, psi0=PSI0, b_over_a=B_OVER_A, images=0):
-    """O(N^2) reference written from the formula (all pairs as dense matrices); images > 0 sums
-    explicitly over the periodic images n in {-images..images}^3 instead of the minimum image."""
+    """Steric forces summed over all pairs, the O(N^2) reference.
+
+    O(N^2) reference written from the formula (all pairs as dense matrices); images > 0 sums
+    explicitly over the periodic images n in {-images..images}^3 instead of the minimum image.
+    """
     r = np.asarray(r, dtype=float)
     body = np.asarray(body)
     radius = np.broadcast_to(np.asarray(radius, dtype=float), body.shape)

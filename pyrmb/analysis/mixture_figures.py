@@ -34,8 +34,11 @@ SAME_PHI_ATOL = 1e-4
 
 
 def _used_figure(mix, species, sw_mono):
-    """(a) U_sed per species vs phi, (b) the ratio of the first two species, (c) U_sed of the
-    mixture minus that of the monodisperse first species at equal phi -> (fig, rows)."""
+    """The U_sed figure of a mixture, with its table rows.
+
+    (a) U_sed per species vs phi, (b) the ratio of the first two species, (c) U_sed of the
+    mixture minus that of the monodisperse first species at equal phi -> (fig, rows).
+    """
     fig, (ax, axr, axd) = plt.subplots(1, 3, figsize=(13, 3.6))
     rows = []
     for g in ("all",) + tuple(species):

@@ -27,7 +27,9 @@ PANEL_TITLES = (
 
 
 def overview_figure(results):
-    """Draw the overview page: U_sed(t)/U0, U_sed/U0 vs phi (with Richardson-Zaki, Batchelor,
+    """The overview page of the paper's figures 4-8, panels (a)-(h).
+
+    Draw the overview page: U_sed(t)/U0, U_sed/U0 vs phi (with Richardson-Zaki, Batchelor,
     Hayakawa-Ichiki), the PDF of U_z/U_sed, g(r), sigma_par, sigma_perp, Gamma and N_Uz vs phi.
 
     A panel without data for these cases (free space: no phi sweep, no g(r)) says so.

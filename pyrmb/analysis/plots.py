@@ -278,7 +278,9 @@ def plot_gzr(results, out_dir, stem="gzr"):
 
 
 def plot_bidisperse(results, out_dir, stem="bidisperse"):
-    """Mixtures: per-species U_sed vs phi and the ratio, sigma/Gamma, PDF and N_Uz, g(r) within
+    """Write the figures of bidisperse mixtures.
+
+    Mixtures: per-species U_sed vs phi and the ratio, sigma/Gamma, PDF and N_Uz, g(r) within
     each species, as ``<stem>_used``, ``_sigma``, ``_pdf`` and ``_rdf``
     (:func:`pyrmb.analysis.mixture_figures.mixture_figures`).
 
@@ -304,7 +306,9 @@ def plot_bidisperse(results, out_dir, stem="bidisperse"):
 
 
 def plot_pairs(results, out_dir, stem="pairs"):
-    """Two bodies settling in unbounded fluid: U/U0 against the centre distance r/R, vertical
+    """Write the two-body figure: U/U0 against r/R with its references.
+
+    Two bodies settling in unbounded fluid: U/U0 against the centre distance r/R, vertical
     and horizontal lines of centres, with the far-field series of Batchelor (1972) and the exact
     rigid-sphere values of docs/validation.md#two-spheres.
 
@@ -340,7 +344,9 @@ def plot_pairs(results, out_dir, stem="pairs"):
 
 
 def plot_domain_size(results, out_dir, stem="domainsize"):
-    """U_sed/U0 against the number of bodies M at fixed phi (box side L grows with M), with the
+    """Write the domain-size figure: U_sed/U0 against M at fixed phi.
+
+    U_sed/U0 against the number of bodies M at fixed phi (box side L grows with M), with the
     linear extrapolation in M^(-1/3) to the infinite system.
 
     Parameters
@@ -378,7 +384,9 @@ def plot_domain_size(results, out_dir, stem="domainsize"):
 
 
 def plot_overview(results, out_dir, stem="overview"):
-    """One page of a run or campaign in the layout of the paper's figures 4-8, panels (a)-(h):
+    """Write the overview page of a run or campaign and its CSV table.
+
+    One page of a run or campaign in the layout of the paper's figures 4-8, panels (a)-(h):
     U_sed(t)/U0, U_sed/U0 vs phi (with Richardson-Zaki, Batchelor, Hayakawa-Ichiki), the PDF of
     U_z/U_sed, g(r), sigma_par, sigma_perp, Gamma and N_Uz vs phi.  A panel without data for
     these runs (free space: no phi sweep, no g(r)) says so.  The CSV is the per-case table.

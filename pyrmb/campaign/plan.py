@@ -151,6 +151,8 @@ def parse_seeds(text: str) -> list:
 
 @dataclasses.dataclass(frozen=True)
 class Case:
+    """One case of a campaign: its name, its case file, its options and its config."""
+
     name: str
     file: str
     options: tuple  # ((name, value or None), ...) without the campaign-controlled ones
@@ -159,6 +161,8 @@ class Case:
 
 @dataclasses.dataclass(frozen=True)
 class Run:
+    """One run of a campaign: a case at one phi and one seed."""
+
     case: str
     phi: float
     seed: int
@@ -180,6 +184,8 @@ class Invocation:
 
 @dataclasses.dataclass(frozen=True)
 class Plan:
+    """The expanded campaign: its cases, the phi and seeds per case, and the runs in launch order."""
+
     cases: tuple  # (Case, ...)
     phi: dict  # case name -> [phi, ...]
     seeds: dict  # case name -> [seed, ...]
@@ -197,6 +203,7 @@ class Plan:
 
 
 def run_folder(phi: float, seed: int) -> str:
+    """The folder name of the run at `phi` and `seed` within its case folder, e.g. ``phi0.1_seed1``."""
     return f"phi{phi:g}_seed{seed}"
 
 

@@ -32,8 +32,11 @@ TABLE = {"solve": _solve, "mobility": _mobility, "step": _step}
 
 
 def main(app):
-    """bench WHAT [--flag value ...]: WHAT is the first word after 'bench' (default all); the
-    '--' flags after it (with their values) go to the benchmark, PETSc reads the '-' options."""
+    """Run the benchmark named by the first word after 'bench'.
+
+    bench WHAT [--flag value ...]: WHAT is the first word after 'bench' (default all); the
+    '--' flags after it (with their values) go to the benchmark, PETSc reads the '-' options.
+    """
     args = app.argv
     what = args[0] if args and not args[0].startswith("-") else "all"
     extra = []

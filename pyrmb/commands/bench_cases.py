@@ -1,4 +1,6 @@
-"""The cases and helpers shared by the benchmarks (``bench``, ``bench_solve``, ``bench_mobility``,
+"""The cases and helpers shared by the benchmarks.
+
+The cases and helpers shared by the benchmarks (``bench``, ``bench_solve``, ``bench_mobility``,
 ``bench_step``).
 
 The dispatcher :mod:`pyrmb.commands.bench` and its sub-benchmarks all import from here, so no

@@ -15,6 +15,15 @@ TOLERANCES = (1e-3, 1e-6)
 
 
 def main(app, extra):
+    """Print the periodic product tables, then the full mobility solves.
+
+    Parameters
+    ----------
+    app : pyrmb.app.App
+        The command's application (config, communicator, output).
+    extra : sequence of str
+        The ``--`` flags of ``pyrmb.periodic.bench.main``.
+    """
     from ..periodic import bench
 
     bench.main(app.comm, extra)

@@ -24,6 +24,7 @@ SKIP = ("loose.opts", "tight.opts")
 
 
 def main(app):
+    """Print the free-space products and solves of the clusters under every preset."""
     config = dataclasses.replace(app.config, mobility="free")
     app.say(
         f"# bench solve: free-space RPY, random cluster at local phi = {CLUSTER_PHI}, "

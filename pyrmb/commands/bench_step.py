@@ -78,6 +78,15 @@ def read_run_file(path):
 
 
 def main(app, extra=()):
+    """Print the milliseconds per time step of the cases, with their parts.
+
+    Parameters
+    ----------
+    app : pyrmb.app.App
+        The command's application (config, communicator, output).
+    extra : sequence of str
+        The ``--`` flags of the benchmark (``--cases``, ...).
+    """
     ap = argparse.ArgumentParser(prog="pyrmb bench step")
     ap.add_argument("--cases", default=",".join(c[0] for c in CASES))
     ap.add_argument("--steps", type=int, default=STEPS)
@@ -131,8 +140,11 @@ def main(app, extra=()):
 
 
 class _StepClock(Observer):
-    """The timed part of a bench run: the counters of the dynamics and the preconditioner seconds
-    at step `warmup` (untimed before), the wall time from there to the end (max over ranks)."""
+    """The observer that times the steps of a bench run after its warm-up.
+
+    The timed part of a bench run: the counters of the dynamics and the preconditioner seconds
+    at step `warmup` (untimed before), the wall time from there to the end (max over ranks).
+    """
 
     def __init__(self, warmup, pc_seconds):
         self.warmup, self.pc_seconds = warmup, pc_seconds

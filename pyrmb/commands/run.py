@@ -26,6 +26,7 @@ TS_PREFIX = "rmb_"
 
 
 def main(app):
+    """Run (or continue) the sedimentation run that the options describe."""
     c = app.config
     system, restart, changed = starting_state(app)
     conf, box = system.conf, system.box
@@ -110,7 +111,9 @@ def starting_state(app):
 
 
 def run_observers(app, sim, system, refs, t_s, restart, changed):
-    """The observers of a run, in their order (docs/architecture.md#the-run): the unused-option
+    """The observers of a run, in their order.
+
+    The observers of a run, in their order (docs/architecture.md#the-run): the unused-option
     warning, checkpoints, progress lines (unless -rmb_quiet), frames.
 
     Parameters
@@ -239,7 +242,9 @@ def stop_criteria(c, t_s, step0, t0, changed):
 
 
 def run_options(given):
-    """The run's options as its files record them: the options given, and the TS defaults
+    """The run's options as its files record them.
+
+    The run's options as its files record them: the options given, and the TS defaults
     (simulation.TS_DEFAULTS, set on the TS in code) that were not.
 
     Parameters
@@ -256,8 +261,11 @@ def run_options(given):
 
 
 def options_string(options):
-    """``-name value -flag ...`` of {name: value}, sorted by name (``app.App.options_string``
-    of these options)."""
+    """The command-line string of an options dict.
+
+    ``-name value -flag ...`` of {name: value}, sorted by name (``app.App.options_string``
+    of these options).
+    """
     return " ".join(f"-{k} {v}" if v else f"-{k}" for k, v in sorted(options.items()))
 
 
@@ -273,10 +281,13 @@ def failure_message(failure):
 
 
 def prepare_output(out, restart):
-    """Check the run folder (rank 0).  Returns the checkpoint to continue (restart), None (a
+    """Check the run folder before a run (rank 0).
+
+    Check the run folder (rank 0).  Returns the checkpoint to continue (restart), None (a
     fresh run in a folder without run files) or {'note': ...} (a fresh run replacing the files
     of a run that has no loadable checkpoint).  UserError if the folder cannot be written, or
-    holds a run that a fresh start would overwrite, or a restart finds nothing to continue."""
+    holds a run that a fresh start would overwrite, or a restart finds nothing to continue.
+    """
     probe = os.path.join(out, ".pyrmb_write_test")
     try:
         os.makedirs(out, exist_ok=True)
@@ -318,8 +329,11 @@ def prepare_output(out, restart):
 
 
 def check_restart_options(restart, options):
-    """{flag: [old, new]} of the numerics options a restart changes; UserError naming every
-    changed physics option with its old and new value."""
+    """The numerics options a restart changes.
+
+    {flag: [old, new]} of the numerics options a restart changes; UserError naming every
+    changed physics option with its old and new value.
+    """
     physics, numerics = restart_changes(parse_options_string(restart["options"]), options)
     if physics:
         raise UserError(

@@ -1,6 +1,6 @@
-"""python -m pyrmb sample: static-ensemble U_sed/U0 and U_sed/U_St over phi, seeds and M.
+r"""python -m pyrmb sample: static-ensemble U_sed/U0 and U_sed/U_St over phi, seeds and M.
 
-  python -m pyrmb sample -rmb_shapes sphere42:1 -rmb_sample_phi 0.1,0.24 -rmb_sample_M 27,64,125 \\
+  python -m pyrmb sample -rmb_shapes sphere42:1 -rmb_sample_phi 0.1,0.24 -rmb_sample_M 27,64,125 \
       -rmb_sample_seeds 1:10 -rmb_ewald_tol 1e-4 -rmb_sample_output out/static_spheres
 
 writes, in the output folder, samples.csv (one row per configuration, appended as it finishes;
@@ -45,6 +45,7 @@ def _sweep(c):
 
 
 def main(app):
+    """Write samples.csv, summary.csv and extrapolation.csv of the static ensemble."""
     c = app.config
     if c.mobility != "periodic":
         raise UserError(

@@ -12,6 +12,7 @@ from ..system import System
 
 
 def main(app):
+    """Print the body velocities of the configuration -rmb_config."""
     c = app.config
     conf = read_configuration(c.config, c.blob_radius, c.eta, c.frame)
     system = System.from_config(app.comm, c, conf)

@@ -151,6 +151,7 @@ def _rejected(exc):
 
 
 def main(app):
+    """Solve one configuration under every preset and print the table."""
     c = app.config
     cases = cases_from_config(c)  # bad presets/sweeps fail before any work
     system = System.from_config(app.comm, c, ewald_options=False)  # the configuration

@@ -37,6 +37,25 @@ def _cell(value, width, fmt=""):
 
 
 def format_table(rows, header, left, step, reuse_tol=math.inf):
+    """The table of the rows (-rmb_format table), one string.
+
+    Parameters
+    ----------
+    rows : list of dict
+        One row per case, with the keys of COLUMNS (and ``step_*`` when `step` > 0).
+    header : str
+        The first line(s) of the table.
+    left : list of (str, str) or None
+        The options PETSc never used (``tuning.options_left``).
+    step : float
+        The step of the fastest body (units of R) of the step columns; 0 for none.
+    reuse_tol : float
+        The -rmb_reuse_pc_tol of the reused-rotation columns (radians; inf: all kept).
+
+    Returns
+    -------
+    str
+    """
     reuse_text = "all rotations kept" if math.isinf(reuse_tol) else f"-rmb_reuse_pc_tol {reuse_tol:g}"
     out = [header]
     wide = -max(abs(COLUMNS[0][2]), max(len(r["preset"]) for r in rows))
@@ -69,6 +88,20 @@ def format_table(rows, header, left, step, reuse_tol=math.inf):
 
 
 def left_lines(left, rows):
+    """Comment lines naming the options PETSc never used and the preset of each.
+
+    Parameters
+    ----------
+    left : list of (str, str) or None
+        (name, value) of the unused options under the tuneK_ prefixes; None if PETSc could not
+        be queried.
+    rows : list of dict
+        The table's rows, in prefix order (their ``preset``).
+
+    Returns
+    -------
+    list of str
+    """
     if left is None:
         return ["# (could not query PETSc for unused options)"]
     if not left:
@@ -86,6 +119,7 @@ def left_lines(left, rows):
 
 
 def format_csv(rows):
+    """The rows as CSV (-rmb_format csv) without the velocities and the preset path, one string."""
     keys = [k for k in rows[0] if k not in ("U", "path")]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")

@@ -32,8 +32,11 @@ def far_field(r, orientation):
 
 
 def pair_velocities(comm, config, shape, r, orientation):
-    """(mean speed of the pair along the force, Omega_y of body 0 (sign for a downward force),
-    iterations) for centre distance r, under the vertical force -rmb_force on each sphere."""
+    """Velocities of a sphere pair at centre distance r.
+
+    (mean speed of the pair along the force, Omega_y of body 0 (sign for a downward force),
+    iterations) for centre distance r, under the vertical force -rmb_force on each sphere.
+    """
     axis = 2 if orientation == "vertical" else 0
     q = np.zeros((2, 3))
     q[0, axis], q[1, axis] = -0.5 * r, 0.5 * r
@@ -51,6 +54,22 @@ def pair_velocities(comm, config, shape, r, orientation):
 
 
 def compute(comm, config, separations=SEPARATIONS):
+    """The two-sphere table: U/U0 and Omega_y/U0 for both lines of centres at every separation.
+
+    Parameters
+    ----------
+    comm : mpi4py.MPI.Comm
+        The communicator of the solves.
+    config : pyrmb.options.Config
+        The options; -rmb_force must be vertical and non-zero.
+    separations : sequence of float
+        Centre distances r/R.
+
+    Returns
+    -------
+    list of tuple
+        (orientation, r, U/U0, far field, exact or NaN, Omega_y/U0, iterations) per case.
+    """
     config = dataclasses.replace(config, mobility="free")
     fx, fy, fz = config.force
     if fx != 0 or fy != 0 or fz == 0:
@@ -79,6 +98,7 @@ def compute(comm, config, separations=SEPARATIONS):
 
 
 def main(app):
+    """Write twospheres.csv and twospheres.png."""
     c = app.config
     out = c.output if c.output != _default("output") else DEFAULT_OUTPUT
     U0, rows = compute(app.comm, c)

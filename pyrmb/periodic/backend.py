@@ -234,7 +234,9 @@ class PeriodicRPY:
         self._ready = True
 
     def _real_space(self, xw, sp, xt, st):
-        """Real-space pair list of the new configuration: a fresh build, or a refresh of the
+        """The real-space pair list of the new configuration.
+
+        Real-space pair list of the new configuration: a fresh build, or a refresh of the
         candidate list when no blob has moved by skin/2 since its build (same blobs on the same
         ranks: the real-space layout is the one of the build, docs/numerics.md#real-space-pair-lists).
 
@@ -306,7 +308,7 @@ class PeriodicRPY:
         ev.end("real")
 
     def apply(self, f):
-        """u = M f for the blobs of this rank: f (n_local, 3) -> u (n_local, 3)."""
+        """The product u = M f for the blobs of this rank: f (n_local, 3) -> u (n_local, 3)."""
         if not self._ready:
             raise RuntimeError("PeriodicRPY.apply called before update")
         f = np.ascontiguousarray(np.asarray(f, dtype=float).reshape(-1, 3))

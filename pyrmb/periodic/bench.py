@@ -55,6 +55,7 @@ def sphere42():
 
 
 def cube125():
+    """The 5 x 5 x 5 blob lattice of cube125, spacing 2 a, centred on 0: (125, 3)."""
     g = (np.arange(5) - 2) * 2 * CUBE125_A
     return np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
 
@@ -101,6 +102,33 @@ def _local(comm, x):
 
 
 def run_case(comm, shape, n_bodies, phi, tol, layout, repeats, seed=0):
+    """Time the periodic product of one suspension.
+
+    Parameters
+    ----------
+    comm : mpi4py.MPI.Comm
+        The communicator of the backend.
+    shape : {"sphere42", "cube125"}
+        The body model.
+    n_bodies : int
+        The number of bodies.
+    phi : float
+        The volume fraction (sets the box side L).
+    tol : float
+        The Ewald tolerance.
+    layout : {"distributed", "replicated"}
+        The grid layout.
+    repeats : int
+        Products timed.
+    seed : int
+        The seed of the suspension and of the random forces.
+
+    Returns
+    -------
+    dict
+        The case, the set-up and update seconds, ms per product, its split (ms) and the Ewald
+        parameters (``PeriodicRPY.describe``).
+    """
     x, L = suspension(shape, n_bodies, phi, seed)
     a = SPHERE42_A if shape == "sphere42" else CUBE125_A
     lo, hi = _local(comm, x)
@@ -130,6 +158,7 @@ def run_case(comm, shape, n_bodies, phi, tol, layout, repeats, seed=0):
 
 
 def main(comm=None, argv=()):
+    """Print the periodic product table and the scaling in N (``bench mobility``)."""
     comm = MPI.COMM_WORLD if comm is None else comm
     ap = argparse.ArgumentParser(prog="pyrmb bench mobility")
     ap.add_argument("--max-blobs", type=float, default=1e6)

@@ -34,7 +34,7 @@ XI_RC = 2.6
 
 @njit(cache=True)
 def _real_blocks(xt, it, st, xs, ss, L, rc, radii, Ftab, Gtab, inv_dr, selfv, eta, out):
-    """out (n_t, 3, n_s, 3) += real-space blocks of targets xt (global indices it) and sources."""
+    """Add the real-space blocks (n_t, 3, n_s, 3) into out: blocks of targets xt (global indices it) and sources."""
     rc2 = rc * rc
     for a in range(xt.shape[0]):
         for j in range(xs.shape[0]):

@@ -29,8 +29,11 @@ def _counts_displs(counts):
 
 
 def exchange_rows(comm, a, scount, rcount):
-    """Alltoallv of rows: a (sum scount, ...) sent in rank blocks of scount[q] rows; returns the
-    rcount.sum() rows received, in rank order."""
+    """Alltoallv of rows between the ranks.
+
+    Alltoallv of rows: a (sum scount, ...) sent in rank blocks of scount[q] rows; returns the
+    rcount.sum() rows received, in rank order.
+    """
     a = np.ascontiguousarray(a)
     k = int(np.prod(a.shape[1:])) if a.ndim > 1 else 1
     sc, sd = _counts_displs(scount * k)

@@ -138,7 +138,7 @@ def _spread(order, block_start, w, idx, sp, f, grid):
 
 
 def spread(order, block_start, w, idx, species, f, grid):
-    """grid += sum over blobs of f * Gaussian (grid zeroed by the caller)."""
+    """Spread the forces: grid += sum over blobs of f * Gaussian (grid zeroed by the caller)."""
     _spread(order, block_start, w, idx, species, np.ascontiguousarray(f), grid)
 
 

@@ -62,6 +62,31 @@ def check_box(L, extent):
 
 @dataclass(frozen=True)
 class EwaldParameters:
+    """The spectral Ewald parameters of one box and tolerance.
+
+    Attributes
+    ----------
+    L : float
+        Box side (units of R).
+    radii : tuple of float
+        Blob radii of the species.
+    eta : float
+        Viscosity.
+    tol : float
+        Relative tolerance of M F.
+    xi : float
+        Ewald splitting parameter; `xi_given` when it came from -rmb_ewald_xi.
+    M : int
+        Grid points per axis; P the Gaussian support (nodes), m its truncation (standard
+        deviations), sigma its width, eta_g the shape factor 4 xi^2 sigma^2.
+    r_c : float
+        Real-space cutoff radius.
+    n_blobs : int
+        Number of blobs.
+    cost_ms : dict
+        Predicted cost split of one product (ms, ``predicted_cost_ms``).
+    """
+
     L: float
     radii: tuple
     eta: float
@@ -128,7 +153,7 @@ RECIPE = {"sigma_factor": 1.1, "m_tol": 1.0, "alias_tol": 0.1, "k_tol": 0.1}
 
 
 def _kcut_s(tol):
-    """s with Hs(2 xi s) = (1 + s^2) exp(-s^2) = k_tol * tol."""
+    """The s with Hs(2 xi s) = (1 + s^2) exp(-s^2) = k_tol * tol."""
     s2 = math.log(1.0 / tol)
     for _ in range(50):
         s2 = math.log((1.0 + s2) / (RECIPE["k_tol"] * tol))
@@ -172,7 +197,8 @@ class ToleranceError(UserError, ValueError):
     """An Ewald tolerance outside (0, TOL_MAX], carried as ``tol``.
 
     A ValueError of the value; also a UserError whose text names -rmb_ewald_tol, as the other
-    errors of this package name their option (tests/test_periodic_errors.py)."""
+    errors of this package name their option (tests/test_periodic_errors.py).
+    """
 
     def __init__(self, tol):
         super().__init__(f"-rmb_ewald_tol {tol:g} is outside (0, {TOL_MAX:g}]")

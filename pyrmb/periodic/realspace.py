@@ -268,8 +268,11 @@ def _build(xt, gt, xs, L, rc, nc, span, cstart, corder, start, nbr, shift, fill)
 
 @njit(cache=True, inline="always")
 def _min_image(x0, y0, z0, x1, y1, z1, L, hL):
-    """Image shift (sx, sy, sz) and squared distance of x0 - x1 at its minimum image (positions
-    in [0, L))."""
+    """The minimum image of x0 - x1 in the box of side L.
+
+    Image shift (sx, sy, sz) and squared distance of x0 - x1 at its minimum image (positions
+    in [0, L)).
+    """
     rx = x0 - x1
     ry = y0 - y1
     rz = z0 - z1
@@ -296,8 +299,11 @@ def _min_image(x0, y0, z0, x1, y1, z1, L, hL):
 
 @njit(parallel=True, cache=True)
 def _canonical_order(start, nbr, shift, skey):
-    """Sort every target's candidates by the caller's source index skey[nbr] (then by shift):
-    the summation order of a target no longer depends on the cell order of the build."""
+    """Sort every target's candidates by source index, then by image shift.
+
+    Sort every target's candidates by the caller's source index skey[nbr] (then by shift):
+    the summation order of a target no longer depends on the cell order of the build.
+    """
     for t in prange(start.size - 1):
         a, b = start[t], start[t + 1]
         if b - a < 2:
@@ -338,7 +344,9 @@ def _activate(
     cF,
     cD,
 ):
-    """The pairs within r_c among the candidates of every target t, written in candidate order
+    """Select the pairs within r_c among the candidates and their coefficients.
+
+    The pairs within r_c among the candidates of every target t, written in candidate order
     into its segment [cstart[t], pend[t]) of nbr, shift, cF (F) and cD ((G - F)/r^2).
 
     reshift: recompute each candidate's image shift at the current (wrapped) positions, by the
@@ -374,8 +382,11 @@ def _activate(
 
 @njit(parallel=True, cache=True)
 def _apply(xt, st, selfv, src, L, start, pend, nbr, shift, cF, cD, ft, u):
-    """Target t's pairs are entries [start[t], pend[t]); src (n_s, 6): source positions and
-    forces side by side (one cache line per source)."""
+    """Real-space velocities of the targets from their pair segments.
+
+    Target t's pairs are entries [start[t], pend[t]); src (n_s, 6): source positions and
+    forces side by side (one cache line per source).
+    """
     for t in prange(xt.shape[0]):  # targets in cell order: neighbours stay in cache
         s = selfv[st[t]]
         ux = s * ft[t, 0]
@@ -431,8 +442,11 @@ class NeighbourList:
 
     @staticmethod
     def _cells(L, rl):
-        """(nc, span, rl): cells of side >= rl/2 searched +-2 (fewer candidates than rl cells
-        searched +-1), else rl cells, else all pairs and images (nc = 1)."""
+        """The cell grid of the candidate search.
+
+        (nc, span, rl): cells of side >= rl/2 searched +-2 (fewer candidates than rl cells
+        searched +-1), else rl cells, else all pairs and images (nc = 1).
+        """
         if rl > 0 and int(2 * L // rl) >= 5:
             return int(2 * L // rl), 2, rl
         if rl > 0 and int(L // rl) >= 3:
@@ -440,7 +454,9 @@ class NeighbourList:
         return 1, 1, rl
 
     def build(self, xt, gt, st, xs, ss, skey=None):
-        """Fresh candidate list for targets xt (n_t, 3) [indices gt into the sources, species
+        """Build a fresh candidate list, then the pairs.
+
+        Fresh candidate list for targets xt (n_t, 3) [indices gt into the sources, species
         st] and sources xs (n_s, 3) [species ss], positions in [0, L); then the pairs.
 
         skey : (n_s,) int array, the order of every target's pairs (the global blob index, so
@@ -488,15 +504,21 @@ class NeighbourList:
         self._select(xt, xs)
 
     def refresh(self, xt, xs):
-        """New positions (caller's order, wrapped into [0, L)) of the blobs of the last build;
-        the caller guarantees that none has moved by skin/2 or more since that build."""
+        """Update the pairs of the last build at new blob positions.
+
+        New positions (caller's order, wrapped into [0, L)) of the blobs of the last build;
+        the caller guarantees that none has moved by skin/2 or more since that build.
+        """
         if self.torder is not None:
             xt, xs = xt[self.torder], xs[self.sorder]
         self._select(np.ascontiguousarray(xt), np.ascontiguousarray(xs))
 
     def _select(self, xt, xs):
-        """The pairs within r_c among the candidates and their coefficients, at xt, xs (stored
-        order), into the targets' candidate segments."""
+        """Select the pairs within r_c among the candidates at xt, xs.
+
+        The pairs within r_c among the candidates and their coefficients, at xt, xs (stored
+        order), into the targets' candidate segments.
+        """
         tb = self.table
         self.xt = xt
         self.src[:, :3] = xs
@@ -554,8 +576,11 @@ class NeighbourList:
     cD = property(lambda self: self._compact()[4], doc="(G(r) - F(r))/r^2 of every pair.")
 
     def apply(self, ft, fs):
-        """ft: forces (n_t, 3) of the targets (for the self term), fs: forces (n_s, 3) of all
-        sources, caller's order; returns the velocities (n_t, 3) of the targets."""
+        """The real-space velocities of the targets.
+
+        ft: forces (n_t, 3) of the targets (for the self term), fs: forces (n_s, 3) of all
+        sources, caller's order; returns the velocities (n_t, 3) of the targets.
+        """
         u = np.empty_like(ft)
         if self.torder is not None:
             ft = ft[self.torder]
@@ -581,6 +606,9 @@ class NeighbourList:
 
     @property
     def nbytes(self):
-        """Bytes of the lists: candidates (index, shift) and pairs (index, shift, F, D) stored
-        in the candidates' slots."""
+        """The bytes held by the candidate and pair lists.
+
+        Bytes of the lists: candidates (index, shift) and pairs (index, shift, F, D) stored
+        in the candidates' slots.
+        """
         return self.n_candidates * SLOT_BYTES

@@ -1,4 +1,6 @@
-"""Near-contact structure of runs: g(r) peak position and height, the fraction of pairs closer
+"""Near-contact structure of runs.
+
+Near-contact structure of runs: g(r) peak position and height, the fraction of pairs closer
 than 2R, and the smallest centre distance, over frames with t >= T0 (units of t_s).
 
     python studies/drift/contact.py T0 RUN_DIR ...

@@ -1,4 +1,6 @@
-"""Initial state for the drift study: 125 sphere42 in the box of phi = 0.1 (R = 1), packed by the
+"""Initial state for the drift study.
+
+Initial state for the drift study: 125 sphere42 in the box of phi = 0.1 (R = 1), packed by the
 Monte Carlo of pyrmb.packing as hard spheres of contact radius R_EFF (1.1348 = Rg + a, the
 blob extent of the steric model).
 

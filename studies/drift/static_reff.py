@@ -1,4 +1,6 @@
-"""Static U_sed/U0 of MC hard-sphere states of 125 sphere42 (box of phi = 0.1 for R = 1) packed
+"""Static U_sed/U0 of hard-sphere states packed with contact radius R_eff.
+
+Static U_sed/U0 of MC hard-sphere states of 125 sphere42 (box of phi = 0.1 for R = 1) packed
 with contact radius R_eff: one mobility solve per seed (Ewald tolerance 1e-4, rtol 1e-6).
 
     python studies/drift/static_reff.py R_EFF[,R_EFF...] N_SEEDS [WORK_DIR]

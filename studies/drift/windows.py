@@ -36,15 +36,21 @@ def load(path):
 
 
 def long_wave(q, L, eta, U0, n2_max):
-    """U_k/U0 per frame for a unit force per body (scale by the force); q (T, M, 3).  pyrmb.static_ensemble's
-    low_mode_oseen_sum is in units of U_St = 1/(6 pi eta R) (R = 1)."""
+    """U_k/U0 of the long-wave modes per frame.
+
+    U_k/U0 per frame for a unit force per body (scale by the force); q (T, M, 3).  pyrmb.static_ensemble's
+    low_mode_oseen_sum is in units of U_St = 1/(6 pi eta R) (R = 1).
+    """
     U_St = 1.0 / (6 * np.pi * eta)
     return np.array([low_mode_oseen_sum(x, L, n2_max) for x in q]) * U_St / U0
 
 
 def body_force(path, a):
-    """|F| on one body of the first species: -rmb_force, times its blob count with
-    -rmb_force_per blob."""
+    """The force |F| on one body of the first species.
+
+    |F| on one body of the first species: -rmb_force, times its blob count with
+    -rmb_force_per blob.
+    """
     F = float(np.linalg.norm(a.get("force", (0.0, 0.0, -a["gravity"]))))
     if "-rmb_force_per blob" in a["options"]:
         with h5py.File(f"{path}/trajectory.h5", "r") as f:
