@@ -12,6 +12,7 @@ mobility problem.  Rank 0 writes the files; a failed write is known to every ran
 """
 
 import json
+import logging
 import signal
 import time
 
@@ -19,6 +20,8 @@ from petsc4py import PETSc
 
 from . import trajio
 from .errors import UserError, WriteError, writing
+
+_log = logging.getLogger(__name__)
 
 __all__ = ["Observer", "WriteFailure", "WriteGuard", "FrameWriter", "Checkpointer", "Progress", "SignalGuard"]
 
@@ -309,23 +312,21 @@ class Checkpointer(Observer):
 
 
 class Progress(Observer):
-    """The observer that prints progress lines.
+    """The observer that logs progress lines (stdout, rank 0).
 
     A progress line every `every` steps and at the end: time, time step, GMRES iterations
     per solve since the last line, wall milliseconds per step, the estimated seconds left.
 
     Parameters
     ----------
-    say : callable
-        Prints one line (on rank 0).
     t_s : float
         The time unit of the lines (simulation units).
     every : int
         A line at every step number divisible by it.
     """
 
-    def __init__(self, say, t_s, every):
-        self.say, self.t_s, self.every = say, t_s, every
+    def __init__(self, t_s, every):
+        self.t_s, self.every = t_s, every
         self.wall0 = time.time()
         self.mark = (0, 0)  # (solves, iterations) at the last line
 
@@ -345,7 +346,7 @@ class Progress(Observer):
         solves, iterations = sim.dynamics.n_solves, sim.dynamics.iterations
         its = (iterations - self.mark[1]) / max(solves - self.mark[0], 1)
         self.mark = (solves, iterations)
-        self.say(
+        _log.info(
             f"step {step:6d}  t/t_s {t / self.t_s:9.4f}  dt/t_s {sim.dt / self.t_s:.4g}  "
             f"GMRES its {its:5.1f}  {1e3 * per:8.1f} ms/step  ETA {left:7.1f} s"
         )

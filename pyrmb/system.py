@@ -8,6 +8,7 @@ every command builds its problem through it (``make_problem`` is its one-call fo
 
 import dataclasses
 
+import logging
 import numpy as np
 
 from .configuration import Configuration
@@ -16,6 +17,8 @@ from .free_space import FreeSpaceRPY
 from .layout import BodyLayout
 from .packing import box_side as _side_from_phi
 from .saddle import MobilityProblem
+
+_log = logging.getLogger(__name__)
 
 __all__ = [
     "System",
@@ -419,21 +422,20 @@ def _tune_and_view(layout, config, L, backend, q, theta):
     from .periodic import PeriodicRPY
     from .quaternion import rotation_matrix
 
-    say = print if layout.comm.rank == 0 else (lambda *a, **k: None)
     if config.ewald_tune:
         r = layout.blob_positions(np.asarray(q), rotation_matrix(np.asarray(theta)))
         backend.destroy()
         backend, table = PeriodicRPY.tune(
             layout.comm, L, backend.params.radii, r, layout.blob_radius, eta=config.eta, tol=config.ewald_tol
         )
-        say("# -rmb_ewald_tune: xi, grid M, r_c, seconds per product")
+        _log.info("# -rmb_ewald_tune: xi, grid M, r_c, seconds per product")
         for xi, M, rc, t in table:
-            say(
+            _log.info(
                 f"#   xi {xi:.4f}  M {M:4d}  r_c {rc:.3f}  {1e3 * t:8.2f} ms"
                 + ("  <- kept" if xi == backend.params.xi else "")
             )
     if config.ewald_view:
-        say(backend.view())
+        _log.info(backend.view())
     return backend
 
 

@@ -4,12 +4,15 @@ The second table: 125 spheres / 125 cubes at phi 0.1 and 0.4 (MC states), Ewald 
 and 1e-6, body-block FGMRES to rtol 1e-6 from a zero guess: iterations and ms per solve.
 """
 
+import logging
 import time
 
 from mpi4py import MPI
 
 from ..system import external_loads
 from .bench_cases import PERIODIC_CASES, periodic_case
+
+_log = logging.getLogger(__name__)
 
 TOLERANCES = (1e-3, 1e-6)
 
@@ -27,8 +30,8 @@ def main(app, extra):
     from ..periodic import bench
 
     bench.main(app.comm, extra)
-    app.say("\n# full mobility solves: body-block FGMRES, rtol 1e-6, zero initial guess, MC configurations")
-    app.say(f"  {'bodies':<13s} {'phi':>4s} {'tol':>6s} {'its':>4s} {'ms/solve':>9s} {'ms/product':>10s}")
+    _log.info("\n# full mobility solves: body-block FGMRES, rtol 1e-6, zero initial guess, MC configurations")
+    _log.info(f"  {'bodies':<13s} {'phi':>4s} {'tol':>6s} {'its':>4s} {'ms/solve':>9s} {'ms/product':>10s}")
     for shapes, phi in PERIODIC_CASES:
         for tol in TOLERANCES:
             c, conf, L, problem = periodic_case(app, shapes, phi, tol)
@@ -40,7 +43,7 @@ def main(app, extra):
             problem.solve(F, zero_guess=True)
             dt = app.comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
             its, products = problem.last["iterations"], problem.last["products"]
-            app.say(
+            _log.info(
                 f"  {shapes:<13s} {phi:4.2f} {tol:6.0e} {its:4d} {1e3 * dt:9.1f} {1e3 * dt / products:10.1f}"
             )
             problem.destroy()

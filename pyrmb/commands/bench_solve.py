@@ -5,6 +5,7 @@ iterations to rtol 1e-6 and seconds per solve under every solvers/*.opts preset,
 """
 
 import dataclasses
+import logging
 import os
 import time
 
@@ -14,6 +15,8 @@ from ..presets import list_presets
 from ..shapes import load_shape
 from ..system import System
 from .bench_cases import peak_memory_mb
+
+_log = logging.getLogger(__name__)
 
 CASES = (("sphere42", 125), ("cube125", 125))
 CLUSTER_PHI = 0.1
@@ -26,7 +29,7 @@ SKIP = ("loose.opts", "tight.opts")
 def main(app):
     """Print the free-space products and solves of the clusters under every preset."""
     config = dataclasses.replace(app.config, mobility="free")
-    app.say(
+    _log.info(
         f"# bench solve: free-space RPY, random cluster at local phi = {CLUSTER_PHI}, "
         f"{app.size} rank(s), NUMBA threads {os.environ.get('NUMBA_NUM_THREADS', 'default')}"
     )
@@ -44,8 +47,8 @@ def main(app):
         for _ in range(reps):
             problem.M.mult(x, y)
         ms = 1e3 * (time.perf_counter() - t0) / reps
-        app.say(f"\n## {count} x {name} = {lay.n_blobs} blobs: {ms:.1f} ms per mobility product")
-        app.say(f"  {'preset':<22s} {'its':>5s} {'s/solve':>9s} {'ms/it':>8s}")
+        _log.info(f"\n## {count} x {name} = {lay.n_blobs} blobs: {ms:.1f} ms per mobility product")
+        _log.info(f"  {'preset':<22s} {'its':>5s} {'s/solve':>9s} {'ms/it':>8s}")
         F = lay.local(system.loads)
         for k, path in enumerate(p for p in list_presets() if os.path.basename(p) not in SKIP):
             prob = system.new_problem(prefix=f"bench{k}_", preset=path, petsc_options={"ksp_rtol": RTOL})
@@ -54,9 +57,9 @@ def main(app):
             prob.solve(F, zero_guess=True)
             dt = time.perf_counter() - t0
             its = prob.last["iterations"]
-            app.say(f"  {os.path.basename(path):<22s} {its:5d} {dt:9.3f} {1e3 * dt / max(its, 1):8.1f}")
+            _log.info(f"  {os.path.basename(path):<22s} {its:5d} {dt:9.3f} {1e3 * dt / max(its, 1):8.1f}")
             prob.destroy()
         system.destroy()
     mem = app.comm.allreduce(peak_memory_mb())
-    app.say(f"\n# peak memory (sum over ranks): {mem:.0f} MB")
+    _log.info(f"\n# peak memory (sum over ranks): {mem:.0f} MB")
     return 0

@@ -22,6 +22,7 @@ The module imports pyrmb absolutely.
 
 import argparse
 import dataclasses
+import logging
 import os
 import time
 
@@ -36,6 +37,8 @@ from pyrmb.observers import Observer
 from pyrmb.options import _BY_NAME, _parse
 from pyrmb.simulation import Simulation
 from pyrmb.system import System
+
+_log = logging.getLogger(__name__)
 
 #: (label, run file, phi) of the benchmark cases (README, Performance).
 CASES = (
@@ -100,11 +103,11 @@ def main(app, extra=()):
             f"choose from {', '.join(k[0] for k in CASES)}"
         )
     opts = PETSc.Options()
-    app.say(
+    _log.info(
         f"# bench step: runs/*.opts settings, rk2a (2 solves/step), {args.steps} timed steps "
         f"after {args.warmup}, {app.size} rank(s), warm-started solves; times max over ranks"
     )
-    app.say(
+    _log.info(
         f"  {'case':<10s} {'ms/step':>8s} {'update':>7s} {'forces':>7s} {'solve':>7s} "
         f"{'pc':>6s} {'prod/sol':>8s} {'its/sol':>7s} | "
         + " ".join(f"{p:>6s}" for p in PHASES)
@@ -129,7 +132,7 @@ def main(app, extra=()):
             for k in added:
                 opts.delValue(k)
         peaks = app.comm.allgather(peak_memory_mb())
-        app.say(
+        _log.info(
             f"  {label:<10s} {r['ms']:8.1f} {r['update']:7.1f} {r['forces']:7.1f} "
             f"{r['solve']:7.1f} {r['pc']:6.1f} {r['products']:8.2f} {r['its']:7.2f} | "
             + " ".join(f"{r['phase'][p]:6.1f}" for p in PHASES)

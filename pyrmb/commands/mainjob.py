@@ -6,12 +6,15 @@ the overview page and a snapshot of the last frame).  An existing demo output fo
 """
 
 import dataclasses
+import logging
 import os
 import shutil
 
 from petsc4py import PETSc
 
 from . import run
+
+_log = logging.getLogger(__name__)
 
 #: Output folder of the main job unless -rmb_output is given.
 DEMO_OUTPUT = "out/demo"
@@ -29,7 +32,7 @@ def main(app):
     if app.rank == 0 and app.config.plots:
         from ..analysis import cli
 
-        print(f"# analysis of {out}", flush=True)
+        _log.info(f"# analysis of {out}")
         cli.main_analyze([out, "-o", os.path.join(out, "analysis")])
         # the paper's figures, the overview page and a picture of the last frame
         cli.main_plot([out, "-o", os.path.join(out, "analysis"), "--figure", "all", "--figure", "snapshot"])

@@ -6,6 +6,7 @@ observers of ``pyrmb.observers`` (frames, checkpoints, progress, signals).  See
 docs/numerics.md#time-stepping and docs/formats.md.
 """
 
+import logging
 import os
 import time
 import warnings
@@ -20,6 +21,8 @@ from ..simulation import END_TIME_RTOL, TS_DEFAULTS, Simulation
 from ..system import System
 from .. import trajio
 
+_log = logging.getLogger(__name__)
+
 EXIT_INTERRUPTED = 4
 #: Prefix of the run's TS options (-rmb_ts_type, ...).
 TS_PREFIX = "rmb_"
@@ -33,7 +36,7 @@ def main(app):
     refs = system.reference_speeds()
     U0 = refs[0][0]
     t_s = 1.0 / U0  # t_s = R / U0 with R = 1 (species 0)
-    app.say(
+    _log.info(
         f"# {conf.n_bodies} bodies ({system.case}), U0 = {U0:.6g}, U_St = {refs[0][1]:.6g}, t_s = {t_s:.6g}"
         f"; {app.size} rank(s)"
     )
@@ -52,12 +55,12 @@ def main(app):
     sim.run()
     if sim.failed is not None:
         raise UserError(failure_message(sim.failed))
-    app.say(
+    _log.info(
         f"# done: step {sim.step}, t = {sim.time / t_s:.6g} t_s, {sed.n_solves} solves, "
         f"{sed.iterations} GMRES iterations, wall {time.time() - wall0:.1f} s; output in {c.output}"
     )
     if signals.received:
-        app.say(
+        _log.info(
             f"pyrmb run: interrupted by signal {signals.received} at step {sim.step}; "
             f"checkpoint written, continue with -rmb_restart"
         )
@@ -89,7 +92,7 @@ def starting_state(app):
     c = app.config
     restart = app.rank0(lambda: prepare_output(c.output, c.restart))
     if restart is not None and restart.get("note"):
-        app.warn(restart.pop("note"))
+        _log.warning(restart.pop("note"))
         restart = None
     system = System.from_config(app.comm, c)
     case = system.case
@@ -106,7 +109,7 @@ def starting_state(app):
         if changed:
             report += "; changed: " + ", ".join(f"{k} {a} -> {b}" for k, (a, b) in changed.items())
         system.report = report
-    app.say(f"# pyrmb run: {system.report}")
+    _log.info(f"# pyrmb run: {system.report}")
     return system, restart, changed
 
 
@@ -193,7 +196,7 @@ def run_observers(app, sim, system, refs, t_s, restart, changed):
         c.seed,
         conf.species,
     )
-    progress = [] if c.quiet else [Progress(app.say, t_s, c.progress_every)]
+    progress = [] if c.quiet else [Progress(t_s, c.progress_every)]
     # frames after progress: a frame's solve counts in the GMRES figures of the next step
     return [UnusedOptionsWarning(app), checkpoints, *progress, frames]
 

@@ -9,6 +9,7 @@ a re-invocation skips the rows already there), summary.csv (per phi and M: means
 M^(-1/3)).  The physics is in pyrmb.static_ensemble.
 """
 
+import logging
 import os
 
 import numpy as np
@@ -18,6 +19,8 @@ from ..packing import PHI_MAX, PackingError
 from ..shapes import parse_species
 from .. import static_ensemble as se
 from ..value_lists import parse_phi_list
+
+_log = logging.getLogger(__name__)
 
 
 def _sweep(c):
@@ -88,11 +91,11 @@ def main(app):
     done = {(r["phi"], r["M"], r["seed"]) for r in rows}
     # seed-major order: an interrupted sweep has its first seeds at every (phi, M)
     todo = [(phi, M, s) for s in seeds for phi in phis for M in Ms if (phi, M, s) not in done]
-    app.say(
+    _log.info(
         f"# pyrmb sample: {mix}, phi {phis}, M {Ms}, seeds {seeds[0]}..{seeds[-1]} ({len(seeds)}); "
         f"{len(todo)} configurations to solve, {len(done)} already in {path}; {app.size} rank(s)"
     )
-    app.say(
+    _log.info(
         f"# {'phi':>6s} {'M':>5s} {'seed':>5s} {'L':>8s} {'U/U0':>9s} {'U/U_St':>9s} {'its':>4s} {'s':>6s}  done  ETA"
     )
     wall = 0.0
@@ -105,7 +108,7 @@ def main(app):
             se.append_sample(path, r, header)
         rows.append(r)
         wall += r["seconds"]
-        app.say(
+        _log.info(
             f"  {phi:6.3f} {M:5d} {s:5d} {r['L']:8.4f} {r['U_over_U0']:9.5f} {r['U_over_USt']:9.5f} "
             f"{r['iterations']:4d} {r['seconds']:6.1f}  {k}/{len(todo)}  {wall / k * (len(todo) - k) / 60:.1f} min"
         )
@@ -127,30 +130,30 @@ def _pm(v, e, w=8):
 
 
 def _print_tables(app, summary, extra, out):
-    app.say(
+    _log.info(
         "# static ensembles (U over U0: same box; over U_St: free space; theories over U_St, "
         "'box' = minus 1.76 (phi/M)^(1/3))"
     )
-    app.say(
+    _log.info(
         f"# {'phi':>6s} {'M':>5s} {'seeds':>5s} {'U/U0':>18s} {'U/U_St':>18s} {'Batchelor':>9s} "
         f"{'H-I':>7s} {'R-Z':>7s} {'Bat.box':>8s} {'H-I box':>8s}"
     )
     for s in summary:
-        app.say(
+        _log.info(
             f"  {s['phi']:6.3f} {s['M']:5d} {s['seeds']:5d} {_pm(s['U_over_U0'], s['U_over_U0_err'])} "
             f"{_pm(s['U_over_USt'], s['U_over_USt_err'])} {s['batchelor']:9.4f} {s['hayakawa_ichiki']:7.4f} "
             f"{s['richardson_zaki']:7.4f} {s['batchelor_box']:8.4f} {s['hayakawa_ichiki_box']:8.4f}"
         )
     if extra:
-        app.say("# M -> infinity, linear in M^(-1/3)")
-        app.say(
+        _log.info("# M -> infinity, linear in M^(-1/3)")
+        _log.info(
             f"# {'phi':>6s} {'M':>12s} {'U/U0 inf':>18s} {'U/U_St inf':>18s} {'slope U_St':>18s} "
             f"{'theory':>7s} {'Batchelor':>9s} {'H-I':>7s} {'R-Z':>7s}"
         )
         for e in extra:
-            app.say(
+            _log.info(
                 f"  {e['phi']:6.3f} {e['M_values']:>12s} {_pm(e['U_over_U0_inf'], e['U_over_U0_inf_err'])} "
                 f"{_pm(e['U_over_USt_inf'], e['U_over_USt_inf_err'])} {_pm(e['slope_USt'], e['slope_USt_err'])} "
                 f"{e['slope_theory']:7.3f} {e['batchelor']:9.4f} {e['hayakawa_ichiki']:7.4f} {e['richardson_zaki']:7.4f}"
             )
-    app.say(f"# wrote {out}/samples.csv, summary.csv, extrapolation.csv")
+    _log.info(f"# wrote {out}/samples.csv, summary.csv, extrapolation.csv")

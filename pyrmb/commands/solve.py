@@ -5,10 +5,13 @@ or -rmb_format csv (body,shape,ux,uy,uz,wx,wy,wz).
 """
 
 import json
+import logging
 
 from ..configuration import read_configuration
 from ..initial import check_overlaps
 from ..system import System
+
+_log = logging.getLogger(__name__)
 
 
 def main(app):
@@ -23,7 +26,7 @@ def main(app):
     info = system.problem.last
     if app.rank == 0:
         if c.format == "json":
-            print(
+            _log.info(
                 json.dumps(
                     {
                         "U": U.tolist(),
@@ -37,21 +40,21 @@ def main(app):
                 )
             )
         elif c.format == "csv":
-            print("body,shape,ux,uy,uz,wx,wy,wz")
+            _log.info("body,shape,ux,uy,uz,wx,wy,wz")
             for p, row in enumerate(U):
-                print(f"{p},{conf.shapes[conf.species[p]].name}," + ",".join(f"{v:.17g}" for v in row))
+                _log.info(f"{p},{conf.shapes[conf.species[p]].name}," + ",".join(f"{v:.17g}" for v in row))
         else:
-            print(
+            _log.info(
                 f"# {conf.n_bodies} bodies, mobility {c.mobility}"
                 + (f", L = {L:.6g}" if L else "")
                 + f", {info['iterations']} iterations, residual {info['residual']:.3e}, {app.size} ranks"
             )
-            print(
+            _log.info(
                 f"# {'body':>5s} {'shape':>10s} "
                 + " ".join(f"{h:>14s}" for h in ("ux", "uy", "uz", "wx", "wy", "wz"))
             )
             for p, row in enumerate(U):
-                print(
+                _log.info(
                     f"  {p:5d} {conf.shapes[conf.species[p]].name:>10s} "
                     + " ".join(f"{v:14.7e}" for v in row)
                 )

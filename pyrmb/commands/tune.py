@@ -34,9 +34,9 @@ pyrmb.commands.tune_report; this module reads the options into Cases and drives 
 """
 
 import dataclasses
+import logging
 import math
 import os
-import sys
 
 from ..errors import UserError
 from ..options import OPTIONS
@@ -44,6 +44,8 @@ from ..presets import list_presets, resolve
 from ..system import System
 from ..tuning import Case, OptionsRejected, options_left, step_configuration, tune_rows
 from .tune_report import format_csv, format_json, format_table, left_lines, table_header
+
+_log = logging.getLogger(__name__)
 
 __all__ = ["Case", "cases_from_config", "tune_rows", "options_left", "step_configuration", "main"]
 
@@ -174,12 +176,12 @@ def main(app):
     if app.rank != 0:
         return 0
     if c.format == "json":
-        print(format_json(rows, system, app.size, left))
+        _log.info(format_json(rows, system, app.size, left))
     elif c.format == "csv":
-        print(format_csv(rows))
+        _log.info(format_csv(rows))
         for line in left_lines(left, rows):
-            print(line, file=sys.stderr)
+            _log.error(line)  # plain line on stderr: stdout stays CSV
     else:
         header = table_header(system, app.size)
-        print(format_table(rows, header, left, c.tune_step, reuse_tol))
+        _log.info(format_table(rows, header, left, c.tune_step, reuse_tol))
     return 0

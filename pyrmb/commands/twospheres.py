@@ -6,6 +6,7 @@ twospheres.png.
 """
 
 import dataclasses
+import logging
 import os
 
 import numpy as np
@@ -16,6 +17,8 @@ from ..options import OPTIONS
 from ..reference_values import TWO_SPHERES_EXACT
 from ..shapes import load_shape
 from ..system import System, reference_speeds
+
+_log = logging.getLogger(__name__)
 
 #: Separations r/R (centre distance) at which the pair is solved.
 SEPARATIONS = (2.01, 2.1, 2.5, 3.0, 4.0, 6.0, 10.0)
@@ -102,16 +105,16 @@ def main(app):
     c = app.config
     out = c.output if c.output != _default("output") else DEFAULT_OUTPUT
     U0, rows = compute(app.comm, c)
-    app.say(
+    _log.info(
         f"# Two sphere42 bodies settling in free space (f = {abs(c.force[2]):g} each), U0 = {U0:.7g} "
         "(isolated sphere)"
     )
-    app.say(
+    _log.info(
         f"# {'orientation':>11s} {'r/R':>6s} {'U/U0':>10s} {'far field':>10s} {'exact':>10s} "
         f"{'Omega_y R/U0':>13s} {'its':>4s}"
     )
     for o, r, u, ff, ex, w, its in rows:
-        app.say(f"  {o:>11s} {r:6.2f} {u:10.6f} {ff:10.6f} {ex:10.6f} {w:13.6f} {its:4d}")
+        _log.info(f"  {o:>11s} {r:6.2f} {u:10.6f} {ff:10.6f} {ex:10.6f} {w:13.6f} {its:4d}")
     csv, png = os.path.join(out, "twospheres.csv"), os.path.join(out, "twospheres.png")
 
     def write():
@@ -127,7 +130,7 @@ def main(app):
                 _plot(rows, png)
 
     app.rank0(write)
-    app.say(f"# wrote {csv}" + (f" and {png}" if c.plots else ""))
+    _log.info(f"# wrote {csv}" + (f" and {png}" if c.plots else ""))
     return 0
 
 

@@ -13,6 +13,7 @@ neighbouring cubes at phi = 0.4 are possible and irrelevant for the cost).  Opti
 """
 
 import argparse
+import logging
 import math
 import resource
 import time
@@ -22,6 +23,8 @@ from mpi4py import MPI
 
 from pyrmb import quaternion
 from pyrmb.periodic.backend import PeriodicRPY
+
+_log = logging.getLogger("pyrmb.periodic.bench")  # not __name__: "__main__" when run as a script
 
 SPHERE42_RG, SPHERE42_A = 0.8912656, 0.2435531
 CUBE125_A = 0.1746
@@ -166,13 +169,12 @@ def main(comm=None, argv=()):
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--skip-table", action="store_true")
     args = ap.parse_args(list(argv))
-    say = print if comm.rank == 0 else (lambda *a, **k: None)
-    say(
+    _log.info(
         f"# periodic RPY mobility product, {comm.size} rank(s), layout {args.layout}, "
         "frame: zero box-averaged velocity (k = 0 dropped)"
     )
     if not args.skip_table:
-        say(
+        _log.info(
             f"{'bodies':>13} {'N':>6} {'phi':>4} {'tol':>6} {'xi':>6} {'M':>4} {'P':>3} "
             f"{'r_c':>6} {'pairs/N':>7} {'ms':>8} {'real':>7} {'spread':>7} {'fft':>7} "
             f"{'scale':>6} {'interp':>7} {'comm':>6} {'upd_ms':>7}"
@@ -182,17 +184,16 @@ def main(comm=None, argv=()):
                 for tol in (1e-3, 1e-6):
                     r = run_case(comm, shape, 125, phi, tol, args.layout, args.repeats)
                     p, s = r["params"], r["split"]
-                    say(
+                    _log.info(
                         f"{'125 ' + shape:>13} {r['N']:>6} {phi:>4} {tol:>6.0e} {p['xi']:>6.3f} "
                         f"{p['M_grid']:>4} {p['P']:>3} {p['r_c']:>6.3f} "
                         f"{p['pairs'] / r['N']:>7.1f} "
                         f"{r['ms']:>8.2f} {s['real']:>7.2f} {s['spread']:>7.2f} {s['fft']:>7.2f} "
                         f"{s['scale']:>6.2f} {s['interp']:>7.2f} {s['comm']:>6.2f} "
-                        f"{r['t_update'] * 1e3:>7.1f}",
-                        flush=True,
+                        f"{r['t_update'] * 1e3:>7.1f}"
                     )
-    say("# scaling: sphere42 bodies, phi = 0.1, tol = 1e-3")
-    say(f"{'N':>9} {'L':>7} {'xi':>6} {'M':>4} {'ms':>10} {'upd_ms':>9}")
+    _log.info("# scaling: sphere42 bodies, phi = 0.1, tol = 1e-3")
+    _log.info(f"{'N':>9} {'L':>7} {'xi':>6} {'M':>4} {'ms':>10} {'upd_ms':>9}")
     Ns, ts = [], []
     for target in (1e3, 1e4, 1e5, 1e6):
         if target > args.max_blobs:
@@ -201,19 +202,21 @@ def main(comm=None, argv=()):
         r = run_case(comm, "sphere42", nb, 0.1, 1e-3, args.layout, args.repeats)
         Ns.append(r["N"])
         ts.append(r["ms"])
-        say(
+        _log.info(
             f"{r['N']:>9} {r['L']:>7.2f} {r['params']['xi']:>6.3f} {r['params']['M_grid']:>4} "
-            f"{r['ms']:>10.2f} {r['t_update'] * 1e3:>9.1f}",
-            flush=True,
+            f"{r['ms']:>10.2f} {r['t_update'] * 1e3:>9.1f}"
         )
     if len(Ns) > 1:
         slope = np.polyfit(np.log(Ns), np.log(ts), 1)[0]
-        say(f"# log-log slope of ms per product vs N: {slope:.2f}")
+        _log.info(f"# log-log slope of ms per product vs N: {slope:.2f}")
     peak = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, op=MPI.MAX)
-    say(f"# peak memory (max over ranks): {peak / 1024:.0f} MB")
+    _log.info(f"# peak memory (max over ranks): {peak / 1024:.0f} MB")
 
 
 if __name__ == "__main__":
     import sys
 
+    from pyrmb.log import configure
+
+    configure("bench mobility", MPI.COMM_WORLD.rank)
     main(MPI.COMM_WORLD, sys.argv[1:])
