@@ -1,4 +1,6 @@
-"""Observers of a Simulation: frames, checkpoints, progress lines, the signal guard
+"""Observers of a Simulation: frames, checkpoints, progress lines, the signal guard.
+
+Observers of a Simulation: frames, checkpoints, progress lines, the signal guard
 (docs/architecture.md#the-run).
 
 An observer is any object with the hooks of ``Observer``; the Simulation calls them, on every
@@ -8,7 +10,9 @@ velocities and warm-start guess that ``dynamics.Sedimentation`` exposes), never 
 mobility problem.  Rank 0 writes the files; a failed write is known to every rank
 (``WriteGuard``) and stops the run after the step.
 """
+
 import json
+import logging
 import signal
 import time
 
@@ -17,8 +21,9 @@ from petsc4py import PETSc
 from . import trajio
 from .errors import UserError, WriteError, writing
 
-__all__ = ["Observer", "WriteFailure", "WriteGuard", "FrameWriter", "Checkpointer", "Progress",
-           "SignalGuard"]
+_log = logging.getLogger(__name__)
+
+__all__ = ["Observer", "WriteFailure", "WriteGuard", "FrameWriter", "Checkpointer", "Progress", "SignalGuard"]
 
 
 class Observer:
@@ -87,8 +92,11 @@ class WriteGuard:
         self.event = PETSc.Log.Event("rmb_io")
 
     def write(self, sim, fn):
-        """fn() on rank 0 unless the run has failed; a WriteError it raises (or one HDF5
-        reported meanwhile) fails the run on every rank (``sim.fail(WriteFailure)``)."""
+        """Write with fn() on rank 0, failing the run on every rank if it fails.
+
+        fn() on rank 0 unless the run has failed; a WriteError it raises (or one HDF5
+        reported meanwhile) fails the run on every rank (``sim.fail(WriteFailure)``).
+        """
         if sim.failed is not None:
             return
         _, problem = _agreed(self.comm, lambda: (fn(), WriteError.take_pending()), WriteError)
@@ -96,8 +104,11 @@ class WriteGuard:
             sim.fail(WriteFailure(problem, self.last_checkpoint))
 
     def open(self, fn):
-        """fn() on rank 0, its result there (None elsewhere); a UserError it raises (a file
-        that cannot be created) is raised on every rank."""
+        """Open a file with fn() on rank 0, raising its error on every rank.
+
+        fn() on rank 0, its result there (None elsewhere); a UserError it raises (a file
+        that cannot be created) is raised on every rank.
+        """
         result, problem = _agreed(self.comm, fn, UserError)
         if problem:
             raise UserError(problem)
@@ -105,8 +116,11 @@ class WriteGuard:
 
 
 def _agreed(comm, fn, errors):
-    """Call fn() on rank 0; returns ((its result,) there or None, the message of an `errors`
-    exception it raised, the same on every rank, or None)."""
+    """Call fn() on rank 0 and share whether it raised.
+
+    Call fn() on rank 0; returns ((its result,) there or None, the message of an `errors`
+    exception it raised, the same on every rank, or None).
+    """
     result, problem = None, None
     if comm.rank == 0:
         try:
@@ -147,8 +161,8 @@ class FrameWriter(Observer):
     def __init__(self, path, attrs, shapes, species, every, guard, options, resume=None):
         self.path, self.attrs, self.shapes, self.species = path, attrs, shapes, species
         self.every, self.guard, self.options, self.resume = every, guard, options, resume
-        self.writer = None            # the TrajectoryWriter (rank 0)
-        self.last_written = None      # step of the last frame written by this run
+        self.writer = None  # the TrajectoryWriter (rank 0)
+        self.last_written = None  # step of the last frame written by this run
 
     def on_start(self, sim):
         def open_writer():
@@ -161,12 +175,16 @@ class FrameWriter(Observer):
                 w = trajio.TrajectoryWriter(self.path, self.attrs, self.shapes, self.species)
                 w.add_segment(0, 0.0, self.options)
                 return w
+
         self.writer = self.guard.open(open_writer)
 
     def frames_before(self, step):
-        """Frames on disk with a step number below `step` (rank 0; the checkpoint's
+        """The number of frames on disk before step `step` (rank 0).
+
+        Frames on disk with a step number below `step` (rank 0; the checkpoint's
         ``frames_written``: the frame of the checkpoint's own step is written again by a
-        restart)."""
+        restart).
+        """
         return self.writer.n_frames - (1 if self.last_written == step else 0)
 
     def on_step(self, sim, step, t, y):
@@ -179,9 +197,18 @@ class FrameWriter(Observer):
 
         def append():
             with writing(self.writer.path):
-                self.writer.append(step, t, state[:, :3], state[:, 3:], Ug[:, :3], Ug[:, 3:],
-                                   info["iterations"], info["residual"])
+                self.writer.append(
+                    step,
+                    t,
+                    state[:, :3],
+                    state[:, 3:],
+                    Ug[:, :3],
+                    Ug[:, 3:],
+                    info["iterations"],
+                    info["residual"],
+                )
                 self.writer.flush()
+
         self.guard.event.begin()
         self.guard.write(sim, append)
         self.guard.event.end()
@@ -191,12 +218,15 @@ class FrameWriter(Observer):
         def close():
             with writing(self.writer.path):
                 self.writer.close()
+
         # after a failure the file stays open: HDF5 can crash closing a file it failed to write
         self.guard.write(sim, close)
 
 
 class Checkpointer(Observer):
-    """``checkpoint.h5``: every `every` steps, every `minutes` of wall time, when the run stops
+    """The observer that writes ``checkpoint.h5``.
+
+    ``checkpoint.h5``: every `every` steps, every `minutes` of wall time, when the run stops
     early and at its end (docs/formats.md; ``trajio.write_checkpoint``).
 
     A checkpoint holds the state of all bodies, the step, time and time step, and the guess of
@@ -227,8 +257,7 @@ class Checkpointer(Observer):
         Species of every body.
     """
 
-    def __init__(self, folder, guard, frames, every, minutes, at_start, options, case, L, seed,
-                 species):
+    def __init__(self, folder, guard, frames, every, minutes, at_start, options, case, L, seed, species):
         self.folder, self.guard, self.frames = folder, guard, frames
         self.every, self.minutes, self.at_start = every, minutes, at_start
         self.options, self.case, self.L, self.seed, self.species = options, case, L, seed, species
@@ -238,8 +267,9 @@ class Checkpointer(Observer):
         self.wall_last = time.time()
 
     def on_step(self, sim, step, t, y):
-        due = step > sim.step0 and (step % self.every == 0
-                                    or time.time() - self.wall_last > 60 * self.minutes)
+        due = step > sim.step0 and (
+            step % self.every == 0 or time.time() - self.wall_last > 60 * self.minutes
+        )
         due = sim.comm.bcast(due or (self.at_start and step == 0))
         if due or sim.stopping or sim.at_end(step, t):
             self.write(sim, step, t, y)
@@ -252,11 +282,29 @@ class Checkpointer(Observer):
         lam_g = lay.allgather_blobs(lam)
         U_g = lay.allgather_bodies(U)
         self.guard.event.begin()
-        self.guard.write(sim, lambda: trajio.write_checkpoint(self.folder, dict(
-            step=step, time=t, dt=sim.dt, ts_type=sim.ts_type, options=self.options,
-            case=self.case, n_bodies=lay.n_bodies, L=self.L, rng_state=json.dumps({"seed": self.seed}),
-            frames_written=self.frames.frames_before(step), q=state[:, :3], theta=state[:, 3:],
-            species=self.species, lambda_guess=lam_g, U_guess=U_g)))
+        self.guard.write(
+            sim,
+            lambda: trajio.write_checkpoint(
+                self.folder,
+                dict(
+                    step=step,
+                    time=t,
+                    dt=sim.dt,
+                    ts_type=sim.ts_type,
+                    options=self.options,
+                    case=self.case,
+                    n_bodies=lay.n_bodies,
+                    L=self.L,
+                    rng_state=json.dumps({"seed": self.seed}),
+                    frames_written=self.frames.frames_before(step),
+                    q=state[:, :3],
+                    theta=state[:, 3:],
+                    species=self.species,
+                    lambda_guess=lam_g,
+                    U_guess=U_g,
+                ),
+            ),
+        )
         if sim.failed is None:
             self.guard.last_checkpoint = step
         self.wall_last = time.time()
@@ -264,23 +312,23 @@ class Checkpointer(Observer):
 
 
 class Progress(Observer):
-    """A progress line every `every` steps and at the end: time, time step, GMRES iterations
+    """The observer that logs progress lines (stdout, rank 0).
+
+    A progress line every `every` steps and at the end: time, time step, GMRES iterations
     per solve since the last line, wall milliseconds per step, the estimated seconds left.
 
     Parameters
     ----------
-    say : callable
-        Prints one line (on rank 0).
     t_s : float
         The time unit of the lines (simulation units).
     every : int
         A line at every step number divisible by it.
     """
 
-    def __init__(self, say, t_s, every):
-        self.say, self.t_s, self.every = say, t_s, every
+    def __init__(self, t_s, every):
+        self.t_s, self.every = t_s, every
         self.wall0 = time.time()
-        self.mark = (0, 0)        # (solves, iterations) at the last line
+        self.mark = (0, 0)  # (solves, iterations) at the last line
 
     def on_start(self, sim):
         self.wall0 = time.time()
@@ -298,12 +346,16 @@ class Progress(Observer):
         solves, iterations = sim.dynamics.n_solves, sim.dynamics.iterations
         its = (iterations - self.mark[1]) / max(solves - self.mark[0], 1)
         self.mark = (solves, iterations)
-        self.say(f"step {step:6d}  t/t_s {t / self.t_s:9.4f}  dt/t_s {sim.dt / self.t_s:.4g}  "
-                 f"GMRES its {its:5.1f}  {1e3 * per:8.1f} ms/step  ETA {left:7.1f} s")
+        _log.info(
+            f"step {step:6d}  t/t_s {t / self.t_s:9.4f}  dt/t_s {sim.dt / self.t_s:.4g}  "
+            f"GMRES its {its:5.1f}  {1e3 * per:8.1f} ms/step  ETA {left:7.1f} s"
+        )
 
 
 class SignalGuard(Observer):
-    """SIGTERM/SIGINT end the run cleanly: the step in progress is finished, every rank agrees
+    """The observer that ends the run cleanly on SIGTERM or SIGINT.
+
+    SIGTERM/SIGINT end the run cleanly: the step in progress is finished, every rank agrees
     (a signal that reached any rank counts), and the run stops after that step, so its last
     ``on_step`` (the checkpointer's) sees ``sim.stopping``.
 
@@ -325,6 +377,7 @@ class SignalGuard(Observer):
         def handler(signum, frame):
             self.received = signum
             self.restore()
+
         for signum in self.SIGNALS:
             signal.signal(signum, handler)
 

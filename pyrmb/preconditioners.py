@@ -21,8 +21,10 @@ def find_problem(A):
     ctx = A.getPythonContext() if A.getType() == "python" else None
     problem = getattr(ctx, "problem", None)
     if problem is None:
-        raise TypeError("pyrmb preconditioners need the pyrmb mobility operator (MATNEST or its "
-                        f"MATPYTHON block), got a Mat of type {A.getType()}")
+        raise TypeError(
+            "pyrmb preconditioners need the pyrmb mobility operator (MATNEST or its "
+            f"MATPYTHON block), got a Mat of type {A.getType()}"
+        )
     return problem
 
 
@@ -38,9 +40,12 @@ class _ProblemPC:
 
 
 class BodyBlockPC(_ProblemPC):
-    """Exact inverse of the block-diagonal saddle matrix (one block per body, free-space
+    """Exact inverse of the block-diagonal saddle matrix, one block per body.
+
+    Exact inverse of the block-diagonal saddle matrix (one block per body, free-space
     self-mobility): lambda~ = M_p^-1 s_p, U_p = -N_p (g_p + K_p^T lambda~),
-    lambda_p = M_p^-1 (s_p + K_p U_p).  Batched per shape with the body-frame factors."""
+    lambda_p = M_p^-1 (s_p + K_p U_p).  Batched per shape with the body-frame factors.
+    """
 
     def apply(self, pc, x, y):
         s, g = self.problem.split(x, readonly=True)
@@ -48,8 +53,9 @@ class BodyBlockPC(_ProblemPC):
         self.problem.body_block_inverse(s, g, lam, U)
 
     def view(self, pc, viewer):
-        viewer.printfASCII("  pyrmb body-block preconditioner: exact inverse of the per-body "
-                           "free-space saddle blocks\n")
+        viewer.printfASCII(
+            "  pyrmb body-block preconditioner: exact inverse of the per-body free-space saddle blocks\n"
+        )
 
 
 class BlockDiagonalMobilityPC(_ProblemPC):
@@ -97,13 +103,16 @@ class CoarseBodyPC(_ProblemPC):
         L = getattr(p.backend, "L", 0.0)
         if L > 0:
             from .periodic.body_mobility import BodyEwald
+
             if self._ewald is None or self._ewald.L != L:
                 self._ewald = BodyEwald(L, radius, p.backend.eta)
             C = self._ewald.rows(p.q, np.arange(b0, b1), species[b0:b1], q_all, species)
         else:
             from .periodic.body_mobility import free_rows
-            C = free_rows(p.q, np.arange(b0, b1), radius[species[b0:b1]], q_all, radius[species],
-                          p.backend.eta)
+
+            C = free_rows(
+                p.q, np.arange(b0, b1), radius[species[b0:b1]], q_all, radius[species], p.backend.eta
+            )
         mu0 = 1.0 / (6.0 * np.pi * p.backend.eta * radius[species[b0:b1]])
         rows = np.arange(3 * (b1 - b0))
         C[rows, 3 * b0 + rows] -= np.repeat(mu0, 3)
@@ -125,5 +134,7 @@ class CoarseBodyPC(_ProblemPC):
         self.problem.body_block_inverse(s, g, lam, U, coarse=self._coarse)
 
     def view(self, pc, viewer):
-        viewer.printfASCII("  pyrmb body-block preconditioner with a body-level coarse correction "
-                           "(one RPY sphere of radius R_h per body)\n")
+        viewer.printfASCII(
+            "  pyrmb body-block preconditioner with a body-level coarse correction "
+            "(one RPY sphere of radius R_h per body)\n"
+        )

@@ -18,6 +18,7 @@ option layer (``commands/run.py``) turns the config into these numbers.
     sim.add(FrameWriter(...), Checkpointer(...), Progress(...), SignalGuard())
     sim.run()
 """
+
 import ctypes
 
 import numpy as np
@@ -30,22 +31,31 @@ __all__ = ["Simulation", "TS_DEFAULTS", "NO_STEP_LIMIT", "END_TIME_RTOL"]
 #: Defaults of the time stepper, set on the TS in code (docs/numerics.md#time-stepping): rk of
 #: type 2a (Heun, two solves per step), fixed step, final time matched by a last step.  The
 #: user's -rmb_ts_* options override them (setFromOptions is called last).
-TS_DEFAULTS = {"ts_type": "rk", "ts_rk_type": "2a", "ts_adapt_type": "none",
-               "ts_exact_final_time": "matchstep"}
+TS_DEFAULTS = {
+    "ts_type": "rk",
+    "ts_rk_type": "2a",
+    "ts_adapt_type": "none",
+    "ts_exact_final_time": "matchstep",
+}
 #: TS step limit of a run that ends at an end time (the time stops it, not the step count).
 NO_STEP_LIMIT = 10**9
 #: A run has reached its end time when t >= t_end (1 - END_TIME_RTOL): the time of the last step
 #: carries the rounding of the sum of the steps.
 END_TIME_RTOL = 1e-12
-_EXACT_FINAL_TIME = {"matchstep": PETSc.TS.ExactFinalTime.MATCHSTEP,
-                     "stepover": PETSc.TS.ExactFinalTime.STEPOVER,
-                     "interpolate": PETSc.TS.ExactFinalTime.INTERPOLATE}
+_EXACT_FINAL_TIME = {
+    "matchstep": PETSc.TS.ExactFinalTime.MATCHSTEP,
+    "stepover": PETSc.TS.ExactFinalTime.STEPOVER,
+    "interpolate": PETSc.TS.ExactFinalTime.INTERPOLATE,
+}
 
 
 def _set_adapt_type(ts, name):
-    """TSAdaptSetType(TSGetAdapt(ts), name): petsc4py 3.18 has no TSAdapt class, so PETSc's C
+    """Set the type of the TS's adaptor by name, through ctypes.
+
+    TSAdaptSetType(TSGetAdapt(ts), name): petsc4py 3.18 has no TSAdapt class, so PETSc's C
     functions are called through ctypes (they are resolved in the libraries the petsc4py
-    extension module links)."""
+    extension module links).
+    """
     lib = ctypes.CDLL(PETSc.__file__)
     lib.TSGetAdapt.argtypes = (ctypes.c_void_p, ctypes.POINTER(ctypes.c_void_p))
     lib.TSAdaptSetType.argtypes = (ctypes.c_void_p, ctypes.c_char_p)
@@ -95,8 +105,21 @@ class Simulation:
         What an observer reported with ``fail`` (the run then stops after this step).
     """
 
-    def __init__(self, dynamics, q, theta, dt, *, t_end=None, max_steps=None, step=0, time=0.0,
-                 guess=None, observers=(), prefix="rmb_"):
+    def __init__(
+        self,
+        dynamics,
+        q,
+        theta,
+        dt,
+        *,
+        t_end=None,
+        max_steps=None,
+        step=0,
+        time=0.0,
+        guess=None,
+        observers=(),
+        prefix="rmb_",
+    ):
         if t_end is None and max_steps is None:
             raise ValueError("Simulation: give an end time t_end or a step limit max_steps")
         self.dynamics = dynamics
@@ -113,12 +136,15 @@ class Simulation:
             lam, U = guess
             i0, i1 = lay.blob_range
             b0, b1 = lay.body_range
-            dynamics.set_warm_start(np.asarray(lam).reshape(-1, 3)[i0:i1],
-                                    np.asarray(U).reshape(-1, 6)[b0:b1])
+            dynamics.set_warm_start(
+                np.asarray(lam).reshape(-1, 3)[i0:i1], np.asarray(U).reshape(-1, 6)[b0:b1]
+            )
 
     @classmethod
     def resume(cls, dynamics, checkpoint, dt, **kw):
-        """The Simulation that continues a checkpoint (``trajio.load_checkpoint``): its state,
+        """The Simulation that continues a checkpoint.
+
+        The Simulation that continues a checkpoint (``trajio.load_checkpoint``): its state,
         step, time and, if it has one, the warm-start guess of its next solve.
 
         Parameters
@@ -140,8 +166,16 @@ class Simulation:
         guess = None
         if checkpoint.get("lambda_guess") is not None:
             guess = (checkpoint["lambda_guess"], checkpoint["U_guess"])
-        return cls(dynamics, checkpoint["q"], checkpoint["theta"], dt, step=checkpoint["step"],
-                   time=checkpoint["time"], guess=guess, **kw)
+        return cls(
+            dynamics,
+            checkpoint["q"],
+            checkpoint["theta"],
+            dt,
+            step=checkpoint["step"],
+            time=checkpoint["time"],
+            guess=guess,
+            **kw,
+        )
 
     def _create_ts(self, prefix, dt, t_end, max_steps):
         ts = PETSc.TS().create(comm=self.dynamics.comm)
@@ -204,8 +238,11 @@ class Simulation:
         return step >= self.ts.getMaxSteps() or t >= self.ts.getMaxTime() * (1 - END_TIME_RTOL)
 
     def velocities(self, t, y):
-        """(U (m, 6), solve info) at the state (t, y) of an ``on_step`` call (no extra solve:
-        see ``Sedimentation.state_velocities``)."""
+        """The body velocities at the state of an ``on_step`` call.
+
+        (U (m, 6), solve info) at the state (t, y) of an ``on_step`` call (no extra solve:
+        see ``Sedimentation.state_velocities``).
+        """
         return self.dynamics.state_velocities(t, y)
 
     def warm_start(self):
@@ -218,8 +255,11 @@ class Simulation:
         self.observers.extend(observers)
 
     def fail(self, reason):
-        """Stop the run after this step because of `reason` (collective: every rank calls it
-        with the same reason).  No observer's ``on_step`` is called after this."""
+        """Stop the run after this step (collective).
+
+        Stop the run after this step because of `reason` (collective: every rank calls it
+        with the same reason).  No observer's ``on_step`` is called after this.
+        """
         if self.failed is None:
             self.failed = reason
 
@@ -261,8 +301,11 @@ class Simulation:
             obs.on_step(self, step, t, y)
 
     def _post_step(self, ts):
-        """After the dynamics' post-step: stop after this step on a failure or when an observer
-        asks (a reason set here ends TSSolve; its final monitor call is the last on_step)."""
+        """Stop after this step on a failure or when an observer asks.
+
+        After the dynamics' post-step: stop after this step on a failure or when an observer
+        asks (a reason set here ends TSSolve; its final monitor call is the last on_step).
+        """
         self.dynamics.post_step(ts)
         if self.failed is not None:
             ts.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)

@@ -17,6 +17,7 @@ reuse_tol.  Unused options under the prefixes are read back from PETSc (`options
 Library code: errors are plain exceptions carrying values (OptionsRejected); the command
 pyrmb.commands.tune reads the options and pyrmb.commands.tune_report formats the rows.
 """
+
 import ctypes
 import dataclasses
 import math
@@ -29,23 +30,37 @@ from .quaternion import normalise, product
 from .saddle import SolverError
 from .system import System
 
-__all__ = ["Case", "OptionsRejected", "tune_rows", "step_configuration", "options_left",
-           "true_residual", "pc_name"]
+__all__ = [
+    "Case",
+    "OptionsRejected",
+    "tune_rows",
+    "step_configuration",
+    "options_left",
+    "true_residual",
+    "pc_name",
+]
 
 
 @dataclasses.dataclass(frozen=True)
 class Case:
-    """One row of the table: a preset file, extra mob_* options on top of it, the config of the
-    backend (Ewald tolerance)."""
+    """One row of the tuning table.
+
+    One row of the table: a preset file, extra mob_* options on top of it, the config of the
+    backend (Ewald tolerance).
+    """
+
     label: str
     path: str
-    options: tuple = ()          # ((key without 'mob_', value), ...)
+    options: tuple = ()  # ((key without 'mob_', value), ...)
     config: object = None
 
 
 class OptionsRejected(ValueError):
-    """PETSc rejected the options of `case` (a Case) when its solver was set up; `ierr` is
-    PETSc's error code (PETSc prints its own message)."""
+    """PETSc rejected the options of a case.
+
+    PETSc rejected the options of `case` (a Case) when its solver was set up; `ierr` is
+    PETSc's error code (PETSc prints its own message).
+    """
 
     def __init__(self, case, ierr):
         super().__init__(f"PETSc rejected the options of {case.label} (PETSc error {ierr})")
@@ -55,8 +70,11 @@ class OptionsRejected(ValueError):
 
 # --------------------------------------------------------------------------- PETSc helpers
 def options_left(prefixes):
-    """[(name, value)] of the options under `prefixes` that PETSc never used, from
-    PetscOptionsLeftGet (the list -options_left prints); None if libpetsc cannot be reached."""
+    """The options under `prefixes` that PETSc never used.
+
+    [(name, value)] of the options under `prefixes` that PETSc never used, from
+    PetscOptionsLeftGet (the list -options_left prints); None if libpetsc cannot be reached.
+    """
     try:
         with open("/proc/self/maps") as fh:
             path = next(line.split()[-1] for line in fh if "libpetsc" in line and ".so" in line)
@@ -89,6 +107,7 @@ def true_residual(problem):
 
 
 def pc_name(pc):
+    """The name of a PC for the table: its type, the Python class or the Schur factorization."""
     t = pc.getType()
     if t == "python":
         return f"python({type(pc.getPythonContext()).__name__})"
@@ -102,12 +121,18 @@ def pc_name(pc):
 
 
 def _make_problem(system, case, prefix, mob_options, reuse_tol=0.0):
-    """The case's problem on the system's backend: the preset, then the case's options, then
-    the command line's -mob_* options, under `prefix`."""
+    """The case's mobility problem on the system's backend.
+
+    The case's problem on the system's backend: the preset, then the case's options, then
+    the command line's -mob_* options, under `prefix`.
+    """
     try:
-        return system.new_problem(prefix=prefix, preset=case.path,
-                                  petsc_options=dict(case.options + tuple(mob_options)),
-                                  pc_reuse_tol=reuse_tol)
+        return system.new_problem(
+            prefix=prefix,
+            preset=case.path,
+            petsc_options=dict(case.options + tuple(mob_options)),
+            pc_reuse_tol=reuse_tol,
+        )
     except PETSc.Error as exc:
         raise OptionsRejected(case, exc.ierr) from exc
 
@@ -129,8 +154,11 @@ def _timed_solve(comm, problem, F, zero_guess, x0=None):
 
 
 def step_configuration(q, theta, U, step, L):
-    """The configuration after a step in which the fastest body moves `step` (units of R):
-    q + u dt, exp(omega dt) theta; returns (q, theta, dt, max rotation angle)."""
+    """The configuration one step on.
+
+    The configuration after a step in which the fastest body moves `step` (units of R):
+    q + u dt, exp(omega dt) theta; returns (q, theta, dt, max rotation angle).
+    """
     speed = np.linalg.norm(U[:, :3], axis=1).max()
     dt = step / speed if speed > 0 else 0.0
     q2 = q + dt * U[:, :3]
@@ -144,8 +172,9 @@ def step_configuration(q, theta, U, step, L):
 
 
 # --------------------------------------------------------------------------- the experiment
-def tune_rows(comm, conf, L, cases, repeats=3, step=0.0, mob_options=(), prefix_base="tune",
-              reuse_tol=math.inf):
+def tune_rows(
+    comm, conf, L, cases, repeats=3, step=0.0, mob_options=(), prefix_base="tune", reuse_tol=math.inf
+):
     """Run every Case on the configuration; returns (rows, prefixes).  Collective on comm.
 
     Each row: preset, ksp_type, pc_type, rtol, ewald_tol, iterations, converged, true_residual,
@@ -159,7 +188,7 @@ def tune_rows(comm, conf, L, cases, repeats=3, step=0.0, mob_options=(), prefix_
         for k, case in enumerate(cases):
             c = case.config
             key = (c.mobility, c.ewald_tol, c.ewald_xi)
-            if key not in systems:          # one backend per mobility and Ewald parameters
+            if key not in systems:  # one backend per mobility and Ewald parameters
                 systems[key] = System(comm, c, conf, L, ewald_options=False)
             system = systems[key]
             if k == 0:
@@ -177,18 +206,40 @@ def tune_rows(comm, conf, L, cases, repeats=3, step=0.0, mob_options=(), prefix_
                     times.append(dt)
             its = int(problem.last["iterations"])
             ms = 1e3 * float(np.mean(times))
-            row = {"preset": case.label, "path": case.path,
-                   "ksp_type": problem.ksp.getType(), "pc_type": pc_name(problem.ksp.getPC()),
-                   "rtol": float(problem.ksp.getTolerances()[0]),
-                   "ewald_tol": float(c.ewald_tol) if c.mobility == "periodic" else None,
-                   "iterations": its, "converged": converged,
-                   "true_residual": float(true_residual(problem)),
-                   "ms_per_solve": ms, "ms_per_solve_min": 1e3 * float(np.min(times)),
-                   "ms_per_iteration": ms / max(its, 1),
-                   "U": layout.allgather_bodies(U).tolist()}
+            row = {
+                "preset": case.label,
+                "path": case.path,
+                "ksp_type": problem.ksp.getType(),
+                "pc_type": pc_name(problem.ksp.getPC()),
+                "rtol": float(problem.ksp.getTolerances()[0]),
+                "ewald_tol": float(c.ewald_tol) if c.mobility == "periodic" else None,
+                "iterations": its,
+                "converged": converged,
+                "true_residual": float(true_residual(problem)),
+                "ms_per_solve": ms,
+                "ms_per_solve_min": 1e3 * float(np.min(times)),
+                "ms_per_iteration": ms / max(its, 1),
+                "U": layout.allgather_bodies(U).tolist(),
+            }
             if step > 0:
-                row.update(_step_experiment(comm, layout, system, case, prefix, mob_options,
-                                            problem, q, theta, F, U, step, L, reuse_tol))
+                row.update(
+                    _step_experiment(
+                        comm,
+                        layout,
+                        system,
+                        case,
+                        prefix,
+                        mob_options,
+                        problem,
+                        q,
+                        theta,
+                        F,
+                        U,
+                        step,
+                        L,
+                        reuse_tol,
+                    )
+                )
             problem.destroy()
             rows.append(row)
     finally:
@@ -198,21 +249,25 @@ def tune_rows(comm, conf, L, cases, repeats=3, step=0.0, mob_options=(), prefix_
     return rows, prefixes
 
 
-def _step_experiment(comm, layout, system, case, prefix, mob_options, problem, q, theta, F, U, step, L,
-                     reuse_tol):
-    """Iterations and ms at the configuration one step on: zero guess / warm start, fresh /
-    reused preconditioner rotations."""
+def _step_experiment(
+    comm, layout, system, case, prefix, mob_options, problem, q, theta, F, U, step, L, reuse_tol
+):
+    """Iterations and ms at the configuration one step on.
+
+    Iterations and ms at the configuration one step on: zero guess / warm start, fresh /
+    reused preconditioner rotations.
+    """
     Ug = layout.allgather_bodies(U)
     qg, thg = layout.allgather_bodies(q), layout.allgather_bodies(theta)
     q2, th2, dt, angle = step_configuration(qg, thg, Ug, step, L)
     q2, th2 = layout.local(q2), layout.local(th2)
     x0 = [a.copy() for a in problem.split(problem.x, readonly=True)]
     out = {"step_dt": dt, "step_angle": angle}
-    problem.update(q2, th2)                                  # fresh preconditioner
+    problem.update(q2, th2)  # fresh preconditioner
     variants = [("", problem)]
     reuse = _make_problem(system, case, prefix, mob_options, reuse_tol=reuse_tol)
     reuse.update(q, theta)
-    reuse.update(q2, th2)                       # keeps the rotations of (q, theta) within reuse_tol
+    reuse.update(q2, th2)  # keeps the rotations of (q, theta) within reuse_tol
     out["step_pc_refreshed"] = int(comm.allreduce(reuse.pc_refreshed))
     variants.append(("_reuse", reuse))
     for tag, prob in variants:
@@ -231,5 +286,6 @@ def _errors_against_reference(rows):
     scale = np.linalg.norm(Uref, axis=1).max()
     for r in rows:
         r["reference"] = ref["preset"]
-        r["error"] = float(np.linalg.norm(np.array(r["U"]) - Uref, axis=1).max() / scale) if scale > 0 else 0.0
-
+        r["error"] = (
+            float(np.linalg.norm(np.array(r["U"]) - Uref, axis=1).max() / scale) if scale > 0 else 0.0
+        )

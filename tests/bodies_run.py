@@ -1,5 +1,9 @@
-"""A trajectory with chosen positions, orientations and velocities of real shapes (sphere42,
-cube125), for the pictures' tests (matplotlib snapshots and ParaView)."""
+"""A trajectory of real shapes with chosen positions, orientations and velocities.
+
+A trajectory with chosen positions, orientations and velocities of real shapes (sphere42,
+cube125), for the pictures' tests (matplotlib snapshots and ParaView).
+"""
+
 import numpy as np
 
 from pyrmb.analysis.synthetic import synthetic_attrs
@@ -22,17 +26,29 @@ def write_bodies_run(folder, q, theta, u, species, L, names=("sphere42", "cube12
     species = np.asarray(species)
     T, M = q.shape[:2]
     used = [names[i] for i in range(int(species.max()) + 1)]
-    attrs = synthetic_attrs(M, L, shapes_label="+".join(f"{n}:{int(np.sum(species == i))}"
-                                                        for i, n in enumerate(used)))
+    attrs = synthetic_attrs(
+        M, L, shapes_label="+".join(f"{n}:{int(np.sum(species == i))}" for i, n in enumerate(used))
+    )
     with TrajectoryWriter(folder / TRAJECTORY_NAME, attrs, shape_records(used), species) as w:
-        w.extend(np.arange(T), dt * np.arange(T), q, theta, u, 0.01 * u,
-                 np.full(T, 5, dtype=np.int32), np.full(T, 1e-7))
+        w.extend(
+            np.arange(T),
+            dt * np.arange(T),
+            q,
+            theta,
+            u,
+            0.01 * u,
+            np.full(T, 5, dtype=np.int32),
+            np.full(T, 1e-7),
+        )
     return folder / TRAJECTORY_NAME
 
 
 def random_mixture_run(folder, M=27, T=4, L=9.0, seed=3):
-    """M bodies on a jittered lattice, half spheres half cubes, random orientations, random
-    velocities with a settling mean; positions move with the velocities."""
+    """A run of M bodies of both shapes on a jittered lattice.
+
+    M bodies on a jittered lattice, half spheres half cubes, random orientations, random
+    velocities with a settling mean; positions move with the velocities.
+    """
     rng = np.random.default_rng(seed)
     n = round(M ** (1 / 3))
     g = (np.arange(n) + 0.5) * L / n

@@ -1,9 +1,12 @@
-"""The cases and helpers shared by the benchmarks (``bench``, ``bench_solve``, ``bench_mobility``,
+"""The cases and helpers shared by the benchmarks.
+
+The cases and helpers shared by the benchmarks (``bench``, ``bench_solve``, ``bench_mobility``,
 ``bench_step``).
 
 The dispatcher :mod:`pyrmb.commands.bench` and its sub-benchmarks all import from here, so no
 sub-benchmark imports the dispatcher that imports it.
 """
+
 import dataclasses
 import resource
 
@@ -53,8 +56,10 @@ def periodic_case(app, shapes, phi, tol):
     """
     from ..initial import initial_configuration
     from ..system import make_problem
-    c = dataclasses.replace(app.config, shapes=shapes, phi=phi, L=0.0, config="",
-                            mobility="periodic", ewald_tol=tol, seed=1)
+
+    c = dataclasses.replace(
+        app.config, shapes=shapes, phi=phi, L=0.0, config="", mobility="periodic", ewald_tol=tol, seed=1
+    )
     conf, L, _ = initial_configuration(c)
     problem = make_problem(app.comm, c, conf.shapes, conf.species, L)
     lay = problem.layout

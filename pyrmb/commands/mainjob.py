@@ -4,13 +4,17 @@ Output in -rmb_output (default out/demo): trajectory.h5, checkpoint.h5, the Para
 (trajectory.xdmf, trajectory_shapes.vtm, trajectory_box.xdmf) and the analysis (tables, figures,
 the overview page and a snapshot of the last frame).  An existing demo output folder is replaced.
 """
+
 import dataclasses
+import logging
 import os
 import shutil
 
 from petsc4py import PETSc
 
 from . import run
+
+_log = logging.getLogger(__name__)
 
 #: Output folder of the main job unless -rmb_output is given.
 DEMO_OUTPUT = "out/demo"
@@ -27,7 +31,8 @@ def main(app):
     run.main(app)
     if app.rank == 0 and app.config.plots:
         from ..analysis import cli
-        print(f"# analysis of {out}", flush=True)
+
+        _log.info(f"# analysis of {out}")
         cli.main_analyze([out, "-o", os.path.join(out, "analysis")])
         # the paper's figures, the overview page and a picture of the last frame
         cli.main_plot([out, "-o", os.path.join(out, "analysis"), "--figure", "all", "--figure", "snapshot"])

@@ -5,6 +5,8 @@ mobility problem and the dynamics, a ``simulation.Simulation`` with its stop cri
 observers of ``pyrmb.observers`` (frames, checkpoints, progress, signals).  See
 docs/numerics.md#time-stepping and docs/formats.md.
 """
+
+import logging
 import os
 import time
 import warnings
@@ -19,37 +21,49 @@ from ..simulation import END_TIME_RTOL, TS_DEFAULTS, Simulation
 from ..system import System
 from .. import trajio
 
+_log = logging.getLogger(__name__)
+
 EXIT_INTERRUPTED = 4
 #: Prefix of the run's TS options (-rmb_ts_type, ...).
 TS_PREFIX = "rmb_"
 
 
 def main(app):
+    """Run (or continue) the sedimentation run that the options describe."""
     c = app.config
     system, restart, changed = starting_state(app)
     conf, box = system.conf, system.box
     refs = system.reference_speeds()
     U0 = refs[0][0]
-    t_s = 1.0 / U0                       # t_s = R / U0 with R = 1 (species 0)
-    app.say(f"# {conf.n_bodies} bodies ({system.case}), U0 = {U0:.6g}, U_St = {refs[0][1]:.6g}, t_s = {t_s:.6g}"
-            f"; {app.size} rank(s)")
+    t_s = 1.0 / U0  # t_s = R / U0 with R = 1 (species 0)
+    _log.info(
+        f"# {conf.n_bodies} bodies ({system.case}), U0 = {U0:.6g}, U_St = {refs[0][1]:.6g}, t_s = {t_s:.6g}"
+        f"; {app.size} rank(s)"
+    )
     sed = Sedimentation(system.problem, system.local(system.loads), box, c.psi0, c.steric_b)
     step0, t0 = (restart["step"], restart["time"]) if restart else (0, 0.0)
     t_end, max_steps = stop_criteria(c, t_s, step0, t0, changed)
     wall0 = time.time()
     stop = dict(t_end=t_end, max_steps=max_steps, prefix=TS_PREFIX)
-    sim = (Simulation.resume(sed, restart, c.dt * t_s, **stop) if restart is not None
-           else Simulation(sed, conf.q, conf.theta, c.dt * t_s, **stop))
+    sim = (
+        Simulation.resume(sed, restart, c.dt * t_s, **stop)
+        if restart is not None
+        else Simulation(sed, conf.q, conf.theta, c.dt * t_s, **stop)
+    )
     signals = SignalGuard()
     sim.add(*run_observers(app, sim, system, refs, t_s, restart, changed), signals)
     sim.run()
     if sim.failed is not None:
         raise UserError(failure_message(sim.failed))
-    app.say(f"# done: step {sim.step}, t = {sim.time / t_s:.6g} t_s, {sed.n_solves} solves, "
-            f"{sed.iterations} GMRES iterations, wall {time.time() - wall0:.1f} s; output in {c.output}")
+    _log.info(
+        f"# done: step {sim.step}, t = {sim.time / t_s:.6g} t_s, {sed.n_solves} solves, "
+        f"{sed.iterations} GMRES iterations, wall {time.time() - wall0:.1f} s; output in {c.output}"
+    )
     if signals.received:
-        app.say(f"pyrmb run: interrupted by signal {signals.received} at step {sim.step}; "
-                f"checkpoint written, continue with -rmb_restart")
+        _log.info(
+            f"pyrmb run: interrupted by signal {signals.received} at step {sim.step}; "
+            f"checkpoint written, continue with -rmb_restart"
+        )
         app.comm.Barrier()
         raise SystemExit(EXIT_INTERRUPTED)
     sim.destroy()
@@ -78,27 +92,31 @@ def starting_state(app):
     c = app.config
     restart = app.rank0(lambda: prepare_output(c.output, c.restart))
     if restart is not None and restart.get("note"):
-        app.warn(restart.pop("note"))
+        _log.warning(restart.pop("note"))
         restart = None
     system = System.from_config(app.comm, c)
     case = system.case
     changed = {}
     if restart is not None:
         if restart["case"] != case:
-            raise UserError(f"-rmb_restart: the checkpoint in {c.output} is of case '{restart['case']}', "
-                            f"these options give '{case}' (shapes, body count, L and mobility must match)")
+            raise UserError(
+                f"-rmb_restart: the checkpoint in {c.output} is of case '{restart['case']}', "
+                f"these options give '{case}' (shapes, body count, L and mobility must match)"
+            )
         changed = check_restart_options(restart, run_options(app.opts.getAll()))
         system = system.with_state(restart["q"], restart["theta"], restart["species"])
         report = f"restart from {restart['path']} at step {restart['step']}"
         if changed:
             report += "; changed: " + ", ".join(f"{k} {a} -> {b}" for k, (a, b) in changed.items())
         system.report = report
-    app.say(f"# pyrmb run: {system.report}")
+    _log.info(f"# pyrmb run: {system.report}")
     return system, restart, changed
 
 
 def run_observers(app, sim, system, refs, t_s, restart, changed):
-    """The observers of a run, in their order (docs/architecture.md#the-run): the unused-option
+    """The observers of a run, in their order.
+
+    The observers of a run, in their order (docs/architecture.md#the-run): the unused-option
     warning, checkpoints, progress lines (unless -rmb_quiet), frames.
 
     Parameters
@@ -121,22 +139,64 @@ def run_observers(app, sim, system, refs, t_s, restart, changed):
     list of Observer
     """
     c = app.config
-    text = options_string(run_options(app.opts.getAll()))     # with what make_problem added
+    text = options_string(run_options(app.opts.getAll()))  # with what make_problem added
     conf, L, case, box = system.conf, system.L, system.case, system.box
     guard = WriteGuard(app.comm, last_checkpoint=restart["step"] if restart else None)
-    attrs = dict(code_version=__version__, n_ranks=app.size, L=box, phi=system.phi, eta=c.eta,
-                 gravity=-c.force[2], force=c.force, torque=c.torque, U0=refs[0][0], U_St=refs[0][1],
-                 options=text, seed=c.seed, dt=c.dt * t_s, ts_type=sim.ts_type,
-                 mobility=c.mobility, case=case, t_s=t_s, box_L=L)
-    shapes = [dict(name=s.name, a=s.a, volume=s.volume, U0=u0, U_St=ust, r_ref=s.r_ref)
-              for s, (u0, ust) in zip(conf.shapes, refs)]
-    resume = (None if restart is None else dict(frames=restart["frames_written"], step=restart["step"],
-                                                time=restart["time"], changed=changed))
-    frames = FrameWriter(os.path.join(c.output, trajio.TRAJECTORY_NAME), attrs, shapes, conf.species,
-                         c.frame_every, guard, text, resume)
-    checkpoints = Checkpointer(c.output, guard, frames, c.checkpoint_every, c.checkpoint_minutes,
-                               restart is None, text, case, L, c.seed, conf.species)
-    progress = [] if c.quiet else [Progress(app.say, t_s, c.progress_every)]
+    attrs = dict(
+        code_version=__version__,
+        n_ranks=app.size,
+        L=box,
+        phi=system.phi,
+        eta=c.eta,
+        gravity=-c.force[2],
+        force=c.force,
+        torque=c.torque,
+        U0=refs[0][0],
+        U_St=refs[0][1],
+        options=text,
+        seed=c.seed,
+        dt=c.dt * t_s,
+        ts_type=sim.ts_type,
+        mobility=c.mobility,
+        case=case,
+        t_s=t_s,
+        box_L=L,
+    )
+    shapes = [
+        dict(name=s.name, a=s.a, volume=s.volume, U0=u0, U_St=ust, r_ref=s.r_ref)
+        for s, (u0, ust) in zip(conf.shapes, refs)
+    ]
+    resume = (
+        None
+        if restart is None
+        else dict(
+            frames=restart["frames_written"], step=restart["step"], time=restart["time"], changed=changed
+        )
+    )
+    frames = FrameWriter(
+        os.path.join(c.output, trajio.TRAJECTORY_NAME),
+        attrs,
+        shapes,
+        conf.species,
+        c.frame_every,
+        guard,
+        text,
+        resume,
+    )
+    checkpoints = Checkpointer(
+        c.output,
+        guard,
+        frames,
+        c.checkpoint_every,
+        c.checkpoint_minutes,
+        restart is None,
+        text,
+        case,
+        L,
+        c.seed,
+        conf.species,
+    )
+    progress = [] if c.quiet else [Progress(t_s, c.progress_every)]
     # frames after progress: a frame's solve counts in the GMRES figures of the next step
     return [UnusedOptionsWarning(app), checkpoints, *progress, frames]
 
@@ -179,13 +239,15 @@ def stop_criteria(c, t_s, step0, t0, changed):
         raise UserError(f"-rmb_t_end {c.t_end}: the run is already at t = {t0 / t_s:.6g} t_s")
     if c.t_end > 0:
         return c.t_end * t_s, None
-    if "-rmb_dt" in changed:                          # -rmb_steps counts steps of the new dt
+    if "-rmb_dt" in changed:  # -rmb_steps counts steps of the new dt
         return t0 + max(c.steps - step0, 0) * c.dt * t_s, max(c.steps, step0)
     return c.steps * c.dt * t_s, max(c.steps, step0)
 
 
 def run_options(given):
-    """The run's options as its files record them: the options given, and the TS defaults
+    """The run's options as its files record them.
+
+    The run's options as its files record them: the options given, and the TS defaults
     (simulation.TS_DEFAULTS, set on the TS in code) that were not.
 
     Parameters
@@ -202,24 +264,33 @@ def run_options(given):
 
 
 def options_string(options):
-    """``-name value -flag ...`` of {name: value}, sorted by name (``app.App.options_string``
-    of these options)."""
+    """The command-line string of an options dict.
+
+    ``-name value -flag ...`` of {name: value}, sorted by name (``app.App.options_string``
+    of these options).
+    """
     return " ".join(f"-{k} {v}" if v else f"-{k}" for k, v in sorted(options.items()))
 
 
 def failure_message(failure):
     """The error line of a failed write (observers.WriteFailure), with the step to continue from."""
-    last = (f"the last good checkpoint is at step {failure.last_checkpoint} (continue with "
-            "-rmb_restart once the cause is fixed)" if failure.last_checkpoint is not None
-            else "no checkpoint was written")
+    last = (
+        f"the last good checkpoint is at step {failure.last_checkpoint} (continue with "
+        "-rmb_restart once the cause is fixed)"
+        if failure.last_checkpoint is not None
+        else "no checkpoint was written"
+    )
     return f"{failure.error}; {last}"
 
 
 def prepare_output(out, restart):
-    """Check the run folder (rank 0).  Returns the checkpoint to continue (restart), None (a
+    """Check the run folder before a run (rank 0).
+
+    Check the run folder (rank 0).  Returns the checkpoint to continue (restart), None (a
     fresh run in a folder without run files) or {'note': ...} (a fresh run replacing the files
     of a run that has no loadable checkpoint).  UserError if the folder cannot be written, or
-    holds a run that a fresh start would overwrite, or a restart finds nothing to continue."""
+    holds a run that a fresh start would overwrite, or a restart finds nothing to continue.
+    """
     probe = os.path.join(out, ".pyrmb_write_test")
     try:
         os.makedirs(out, exist_ok=True)
@@ -236,8 +307,10 @@ def prepare_output(out, restart):
         except UserError as exc:
             if not files:
                 raise
-            raise UserError(f"{exc}; run without -rmb_restart to start afresh (the files "
-                            f"{', '.join(files)} are then kept as *{trajio.PARTIAL}<k>)") from None
+            raise UserError(
+                f"{exc}; run without -rmb_restart to start afresh (the files "
+                f"{', '.join(files)} are then kept as *{trajio.PARTIAL}<k>)"
+            ) from None
     if not files:
         return None
     try:
@@ -247,20 +320,29 @@ def prepare_output(out, restart):
     except UserError as exc:
         with writing(out):
             k = trajio.set_aside(out, files)
-        return {"note": f"-rmb_output {out}: the run there has no loadable checkpoint ({exc}); "
-                        f"starting afresh, its files {', '.join(files)} kept as *{trajio.PARTIAL}{k}"}
-    raise UserError(f"-rmb_output {out}: holds a run already ({', '.join(files)}; last checkpoint "
-                    f"at step {ck['step']}): continue it with -rmb_restart, or choose another "
-                    "folder; nothing was overwritten")
+        return {
+            "note": f"-rmb_output {out}: the run there has no loadable checkpoint ({exc}); "
+            f"starting afresh, its files {', '.join(files)} kept as *{trajio.PARTIAL}{k}"
+        }
+    raise UserError(
+        f"-rmb_output {out}: holds a run already ({', '.join(files)}; last checkpoint "
+        f"at step {ck['step']}): continue it with -rmb_restart, or choose another "
+        "folder; nothing was overwritten"
+    )
 
 
 def check_restart_options(restart, options):
-    """{flag: [old, new]} of the numerics options a restart changes; UserError naming every
-    changed physics option with its old and new value."""
+    """The numerics options a restart changes.
+
+    {flag: [old, new]} of the numerics options a restart changes; UserError naming every
+    changed physics option with its old and new value.
+    """
     physics, numerics = restart_changes(parse_options_string(restart["options"]), options)
     if physics:
-        raise UserError("-rmb_restart: these options change the physics of the run in "
-                        f"{os.path.dirname(restart['path'])}: "
-                        + "; ".join(f"{k} {a} in the checkpoint, {b} now" for k, a, b in physics)
-                        + " (start a new run to change them)")
+        raise UserError(
+            "-rmb_restart: these options change the physics of the run in "
+            f"{os.path.dirname(restart['path'])}: "
+            + "; ".join(f"{k} {a} in the checkpoint, {b} now" for k, a, b in physics)
+            + " (start a new run to change them)"
+        )
     return {k: [a, b] for k, a, b in numerics}

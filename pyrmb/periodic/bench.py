@@ -11,7 +11,9 @@ Bodies sit on a cubic lattice with random jitter and random orientations (overla
 neighbouring cubes at phi = 0.4 are possible and irrelevant for the cost).  Options:
 ``--max-blobs N`` (default 1e6), ``--layout distributed|replicated``, ``--repeats R``.
 """
+
 import argparse
+import logging
 import math
 import resource
 import time
@@ -22,6 +24,8 @@ from mpi4py import MPI
 from pyrmb import quaternion
 from pyrmb.periodic.backend import PeriodicRPY
 
+_log = logging.getLogger("pyrmb.periodic.bench")  # not __name__: "__main__" when run as a script
+
 SPHERE42_RG, SPHERE42_A = 0.8912656, 0.2435531
 CUBE125_A = 0.1746
 
@@ -29,9 +33,23 @@ CUBE125_A = 0.1746
 def sphere42():
     """Icosahedron refined once by edge midpoints, projected on the sphere of radius Rg."""
     t = (1 + math.sqrt(5)) / 2
-    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
-                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]],
-                 dtype=float)
+    v = np.array(
+        [
+            [-1, t, 0],
+            [1, t, 0],
+            [-1, -t, 0],
+            [1, -t, 0],
+            [0, -1, t],
+            [0, 1, t],
+            [0, -1, -t],
+            [0, 1, -t],
+            [t, 0, -1],
+            [t, 0, 1],
+            [-t, 0, -1],
+            [-t, 0, 1],
+        ],
+        dtype=float,
+    )
     d = np.linalg.norm(v[:, None] - v[None], axis=-1)
     edge = d[d > 0].min()
     i, j = np.nonzero(np.triu(np.abs(d - edge) < 1e-9))
@@ -40,6 +58,7 @@ def sphere42():
 
 
 def cube125():
+    """The 5 x 5 x 5 blob lattice of cube125, spacing 2 a, centred on 0: (125, 3)."""
     g = (np.arange(5) - 2) * 2 * CUBE125_A
     return np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
 
@@ -59,12 +78,12 @@ def suspension(shape, n_bodies, phi, seed=0):
 
 
 def _time_products(comm, b, f, repeats):
-    b.apply(f)                                   # warm-up (numba, FFTW plans)
+    b.apply(f)  # warm-up (numba, FFTW plans)
     comm.Barrier()
     t0 = time.perf_counter()
     b.apply(f)
     t1 = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
-    n = int(min(max(math.ceil(1.0 / max(t1, 1e-6)), repeats), 50))   # same count on all ranks
+    n = int(min(max(math.ceil(1.0 / max(t1, 1e-6)), repeats), 50))  # same count on all ranks
     b.timings(reset=True)
     comm.Barrier()
     t0 = time.perf_counter()
@@ -73,8 +92,9 @@ def _time_products(comm, b, f, repeats):
     comm.Barrier()
     dt = (time.perf_counter() - t0) / n
     t = b.timings(reset=True)
-    split = {k: comm.allreduce(t[k], op=MPI.MAX) / n for k in
-             ("real", "spread", "fft", "scale", "interp", "comm")}
+    split = {
+        k: comm.allreduce(t[k], op=MPI.MAX) / n for k in ("real", "spread", "fft", "scale", "interp", "comm")
+    }
     return comm.allreduce(dt, op=MPI.MAX), split
 
 
@@ -85,6 +105,33 @@ def _local(comm, x):
 
 
 def run_case(comm, shape, n_bodies, phi, tol, layout, repeats, seed=0):
+    """Time the periodic product of one suspension.
+
+    Parameters
+    ----------
+    comm : mpi4py.MPI.Comm
+        The communicator of the backend.
+    shape : {"sphere42", "cube125"}
+        The body model.
+    n_bodies : int
+        The number of bodies.
+    phi : float
+        The volume fraction (sets the box side L).
+    tol : float
+        The Ewald tolerance.
+    layout : {"distributed", "replicated"}
+        The grid layout.
+    repeats : int
+        Products timed.
+    seed : int
+        The seed of the suspension and of the random forces.
+
+    Returns
+    -------
+    dict
+        The case, the set-up and update seconds, ms per product, its split (ms) and the Ewald
+        parameters (``PeriodicRPY.describe``).
+    """
     x, L = suspension(shape, n_bodies, phi, seed)
     a = SPHERE42_A if shape == "sphere42" else CUBE125_A
     lo, hi = _local(comm, x)
@@ -99,11 +146,22 @@ def run_case(comm, shape, n_bodies, phi, tol, layout, repeats, seed=0):
     dt, split = _time_products(comm, b, f, repeats)
     d = b.describe()
     b.destroy()
-    return dict(shape=shape, N=x.shape[0], L=L, phi=phi, tol=tol, t_init=t_init, t_update=t_upd,
-                ms=dt * 1e3, split={k: v * 1e3 for k, v in split.items()}, params=d)
+    return dict(
+        shape=shape,
+        N=x.shape[0],
+        L=L,
+        phi=phi,
+        tol=tol,
+        t_init=t_init,
+        t_update=t_upd,
+        ms=dt * 1e3,
+        split={k: v * 1e3 for k, v in split.items()},
+        params=d,
+    )
 
 
 def main(comm=None, argv=()):
+    """Print the periodic product table and the scaling in N (``bench mobility``)."""
     comm = MPI.COMM_WORLD if comm is None else comm
     ap = argparse.ArgumentParser(prog="pyrmb bench mobility")
     ap.add_argument("--max-blobs", type=float, default=1e6)
@@ -111,26 +169,31 @@ def main(comm=None, argv=()):
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--skip-table", action="store_true")
     args = ap.parse_args(list(argv))
-    say = print if comm.rank == 0 else (lambda *a, **k: None)
-    say(f"# periodic RPY mobility product, {comm.size} rank(s), layout {args.layout}, "
-        "frame: zero box-averaged velocity (k = 0 dropped)")
+    _log.info(
+        f"# periodic RPY mobility product, {comm.size} rank(s), layout {args.layout}, "
+        "frame: zero box-averaged velocity (k = 0 dropped)"
+    )
     if not args.skip_table:
-        say(f"{'bodies':>13} {'N':>6} {'phi':>4} {'tol':>6} {'xi':>6} {'M':>4} {'P':>3} "
+        _log.info(
+            f"{'bodies':>13} {'N':>6} {'phi':>4} {'tol':>6} {'xi':>6} {'M':>4} {'P':>3} "
             f"{'r_c':>6} {'pairs/N':>7} {'ms':>8} {'real':>7} {'spread':>7} {'fft':>7} "
-            f"{'scale':>6} {'interp':>7} {'comm':>6} {'upd_ms':>7}")
+            f"{'scale':>6} {'interp':>7} {'comm':>6} {'upd_ms':>7}"
+        )
         for shape in ("sphere42", "cube125"):
             for phi in (0.1, 0.4):
                 for tol in (1e-3, 1e-6):
                     r = run_case(comm, shape, 125, phi, tol, args.layout, args.repeats)
                     p, s = r["params"], r["split"]
-                    say(f"{'125 ' + shape:>13} {r['N']:>6} {phi:>4} {tol:>6.0e} {p['xi']:>6.3f} "
+                    _log.info(
+                        f"{'125 ' + shape:>13} {r['N']:>6} {phi:>4} {tol:>6.0e} {p['xi']:>6.3f} "
                         f"{p['M_grid']:>4} {p['P']:>3} {p['r_c']:>6.3f} "
                         f"{p['pairs'] / r['N']:>7.1f} "
                         f"{r['ms']:>8.2f} {s['real']:>7.2f} {s['spread']:>7.2f} {s['fft']:>7.2f} "
                         f"{s['scale']:>6.2f} {s['interp']:>7.2f} {s['comm']:>6.2f} "
-                        f"{r['t_update'] * 1e3:>7.1f}", flush=True)
-    say("# scaling: sphere42 bodies, phi = 0.1, tol = 1e-3")
-    say(f"{'N':>9} {'L':>7} {'xi':>6} {'M':>4} {'ms':>10} {'upd_ms':>9}")
+                        f"{r['t_update'] * 1e3:>7.1f}"
+                    )
+    _log.info("# scaling: sphere42 bodies, phi = 0.1, tol = 1e-3")
+    _log.info(f"{'N':>9} {'L':>7} {'xi':>6} {'M':>4} {'ms':>10} {'upd_ms':>9}")
     Ns, ts = [], []
     for target in (1e3, 1e4, 1e5, 1e6):
         if target > args.max_blobs:
@@ -139,15 +202,21 @@ def main(comm=None, argv=()):
         r = run_case(comm, "sphere42", nb, 0.1, 1e-3, args.layout, args.repeats)
         Ns.append(r["N"])
         ts.append(r["ms"])
-        say(f"{r['N']:>9} {r['L']:>7.2f} {r['params']['xi']:>6.3f} {r['params']['M_grid']:>4} "
-            f"{r['ms']:>10.2f} {r['t_update'] * 1e3:>9.1f}", flush=True)
+        _log.info(
+            f"{r['N']:>9} {r['L']:>7.2f} {r['params']['xi']:>6.3f} {r['params']['M_grid']:>4} "
+            f"{r['ms']:>10.2f} {r['t_update'] * 1e3:>9.1f}"
+        )
     if len(Ns) > 1:
         slope = np.polyfit(np.log(Ns), np.log(ts), 1)[0]
-        say(f"# log-log slope of ms per product vs N: {slope:.2f}")
+        _log.info(f"# log-log slope of ms per product vs N: {slope:.2f}")
     peak = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, op=MPI.MAX)
-    say(f"# peak memory (max over ranks): {peak / 1024:.0f} MB")
+    _log.info(f"# peak memory (max over ranks): {peak / 1024:.0f} MB")
 
 
 if __name__ == "__main__":
     import sys
+
+    from pyrmb.log import configure
+
+    configure("bench mobility", MPI.COMM_WORLD.rank)
     main(MPI.COMM_WORLD, sys.argv[1:])

@@ -20,6 +20,7 @@ Given the relative tolerance eps of M F:
   (``predicted_cost_ms``, constants ``COST_NS`` measured on the development machine) among
   0.6 ... 1.45 times it.  ``PeriodicRPY.tune`` times a few xi instead.
 """
+
 import math
 import os
 from dataclasses import dataclass, field
@@ -53,12 +54,39 @@ def next_smooth(n):
 def check_box(L, extent):
     """A body of largest extent (diameter) `extent` must fit in the box."""
     if not L > extent:
-        raise UserError(f"box side L = {L:g} is smaller than a body (extent {extent:g}): "
-                        "increase -rmb_L or lower -rmb_phi")
+        raise UserError(
+            f"box side L = {L:g} is smaller than a body (extent {extent:g}): "
+            "increase -rmb_L or lower -rmb_phi"
+        )
 
 
 @dataclass(frozen=True)
 class EwaldParameters:
+    """The spectral Ewald parameters of one box and tolerance.
+
+    Attributes
+    ----------
+    L : float
+        Box side (units of R).
+    radii : tuple of float
+        Blob radii of the species.
+    eta : float
+        Viscosity.
+    tol : float
+        Relative tolerance of M F.
+    xi : float
+        Ewald splitting parameter; `xi_given` when it came from -rmb_ewald_xi.
+    M : int
+        Grid points per axis; P the Gaussian support (nodes), m its truncation (standard
+        deviations), sigma its width, eta_g the shape factor 4 xi^2 sigma^2.
+    r_c : float
+        Real-space cutoff radius.
+    n_blobs : int
+        Number of blobs.
+    cost_ms : dict
+        Predicted cost split of one product (ms, ``predicted_cost_ms``).
+    """
+
     L: float
     radii: tuple
     eta: float
@@ -80,24 +108,41 @@ class EwaldParameters:
 
     @property
     def n_pairs(self):
-        rho = self.n_blobs / self.L ** 3
-        return self.n_blobs * max(rho * 4.0 * math.pi / 3.0 * self.r_c ** 3, 0.0)
+        rho = self.n_blobs / self.L**3
+        return self.n_blobs * max(rho * 4.0 * math.pi / 3.0 * self.r_c**3, 0.0)
 
     def as_dict(self):
-        return {"L": self.L, "radii": list(self.radii), "eta": self.eta, "tol": self.tol,
-                "xi": self.xi, "xi_given": self.xi_given, "M_grid": self.M, "P": self.P,
-                "m": self.m, "sigma": self.sigma, "eta_g": self.eta_g, "r_c": self.r_c,
-                "h": self.h, "n_blobs": self.n_blobs, "pairs_est": self.n_pairs,
-                "cost_ms": dict(self.cost_ms)}
+        return {
+            "L": self.L,
+            "radii": list(self.radii),
+            "eta": self.eta,
+            "tol": self.tol,
+            "xi": self.xi,
+            "xi_given": self.xi_given,
+            "M_grid": self.M,
+            "P": self.P,
+            "m": self.m,
+            "sigma": self.sigma,
+            "eta_g": self.eta_g,
+            "r_c": self.r_c,
+            "h": self.h,
+            "n_blobs": self.n_blobs,
+            "pairs_est": self.n_pairs,
+            "cost_ms": dict(self.cost_ms),
+        }
 
 
 def predicted_cost_ms(n, M, P, n_pairs, n_species, nranks=1):
     """Rough cost split of one product (ms), with the COST_NS constants."""
-    fft = 2 * 3 * n_species * 2.5 * M ** 3 * math.log2(max(M ** 3, 2)) * COST_NS["fft"]
-    grid = 3 * n * P ** 3 * COST_NS["grid"]
+    fft = 2 * 3 * n_species * 2.5 * M**3 * math.log2(max(M**3, 2)) * COST_NS["fft"]
+    grid = 3 * n * P**3 * COST_NS["grid"]
     real = n_pairs * COST_NS["pair"]
-    c = {"real": real * 1e-6 / nranks, "spread": 0.5 * grid * 1e-6 / nranks,
-         "fft": fft * 1e-6 / nranks, "interp": 0.5 * grid * 1e-6 / nranks}
+    c = {
+        "real": real * 1e-6 / nranks,
+        "spread": 0.5 * grid * 1e-6 / nranks,
+        "fft": fft * 1e-6 / nranks,
+        "interp": 0.5 * grid * 1e-6 / nranks,
+    }
     c["total"] = sum(c.values())
     return c
 
@@ -108,7 +153,7 @@ RECIPE = {"sigma_factor": 1.1, "m_tol": 1.0, "alias_tol": 0.1, "k_tol": 0.1}
 
 
 def _kcut_s(tol):
-    """s with Hs(2 xi s) = (1 + s^2) exp(-s^2) = k_tol * tol."""
+    """The s with Hs(2 xi s) = (1 + s^2) exp(-s^2) = k_tol * tol."""
     s2 = math.log(1.0 / tol)
     for _ in range(50):
         s2 = math.log((1.0 + s2) / (RECIPE["k_tol"] * tol))
@@ -152,7 +197,8 @@ class ToleranceError(UserError, ValueError):
     """An Ewald tolerance outside (0, TOL_MAX], carried as ``tol``.
 
     A ValueError of the value; also a UserError whose text names -rmb_ewald_tol, as the other
-    errors of this package name their option (tests/test_periodic_errors.py)."""
+    errors of this package name their option (tests/test_periodic_errors.py).
+    """
 
     def __init__(self, tol):
         super().__init__(f"-rmb_ewald_tol {tol:g} is outside (0, {TOL_MAX:g}]")
@@ -165,8 +211,9 @@ def check_tolerance(tol):
         raise ToleranceError(tol)
 
 
-def choose_parameters(L, radii, tol, n_blobs, eta=1.0, xi=None, nranks=1, replicated=False,
-                      memory_limit=None):
+def choose_parameters(
+    L, radii, tol, n_blobs, eta=1.0, xi=None, nranks=1, replicated=False, memory_limit=None
+):
     """EwaldParameters for box L, blob radii, tolerance tol and n_blobs blobs in all."""
     check_tolerance(tol)
     radii = tuple(sorted(set(float(a) for a in radii)))
@@ -174,38 +221,42 @@ def choose_parameters(L, radii, tol, n_blobs, eta=1.0, xi=None, nranks=1, replic
         raise UserError("blob radii must be positive")
     amax = max(radii)
     if not L > 2.0 * amax:
-        raise UserError(f"box side L = {L:g} is smaller than a blob (diameter {2 * amax:g}): "
-                        "increase -rmb_L or lower -rmb_phi")
+        raise UserError(
+            f"box side L = {L:g} is smaller than a blob (diameter {2 * amax:g}): "
+            "increase -rmb_L or lower -rmb_phi"
+        )
     if xi is not None and not xi > 0.0:
         raise UserError(f"-rmb_ewald_xi {xi:g} must be positive")
     n_blobs = max(int(n_blobs), 1)
     ns = len(radii)
     s = math.sqrt(math.log(1.0 / tol))
-    rho = n_blobs / L ** 3
+    rho = n_blobs / L**3
 
     def build(x):
         rc = cutoff_radius(x, radii, tol, eta)
         M, P, m, sigma, eta_g = _grid_for(x, tol, L)
-        p = EwaldParameters(L, radii, eta, tol, x, xi is not None, M, P, m, sigma, eta_g, rc,
-                            n_blobs)
+        p = EwaldParameters(L, radii, eta, tol, x, xi is not None, M, P, m, sigma, eta_g, rc, n_blobs)
         cost = predicted_cost_ms(n_blobs, M, P, p.n_pairs, ns, nranks)
-        return EwaldParameters(L, radii, eta, tol, x, xi is not None, M, P, m, sigma, eta_g,
-                               rc, n_blobs, cost)
+        return EwaldParameters(
+            L, radii, eta, tol, x, xi is not None, M, P, m, sigma, eta_g, rc, n_blobs, cost
+        )
 
     if xi is not None:
         p = build(float(xi))
         if p.r_c >= 0.5 * L:
-            raise UserError(f"real-space cut-off r_c = {p.r_c:.4g} >= L/2 = {0.5 * L:.4g} with "
-                            f"-rmb_ewald_xi {xi:g}: raise -rmb_ewald_xi (or -rmb_L)")
+            raise UserError(
+                f"real-space cut-off r_c = {p.r_c:.4g} >= L/2 = {0.5 * L:.4g} with "
+                f"-rmb_ewald_xi {xi:g}: raise -rmb_ewald_xi (or -rmb_L)"
+            )
     else:
         x0 = max(1.15 * rho ** (1.0 / 3.0), (s + 1.0) / (0.45 * L))
         p = build(x0)
-        for _ in range(12):                       # small boxes: keep r_c below L/2 if possible
+        for _ in range(12):  # small boxes: keep r_c below L/2 if possible
             if p.r_c < 0.5 * L or p.r_c - 2.0 * amax < 0.25 * L:
                 break
             p = build(p.xi * 1.25)
         best = p
-        for f in (0.6, 0.7, 0.85, 1.2, 1.45):     # cost balance among neighbours
+        for f in (0.6, 0.7, 0.85, 1.2, 1.45):  # cost balance among neighbours
             x = p.xi * f
             if f < 1.0 and x < (s + 1.0) / (0.45 * L):
                 continue
@@ -215,10 +266,14 @@ def choose_parameters(L, radii, tol, n_blobs, eta=1.0, xi=None, nranks=1, replic
         p = best
     limit = _memory_limit() if memory_limit is None else memory_limit
     # real-space candidate slots: (1 + skin/r_c)^3 per pair (docs/numerics.md#real-space-pair-lists)
-    need = grid_bytes(p.M, ns, p.P, nranks, replicated) \
+    need = (
+        grid_bytes(p.M, ns, p.P, nranks, replicated)
         + p.n_pairs / nranks * SLOT_BYTES * (1.0 + SKIN_OVER_RC) ** 3
+    )
     if need > limit:
-        raise UserError(f"the Ewald grid {p.M}^3 and {p.n_pairs:.3g} real-space pairs need "
-                        f"{need / 1e9:.3g} GB per rank (limit {limit / 1e9:.3g} GB): loosen "
-                        "-rmb_ewald_tol or change -rmb_ewald_xi, or use more ranks")
+        raise UserError(
+            f"the Ewald grid {p.M}^3 and {p.n_pairs:.3g} real-space pairs need "
+            f"{need / 1e9:.3g} GB per rank (limit {limit / 1e9:.3g} GB): loosen "
+            "-rmb_ewald_tol or change -rmb_ewald_xi, or use more ranks"
+        )
     return p

@@ -1,9 +1,12 @@
-"""Initial state for the drift study: 125 sphere42 in the box of phi = 0.1 (R = 1), packed by the
+"""Initial state for the drift study.
+
+Initial state for the drift study: 125 sphere42 in the box of phi = 0.1 (R = 1), packed by the
 Monte Carlo of pyrmb.packing as hard spheres of contact radius R_EFF (1.1348 = Rg + a, the
 blob extent of the steric model).
 
     python studies/drift/mkinit.py R_EFF SEED OUT.txt
 """
+
 import sys
 
 import numpy as np
