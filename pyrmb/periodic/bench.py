@@ -23,50 +23,17 @@ from mpi4py import MPI
 
 from pyrmb import quaternion
 from pyrmb.periodic.backend import PeriodicRPY
+from pyrmb.packing import box_side
+from pyrmb.shapes import load_shape
 
 _log = logging.getLogger("pyrmb.periodic.bench")  # not __name__: "__main__" when run as a script
-
-SPHERE42_RG, SPHERE42_A = 0.8912656, 0.2435531
-CUBE125_A = 0.1746
-
-
-def sphere42():
-    """Icosahedron refined once by edge midpoints, projected on the sphere of radius Rg."""
-    t = (1 + math.sqrt(5)) / 2
-    v = np.array(
-        [
-            [-1, t, 0],
-            [1, t, 0],
-            [-1, -t, 0],
-            [1, -t, 0],
-            [0, -1, t],
-            [0, 1, t],
-            [0, -1, -t],
-            [0, 1, -t],
-            [t, 0, -1],
-            [t, 0, 1],
-            [-t, 0, -1],
-            [-t, 0, 1],
-        ],
-        dtype=float,
-    )
-    d = np.linalg.norm(v[:, None] - v[None], axis=-1)
-    edge = d[d > 0].min()
-    i, j = np.nonzero(np.triu(np.abs(d - edge) < 1e-9))
-    pts = np.vstack([v, 0.5 * (v[i] + v[j])])
-    return SPHERE42_RG * pts / np.linalg.norm(pts, axis=1)[:, None]
-
-
-def cube125():
-    """The 5 x 5 x 5 blob lattice of cube125, spacing 2 a, centred on 0: (125, 3)."""
-    g = (np.arange(5) - 2) * 2 * CUBE125_A
-    return np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
 
 
 def suspension(shape, n_bodies, phi, seed=0):
     """Blob positions (n_bodies * n_shape, 3) and box side L for bodies of volume 4 pi/3."""
-    ref = sphere42() if shape == "sphere42" else cube125()
-    L = (n_bodies * 4 * math.pi / 3 / phi) ** (1 / 3)
+    body = load_shape(shape)  # the built-in body (pyrmb.shapes)
+    ref = body.r_ref
+    L = box_side([body], [n_bodies], phi)
     rng = np.random.default_rng(seed)
     nl = int(math.ceil(n_bodies ** (1 / 3)))
     site = np.stack(np.meshgrid(*[np.arange(nl)] * 3, indexing="ij"), -1).reshape(-1, 3)
@@ -133,7 +100,7 @@ def run_case(comm, shape, n_bodies, phi, tol, layout, repeats, seed=0):
         parameters (``PeriodicRPY.describe``).
     """
     x, L = suspension(shape, n_bodies, phi, seed)
-    a = SPHERE42_A if shape == "sphere42" else CUBE125_A
+    a = load_shape(shape).a
     lo, hi = _local(comm, x)
     f = np.random.default_rng(seed + 1).standard_normal((x.shape[0], 3))[lo:hi]
     t0 = time.perf_counter()
