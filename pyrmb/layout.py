@@ -151,7 +151,7 @@ class BodyLayout:
         -------
         ndarray of float, shape (M, ...)
         """
-        return self._allgather(a, self.n_bodies, self.body_counts, self.body_starts)
+        return self._allgather(a, self.body_counts)
 
     def allgather_blobs(self, a):
         """The global per-blob array on every rank (collective).
@@ -165,19 +165,37 @@ class BodyLayout:
         -------
         ndarray of float, shape (N, ...)
         """
-        return self._allgather(a, self.n_blobs, self.blob_counts, self.blob_starts)
+        return self._allgather(a, self.blob_counts)
 
-    def _allgather(self, a, total, counts, starts):
-        """Allgatherv of contiguous row blocks (counts and starts per rank, in rows)."""
-        a = np.ascontiguousarray(a, dtype=float)
-        width = int(np.prod(a.shape[1:]))
-        out = np.empty((total,) + a.shape[1:])
-        self.comm.Allgatherv(a, [out, counts * width, starts[:-1] * width, MPI_DOUBLE()])
-        return out
+    def _allgather(self, a, counts):
+        """Allgatherv of this rank's float rows (counts per rank, in rows)."""
+        return allgather_rows(self.comm, np.asarray(a, dtype=float), counts)
 
 
-def MPI_DOUBLE():
-    """mpi4py's MPI.DOUBLE (mpi4py imported on first use)."""
+def allgather_rows(comm, a, counts):
+    """Allgatherv of contiguous row blocks, in rank order: the one wrapper of pyrmb.
+
+    Parameters
+    ----------
+    comm : mpi4py communicator
+    a : ndarray, shape (counts[rank], ...)
+        This rank's rows, of any dtype MPI knows.
+    counts : sequence of int
+        Rows of every rank.
+
+    Returns
+    -------
+    ndarray, shape (sum(counts), ...)
+        All rows, rank 0's first, on every rank (collective).
+    """
     from mpi4py import MPI
 
-    return MPI.DOUBLE
+    a = np.ascontiguousarray(a)
+    rows = np.asarray(counts, dtype=np.int64)
+    counts = rows * int(np.prod(a.shape[1:]))
+    displs = np.zeros_like(counts)
+    np.cumsum(counts[:-1], out=displs[1:])
+    out = np.empty((int(rows.sum()),) + a.shape[1:], dtype=a.dtype)
+    mt = MPI._typedict[a.dtype.char]
+    comm.Allgatherv([a, mt], [out, (counts, displs), mt])
+    return out

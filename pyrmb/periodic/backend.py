@@ -31,6 +31,7 @@ import numpy as np
 from mpi4py import MPI
 
 from pyrmb.errors import UserError
+from pyrmb.layout import allgather_rows
 from pyrmb.periodic import gridding
 from pyrmb.periodic.decomposition import GhostExchange, Halo, Migration, halo_rows
 from pyrmb.periodic.parameters import check_tolerance, choose_parameters
@@ -176,16 +177,6 @@ class PeriodicRPY:
             raise ValueError(f"blob radius not among the declared radii {self.radii.tolist()}")
         return sp.astype(np.int64)
 
-    def _allgather(self, a, counts):
-        n_total = int(sum(counts))
-        counts = np.array(counts, dtype=np.int64) * int(np.prod(a.shape[1:]))
-        displs = np.zeros_like(counts)
-        np.cumsum(counts[:-1], out=displs[1:])
-        out = np.empty((n_total,) + a.shape[1:], dtype=a.dtype)
-        mt = MPI._typedict[a.dtype.char]
-        self.comm.Allgatherv([np.ascontiguousarray(a), mt], [out, (counts, displs), mt])
-        return out
-
     # ------------------------------------------------------------------ interface
     def update(self, r, radius):
         """New configuration: r (n_local, 3) positions, radius (n_local,) blob radii."""
@@ -266,7 +257,7 @@ class PeriodicRPY:
             xs = np.concatenate([xr, self.halo.forward(xr)])
         elif reuse:
             xr = xw
-            xs = self._allgather(xw, self.counts)
+            xs = allgather_rows(self.comm, xw, self.counts)
         else:
             gid = int(sum(self.counts[: self.comm.rank])) + np.arange(xw.shape[0], dtype=np.int64)
             self.halo = self.rmig = None
@@ -292,8 +283,8 @@ class PeriodicRPY:
                 gt = np.arange(xt.shape[0], dtype=np.int64)
             else:
                 xr, sr = xw, sp
-                xs = self._allgather(xw, self.counts)
-                ss = self._allgather(sp, self.counts)
+                xs = allgather_rows(self.comm, xw, self.counts)
+                ss = allgather_rows(self.comm, sp, self.counts)
                 skey = None  # the sources are in global order
                 gt = gid
         ev.end("comm")
@@ -321,7 +312,7 @@ class PeriodicRPY:
             fs = np.concatenate([fr, self.halo.forward(fr)])
         else:
             fr = f
-            fs = self._allgather(f, self.counts)
+            fs = allgather_rows(self.comm, f, self.counts)
         ev.end("comm")
         ev.begin("real")
         u = self.nlist.apply(fr, fs)
