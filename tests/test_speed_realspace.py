@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from pyrmb.periodic.realspace import NeighbourList, RealSpaceTable, _pair_coef
+from pyrmb.periodic.pairlist import NeighbourList
+from pyrmb.periodic.realspace import RealSpaceTable, _pair_coef
 
 
 def brute_pairs(x, L, rc):

@@ -16,7 +16,8 @@ import pytest
 from mpi4py import MPI
 
 from pyrmb.periodic import PeriodicRPY
-from pyrmb.periodic.realspace import NeighbourList, RealSpaceTable, _pair_coef
+from pyrmb.periodic.pairlist import NeighbourList
+from pyrmb.periodic.realspace import RealSpaceTable, _pair_coef
 
 sys.path.insert(0, str(Path(__file__).parent))
 import skin_mpi_script  # noqa: E402

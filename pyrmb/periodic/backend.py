@@ -35,7 +35,8 @@ from pyrmb.layout import allgather_rows
 from pyrmb.periodic import gridding
 from pyrmb.periodic.decomposition import GhostExchange, Halo, Migration, halo_rows
 from pyrmb.periodic.parameters import check_tolerance, choose_parameters
-from pyrmb.periodic.realspace import SKIN_OVER_RC, NeighbourList, RealSpaceTable
+from pyrmb.periodic.pairlist import SKIN_OVER_RC, NeighbourList
+from pyrmb.periodic.realspace import RealSpaceTable
 from pyrmb.periodic.wavespace import WaveSpace
 
 __all__ = ["PeriodicRPY"]

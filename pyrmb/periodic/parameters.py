@@ -28,7 +28,8 @@ from dataclasses import dataclass, field
 from scipy.special import erfcinv
 
 from pyrmb.errors import UserError
-from pyrmb.periodic.realspace import SKIN_OVER_RC, SLOT_BYTES, cutoff_radius
+from pyrmb.periodic.pairlist import SKIN_OVER_RC, SLOT_BYTES
+from pyrmb.periodic.realspace import cutoff_radius
 
 __all__ = ["EwaldParameters", "choose_parameters", "next_smooth", "check_box"]
 

@@ -1,0 +1,452 @@
+"""Real-space pair lists of the Ewald RPY mobility: the Verlet candidate list and its products.
+
+The kernels of the pairs (the RPY tensor minus the wave part, tabulated per radius pair) are in
+``pyrmb.periodic.realspace``.
+
+Pairs closer than r_c are found with cell lists (cells of side >= r_c/2 searched two cells
+around, minimum image; r_c <= L/3) or, in small boxes, by a direct loop over all pairs and all
+periodic images within r_c (so one blob with a/L = 0.4 meets its own images).  Targets and sources
+are stored in cell order for cache locality.  The neighbour list
+with the two scalar coefficients F and (G - F)/r^2 of each pair is built in ``build()`` and
+reused by every ``apply()``.  The cell search finds the candidates within r_c + skin (a Verlet
+list, docs/numerics.md#real-space-pair-lists); ``refresh()`` rescans them for moved blobs.
+"""
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from pyrmb.periodic.realspace import _pair_coef
+
+#: Verlet skin of the real-space candidate list, as a fraction of r_c
+#: (docs/numerics.md#real-space-pair-lists): the list holds the pairs within (1 + SKIN_OVER_RC) r_c
+#: and is rebuilt only when some blob has moved by half the skin since the last build.
+SKIN_OVER_RC = 0.15
+#: Bytes per candidate slot: source index and shift, and the pair's index, shift, F, (G - F)/r^2.
+SLOT_BYTES = 4 + 3 + 4 + 3 + 16
+
+__all__ = ["NeighbourList", "SKIN_OVER_RC", "SLOT_BYTES"]
+
+
+@njit(cache=True, inline="always")
+def _cell_gap(x, k, w, slack):
+    """Distance along one axis from x to the cell [k w, (k+1) w) (unwrapped k), less slack."""
+    lo = k * w - x
+    hi = x - (k + 1) * w
+    return max(0.0, lo - slack, hi - slack)
+
+
+@njit(parallel=True, cache=True)
+def _build(xt, gt, xs, L, rc, nc, span, cstart, corder, start, nbr, shift, fill):
+    """Count (fill=False) or fill (fill=True) the candidate list of the targets xt (pairs < rc).
+
+    Cells of side L/nc >= rc/span; the (2 span + 1)^3 cells around a target's cell are searched
+    (nc >= 2 span + 1, so they are distinct), except those whose box is rc or more from the
+    target (a pair within rc lies in the cell copy at its minimum image, which is kept, so the
+    list and its order are those of the full search); nc = 1 means all pairs and images.
+    Here rc is the list radius r_c + skin; ``_activate`` keeps the pairs within r_c.
+    """
+    nt = xt.shape[0]
+    rc2 = rc * rc
+    hL = 0.5 * L  # positions in [0, L): one image shift at most
+    w = L / nc
+    slack = 1e-9 * L  # cell assignment round-off: never prune a cell wrongly
+    nimg = int(math.ceil(rc / L)) + 1
+    for t in prange(nt):
+        n = 0
+        pos = start[t]
+        x0, y0, z0 = xt[t, 0], xt[t, 1], xt[t, 2]
+        if nc >= 3:
+            cx = min(int(x0 / L * nc), nc - 1)
+            cy = min(int(y0 / L * nc), nc - 1)
+            cz = min(int(z0 / L * nc), nc - 1)
+            for dx in range(-span, span + 1):
+                gx = _cell_gap(x0, cx + dx, w, slack)
+                for dy in range(-span, span + 1):
+                    gy = _cell_gap(y0, cy + dy, w, slack)
+                    for dz in range(-span, span + 1):
+                        gz = _cell_gap(z0, cz + dz, w, slack)
+                        if gx * gx + gy * gy + gz * gz >= rc2:
+                            continue  # the whole cell is beyond rc
+                        c = (((cx + dx) % nc) * nc + (cy + dy) % nc) * nc + (cz + dz) % nc
+                        for e in range(cstart[c], cstart[c + 1]):
+                            j = corder[e]
+                            if j == gt[t]:
+                                continue
+                            sx, sy, sz, r2 = _min_image(x0, y0, z0, xs[j, 0], xs[j, 1], xs[j, 2], L, hL)
+                            if r2 < rc2:
+                                if fill:
+                                    nbr[pos + n] = j
+                                    shift[pos + n, 0] = sx
+                                    shift[pos + n, 1] = sy
+                                    shift[pos + n, 2] = sz
+                                n += 1
+        else:
+            for j in range(xs.shape[0]):
+                for sx in range(-nimg, nimg + 1):
+                    for sy in range(-nimg, nimg + 1):
+                        for sz in range(-nimg, nimg + 1):
+                            if j == gt[t] and sx == 0 and sy == 0 and sz == 0:
+                                continue
+                            rx = x0 - xs[j, 0] + sx * L
+                            ry = y0 - xs[j, 1] + sy * L
+                            rz = z0 - xs[j, 2] + sz * L
+                            r2 = rx * rx + ry * ry + rz * rz
+                            if r2 < rc2:
+                                if fill:
+                                    nbr[pos + n] = j
+                                    shift[pos + n, 0] = sx
+                                    shift[pos + n, 1] = sy
+                                    shift[pos + n, 2] = sz
+                                n += 1
+        if not fill:
+            start[t + 1] = n
+
+
+@njit(cache=True, inline="always")
+def _min_image(x0, y0, z0, x1, y1, z1, L, hL):
+    """The minimum image of x0 - x1 in the box of side L.
+
+    Image shift (sx, sy, sz) and squared distance of x0 - x1 at its minimum image (positions
+    in [0, L)).
+    """
+    rx = x0 - x1
+    ry = y0 - y1
+    rz = z0 - z1
+    sx = 0
+    sy = 0
+    sz = 0
+    if rx > hL:
+        sx = -1
+    elif rx < -hL:
+        sx = 1
+    if ry > hL:
+        sy = -1
+    elif ry < -hL:
+        sy = 1
+    if rz > hL:
+        sz = -1
+    elif rz < -hL:
+        sz = 1
+    rx += sx * L
+    ry += sy * L
+    rz += sz * L
+    return sx, sy, sz, rx * rx + ry * ry + rz * rz
+
+
+@njit(parallel=True, cache=True)
+def _canonical_order(start, nbr, shift, skey):
+    """Sort every target's candidates by source index, then by image shift.
+
+    Sort every target's candidates by the caller's source index skey[nbr] (then by shift):
+    the summation order of a target no longer depends on the cell order of the build.
+    """
+    for t in prange(start.size - 1):
+        a, b = start[t], start[t + 1]
+        if b - a < 2:
+            continue
+        key = np.empty(b - a, dtype=np.int64)
+        for e in range(a, b):
+            key[e - a] = (skey[nbr[e]] * 3 + shift[e, 0] + 1) * 9 + (shift[e, 1] + 1) * 3 + shift[e, 2] + 1
+        o = np.argsort(key, kind="mergesort")
+        nb = nbr[a:b].copy()
+        sh = shift[a:b].copy()
+        for e in range(b - a):
+            nbr[a + e] = nb[o[e]]
+            shift[a + e, 0] = sh[o[e], 0]
+            shift[a + e, 1] = sh[o[e], 1]
+            shift[a + e, 2] = sh[o[e], 2]
+
+
+@njit(parallel=True, cache=True)
+def _activate(
+    xt,
+    st,
+    xs,
+    ss,
+    L,
+    rc,
+    reshift,
+    cstart,
+    cnbr,
+    cshift,
+    radii,
+    Ftab,
+    Gtab,
+    inv_dr,
+    eta,
+    pend,
+    nbr,
+    shift,
+    cF,
+    cD,
+):
+    """Select the pairs within r_c among the candidates and their coefficients.
+
+    The pairs within r_c among the candidates of every target t, written in candidate order
+    into its segment [cstart[t], pend[t]) of nbr, shift, cF (F) and cD ((G - F)/r^2).
+
+    reshift: recompute each candidate's image shift at the current (wrapped) positions, by the
+    same minimum-image rule and arithmetic as ``_build`` (lists with r_c + skin < L/2), so that a
+    reused list gives exactly the pairs, vectors and coefficients of a fresh build.
+    """
+    rc2 = rc * rc
+    hL = 0.5 * L
+    for t in prange(xt.shape[0]):
+        pos = cstart[t]
+        x0, y0, z0 = xt[t, 0], xt[t, 1], xt[t, 2]
+        for e in range(cstart[t], cstart[t + 1]):
+            j = cnbr[e]
+            if reshift:
+                sx, sy, sz, r2 = _min_image(x0, y0, z0, xs[j, 0], xs[j, 1], xs[j, 2], L, hL)
+            else:
+                sx, sy, sz = cshift[e, 0], cshift[e, 1], cshift[e, 2]
+                rx = x0 - xs[j, 0] + sx * L
+                ry = y0 - xs[j, 1] + sy * L
+                rz = z0 - xs[j, 2] + sz * L
+                r2 = rx * rx + ry * ry + rz * rz
+            if r2 < rc2:
+                nbr[pos] = j
+                shift[pos, 0] = sx
+                shift[pos, 1] = sy
+                shift[pos, 2] = sz
+                F, D = _pair_coef(math.sqrt(r2), st[t], ss[j], radii, Ftab, Gtab, inv_dr, eta)
+                cF[pos] = F
+                cD[pos] = D / r2 if r2 > 0.0 else 0.0
+                pos += 1
+        pend[t] = pos
+
+
+@njit(parallel=True, cache=True)
+def _apply(xt, st, selfv, src, L, start, pend, nbr, shift, cF, cD, ft, u):
+    """Real-space velocities of the targets from their pair segments.
+
+    Target t's pairs are entries [start[t], pend[t]); src (n_s, 6): source positions and
+    forces side by side (one cache line per source).
+    """
+    for t in prange(xt.shape[0]):  # targets in cell order: neighbours stay in cache
+        s = selfv[st[t]]
+        ux = s * ft[t, 0]
+        uy = s * ft[t, 1]
+        uz = s * ft[t, 2]
+        for e in range(start[t], pend[t]):
+            j = nbr[e]
+            rx = xt[t, 0] - src[j, 0] + shift[e, 0] * L
+            ry = xt[t, 1] - src[j, 1] + shift[e, 1] * L
+            rz = xt[t, 2] - src[j, 2] + shift[e, 2] * L
+            fx, fy, fz = src[j, 3], src[j, 4], src[j, 5]
+            F = cF[e]
+            proj = cD[e] * (rx * fx + ry * fy + rz * fz)  # cD = (G - F)/r^2
+            ux += F * fx + proj * rx
+            uy += F * fy + proj * ry
+            uz += F * fz + proj * rz
+        u[t, 0] = ux
+        u[t, 1] = uy
+        u[t, 2] = uz
+
+
+class NeighbourList:
+    """Pairs within r_c between target blobs (the ones this rank owns) and all source blobs.
+
+    A candidate list of the pairs within r_c + skin is built by ``build(xt, gt, st, xs, ss)``:
+    targets xt (n_t, 3) with their indices gt into the sources and species st; sources xs
+    (n_s, 3) with species ss; positions wrapped into [0, L).  Every target's candidates are
+    sorted by source index, so sums do not depend on when the list was built.  ``refresh(xt,
+    xs)`` keeps the candidates for new positions of the same blobs (valid while no blob has moved
+    by skin/2 or more since the build, which the caller checks): both select the pairs within
+    r_c and store their two coefficients F and (G - F)/r^2, so a refresh gives exactly the pairs,
+    order and coefficients of a fresh build (docs/numerics.md#real-space-pair-lists).
+    ``apply(ft, fs)``: velocities (n_t, 3) of the targets from the source forces fs (n_s, 3),
+    self term included.
+
+    Parameters
+    ----------
+    table : RealSpaceTable, tabulated on [0, >= r_c].
+    L : float, box side.  rc : float, cut-off r_c.  eta : float, viscosity.
+    skin : float, list radius minus r_c (>= 0); used only with cell lists (r_c + skin <= L/3,
+        else 0: the small-box all-images lists are rebuilt at every configuration).
+    """
+
+    def __init__(self, table, L, rc, eta=1.0, skin=0.0):
+        self.table, self.L, self.rc, self.eta = table, float(L), float(rc), float(eta)
+        self.skin = max(float(skin), 0.0)
+        self.nc, self.span, self.r_list = self._cells(self.L, self.rc + self.skin)
+        if self.nc < 3:
+            self.skin = 0.0
+            self.nc, self.span, self.r_list = self._cells(self.L, self.rc)
+        self.n_pairs = 0
+        self.n_candidates = 0
+
+    @staticmethod
+    def _cells(L, rl):
+        """The cell grid of the candidate search.
+
+        (nc, span, rl): cells of side >= rl/2 searched +-2 (fewer candidates than rl cells
+        searched +-1), else rl cells, else all pairs and images (nc = 1).
+        """
+        if rl > 0 and int(2 * L // rl) >= 5:
+            return int(2 * L // rl), 2, rl
+        if rl > 0 and int(L // rl) >= 3:
+            return int(L // rl), 1, rl
+        return 1, 1, rl
+
+    def build(self, xt, gt, st, xs, ss, skey=None):
+        """Build a fresh candidate list, then the pairs.
+
+        Fresh candidate list for targets xt (n_t, 3) [indices gt into the sources, species
+        st] and sources xs (n_s, 3) [species ss], positions in [0, L); then the pairs.
+
+        skey : (n_s,) int array, the order of every target's pairs (the global blob index, so
+            that sums agree bitwise across builds and rank counts); None: the source index.
+        """
+        nc, L = self.nc, self.L
+        ss = np.asarray(ss).astype(np.int64)
+        self.torder = None
+        self.sorder = None
+        gt = np.asarray(gt, dtype=np.int64)
+        if nc >= 3:
+            cell = np.minimum((xs / L * nc).astype(np.int64), nc - 1)
+            cid = (cell[:, 0] * nc + cell[:, 1]) * nc + cell[:, 2]
+            corder = np.argsort(cid, kind="stable").astype(np.int64)
+            cstart = np.zeros(nc**3 + 1, dtype=np.int64)
+            np.cumsum(np.bincount(cid, minlength=nc**3), out=cstart[1:])
+            tcell = np.minimum((xt / L * nc).astype(np.int64), nc - 1)
+            self.torder = np.argsort((tcell[:, 0] * nc + tcell[:, 1]) * nc + tcell[:, 2], kind="stable")
+            xt, gt, st = xt[self.torder], gt[self.torder], st[self.torder]
+            # sources stored in cell order as well
+            inv = np.empty_like(corder)
+            inv[corder] = np.arange(corder.size)
+            gt = inv[gt]
+            xs, ss = np.ascontiguousarray(xs[corder]), ss[corder]
+            self.sorder = corder
+            corder = np.arange(corder.size, dtype=np.int64)
+        else:
+            corder = np.arange(xs.shape[0], dtype=np.int64)
+            cstart = np.array([0, xs.shape[0]], dtype=np.int64)
+        self.st, self.ss = np.asarray(st).astype(np.int64), ss
+        xt = np.ascontiguousarray(xt)
+        nt = xt.shape[0]
+        start = np.zeros(nt + 1, dtype=np.int64)
+        args = (xt, gt, xs, L, self.r_list, nc, self.span, cstart, corder)
+        _build(*args, start, np.zeros(1, dtype=np.int32), np.zeros((1, 3), dtype=np.int8), False)
+        np.cumsum(start, out=start)
+        self.cstart = start
+        self.cnbr = np.empty(int(start[-1]), dtype=np.int32)
+        self.cshift = np.empty((int(start[-1]), 3), dtype=np.int8)
+        _build(*args, start, self.cnbr, self.cshift, True)
+        key = np.arange(xs.shape[0], dtype=np.int64) if skey is None else np.asarray(skey, dtype=np.int64)
+        _canonical_order(start, self.cnbr, self.cshift, key[self.sorder] if self.sorder is not None else key)
+        self.n_candidates = int(start[-1])
+        self.src = np.empty((xs.shape[0], 6))
+        self._select(xt, xs)
+
+    def refresh(self, xt, xs):
+        """Update the pairs of the last build at new blob positions.
+
+        New positions (caller's order, wrapped into [0, L)) of the blobs of the last build;
+        the caller guarantees that none has moved by skin/2 or more since that build.
+        """
+        if self.torder is not None:
+            xt, xs = xt[self.torder], xs[self.sorder]
+        self._select(np.ascontiguousarray(xt), np.ascontiguousarray(xs))
+
+    def _select(self, xt, xs):
+        """Select the pairs within r_c among the candidates at xt, xs.
+
+        The pairs within r_c among the candidates and their coefficients, at xt, xs (stored
+        order), into the targets' candidate segments.
+        """
+        tb = self.table
+        self.xt = xt
+        self.src[:, :3] = xs
+        ncand = self.n_candidates
+        buf = getattr(self, "_buf", None)
+        if buf is None or buf[0].size < ncand:
+            buf = self._buf = (
+                np.empty(ncand, dtype=np.int32),
+                np.empty((ncand, 3), dtype=np.int8),
+                np.empty(ncand),
+                np.empty(ncand),
+            )
+        self._pend = np.empty(xt.shape[0], dtype=np.int64)
+        _activate(
+            xt,
+            self.st,
+            xs,
+            self.ss,
+            self.L,
+            self.rc,
+            self.nc >= 3,
+            self.cstart,
+            self.cnbr,
+            self.cshift,
+            tb.radii,
+            tb.F,
+            tb.G,
+            tb.inv_dr,
+            self.eta,
+            self._pend,
+            *buf,
+        )
+        self.n_pairs = int(np.sum(self._pend - self.cstart[:-1]))
+
+    def _compact(self):
+        """(start, nbr, shift, cF, cD): the pairs of all targets, contiguous, target by target."""
+        n = self._pend - self.cstart[:-1]
+        start = np.zeros(n.size + 1, dtype=np.int64)
+        np.cumsum(n, out=start[1:])
+        keep = np.repeat(self.cstart[:-1] - start[:-1], n) + np.arange(int(start[-1]))
+        return (start,) + tuple(b[keep] for b in self._buf)
+
+    start = property(
+        lambda self: self._compact()[0], doc="Offsets (n_t + 1,) of the targets' pairs in nbr, shift, cF, cD."
+    )
+    nbr = property(
+        lambda self: self._compact()[1],
+        doc="Source index (stored order) of every pair within r_c, target by target.",
+    )
+    shift = property(
+        lambda self: self._compact()[2],
+        doc="Image shift (n_pairs, 3): r_t - r_j + shift L is the pair vector.",
+    )
+    cF = property(lambda self: self._compact()[3], doc="F(r) of every pair.")
+    cD = property(lambda self: self._compact()[4], doc="(G(r) - F(r))/r^2 of every pair.")
+
+    def apply(self, ft, fs):
+        """The real-space velocities of the targets.
+
+        ft: forces (n_t, 3) of the targets (for the self term), fs: forces (n_s, 3) of all
+        sources, caller's order; returns the velocities (n_t, 3) of the targets.
+        """
+        u = np.empty_like(ft)
+        if self.torder is not None:
+            ft = ft[self.torder]
+            fs = fs[self.sorder]
+        self.src[:, 3:] = fs
+        _apply(
+            self.xt,
+            self.st,
+            self.table.self_value,
+            self.src,
+            self.L,
+            self.cstart,
+            self._pend,
+            *self._buf,
+            ft,
+            u,
+        )
+        if self.torder is not None:
+            out = np.empty_like(u)
+            out[self.torder] = u
+            return out
+        return u
+
+    @property
+    def nbytes(self):
+        """The bytes held by the candidate and pair lists.
+
+        Bytes of the lists: candidates (index, shift) and pairs (index, shift, F, D) stored
+        in the candidates' slots.
+        """
+        return self.n_candidates * SLOT_BYTES
