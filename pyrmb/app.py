@@ -17,7 +17,7 @@ import warnings
 
 from petsc4py import PETSc
 
-from .errors import UserError, WriteError
+from .errors import UserError, WriteError, on_rank0
 from .log import ALL_RANKS, configure
 from .options import OPTIONS, read_config, suggestion
 
@@ -189,20 +189,6 @@ class App:
         self.started = time.time()
         self._warned = set()
 
-    def say(self, *args, sep=" ", flush=True):
-        """One message on rank 0 (stdout), through the ``pyrmb`` logger.
-
-        Parameters
-        ----------
-        *args : object
-            Joined with `sep` as ``print`` joins them.
-        sep : str
-            Separator of the arguments.
-        flush : bool
-            Accepted as ``print`` accepts it; every record is flushed anyway.
-        """
-        _log.info(sep.join(str(a) for a in args))
-
     def warn(self, text):
         """One warning line on rank 0 (stderr: ``pyrmb COMMAND: warning: TEXT``).
 
@@ -233,20 +219,11 @@ class App:
         UserError
             On every rank, if fn raised one on rank 0 (a failed write, say): a clean exit 2 everywhere.
         """
-        result, problem = None, None
-        if self.rank == 0:
-            try:
-                result = fn()
-            except UserError as exc:
-                problem = str(exc)
-        problem = self.comm.bcast(problem)
+        result, problem = on_rank0(self.comm, fn, UserError)
         if problem:
             raise UserError(problem)
+        result = result[0] if result else None
         return self.comm.bcast(result) if broadcast else result
-
-    def options_string(self):
-        """The PETSc options database as one command-line string, sorted by name."""
-        return " ".join(f"-{k} {v}" if v else f"-{k}" for k, v in sorted(self.opts.getAll().items()))
 
     def warn_unused(self, final=True):
         """Warn once per option that nothing used (PETSc's -options_left list).

@@ -108,3 +108,30 @@ def writing(path):
             raise
         WriteError.hdf5 = True
         raise WriteError(path, exc) from None
+
+
+def on_rank0(comm, fn, errors):
+    """Call fn() on rank 0 and tell every rank whether it raised (collective).
+
+    Parameters
+    ----------
+    comm : mpi4py communicator
+    fn : callable
+        Called without arguments on rank 0 only.
+    errors : exception class or tuple of them
+        The exceptions of fn that are caught and shared.
+
+    Returns
+    -------
+    result : tuple or None
+        ``(fn(),)`` on rank 0 when it returned, else None.
+    problem : str or None
+        The message of the exception fn raised, the same on every rank; None if it returned.
+    """
+    result, problem = None, None
+    if comm.rank == 0:
+        try:
+            result = (fn(),)
+        except errors as exc:
+            problem = str(exc)
+    return result, comm.bcast(problem)

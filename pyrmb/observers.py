@@ -19,7 +19,7 @@ import time
 from petsc4py import PETSc
 
 from . import trajio
-from .errors import UserError, WriteError, writing
+from .errors import UserError, WriteError, on_rank0, writing
 
 _log = logging.getLogger(__name__)
 
@@ -99,7 +99,7 @@ class WriteGuard:
         """
         if sim.failed is not None:
             return
-        _, problem = _agreed(self.comm, lambda: (fn(), WriteError.take_pending()), WriteError)
+        _, problem = on_rank0(self.comm, lambda: (fn(), WriteError.take_pending()), WriteError)
         if problem:
             sim.fail(WriteFailure(problem, self.last_checkpoint))
 
@@ -109,25 +109,10 @@ class WriteGuard:
         fn() on rank 0, its result there (None elsewhere); a UserError it raises (a file
         that cannot be created) is raised on every rank.
         """
-        result, problem = _agreed(self.comm, fn, UserError)
+        result, problem = on_rank0(self.comm, fn, UserError)
         if problem:
             raise UserError(problem)
         return result[0] if result else None
-
-
-def _agreed(comm, fn, errors):
-    """Call fn() on rank 0 and share whether it raised.
-
-    Call fn() on rank 0; returns ((its result,) there or None, the message of an `errors`
-    exception it raised, the same on every rank, or None).
-    """
-    result, problem = None, None
-    if comm.rank == 0:
-        try:
-            result = (fn(),)
-        except errors as exc:
-            problem = str(exc)
-    return result, comm.bcast(problem)
 
 
 class FrameWriter(Observer):

@@ -26,6 +26,7 @@ __all__ = [
     "PHYSICS_OPTIONS",
     "suggestion",
     "options_file_problem",
+    "format_options",
     "parse_options_string",
     "restart_changes",
 ]
@@ -416,6 +417,14 @@ def options_file_problem(argv, environ_options=""):
             except OSError as exc:
                 return f"{w} {path}: cannot read it ({exc.strerror})"
     return None
+
+
+def format_options(options):
+    """The ``-name value -flag ...`` string of {name: value}, sorted by name.
+
+    It is the ``options`` attribute of a run; :func:`parse_options_string` reads it back.
+    """
+    return " ".join(f"-{k} {v}" if v else f"-{k}" for k, v in sorted(options.items()))
 
 
 def parse_options_string(text):

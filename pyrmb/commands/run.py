@@ -16,7 +16,7 @@ from .. import __version__
 from ..dynamics import Sedimentation
 from ..errors import UserError, WriteError, writing
 from ..observers import Checkpointer, FrameWriter, Observer, Progress, SignalGuard, WriteGuard
-from ..options import parse_options_string, restart_changes
+from ..options import format_options, parse_options_string, restart_changes
 from ..simulation import END_TIME_RTOL, TS_DEFAULTS, Simulation
 from ..system import System
 from .. import trajio
@@ -139,7 +139,7 @@ def run_observers(app, sim, system, refs, t_s, restart, changed):
     list of Observer
     """
     c = app.config
-    text = options_string(run_options(app.opts.getAll()))  # with what make_problem added
+    text = format_options(run_options(app.opts.getAll()))  # with what make_problem added
     conf, L, case, box = system.conf, system.L, system.case, system.box
     guard = WriteGuard(app.comm, last_checkpoint=restart["step"] if restart else None)
     attrs = dict(
@@ -261,15 +261,6 @@ def run_options(given):
         {name: value}, the TS defaults under the prefix of the run's TS.
     """
     return {**{TS_PREFIX + k: v for k, v in TS_DEFAULTS.items()}, **given}
-
-
-def options_string(options):
-    """The command-line string of an options dict.
-
-    ``-name value -flag ...`` of {name: value}, sorted by name (``app.App.options_string``
-    of these options).
-    """
-    return " ".join(f"-{k} {v}" if v else f"-{k}" for k, v in sorted(options.items()))
 
 
 def failure_message(failure):
