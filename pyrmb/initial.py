@@ -4,6 +4,7 @@ import warnings
 
 import numpy as np
 
+from .case import box_side
 from .configuration import Configuration, read_configuration
 from .errors import UserError
 from .packing import PackingError, HardShape, equilibrium_configuration, overlap_depths
@@ -37,7 +38,7 @@ def initial_configuration(config):
     -------
     conf : pyrmb.configuration.Configuration
     L : float
-        Box side: of a file, system.box_side (0 for free space); of the Monte Carlo, -rmb_L or
+        Box side: of a file, case.box_side (0 for free space); of the Monte Carlo, -rmb_L or
         (sum_s N_s V_s / phi)^(1/3) (packing.box_side), also in free space (the box the bodies
         were made in).
     report : str
@@ -49,8 +50,6 @@ def initial_configuration(config):
         A bad file, a missing box or volume fraction, a state the Monte Carlo cannot make
         (naming the flag that set the box), overlapping bodies in a file.
     """
-    from .system import box_side  # here: pyrmb.system imports PETSc, this module does not
-
     if config.config:
         conf = read_configuration(config.config, config.blob_radius, config.eta, config.frame)
         counts = np.bincount(conf.species, minlength=len(conf.shapes))

@@ -3,22 +3,24 @@
 The one place where option values become physics objects (docs/architecture.md#data-flow):
 :class:`System` owns, for one configuration, the shapes, the counts, the box side L and the
 volume fraction phi, the case name, the layout, the backend, the loads and the mobility problem;
-every command builds its problem through it (``make_problem`` is its one-call form).
+every command builds its problem through it (``make_problem`` is its one-call form).  The box and
+the case name are :mod:`pyrmb.case`, the backends :mod:`pyrmb.backends`, the loads of the options
+:mod:`pyrmb.loads` (their names are re-exported here); the reference speeds U0 and U_St, which
+solve for one body alone, are here.
 """
 
 import dataclasses
 
-import logging
 import numpy as np
 
+from .backends import BACKENDS, make_backend, tune_and_view
+from .case import box_side, case_name, volume_fraction
 from .configuration import Configuration
 from .errors import UserError
-from .free_space import FreeSpaceRPY
+from .initial import initial_configuration
 from .layout import BodyLayout
-from .packing import box_side as _side_from_phi
+from .loads import body_force, external_loads
 from .saddle import MobilityProblem
-
-_log = logging.getLogger(__name__)
 
 __all__ = [
     "System",
@@ -33,113 +35,6 @@ __all__ = [
     "reference_speeds",
     "body_force",
 ]
-
-
-def box_side(config, shapes, counts, recorded=0.0):
-    """The periodic box side of a configuration from the options.
-
-    Parameters
-    ----------
-    config : pyrmb.options.Config
-        ``mobility``, ``L`` and ``phi`` are used.
-    shapes : list of pyrmb.shapes.Shape
-    counts : sequence of int, (S,)
-        Bodies per species.
-    recorded : float, optional
-        The L recorded in an .h5 configuration (0: none).
-
-    Returns
-    -------
-    float
-        -rmb_L, else (sum_s N_s V_s / phi)^(1/3) from -rmb_phi (docs/numerics.md#units),
-        else `recorded`; 0 for free space.
-
-    Raises
-    ------
-    UserError
-        A periodic box with none of the three.
-    """
-    if config.mobility == "free":
-        return 0.0
-    if config.L > 0:
-        return config.L
-    if config.phi > 0:
-        return _side_from_phi(shapes, counts, config.phi)
-    if recorded > 0:
-        return recorded
-    raise UserError("-rmb_mobility periodic needs the box: give -rmb_L or -rmb_phi")
-
-
-def volume_fraction(shapes, species, L):
-    """The volume fraction phi = sum over bodies of V / L^3 (docs/numerics.md#units); 0 when L = 0 (free space).
-
-    Parameters
-    ----------
-    shapes : list of pyrmb.shapes.Shape
-    species : sequence of int, (M,)
-        The shape index of every body.
-    L : float
-        Box side (units of R).
-
-    Returns
-    -------
-    float
-    """
-    if L <= 0:
-        return 0.0
-    return sum(shapes[s].volume for s in species) / L**3
-
-
-def case_name(shapes, counts, L, mobility):
-    """The case of a run, ``sphere42:27 L=9.5 mobility=periodic``: what a restart must match.
-
-    Parameters
-    ----------
-    shapes : list of pyrmb.shapes.Shape
-    counts : sequence of int, (S,)
-    L : float
-        Box side of the configuration.
-    mobility : str
-
-    Returns
-    -------
-    str
-    """
-    kinds = "+".join(f"{s.name}:{c}" for s, c in zip(shapes, counts))
-    return f"{kinds} L={L:.6g} mobility={mobility}"
-
-
-def _free(layout, config, L):
-    return FreeSpaceRPY(layout, eta=config.eta)
-
-
-def _periodic(layout, config, L):
-    from .periodic import PeriodicRPY, check_box
-
-    check_box(L, max(2 * (np.linalg.norm(s.r_ref, axis=1).max() + s.a) for s in layout.shapes))
-    radii = sorted({float(s.a) for s in layout.shapes})
-    return PeriodicRPY(
-        layout.comm,
-        L,
-        radii,
-        eta=config.eta,
-        tol=config.ewald_tol,
-        xi=config.ewald_xi or None,
-        n_blobs=layout.n_blobs,
-    )
-
-
-#: -rmb_mobility NAME -> factory(layout, config, L)
-BACKENDS = {"free": _free, "periodic": _periodic}
-
-
-def make_backend(layout, config, L):
-    """The blob mobility backend of -rmb_mobility.
-
-    The blob mobility backend of -rmb_mobility for `layout` in the box of side L (0: free
-    space), with no -rmb_ewald_tune/-rmb_ewald_view.
-    """
-    return BACKENDS[config.mobility](layout, config, L)
 
 
 class System:
@@ -222,8 +117,6 @@ class System:
         System
         """
         if conf is None:
-            from .initial import initial_configuration
-
             conf, L, kw["report"] = initial_configuration(config)
         elif L is None:
             L = box_side(config, conf.shapes, np.bincount(conf.species, minlength=len(conf.shapes)), conf.L)
@@ -273,7 +166,7 @@ class System:
             lay = self.layout
             backend = make_backend(lay, self.config, self.box)
             if self.ewald_options and self.config.mobility == "periodic" and self.conf.q is not None:
-                backend = _tune_and_view(
+                backend = tune_and_view(
                     lay, self.config, self.box, backend, lay.local(self.conf.q), lay.local(self.conf.theta)
                 )
             self._backend = backend
@@ -416,56 +309,6 @@ def make_problem(comm, config, shapes, species, L, prefix="mob_", q=None, theta=
     problem = system.problem
     problem.owns_backend = True
     return problem
-
-
-def _tune_and_view(layout, config, L, backend, q, theta):
-    from .periodic import PeriodicRPY
-    from .quaternion import rotation_matrix
-
-    if config.ewald_tune:
-        r = layout.blob_positions(np.asarray(q), rotation_matrix(np.asarray(theta)))
-        backend.destroy()
-        backend, table = PeriodicRPY.tune(
-            layout.comm, L, backend.params.radii, r, layout.blob_radius, eta=config.eta, tol=config.ewald_tol
-        )
-        _log.info("# -rmb_ewald_tune: xi, grid M, r_c, seconds per product")
-        for xi, M, rc, t in table:
-            _log.info(
-                f"#   xi {xi:.4f}  M {M:4d}  r_c {rc:.3f}  {1e3 * t:8.2f} ms"
-                + ("  <- kept" if xi == backend.params.xi else "")
-            )
-    if config.ewald_view:
-        _log.info(backend.view())
-    return backend
-
-
-def body_force(config, shape):
-    """The external force (3,) on one body of `shape`.
-
-    External force (3,) on one body of `shape`: -rmb_force, times the blob count of the shape
-    when -rmb_force_per is 'blob' (docs/reproduction.md#which-reading-of-psi0-b-and-f).
-    """
-    F = np.asarray(config.force, dtype=float)
-    return F * len(shape.r_ref) if config.force_per == "blob" else F
-
-
-def external_loads(config, n, extra=None, shapes=None, species=None):
-    """Force and torque per body, (n, 6), from the options.
-
-    Force and torque per body, (n, 6): -rmb_force (per body, or per blob with -rmb_force_per
-    blob, which needs `shapes` and `species` (n,)) and -rmb_torque, plus per-body extra loads.
-    """
-    F = np.zeros((n, 6))
-    if config.force_per == "blob":
-        if shapes is None or species is None:
-            raise ValueError("-rmb_force_per blob needs the shapes and species of the bodies")
-        F[:, :3] = np.array([body_force(config, s) for s in shapes])[np.asarray(species)]
-    else:
-        F[:, :3] = config.force
-    F[:, 3:] = config.torque
-    if extra is not None:
-        F += extra
-    return F
 
 
 def isolated_velocity(config, shape, L, force=(0.0, 0.0, -1.0)):
