@@ -5,16 +5,16 @@ command line and the environment (``PETSC_OPTIONS``) are layered by PETSc itself
 live under PETSc's own prefixes: ``-mob_`` (mobility KSP/PC) and ``-rmb_ts_`` (time stepper).
 
 Unknown ``-rmb_*`` names (other than ``-rmb_ts_*``, which belong to the PETSc TS) and values out
-of range raise UserError naming the option.
+of range raise UserError naming the option.  The kinds of value and their parsing are
+:mod:`pyrmb.option_values`, the options as text (the run's options string, the -options_file
+checks) :mod:`pyrmb.option_text`; their names are re-exported here.
 """
 
 from dataclasses import dataclass
-import difflib
-import math
-import os
-import re
 
 from .errors import UserError
+from .option_text import format_options, options_file_problem, parse_options_string
+from .option_values import Option, parse_value, suggestion
 from .packing import PHI_MAX  # the volume fractions the Monte Carlo makes: (0, PHI_MAX]
 
 __all__ = [
@@ -30,18 +30,6 @@ __all__ = [
     "parse_options_string",
     "restart_changes",
 ]
-
-
-@dataclass(frozen=True)
-class Option:
-    """One declared -rmb_* option: name, kind, default, help text, choices and range check."""
-
-    name: str  # without the leading '-rmb_'
-    kind: str  # 'int' | 'real' | 'bool' | 'str' | 'choice' | 'vec3'
-    default: object
-    help: str
-    choices: tuple = ()
-    check: object = None  # callable(value) -> error string or None
 
 
 def _positive(v):
@@ -278,45 +266,6 @@ Config = dataclass(frozen=True)(
 )
 
 
-def _parse(opt, raw):
-    flag = "-rmb_" + opt.name
-    if opt.kind == "bool":
-        v = raw.strip().lower()
-        if v in ("", "1", "true", "yes", "on"):
-            return True
-        if v in ("0", "false", "no", "off"):
-            return False
-        raise UserError(f"{flag} {raw}: not a boolean (use true/false)")
-    if opt.kind == "int":
-        try:
-            return int(raw)
-        except ValueError:
-            raise UserError(f"{flag} {raw}: not an integer")
-    if opt.kind == "real":
-        try:
-            v = float(raw)
-        except ValueError:
-            raise UserError(f"{flag} {raw}: not a number")
-        if not math.isfinite(v):
-            raise UserError(f"{flag} {raw}: not a finite number")
-        return v
-    if opt.kind == "vec3":
-        try:
-            v = tuple(float(x) for x in raw.replace(" ", "").split(","))
-        except ValueError:
-            v = ()
-        if len(v) != 3:
-            raise UserError(f"{flag} {raw}: expected three numbers x,y,z")
-        if not all(math.isfinite(x) for x in v):
-            raise UserError(f"{flag} {raw}: not three finite numbers")
-        return v
-    if opt.kind == "choice":
-        if raw not in opt.choices:
-            raise UserError(f"{flag} {raw}: allowed values are {', '.join(opt.choices)}")
-        return raw
-    return raw
-
-
 def read_config(all_options):
     """Config from a dict {name: value-string} (PETSc.Options().getAll()), with checks."""
     values = {}
@@ -330,7 +279,7 @@ def read_config(all_options):
         if opt is None:
             hint = suggestion(key, ["rmb_" + n for n in _BY_NAME])
             raise UserError(f"unknown option -{key}{hint}; -help lists the -rmb_* options")
-        v = _parse(opt, "" if raw is None else str(raw))
+        v = parse_value(opt, "" if raw is None else str(raw))
         if opt.check is not None:
             msg = opt.check(v)
             if msg:
@@ -349,12 +298,6 @@ def help_table():
         extra = f" [{'|'.join(o.choices)}]" if o.choices else ""
         lines.append(f"  -rmb_{o.name:<20s} {o.kind:<6s} default {str(d)!r:<16s} {o.help}{extra}")
     return "\n".join(lines)
-
-
-def suggestion(name, candidates):
-    """' (did you mean -X?)' for the closest of `candidates` (names without '-'), or ''."""
-    close = difflib.get_close_matches(name, list(candidates), n=1, cutoff=0.75)
-    return f" (did you mean -{close[0]}?)" if close else ""
 
 
 #: Options that define the physics (and identity) of a run: a restart that changes one of them
@@ -392,65 +335,13 @@ INVOCATION_OPTIONS = (
 )
 
 
-def options_file_problem(argv, environ_options=""):
-    """Check the ``-options_file`` arguments before PETSc reads them.
-
-    Check every ``-options_file FILE`` of the command line and of PETSC_OPTIONS, and those
-    nested in the files, before PETSc reads them: '-options_file F: ...' or None.
-    """
-    todo = list(argv) + environ_options.split()
-    seen = set()
-    while todo:
-        words, todo = todo, []
-        for i, w in enumerate(words[:-1]):
-            if w not in ("-options_file", "-options_file_yaml"):
-                continue
-            path = words[i + 1]
-            if not os.path.isfile(path):
-                return f"{w} {path}: no such file"
-            if path in seen:
-                continue
-            seen.add(path)
-            try:
-                with open(path) as fh:
-                    todo += fh.read().replace("#", " # ").split()
-            except OSError as exc:
-                return f"{w} {path}: cannot read it ({exc.strerror})"
-    return None
-
-
-def format_options(options):
-    """The ``-name value -flag ...`` string of {name: value}, sorted by name.
-
-    It is the ``options`` attribute of a run; :func:`parse_options_string` reads it back.
-    """
-    return " ".join(f"-{k} {v}" if v else f"-{k}" for k, v in sorted(options.items()))
-
-
-def parse_options_string(text):
-    """{name: value} of a ``-key value -flag ...`` string (the ``options`` attribute of a run)."""
-    out, words, i = {}, text.split(), 0
-    while i < len(words):
-        key = words[i][1:]
-        value = ""
-        if i + 1 < len(words) and not _OPTION_WORD.match(words[i + 1]):
-            value = words[i + 1]
-            i += 1
-        out[key] = value
-        i += 1
-    return out
-
-
-_OPTION_WORD = re.compile(r"^-[A-Za-z_]")
-
-
 def _values(options):
     """Parsed -rmb_* values (with defaults) and raw PETSc values of an options dict."""
     rmb = {}
     for o in OPTIONS:
         raw = options.get("rmb_" + o.name)
         try:
-            rmb["rmb_" + o.name] = o.default if raw is None else _parse(o, str(raw))
+            rmb["rmb_" + o.name] = o.default if raw is None else parse_value(o, str(raw))
         except UserError:
             rmb["rmb_" + o.name] = raw
     other = {k: str(v or "") for k, v in options.items() if not (k.startswith("rmb_") and k[4:] in _BY_NAME)}

@@ -34,7 +34,8 @@ from pyrmb.commands.bench_cases import peak_memory_mb
 from pyrmb.dynamics import Sedimentation
 from pyrmb.errors import UserError
 from pyrmb.observers import Observer
-from pyrmb.options import _BY_NAME, _parse
+from pyrmb.option_values import parse_value as _parse
+from pyrmb.options import _BY_NAME
 from pyrmb.simulation import Simulation
 from pyrmb.system import System
 
