@@ -1,0 +1,234 @@
+"""Compiled kernels of the real-space pair lists (pyrmb.periodic.pairlist).
+
+The numba kernels of :class:`pyrmb.periodic.pairlist.NeighbourList`: the candidate search with
+cell lists or over all images (``_build``), the canonical order of each target's candidates
+(``_canonical_order``), the selection of the pairs within r_c with their coefficients
+(``_activate``) and the real-space product (``_apply``); docs/numerics.md#real-space-pair-lists.
+They call one another only within this file (and ``realspace._pair_coef``, the tabulated pair
+kernel), so numba's on-disk cache of a kernel is invalidated with the file that holds its
+callees, except for a change of ``realspace._pair_coef`` alone (as before the split).
+"""
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from pyrmb.periodic.realspace import _pair_coef
+
+
+@njit(cache=True, inline="always")
+def _cell_gap(x, k, w, slack):
+    """Distance along one axis from x to the cell [k w, (k+1) w) (unwrapped k), less slack."""
+    lo = k * w - x
+    hi = x - (k + 1) * w
+    return max(0.0, lo - slack, hi - slack)
+
+
+@njit(parallel=True, cache=True)
+def _build(xt, gt, xs, L, rc, nc, span, cstart, corder, start, nbr, shift, fill):
+    """Count (fill=False) or fill (fill=True) the candidate list of the targets xt (pairs < rc).
+
+    Cells of side L/nc >= rc/span; the (2 span + 1)^3 cells around a target's cell are searched
+    (nc >= 2 span + 1, so they are distinct), except those whose box is rc or more from the
+    target (a pair within rc lies in the cell copy at its minimum image, which is kept, so the
+    list and its order are those of the full search); nc = 1 means all pairs and images.
+    Here rc is the list radius r_c + skin; ``_activate`` keeps the pairs within r_c.
+    """
+    nt = xt.shape[0]
+    rc2 = rc * rc
+    hL = 0.5 * L  # positions in [0, L): one image shift at most
+    w = L / nc
+    slack = 1e-9 * L  # cell assignment round-off: never prune a cell wrongly
+    nimg = int(math.ceil(rc / L)) + 1
+    for t in prange(nt):
+        n = 0
+        pos = start[t]
+        x0, y0, z0 = xt[t, 0], xt[t, 1], xt[t, 2]
+        if nc >= 3:
+            cx = min(int(x0 / L * nc), nc - 1)
+            cy = min(int(y0 / L * nc), nc - 1)
+            cz = min(int(z0 / L * nc), nc - 1)
+            for dx in range(-span, span + 1):
+                gx = _cell_gap(x0, cx + dx, w, slack)
+                for dy in range(-span, span + 1):
+                    gy = _cell_gap(y0, cy + dy, w, slack)
+                    for dz in range(-span, span + 1):
+                        gz = _cell_gap(z0, cz + dz, w, slack)
+                        if gx * gx + gy * gy + gz * gz >= rc2:
+                            continue  # the whole cell is beyond rc
+                        c = (((cx + dx) % nc) * nc + (cy + dy) % nc) * nc + (cz + dz) % nc
+                        for e in range(cstart[c], cstart[c + 1]):
+                            j = corder[e]
+                            if j == gt[t]:
+                                continue
+                            sx, sy, sz, r2 = _min_image(x0, y0, z0, xs[j, 0], xs[j, 1], xs[j, 2], L, hL)
+                            if r2 < rc2:
+                                if fill:
+                                    nbr[pos + n] = j
+                                    shift[pos + n, 0] = sx
+                                    shift[pos + n, 1] = sy
+                                    shift[pos + n, 2] = sz
+                                n += 1
+        else:
+            for j in range(xs.shape[0]):
+                for sx in range(-nimg, nimg + 1):
+                    for sy in range(-nimg, nimg + 1):
+                        for sz in range(-nimg, nimg + 1):
+                            if j == gt[t] and sx == 0 and sy == 0 and sz == 0:
+                                continue
+                            rx = x0 - xs[j, 0] + sx * L
+                            ry = y0 - xs[j, 1] + sy * L
+                            rz = z0 - xs[j, 2] + sz * L
+                            r2 = rx * rx + ry * ry + rz * rz
+                            if r2 < rc2:
+                                if fill:
+                                    nbr[pos + n] = j
+                                    shift[pos + n, 0] = sx
+                                    shift[pos + n, 1] = sy
+                                    shift[pos + n, 2] = sz
+                                n += 1
+        if not fill:
+            start[t + 1] = n
+
+
+@njit(cache=True, inline="always")
+def _min_image(x0, y0, z0, x1, y1, z1, L, hL):
+    """The minimum image of x0 - x1 in the box of side L.
+
+    Image shift (sx, sy, sz) and squared distance of x0 - x1 at its minimum image (positions
+    in [0, L)).
+    """
+    rx = x0 - x1
+    ry = y0 - y1
+    rz = z0 - z1
+    sx = 0
+    sy = 0
+    sz = 0
+    if rx > hL:
+        sx = -1
+    elif rx < -hL:
+        sx = 1
+    if ry > hL:
+        sy = -1
+    elif ry < -hL:
+        sy = 1
+    if rz > hL:
+        sz = -1
+    elif rz < -hL:
+        sz = 1
+    rx += sx * L
+    ry += sy * L
+    rz += sz * L
+    return sx, sy, sz, rx * rx + ry * ry + rz * rz
+
+
+@njit(parallel=True, cache=True)
+def _canonical_order(start, nbr, shift, skey):
+    """Sort every target's candidates by source index, then by image shift.
+
+    Sort every target's candidates by the caller's source index skey[nbr] (then by shift):
+    the summation order of a target no longer depends on the cell order of the build.
+    """
+    for t in prange(start.size - 1):
+        a, b = start[t], start[t + 1]
+        if b - a < 2:
+            continue
+        key = np.empty(b - a, dtype=np.int64)
+        for e in range(a, b):
+            key[e - a] = (skey[nbr[e]] * 3 + shift[e, 0] + 1) * 9 + (shift[e, 1] + 1) * 3 + shift[e, 2] + 1
+        o = np.argsort(key, kind="mergesort")
+        nb = nbr[a:b].copy()
+        sh = shift[a:b].copy()
+        for e in range(b - a):
+            nbr[a + e] = nb[o[e]]
+            shift[a + e, 0] = sh[o[e], 0]
+            shift[a + e, 1] = sh[o[e], 1]
+            shift[a + e, 2] = sh[o[e], 2]
+
+
+@njit(parallel=True, cache=True)
+def _activate(
+    xt,
+    st,
+    xs,
+    ss,
+    L,
+    rc,
+    reshift,
+    cstart,
+    cnbr,
+    cshift,
+    radii,
+    Ftab,
+    Gtab,
+    inv_dr,
+    eta,
+    pend,
+    nbr,
+    shift,
+    cF,
+    cD,
+):
+    """Select the pairs within r_c among the candidates and their coefficients.
+
+    The pairs within r_c among the candidates of every target t, written in candidate order
+    into its segment [cstart[t], pend[t]) of nbr, shift, cF (F) and cD ((G - F)/r^2).
+
+    reshift: recompute each candidate's image shift at the current (wrapped) positions, by the
+    same minimum-image rule and arithmetic as ``_build`` (lists with r_c + skin < L/2), so that a
+    reused list gives exactly the pairs, vectors and coefficients of a fresh build.
+    """
+    rc2 = rc * rc
+    hL = 0.5 * L
+    for t in prange(xt.shape[0]):
+        pos = cstart[t]
+        x0, y0, z0 = xt[t, 0], xt[t, 1], xt[t, 2]
+        for e in range(cstart[t], cstart[t + 1]):
+            j = cnbr[e]
+            if reshift:
+                sx, sy, sz, r2 = _min_image(x0, y0, z0, xs[j, 0], xs[j, 1], xs[j, 2], L, hL)
+            else:
+                sx, sy, sz = cshift[e, 0], cshift[e, 1], cshift[e, 2]
+                rx = x0 - xs[j, 0] + sx * L
+                ry = y0 - xs[j, 1] + sy * L
+                rz = z0 - xs[j, 2] + sz * L
+                r2 = rx * rx + ry * ry + rz * rz
+            if r2 < rc2:
+                nbr[pos] = j
+                shift[pos, 0] = sx
+                shift[pos, 1] = sy
+                shift[pos, 2] = sz
+                F, D = _pair_coef(math.sqrt(r2), st[t], ss[j], radii, Ftab, Gtab, inv_dr, eta)
+                cF[pos] = F
+                cD[pos] = D / r2 if r2 > 0.0 else 0.0
+                pos += 1
+        pend[t] = pos
+
+
+@njit(parallel=True, cache=True)
+def _apply(xt, st, selfv, src, L, start, pend, nbr, shift, cF, cD, ft, u):
+    """Real-space velocities of the targets from their pair segments.
+
+    Target t's pairs are entries [start[t], pend[t]); src (n_s, 6): source positions and
+    forces side by side (one cache line per source).
+    """
+    for t in prange(xt.shape[0]):  # targets in cell order: neighbours stay in cache
+        s = selfv[st[t]]
+        ux = s * ft[t, 0]
+        uy = s * ft[t, 1]
+        uz = s * ft[t, 2]
+        for e in range(start[t], pend[t]):
+            j = nbr[e]
+            rx = xt[t, 0] - src[j, 0] + shift[e, 0] * L
+            ry = xt[t, 1] - src[j, 1] + shift[e, 1] * L
+            rz = xt[t, 2] - src[j, 2] + shift[e, 2] * L
+            fx, fy, fz = src[j, 3], src[j, 4], src[j, 5]
+            F = cF[e]
+            proj = cD[e] * (rx * fx + ry * fy + rz * fz)  # cD = (G - F)/r^2
+            ux += F * fx + proj * rx
+            uy += F * fy + proj * ry
+            uz += F * fz + proj * rz
+        u[t, 0] = ux
+        u[t, 1] = uy
+        u[t, 2] = uz
