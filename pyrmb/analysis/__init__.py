@@ -6,8 +6,9 @@ runs anywhere h5py and matplotlib are installed (``python -m pyrmb analyze``/``p
 Modules: ``observables`` (numerics on arrays; re-exports ``averaging``, ``pair_statistics`` and
 ``settling_laws``), ``ensemble`` (runs of one case, the analysis of a case, phi sweeps),
 ``plots`` (one function per figure of the paper; ``figure_style``, ``panels``,
-``mixture_figures`` and ``overview`` draw them), ``snapshot`` (pictures of the bodies), ``cli``
-(the commands), ``synthetic`` (trajectories with known answers, for tests and benchmarks).
+``mixture_figures``, ``validation_figures`` and ``overview`` draw them), ``snapshot`` (pictures
+of the bodies), ``cli`` (the commands; ``tables`` the table and CSV files of ``analyze``),
+``synthetic`` (trajectories with known answers, for tests and benchmarks).
 """
 
 from pyrmb.analysis.ensemble import (

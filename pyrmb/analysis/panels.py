@@ -2,7 +2,8 @@
 
 Every function draws into axes it is given and appends the plotted numbers to ``rows`` (the
 CSV of the figure), so the paper's figures (:mod:`pyrmb.analysis.plots`) and the overview page
-compose the same panels.  The quantities are defined in docs/numerics.md#analysis-definitions;
+compose the same panels.  The panels of the two-body and domain-size figures are
+:mod:`pyrmb.analysis.validation_figures`.  The quantities are defined in docs/numerics.md#analysis-definitions;
 the curves beside them in docs/numerics.md#settling-laws and docs/validation.md#two-spheres.
 """
 
@@ -12,7 +13,6 @@ import numpy as np
 
 from pyrmb.analysis import observables as obs
 from pyrmb.analysis.figure_style import X_PHI, Y_GR, Y_USED, error_bars, legend
-from pyrmb.reference_values import TWO_SPHERES_EXACT
 
 __all__ = [
     "SIGMA_HEADER",
@@ -24,8 +24,6 @@ __all__ = [
     "nuz_axes",
     "rdf_axes",
     "gzr_axes",
-    "pairs_axes",
-    "domain_size_axes",
     "phi_label",
 ]
 
@@ -312,100 +310,3 @@ def gzr_axes(fig, ax, r, fam, rows) -> None:
     rc, zc = 0.5 * (re_[1:] + re_[:-1]), 0.5 * (ze[1:] + ze[:-1])
     for a, z in enumerate(zc):
         rows.extend((fam, r.phi, z, x, r.rdf["gzr"][a, b], r.rdf["gzr_se"][a, b]) for b, x in enumerate(rc))
-
-
-#: |cos| of the angle between the line of centres and the vertical above which a pair counts as
-#: vertical, and below which it counts as horizontal (between them: oblique).
-PAIR_VERTICAL_COS = 0.99
-PAIR_HORIZONTAL_COS = 0.01
-
-
-def pairs_axes(ax, pts, rows) -> None:
-    """U/U0 of two bodies in free space against r/R, with the far field and the exact values.
-
-    The far field is Batchelor's (1972) series, the exact values those of rigid spheres
-    (docs/validation.md#two-spheres, :data:`pyrmb.reference_values.TWO_SPHERES_EXACT`).
-
-    Parameters
-    ----------
-    ax : matplotlib.axes.Axes
-    pts : list of dict
-        Per run: ``r`` (centre distance / R), ``cos`` (|cos| of its angle to the vertical),
-        ``U`` (U/U0), ``U_se`` and ``run``.
-    rows : list
-        Receives (orientation, r/R, cos, U_sed/U0, stderr, run) per run.
-    """
-    rr = np.linspace(2.0, max(10.0, max(p["r"] for p in pts)), 200)
-    hi, lo = PAIR_VERTICAL_COS, PAIR_HORIZONTAL_COS
-    for label, sel, far, mk in (
-        ("vertical", lambda c: c > hi, 1 + 1.5 / rr - 1 / rr**3, "o"),
-        ("horizontal", lambda c: c < lo, 1 + 0.75 / rr + 0.5 / rr**3, "s"),
-        ("oblique", lambda c: lo <= c <= hi, None, "^"),
-    ):
-        ps = sorted([p for p in pts if sel(p["cos"])], key=lambda p: p["r"])
-        if ps:
-            eb = ax.errorbar(
-                [p["r"] for p in ps],
-                [p["U"] for p in ps],
-                yerr=error_bars([p["U_se"] for p in ps]),
-                fmt=mk,
-                ms=5,
-                capsize=2,
-                label=f"{label} (pyrmb)",
-            )
-            rows.extend((label, p["r"], p["cos"], p["U"], p["U_se"], p["run"]) for p in ps)
-            color = eb[0].get_color()
-        else:
-            color = None
-        if far is not None:
-            ax.plot(rr, far, ls="--", lw=1, color=color, label=f"{label}, far field O(r$^{{-3}}$)")
-            exact = TWO_SPHERES_EXACT[label]
-            ax.plot(
-                list(exact),
-                list(exact.values()),
-                "k" + mk,
-                mfc="none",
-                ms=6,
-                label=f"{label}, exact rigid spheres",
-            )
-    ax.axhline(1.0, color="k", lw=0.6, ls=":")
-    ax.set_xlabel(r"$r / R$")
-    ax.set_ylabel(r"$U_\mathrm{sed} / U_0$")
-    legend(ax)
-
-
-def domain_size_axes(ax, species, phi, rs, rows) -> None:
-    """U_sed/U0 against the number of bodies M at one phi, extrapolated linearly in M^(-1/3).
-
-    Parameters
-    ----------
-    ax : matplotlib.axes.Axes
-    species : tuple of str
-        The species of the cases.
-    phi : float
-        Their volume fraction.
-    rs : list of CaseResult
-        The cases, at least two values of M, sorted by M.
-    rows : list
-        Receives (species, phi, M, U_sed/U0, stderr, U_inf) per case.
-    """
-    M = np.array([r.n_bodies for r in rs], dtype=float)
-    U = np.array([r.stats["U_sed"][0] for r in rs])
-    E = np.array([r.stats_se["U_sed"][0] for r in rs])
-    ax.errorbar(M, U, yerr=error_bars(E), fmt="o-", ms=4, capsize=2, label="pyrmb")
-    x = M ** (-1.0 / 3.0)
-    slope, icpt = np.polyfit(x, U, 1)
-    mm = np.geomspace(M.min(), M.max(), 50)
-    ax.plot(
-        mm,
-        icpt + slope * mm ** (-1 / 3),
-        "k--",
-        lw=1,
-        label=f"$U_\\infty$ + c $M^{{-1/3}}$, $U_\\infty$ = {icpt:.3f}",
-    )
-    ax.set_xscale("log")
-    ax.set_xlabel("number of bodies $M$")
-    ax.set_ylabel(Y_USED)
-    ax.set_title(f"{'+'.join(species)}, $\\phi$ = {phi:.3g}")
-    legend(ax)
-    rows.extend(("+".join(species), phi, int(m), u, e, icpt) for m, u, e in zip(M, U, E))

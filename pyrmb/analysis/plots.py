@@ -28,7 +28,8 @@ scale it is divided by).
 
 This module is the catalogue: what each figure shows, its files and its CSV columns.  The look
 and the writing of the files are :mod:`pyrmb.analysis.figure_style` (re-exported here), the
-panels :mod:`pyrmb.analysis.panels`, the mixture figures :mod:`pyrmb.analysis.mixture_figures`.
+panels :mod:`pyrmb.analysis.panels`, the mixture figures :mod:`pyrmb.analysis.mixture_figures`,
+the two-body and domain-size figures :mod:`pyrmb.analysis.validation_figures`.
 Every figure is written through this module's ``save``.
 """
 
@@ -41,16 +42,15 @@ from pyrmb.analysis.overview import overview_figure
 from pyrmb.analysis.panels import (
     PDF_HEADER,
     SIGMA_HEADER,
-    domain_size_axes,
     gzr_axes,
     nuz_axes,
-    pairs_axes,
     pdf_axes,
     rdf_axes,
     sigma_axes,
     used_phi_axes,
     used_t_axes,
 )
+from pyrmb.analysis.validation_figures import domain_size_figure, pairs_figure
 
 __all__ = [
     "NotApplicable",
@@ -327,20 +327,8 @@ def plot_pairs(results, out_dir, stem="pairs"):
     NotApplicable
         No two-body case in free space.
     """
-    pts = [p for r in results for p in r.pairs]
-    if not pts:
-        raise NotApplicable("no two-body run in free space (L = 0) among the runs")
-    fig, ax = plt.subplots(figsize=(5.0, 3.8))
-    rows = []
-    pairs_axes(ax, pts, rows)
-    fig.tight_layout()
-    return save(
-        fig,
-        out_dir,
-        stem,
-        ["orientation", "r/R", "|cos(angle to vertical)|", "U_sed/U0", "stderr", "run"],
-        rows,
-    )
+    fig, header, rows = pairs_figure(results)
+    return save(fig, out_dir, stem, header, rows)
 
 
 def plot_domain_size(results, out_dir, stem="domainsize"):
@@ -364,23 +352,8 @@ def plot_domain_size(results, out_dir, stem="domainsize"):
     NotApplicable
         No volume fraction with cases of two or more body numbers M.
     """
-    keys = {}
-    for r in results:
-        if r.L > 0:
-            keys.setdefault((r.species, round(r.phi, 6)), []).append(r)
-    keys = {
-        k: sorted(v, key=lambda r: r.n_bodies) for k, v in keys.items() if len({r.n_bodies for r in v}) >= 2
-    }
-    if not keys:
-        raise NotApplicable("no volume fraction with runs of at least two body numbers M")
-    fig, axes = grid(len(keys), ncols=min(3, len(keys)), size=(4.2, 3.4))
-    rows = []
-    for ax, ((species, phi), rs) in zip(axes, keys.items()):
-        domain_size_axes(ax, species, phi, rs, rows)
-    fig.tight_layout()
-    return save(
-        fig, out_dir, stem, ["species", "phi", "M", "U_sed/U0", "stderr", "U_inf (fit in M^-1/3)"], rows
-    )
+    fig, header, rows = domain_size_figure(results)
+    return save(fig, out_dir, stem, header, rows)
 
 
 def plot_overview(results, out_dir, stem="overview"):
