@@ -3,7 +3,7 @@
 What identifies a run's physical system (docs/numerics.md#units): the periodic box side L from
 the options (or a recorded configuration), the volume fraction phi of its bodies in that box, and
 the case name a restart must match.  Plain values only (no PETSc, no MPI), so the initial
-configuration and the campaign tools use it without the solver stack.
+configuration (:mod:`pyrmb.initial`) uses it without the solver stack.
 """
 
 from .errors import UserError
