@@ -109,6 +109,7 @@ OPTIONS = [
     Option("L", "real", 0.0, "periodic box side (0 = from -rmb_phi and the bodies)", check=_nonneg),
     Option("phi", "real", 0.0, "volume fraction M V / L^3 (sets L when -rmb_L is 0)", check=_phi),
     Option("ewald_tol", "real", 1e-6, "relative L2 tolerance of the periodic product M F", check=_ewald_tol),
+    Option("ewald_window", "choice", "gaussian", "Ewald spreading window", choices=("gaussian", "es")),
     Option("ewald_xi", "real", 0.0, "Ewald splitting parameter (0 = automatic)", check=_nonneg),
     Option("ewald_tune", "bool", False, "time a few xi at fixed tolerance and keep the fastest"),
     Option("ewald_view", "bool", False, "print the chosen Ewald parameters and cost split"),

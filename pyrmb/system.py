@@ -126,6 +126,7 @@ def _periodic(layout, config, L):
         tol=config.ewald_tol,
         xi=config.ewald_xi or None,
         n_blobs=layout.n_blobs,
+        window=config.ewald_window,
     )
 
 

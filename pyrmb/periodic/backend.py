@@ -25,54 +25,22 @@ configuration selects the pairs within r_c again, so a kept list gives exactly t
 of a fresh build.
 """
 
-import time
-
 import numpy as np
 from mpi4py import MPI
 
 from pyrmb.errors import UserError
 from pyrmb.layout import allgather_rows
 from pyrmb.periodic import gridding
+from pyrmb.periodic.es_window import es_weights
+from pyrmb.periodic.report import PHASES, Events, view_text
 from pyrmb.periodic.decomposition import GhostExchange, Halo, Migration, halo_rows
-from pyrmb.periodic.parameters import check_tolerance, choose_parameters
+from pyrmb.periodic.parameters import WINDOWS, check_tolerance, choose_parameters
 from pyrmb.periodic.pairlist import SKIN_OVER_RC, NeighbourList
 from pyrmb.periodic.realspace import RealSpaceTable
 from pyrmb.periodic.wavespace import WaveSpace
+from pyrmb.periodic.xi_tuning import tune_xi
 
 __all__ = ["PeriodicRPY"]
-
-
-_PHASES = ("real", "spread", "fft", "scale", "interp", "comm")
-
-
-class _Events:
-    """PETSc log events of the phases (petsc4py imported lazily: the entry point initialises)."""
-
-    def __init__(self):
-        try:
-            from petsc4py import PETSc
-
-            self.ev = {
-                p: PETSc.Log.Event(f"rmb_{n}")
-                for p, n in zip(
-                    _PHASES, ("real_space", "spreading", "fft", "kscaling", "interpolation", "ewald_comm")
-                )
-            }
-        except ImportError:  # pragma: no cover
-            self.ev = {}
-        self.t = dict.fromkeys(_PHASES, 0.0)
-        self.n_apply = 0
-        self._t0 = {}
-
-    def begin(self, p):
-        if p in self.ev:
-            self.ev[p].begin()
-        self._t0[p] = time.perf_counter()
-
-    def end(self, p):
-        self.t[p] += time.perf_counter() - self._t0[p]
-        if p in self.ev:
-            self.ev[p].end()
 
 
 class PeriodicRPY:
@@ -90,6 +58,7 @@ class PeriodicRPY:
     params : EwaldParameters to use as they are (None: chosen from tol).
     skin_over_rc : Verlet skin of the real-space pair list over r_c (None: SKIN_OVER_RC; 0 builds
         the list at every configuration).
+    window : spreading window, "gaussian" or "es" (-rmb_ewald_window, docs/numerics.md#es-window).
     """
 
     def __init__(
@@ -105,7 +74,11 @@ class PeriodicRPY:
         threads=None,
         params=None,
         skin_over_rc=None,
+        window="gaussian",
     ):
+        if window not in WINDOWS:
+            raise UserError(f"unknown Ewald window {window!r}: one of {', '.join(WINDOWS)}")
+        self.window = window
         if grid not in ("distributed", "replicated"):
             raise UserError(f"unknown Ewald grid layout {grid!r}: distributed or replicated")
         check_tolerance(tol)
@@ -114,7 +87,7 @@ class PeriodicRPY:
         self.layout = grid
         self.threads = 1 if threads is None else int(threads)  # FFTW threads (measured: 1)
         self.params = None
-        self.events = _Events()
+        self.events = Events()
         self._ready = False
         self.skin_over_rc = SKIN_OVER_RC if skin_over_rc is None else float(skin_over_rc)
         self.list_builds = self.list_refreshes = 0
@@ -124,7 +97,7 @@ class PeriodicRPY:
         elif n_blobs is not None:
             self._setup(int(n_blobs))
         elif xi is not None:  # a given xi is checked against L now
-            choose_parameters(self.L, self.radii, tol, 1, eta, xi, memory_limit=float("inf"))
+            choose_parameters(self.L, self.radii, tol, 1, eta, xi, memory_limit=float("inf"), window=window)
 
     # ------------------------------------------------------------------ set-up
     def _setup(self, n_total):
@@ -138,8 +111,10 @@ class PeriodicRPY:
             self.xi_opt,
             nranks=self.comm.size,
             replicated=rep,
+            window=self.window,
         )
-        if self.params is not None and (p.M, p.P, p.xi) == (self.params.M, self.params.P, self.params.xi):
+        q = self.params
+        if q is not None and (p.M, p.P, p.xi, p.beta) == (q.M, q.P, q.xi, q.beta):
             self.params = p
             return
         self._build(p)
@@ -155,8 +130,11 @@ class PeriodicRPY:
         if getattr(self, "wave", None) is not None:
             self.wave.destroy()
         wcomm = MPI.COMM_SELF if rep else self.comm
-        self.wave = WaveSpace(wcomm, p.M, self.L, self.radii, p.xi, p.eta_g, self.eta, threads=self.threads)
-        self.g = (p.P - 1) // 2
+        es = (p.P, p.beta) if p.window == "es" else None
+        self.wave = WaveSpace(
+            wcomm, p.M, self.L, self.radii, p.xi, p.eta_g, self.eta, threads=self.threads, es=es
+        )
+        self.g = p.P // 2  # ghost planes: a blob's nodes lie within P // 2 of its nearest one
         if not rep:
             self.ghosts = GhostExchange(self.comm, p.M, self.wave.x0, self.wave.x1, self.g)
             slabs = self.slabs = self.comm.allgather((self.wave.x0, self.wave.x1))
@@ -196,7 +174,7 @@ class PeriodicRPY:
         ev = self.events
         if self.layout == "replicated":
             ev.begin("spread")
-            self.w, self.idx, centre = gridding.gaussian_weights(xw, L, p.M, p.P, p.sigma)
+            self.w, self.idx, centre = self._weights(xw)
             self.wsp = sp
             self.order, self.bstart = gridding.colour_blocks(
                 centre, p.M, p.P, gridding.node_key(self.idx, p.P)
@@ -211,9 +189,7 @@ class PeriodicRPY:
             st = self.wsp = self.mig.forward(sp)
             ev.end("comm")
             ev.begin("spread")
-            self.w, self.idx, cm = gridding.gaussian_weights(
-                xt, L, p.M, p.P, p.sigma, x0=self.wave.x0, wrap_x=False
-            )
+            self.w, self.idx, cm = self._weights(xt, x0=self.wave.x0, wrap_x=False)
             loc = cm - self.wave.x0
             if xt.shape[0] and (loc.min() < 0 or loc.max() >= self.wave.nx):
                 raise RuntimeError("blob migrated to a rank that does not own its plane")
@@ -224,6 +200,13 @@ class PeriodicRPY:
         self._real_space(xw, sp, xt, st)
         self._pairs_total = int(self.comm.allreduce(self.nlist.n_pairs))
         self._ready = True
+
+    def _weights(self, x, x0=0, wrap_x=True):
+        """Window weights, node indices and nearest x-nodes of blobs x (n, 3) (``gridding``)."""
+        p = self.params
+        if p.window == "es":
+            return es_weights(x, self.L, p.M, p.P, p.beta, x0=x0, wrap_x=wrap_x)
+        return gridding.gaussian_weights(x, self.L, p.M, p.P, p.sigma, x0=x0, wrap_x=wrap_x)
 
     def _real_space(self, xw, sp, xt, st):
         """The real-space pair list of the new configuration.
@@ -383,69 +366,25 @@ class PeriodicRPY:
         d = self.describe()
         if "xi" not in d:
             return "periodic RPY (spectral Ewald): parameters chosen at the first update"
-        c = d["cost_ms"]
-        return "\n".join(
-            [
-                f"periodic RPY (positively split Ewald), layout {d['layout']}, {d['ranks']} rank(s)",
-                f"  L = {d['L']:.6g}, blob radii {d['radii']}, eta = {d['eta']:g}, tol = {d['tol']:g}",
-                f"  xi = {d['xi']:.6g} ({'given' if d['xi_given'] else 'automatic'}), "
-                f"r_c = {d['r_c']:.6g}, grid {d['M_grid']}^3 (h = {d['h']:.4g}), "
-                f"Gaussian support P = {d['P']}, sigma = {d['sigma']:.4g}, eta_g = {d['eta_g']:.3f}",
-                f"  real-space pairs ~ {d['pairs_est']:.3g} (built: {d.get('pairs')}, {d.get('real_space')})",
-                f"  predicted ms per product: real {c['real']:.3g}, spreading {c['spread']:.3g}, "
-                f"FFT {c['fft']:.3g}, interpolation {c['interp']:.3g}, total {c['total']:.3g}",
-            ]
-        )
+        return view_text(d)
 
     def timings(self, reset=False):
         """Accumulated seconds per phase on this rank and the number of products."""
         t = dict(self.events.t)
         t["n_apply"] = self.events.n_apply
         if reset:
-            self.events.t = dict.fromkeys(_PHASES, 0.0)
+            self.events.t = dict.fromkeys(PHASES, 0.0)
             self.events.n_apply = 0
         return t
 
     @classmethod
-    def tune(
-        cls,
-        comm,
-        L,
-        radii,
-        r,
-        radius,
-        eta=1.0,
-        tol=1e-6,
-        factors=(0.7, 0.85, 1.0, 1.2, 1.45),
-        repeats=3,
-        **kw,
-    ):
-        """Time a few xi around the default at fixed tol; return (fastest backend, table)."""
-        n_total = comm.allreduce(np.asarray(r).reshape(-1, 3).shape[0])
-        base = choose_parameters(L, radii, tol, n_total, eta).xi
-        rng = np.random.default_rng(0)
-        f = rng.standard_normal(np.asarray(r).reshape(-1, 3).shape)
-        best, table = None, []
-        for fac in factors:
-            try:
-                b = cls(comm, L, radii, eta, tol, xi=base * fac, n_blobs=n_total, **kw)
-            except UserError:
-                continue
-            b.update(r, radius)
-            b.apply(f)
-            comm.Barrier()
-            t0 = time.perf_counter()
-            for _ in range(repeats):
-                b.apply(f)
-            dt = comm.allreduce((time.perf_counter() - t0) / repeats, op=MPI.MAX)
-            table.append((b.params.xi, b.params.M, b.params.r_c, dt))
-            if best is None or dt < best[1]:
-                if best is not None:
-                    best[0].destroy()
-                best = (b, dt)
-            else:
-                b.destroy()
-        return best[0], table
+    def tune(cls, comm, L, radii, r, radius, eta=1.0, tol=1e-6, **kw):
+        """Time a few xi around the default at fixed tol; return (fastest backend, table).
+
+        ``xi_tuning.tune_xi``: keywords factors (default (0.7, 0.85, 1, 1.2, 1.45)) and repeats
+        (default 3); the other keywords go to the constructor.
+        """
+        return tune_xi(cls, comm, L, radii, r, radius, eta, tol, **kw)
 
     def destroy(self):
         if getattr(self, "wave", None) is not None:

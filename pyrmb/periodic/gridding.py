@@ -80,13 +80,13 @@ def gaussian_weights(x, L, M, P, sigma, x0=0, wrap_x=True):
 
 
 def colour_blocks(centre, nx, P, key=None):
-    """Order the blobs by blocks of x-planes (>= P-1 planes, an even number of blocks).
+    """Order the blobs by blocks of x-planes (>= 2 (P // 2) planes, an even number of blocks).
 
     centre: nearest x-plane of each blob, local to the nx planes of the slab (or grid).
     key: optional finer sort key (nearest node, x-major), for cache reuse between blobs.
     Returns (order, block_start); with a single block spreading runs serially.
     """
-    B = max(P - 1, 1)
+    B = max(2 * (P // 2), 1)  # a blob writes the planes within P // 2 of its nearest one
     nb = nx // B
     if nb % 2:
         nb -= 1

@@ -11,6 +11,10 @@ Given the relative tolerance eps of M F:
   error exp(-2 pi^2 sigma^2/h^2) is eps/10 (the margin was measured: it lowers the error of M F
   about 5-fold); support P = 2 ceil(m sigma/h) + 1 nodes (7, 11, 17 for 1e-3, 1e-6, 1e-9);
   eta_g = 4 xi^2 sigma^2 (about 0.45-0.6, always < 1).
+- ES window (``window="es"``, ``es_window``): support P = w nodes and shape beta from the aliasing
+  bound of ``es_window.es_candidates`` <= eps/10, on the grid M_g = next_smooth(u k_c L/pi + 2) with
+  the upsampling u >= 1 of that bound; among the smallest support and the next two, the one of
+  lowest predicted cost (w = 5-7 at 1e-3, 6-8 at 1e-4, 8-10 at 1e-6, 10-12 at 1e-9).
 - r_c: the smallest r beyond which the real kernel |F|, |G| < 0.02 eps mu0 (scanned, see
   ``realspace.cutoff_radius``; the naive s/xi underestimates because the tail is shifted by ~2a).
 - xi: given (-rmb_ewald_xi; r_c >= L/2 is then an error), else
@@ -28,10 +32,15 @@ from dataclasses import dataclass, field
 from scipy.special import erfcinv
 
 from pyrmb.errors import UserError
+from pyrmb.periodic.es_window import es_candidates
 from pyrmb.periodic.pairlist import SKIN_OVER_RC, SLOT_BYTES
 from pyrmb.periodic.realspace import cutoff_radius
 
-__all__ = ["EwaldParameters", "choose_parameters", "next_smooth", "check_box"]
+__all__ = ["EwaldParameters", "choose_parameters", "next_smooth", "check_box", "WINDOWS"]
+
+#: The spreading windows (-rmb_ewald_window): the truncated Gaussian and the ES kernel
+#: (docs/numerics.md#es-window).
+WINDOWS = ("gaussian", "es")
 
 # Measured on the (shared, loaded) 2-core development machine, ns per unit of work on one core:
 # per real-space pair entry, per node and component of spreading + interpolation, per
@@ -78,14 +87,18 @@ class EwaldParameters:
     xi : float
         Ewald splitting parameter; `xi_given` when it came from -rmb_ewald_xi.
     M : int
-        Grid points per axis; P the Gaussian support (nodes), m its truncation (standard
-        deviations), sigma its width, eta_g the shape factor 4 xi^2 sigma^2.
+        Grid points per axis; P the window's support (nodes per axis), m the Gaussian's
+        truncation (standard deviations), sigma its width (R), eta_g the shape factor
+        4 xi^2 sigma^2 (0 for the ES window).
     r_c : float
         Real-space cutoff radius.
     n_blobs : int
         Number of blobs.
     cost_ms : dict
         Predicted cost split of one product (ms, ``predicted_cost_ms``).
+    window : str
+        "gaussian" or "es"; beta the ES shape parameter and u its upsampling (the grid's
+        Nyquist wavenumber pi/h >= u k_c), 0 and 1 for the Gaussian.
     """
 
     L: float
@@ -102,6 +115,9 @@ class EwaldParameters:
     r_c: float
     n_blobs: int
     cost_ms: dict = field(default_factory=dict)
+    window: str = "gaussian"
+    beta: float = 0.0
+    u: float = 1.0
 
     @property
     def h(self):
@@ -130,6 +146,9 @@ class EwaldParameters:
             "n_blobs": self.n_blobs,
             "pairs_est": self.n_pairs,
             "cost_ms": dict(self.cost_ms),
+            "window": self.window,
+            "beta": self.beta,
+            "upsampling": self.u,
         }
 
 
@@ -161,8 +180,20 @@ def _kcut_s(tol):
     return math.sqrt(s2)
 
 
-def _grid_for(xi, tol, L):
+def _grids_for(xi, tol, L, window="gaussian"):
+    """Candidate grids (M, P, m, sigma, eta_g, beta, u) of the window for xi, tol and L.
+
+    Gaussian: one candidate (beta = 0, u = 1).  ES: one per ``es_window.es_candidates`` support
+    P = w, on the grid M = next_smooth(u k_c L/pi + 2) (m = sigma = eta_g = 0).
+    """
     s = _kcut_s(tol)
+    if window == "es":
+        return [
+            (max(next_smooth(u * 2.0 * xi * s * L / math.pi + 2.0), 8), w, 0.0, 0.0, 0.0, beta, u)
+            for w, beta, u in es_candidates(tol, s)
+        ]
+    if window != "gaussian":
+        raise UserError(f"unknown Ewald window {window!r}: one of {', '.join(WINDOWS)}")
     M = next_smooth(2.0 * xi * s * L / math.pi + 2.0)
     M = max(M, 8)
     h = L / M
@@ -171,7 +202,7 @@ def _grid_for(xi, tol, L):
     sigma = RECIPE["sigma_factor"] * h * alias
     P = 2 * int(math.ceil(m * sigma / h)) + 1
     eta_g = 4.0 * xi * xi * sigma * sigma
-    return M, P, float(m), sigma, eta_g
+    return [(M, P, float(m), sigma, eta_g, 0.0, 1.0)]
 
 
 def _memory_limit():
@@ -183,7 +214,7 @@ def _memory_limit():
 
 def grid_bytes(M, n_species, P, nranks=1, replicated=False):
     """Bytes per rank of the grid arrays (spread grid, transforms, FFTW buffers)."""
-    planes = M if replicated else M / nranks + (P - 1)
+    planes = M if replicated else M / nranks + 2 * (P // 2)
     real = n_species * 3 * planes * M * M * 8
     cplx = n_species * 3 * (M if replicated else M / nranks) * M * (M // 2 + 1) * 16
     return real + cplx + 3 * (M if replicated else M / nranks) * M * M * 8
@@ -213,9 +244,22 @@ def check_tolerance(tol):
 
 
 def choose_parameters(
-    L, radii, tol, n_blobs, eta=1.0, xi=None, nranks=1, replicated=False, memory_limit=None
+    L,
+    radii,
+    tol,
+    n_blobs,
+    eta=1.0,
+    xi=None,
+    nranks=1,
+    replicated=False,
+    memory_limit=None,
+    window="gaussian",
 ):
-    """EwaldParameters for box L, blob radii, tolerance tol and n_blobs blobs in all."""
+    """EwaldParameters for box L, blob radii, tolerance tol and n_blobs blobs in all.
+
+    ``window`` is "gaussian" or "es" (``WINDOWS``); the other arguments are those of
+    ``PeriodicRPY``.
+    """
     check_tolerance(tol)
     radii = tuple(sorted(set(float(a) for a in radii)))
     if not radii or min(radii) <= 0.0:
@@ -235,12 +279,31 @@ def choose_parameters(
 
     def build(x):
         rc = cutoff_radius(x, radii, tol, eta)
-        M, P, m, sigma, eta_g = _grid_for(x, tol, L)
-        p = EwaldParameters(L, radii, eta, tol, x, xi is not None, M, P, m, sigma, eta_g, rc, n_blobs)
-        cost = predicted_cost_ms(n_blobs, M, P, p.n_pairs, ns, nranks)
-        return EwaldParameters(
-            L, radii, eta, tol, x, xi is not None, M, P, m, sigma, eta_g, rc, n_blobs, cost
-        )
+        best = None
+        for M, P, m, sigma, eta_g, beta, u in _grids_for(x, tol, L, window):
+            p = EwaldParameters(L, radii, eta, tol, x, xi is not None, M, P, m, sigma, eta_g, rc, n_blobs)
+            cost = predicted_cost_ms(n_blobs, M, P, p.n_pairs, ns, nranks)
+            if best is None or cost["total"] < best.cost_ms["total"]:
+                best = EwaldParameters(
+                    L,
+                    radii,
+                    eta,
+                    tol,
+                    x,
+                    xi is not None,
+                    M,
+                    P,
+                    m,
+                    sigma,
+                    eta_g,
+                    rc,
+                    n_blobs,
+                    cost,
+                    window,
+                    beta,
+                    u,
+                )
+        return best
 
     if xi is not None:
         p = build(float(xi))

@@ -12,6 +12,10 @@ the two Gaussians (sigma^2 = eta_g/(4 xi^2)).  Together with the interpolation f
 and the Nyquist planes are set to zero (the latter keeps the operator exactly symmetric; they
 carry less than the tolerance because the grid resolves k_c = 2 xi sqrt(ln 1/tol)).
 
+With the ES window (``es_window``) eta_g = 0 and the factor is divided by
+Phi(kx)^2 Phi(ky)^2 Phi(kz)^2, Phi the window's Fourier transform: the screening
+exp(-k^2/(4 xi^2)) (1 + k^2/(4 xi^2)) is then entirely in the k-space scaling.
+
 The grid is slab-distributed along x by mpi4py-fft's PFFT on the given communicator (the
 transformed array is distributed along y); on COMM_SELF it is the replicated-grid oracle.
 """
@@ -22,12 +26,17 @@ import numpy as np
 from numba import njit, prange
 from mpi4py_fft import PFFT
 
+from pyrmb.periodic.es_window import es_deconvolution
+
 __all__ = ["WaveSpace"]
 
 
 @njit(parallel=True, cache=True)
-def _factors(kx, ky, kz, nyx, nyy, nyz, radii, xi, eta_g, eta, base, sinc):
-    """Per-mode scalar factor (0 at k = 0 and on Nyquist planes) and sinc(k a_s)."""
+def _factors(kx, ky, kz, nyx, nyy, nyz, radii, xi, eta_g, eta, dx, dy, dz, base, sinc):
+    """Per-mode scalar factor (0 at k = 0 and on Nyquist planes) and sinc(k a_s).
+
+    dx, dy, dz: the window's deconvolution 1/Phi(k)^2 per axis (ones for the Gaussian).
+    """
     inv4x2 = 0.25 / (xi * xi)
     for i in prange(kx.size):
         for j in range(ky.size):
@@ -40,7 +49,8 @@ def _factors(kx, ky, kz, nyx, nyy, nyz, radii, xi, eta_g, eta, base, sinc):
                     continue
                 k = math.sqrt(k2)
                 q = k2 * inv4x2
-                base[i, j, l] = (1.0 + q) * math.exp(-(1.0 - eta_g) * q) / (eta * k2)
+                dec = dx[i] * dy[j] * dz[l]
+                base[i, j, l] = (1.0 + q) * math.exp(-(1.0 - eta_g) * q) / (eta * k2) * dec
                 for s in range(radii.size):
                     ka = k * radii[s]
                     sinc[s, i, j, l] = math.sin(ka) / ka
@@ -98,9 +108,10 @@ class WaveSpace:
     comm : mpi4py communicator over which the grid is distributed (COMM_SELF: replicated).
     M, L : grid size and box side.  radii : species radii.  xi, eta_g, eta : see module doc.
     threads : FFTW threads (1 under MPI).
+    es : (w, beta) of the ES window (eta_g is then 0), or None for the Gaussian.
     """
 
-    def __init__(self, comm, M, L, radii, xi, eta_g, eta=1.0, threads=1):
+    def __init__(self, comm, M, L, radii, xi, eta_g, eta=1.0, threads=1, es=None):
         self.comm, self.M, self.L = comm, int(M), float(L)
         self.radii = np.asarray(radii, dtype=float)
         self.xi, self.eta_g, self.eta = float(xi), float(eta_g), float(eta)
@@ -133,6 +144,11 @@ class WaveSpace:
         self.fh = np.empty((ns, 3) + oshape, dtype=complex)
         self.base = np.empty(oshape)
         self.sinc = np.empty((ns,) + oshape)
+        h = self.L / self.M
+        if es is None:
+            dec = [np.ones(k.size) for k in (self.kx, self.ky, self.kz)]
+        else:
+            dec = [es_deconvolution(k, h, es[0], es[1]) for k in (self.kx, self.ky, self.kz)]
         _factors(
             self.kx,
             self.ky,
@@ -144,6 +160,9 @@ class WaveSpace:
             self.xi,
             self.eta_g,
             self.eta,
+            dec[0],
+            dec[1],
+            dec[2],
             self.base,
             self.sinc,
         )
