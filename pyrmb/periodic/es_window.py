@@ -47,9 +47,9 @@ ES_RECIPE = {
     "u_step": 0.01,
 }
 
-#: Gauss-Legendre nodes on [0, 1] of the transform: Q_BASE + Q_PER (w + beta) (tests check that
-#: doubling them changes Phi by < 1e-13 relative on the band).
-Q_BASE, Q_PER = 48, 3
+#: Gauss-Legendre nodes on [0, pi/2] of the transform: Q_BASE + Q_PER (w + beta) (tests check that
+#: doubling them changes Phi_1 by < 1e-13 Phi_1(0) on the band).
+Q_BASE, Q_PER = 24, 2
 
 #: The support search starts at ceil(0.8 log10(1/eps)) nodes (below the smallest support that
 #: meets the bound at every tolerance of docs/numerics.md#es-window).
@@ -57,17 +57,18 @@ W_START_PER_DIGIT = 0.8
 
 
 @lru_cache(maxsize=None)
-def _legendre01(n):
-    z, c = leggauss(n)
-    return 0.5 * (z + 1.0), 0.5 * c
-
-
-def _quadrature(w, beta, factor=1):
-    return _legendre01(factor * (Q_BASE + int(math.ceil(Q_PER * (w + beta)))))
+def _legendre(n):
+    """Gauss-Legendre nodes and weights of n points on [0, pi/2]."""
+    t, c = leggauss(n)
+    return 0.25 * math.pi * (t + 1.0), 0.25 * math.pi * c
 
 
 def es_fourier(y, w, beta, factor=1):
     """Phi_1(y) = 2 int_0^1 exp(beta (sqrt(1 - z^2) - 1)) cos(y z) dz.
+
+    With z = sin(theta) the integrand exp(beta (cos(theta) - 1)) cos(y sin(theta)) cos(theta) on
+    [0, pi/2] is analytic (the square-root end point is gone), so Gauss-Legendre converges
+    exponentially; Q_BASE + Q_PER (w + beta) nodes.
 
     Parameters
     ----------
@@ -86,9 +87,9 @@ def es_fourier(y, w, beta, factor=1):
         The transform of the unit-half-width window; Phi(k) = alpha Phi_1(k alpha).
     """
     y = np.asarray(y, dtype=float)
-    z, c = _quadrature(w, beta, factor)
-    ph = c * np.exp(beta * (np.sqrt(1.0 - z * z) - 1.0))
-    return 2.0 * (np.cos(np.multiply.outer(y, z)) * ph).sum(axis=-1)  # row by row: per-element
+    th, c = _legendre(factor * (Q_BASE + int(math.ceil(Q_PER * (w + beta)))))
+    ph = c * np.exp(beta * (np.cos(th) - 1.0)) * np.cos(th)
+    return 2.0 * (np.cos(np.multiply.outer(y, np.sin(th))) * ph).sum(axis=-1)  # row by row
 
 
 def _hs(t):
@@ -119,7 +120,7 @@ def _smallest_u(R, s, target):
     us = np.arange(1.0, ES_RECIPE["u_max"] + 1e-9, ES_RECIPE["u_step"])
     E = np.max(_hs(np.multiply.outer(us, _KAPPA) * s) * R, axis=1)
     ok = np.nonzero(E <= target)[0]
-    return float(us[ok[0]]) if ok.size else None
+    return round(float(us[ok[0]]), 2) if ok.size else None
 
 
 @lru_cache(maxsize=64)
