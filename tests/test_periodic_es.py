@@ -8,6 +8,7 @@ Run under mpirun as a script (``python test_periodic_es.py OUT.npy``) it saves t
 ``mpi_products`` on rank 0.
 """
 
+import dataclasses
 import math
 import os
 import shutil
@@ -25,7 +26,7 @@ from test_periodic_reference import CASES, cloud, product, reference, rel  # noq
 
 from pyrmb.periodic import PeriodicRPY, gridding  # noqa: E402
 from pyrmb.periodic.es_window import es_candidates, es_fourier, es_weights  # noqa: E402
-from pyrmb.periodic.parameters import _kcut_s, choose_parameters  # noqa: E402
+from pyrmb.periodic.parameters import _kcut_s, choose_parameters, next_smooth  # noqa: E402
 
 MPIRUN = shutil.which("mpirun")
 TOLS = (1e-3, 1e-4, 1e-6, 1e-9)
@@ -39,6 +40,22 @@ def test_es_cloud_against_ewald_reference(case, tol):
     u, b = product(L, radii, x, f, a, tol=tol, window="es")
     assert b.params.window == "es" and b.params.eta_g == 0.0
     assert rel(u, reference(case)) < tol
+
+
+@pytest.mark.parametrize("tol", TOLS)
+@pytest.mark.parametrize("case", ["equal", "unequal"])
+def test_every_es_candidate_against_ewald_reference(case, tol):
+    """Each candidate support (the cost model picks one by blob count) meets the tolerance."""
+    N, L, radii = CASES[case]
+    x, f, a = cloud(N, L, radii, N)
+    p0, s = choose_parameters(L, radii, tol, N, window="es"), _kcut_s(tol)
+    for w, beta, u in es_candidates(tol, s):
+        M = max(next_smooth(u * 2.0 * p0.xi * s * L / math.pi + 2.0), 8)
+        p = dataclasses.replace(p0, P=w, beta=beta, u=u, M=M)
+        b = PeriodicRPY(MPI.COMM_WORLD, L, radii, tol=tol, params=p, window="es")
+        b.update(x, a)
+        assert rel(b.apply(f), reference(case)) < tol, (w, beta, u)
+        b.destroy()
 
 
 @pytest.mark.parametrize("tol", TOLS)
