@@ -10,7 +10,8 @@ C479) and of the spectral Ewald method of Shamshirgar, Bagge and Tornberg (J. Ch
 
     Phi(k) = int phi(x) e^{-i k x} dx = 2 alpha int_0^1 phi_1(z) cos(k alpha z) dz
 
-(phi_1(z) = exp(beta (sqrt(1 - z^2) - 1))) is computed by Gauss-Legendre quadrature, and the
+(phi_1(z) = exp(beta (sqrt(1 - z^2) - 1))) is computed by Gauss-Legendre quadrature in theta,
+z = sin(theta) (``es_fourier``), and the
 wave space divides by Phi(kx)^2 Phi(ky)^2 Phi(kz)^2 (``wavespace``).
 
 Parameters from the tolerance eps (``es_candidates``): with s the wave cut-off of
@@ -19,13 +20,14 @@ the upsampling over the Nyquist grid of k_c = 2 xi s), the aliasing of spreading
 interpolation at a mode whose largest component is k = kappa pi/h (0 <= kappa <= 1) is bounded,
 relative to the exact term, by
 
-    E(kappa) = Hs(kappa u s) sum_{j != 0} |Phi((kappa + 2 j) pi/h)| / Phi(kappa pi/h),
+    E(kappa) = Hs(kappa u s) sum_{j = +-1, +-2} |Phi((kappa + 2 j) pi/h)| / Phi(kappa pi/h),
 
 a function of kappa, w, beta, u and s alone (Phi(k pi/h) depends on k alpha = kappa pi w/2).
-For each support w, beta = (beta/w) w with beta/w on a grid, and the smallest u on a grid such
-that max_kappa E <= ALIAS_TOL eps is kept; the smallest w for which u <= U_MAX exists and the
-next ``EXTRA_W`` supports are the candidates, among which ``choose_parameters`` keeps the one of
-lowest predicted cost.
+For each support w and beta = (beta/w) w with beta/w on the grid ES_RECIPE["beta_over_w"], the
+smallest u on a grid with max_kappa E <= ES_RECIPE["alias_tol"] eps is found; the smallest w for
+which u <= ES_RECIPE["u_max"] exists and the next ES_RECIPE["extra_w"] supports (each with its
+best beta) are the candidates, among which ``choose_parameters`` keeps the one of lowest
+predicted cost.
 """
 
 import math
@@ -35,7 +37,7 @@ import numpy as np
 from numba import njit
 from numpy.polynomial.legendre import leggauss
 
-__all__ = ["es_fourier", "es_candidates", "es_weights", "es_deconvolution", "alias_bound", "ES_RECIPE"]
+__all__ = ["es_fourier", "es_candidates", "es_weights", "es_deconvolution", "ES_RECIPE"]
 
 #: Calibrated against the classical Ewald reference (tests/ewald_reference.py,
 #: tests/test_periodic_es.py; docs/numerics.md#es-window).
@@ -108,11 +110,6 @@ def _ratio(w, beta):
     a = np.abs(ph[1:]).sum(axis=0)
     with np.errstate(divide="ignore"):
         return np.where(ph[0] > 0.0, a / np.where(ph[0] > 0.0, ph[0], 1.0), np.inf)
-
-
-def alias_bound(u, w, beta, s):
-    """The maximum over kappa in [0, 1] of E(kappa) (module docstring): the aliasing bound, relative."""
-    return float(np.max(_hs(_KAPPA * u * s) * _ratio(w, beta)))
 
 
 def _smallest_u(R, s, target):

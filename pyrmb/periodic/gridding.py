@@ -10,8 +10,9 @@ target array: wrapped modulo M (replicated full grid) or, along x, into a slab e
 (P-1)/2 ghost planes on each side (distributed grid; the blob must lie in the slab).
 
 Grids are stored interleaved, shape (n_species, nx, ny, nz, 3).  Spreading runs in parallel over
-blocks of x-planes at least P-1 planes wide, even blocks first and odd blocks second, so that no
-two threads ever write the same node.
+blocks of x-planes at least 2 (P // 2) planes wide (P - 1 for the Gaussian's odd P; the ES window
+of ``es_window`` shares these kernels, with even or odd P), even blocks first and odd blocks
+second, so that no two threads ever write the same node.
 """
 
 import math
