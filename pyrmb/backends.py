@@ -36,6 +36,7 @@ def _periodic(layout, config, L):
         tol=config.ewald_tol,
         xi=config.ewald_xi or None,
         n_blobs=layout.n_blobs,
+        window=config.ewald_window,
     )
 
 
@@ -79,7 +80,14 @@ def tune_and_view(layout, config, L, backend, q, theta):
         r = layout.blob_positions(np.asarray(q), rotation_matrix(np.asarray(theta)))
         backend.destroy()
         backend, table = PeriodicRPY.tune(
-            layout.comm, L, backend.params.radii, r, layout.blob_radius, eta=config.eta, tol=config.ewald_tol
+            layout.comm,
+            L,
+            backend.params.radii,
+            r,
+            layout.blob_radius,
+            eta=config.eta,
+            tol=config.ewald_tol,
+            window=config.ewald_window,
         )
         _log.info("# -rmb_ewald_tune: xi, grid M, r_c, seconds per product")
         for xi, M, rc, t in table:

@@ -10,8 +10,9 @@ target array: wrapped modulo M (replicated full grid) or, along x, into a slab e
 (P-1)/2 ghost planes on each side (distributed grid; the blob must lie in the slab).
 
 Grids are stored interleaved, shape (n_species, nx, ny, nz, 3).  Spreading runs in parallel over
-blocks of x-planes at least P-1 planes wide, even blocks first and odd blocks second, so that no
-two threads ever write the same node.
+blocks of x-planes at least 2 (P // 2) planes wide (P - 1 for the Gaussian's odd P; the ES window
+of ``es_window`` shares these kernels, with even or odd P), even blocks first and odd blocks
+second, so that no two threads ever write the same node.
 """
 
 import math
@@ -80,13 +81,13 @@ def gaussian_weights(x, L, M, P, sigma, x0=0, wrap_x=True):
 
 
 def colour_blocks(centre, nx, P, key=None):
-    """Order the blobs by blocks of x-planes (>= P-1 planes, an even number of blocks).
+    """Order the blobs by blocks of x-planes (>= 2 (P // 2) planes, an even number of blocks).
 
     centre: nearest x-plane of each blob, local to the nx planes of the slab (or grid).
     key: optional finer sort key (nearest node, x-major), for cache reuse between blobs.
     Returns (order, block_start); with a single block spreading runs serially.
     """
-    B = max(P - 1, 1)
+    B = max(2 * (P // 2), 1)  # a blob writes the planes within P // 2 of its nearest one
     nb = nx // B
     if nb % 2:
         nb -= 1
