@@ -214,8 +214,10 @@ class Checkpointer(Observer):
     ``checkpoint.h5``: every `every` steps, every `minutes` of wall time, when the run stops
     early and at its end (docs/formats.md; ``trajio.write_checkpoint``).
 
-    A checkpoint holds the state of all bodies, the step, time and time step, and the guess of
-    the next solve (``sim.warm_start``), so that a restart reproduces the uninterrupted run.
+    A checkpoint holds the state of all bodies, the step, time and time step, the guess of
+    the next solve (``sim.warm_start``) and, for a multistep scheme (ab2), the previous
+    right-hand side and step (``sim.history``), so that a restart reproduces the uninterrupted
+    run.
 
     Parameters
     ----------
@@ -266,6 +268,9 @@ class Checkpointer(Observer):
         lam, U = sim.warm_start()
         lam_g = lay.allgather_blobs(lam)
         U_g = lay.allgather_bodies(U)
+        history = sim.history()  # ab2's (F_{n-1}, dt_{n-1}), the same on every rank
+        rhs_prev = None if history is None else lay.allgather_bodies(history[0])
+        dt_prev = None if history is None else history[1]
         self.guard.event.begin()
         self.guard.write(
             sim,
@@ -287,6 +292,8 @@ class Checkpointer(Observer):
                     species=self.species,
                     lambda_guess=lam_g,
                     U_guess=U_g,
+                    rhs_prev=rhs_prev,
+                    dt_prev=dt_prev,
                 ),
             ),
         )

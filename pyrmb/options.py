@@ -174,6 +174,14 @@ OPTIONS = [
     Option("dt", "real", 0.05, "time step in units of t_s = R/U0", check=_positive),
     Option("t_end", "real", 0.0, "final time in units of t_s (0 = use -rmb_steps)", check=_nonneg),
     Option("steps", "int", 20, "number of steps (when -rmb_t_end is 0)", check=_nonneg),
+    Option(
+        "integrator",
+        "choice",
+        "rk2a",
+        "time stepper: rk2a (PETSc rk 2a, Heun: two solves per step) or ab2 (Adams-Bashforth 2, "
+        "one solve per step; docs/numerics.md#time-stepping); -rmb_ts_* options override it",
+        choices=("rk2a", "ab2"),
+    ),
     # --- run: output
     Option("output", "str", "out/run", "output folder of a run"),
     Option("frame_every", "int", 1, "write a trajectory frame every N steps", check=_positive),

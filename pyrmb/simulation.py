@@ -19,14 +19,17 @@ option layer (``commands/run.py``) turns the config into these numbers.
     sim.run()
 """
 
+import atexit
 import ctypes
+import weakref
 
 import numpy as np
 from petsc4py import PETSc
 
 from .dynamics import pack_state
+from .multistep import AdamsBashforth2
 
-__all__ = ["Simulation", "TS_DEFAULTS", "NO_STEP_LIMIT", "END_TIME_RTOL"]
+__all__ = ["Simulation", "TS_DEFAULTS", "INTEGRATORS", "ts_defaults", "NO_STEP_LIMIT", "END_TIME_RTOL"]
 
 #: Defaults of the time stepper, set on the TS in code (docs/numerics.md#time-stepping): rk of
 #: type 2a (Heun, two solves per step), fixed step, final time matched by a last step.  The
@@ -37,6 +40,9 @@ TS_DEFAULTS = {
     "ts_adapt_type": "none",
     "ts_exact_final_time": "matchstep",
 }
+#: The integrators of -rmb_integrator: rk2a (PETSc's rk 2a, the TS_DEFAULTS) and ab2 (the
+#: variable-step Adams-Bashforth 2 of pyrmb.multistep, one solve per step, a TS of type python).
+INTEGRATORS = ("rk2a", "ab2")
 #: TS step limit of a run that ends at an end time (the time stops it, not the step count).
 NO_STEP_LIMIT = 10**9
 #: A run has reached its end time when t >= t_end (1 - END_TIME_RTOL): the time of the last step
@@ -47,6 +53,44 @@ _EXACT_FINAL_TIME = {
     "stepover": PETSc.TS.ExactFinalTime.STEPOVER,
     "interpolate": PETSc.TS.ExactFinalTime.INTERPOLATE,
 }
+
+
+def ts_defaults(integrator="rk2a"):
+    """The TS options set in code for an integrator (the user's -rmb_ts_* override them).
+
+    Parameters
+    ----------
+    integrator : str
+        One of INTEGRATORS.
+
+    Returns
+    -------
+    dict
+        {option name without prefix: value}: TS_DEFAULTS for rk2a; for ab2 the type python
+        (with the AdamsBashforth2 context) and the same adaptor and final-time rule.
+    """
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator {integrator!r}: choose one of {', '.join(INTEGRATORS)}")
+    if integrator == "rk2a":
+        return dict(TS_DEFAULTS)
+    return {
+        "ts_type": "python",
+        "ts_adapt_type": TS_DEFAULTS["ts_adapt_type"],
+        "ts_exact_final_time": TS_DEFAULTS["ts_exact_final_time"],
+    }
+
+
+#: The Simulations not yet destroyed.  A TS of type python (ab2) that is still alive when
+#: petsc4py finalises PETSc crashes the exit (PETSc's garbage clean-up resets it and calls into
+#: the Python context after the interpreter is gone; checked with petsc4py 3.18), so their TSs
+#: are destroyed at the interpreter's exit, before that (a run that ends with an error).
+_LIVE = weakref.WeakSet()
+
+
+@atexit.register
+def _destroy_live():
+    for sim in list(_LIVE):
+        sim.destroy()
 
 
 def _set_adapt_type(ts, name):
@@ -88,6 +132,13 @@ class Simulation:
     guess : (array (N, 3), array (M, 6)) or None
         Warm-start guess of the first solve for all blobs and bodies (a checkpoint's
         ``lambda_guess``, ``U_guess``); None: the solver's zero guess.
+    integrator : str
+        ``rk2a`` or ``ab2`` (INTEGRATORS): the TS set in code (``ts_defaults``) before the
+        user's options are read.
+    history : (array (M, 7), float) or None
+        (F_{n-1} of all bodies, dt_{n-1}) of a multistep scheme (a checkpoint's ``rhs_prev``,
+        ``dt_prev``); used if the TS has a context with ``set_history`` (ab2), else ignored.
+        None: the scheme starts without history (ab2: one Heun step).
     observers : sequence
         Observers (see ``pyrmb.observers.Observer``), called in this order.
     prefix : str
@@ -117,6 +168,8 @@ class Simulation:
         step=0,
         time=0.0,
         guess=None,
+        integrator="rk2a",
+        history=None,
         observers=(),
         prefix="rmb_",
     ):
@@ -131,7 +184,11 @@ class Simulation:
         self.failed = None
         self.Y = PETSc.Vec().createMPI((7 * lay.n_local_bodies, 7 * lay.n_bodies), comm=dynamics.comm)
         self.Y.getArray()[:] = pack_state(lay.local(np.asarray(q)), lay.local(np.asarray(theta)))
-        self.ts = self._create_ts(prefix, dt, t_end, max_steps)
+        self.ts = self._create_ts(prefix, dt, t_end, max_steps, ts_defaults(integrator))
+        _LIVE.add(self)
+        if history is not None and self.multistep is not None:
+            rhs, dt_prev = history
+            self.multistep.set_history(lay.local(np.asarray(rhs).reshape(-1, 7)).ravel(), dt_prev)
         if guess is not None:
             lam, U = guess
             i0, i1 = lay.blob_range
@@ -153,7 +210,8 @@ class Simulation:
             The dynamics (of the checkpoint's bodies, in its species order).
         checkpoint : dict
             ``q`` (M, 3), ``theta`` (M, 4), ``step``, ``time``; optional ``lambda_guess``
-            (N, 3) and ``U_guess`` (M, 6).
+            (N, 3) and ``U_guess`` (M, 6), and the multistep history ``rhs_prev`` (M, 7) with
+            ``dt_prev``.
         dt : float
             Time step (simulation units).
         **kw
@@ -166,6 +224,9 @@ class Simulation:
         guess = None
         if checkpoint.get("lambda_guess") is not None:
             guess = (checkpoint["lambda_guess"], checkpoint["U_guess"])
+        history = None
+        if checkpoint.get("rhs_prev") is not None:
+            history = (checkpoint["rhs_prev"], checkpoint["dt_prev"])
         return cls(
             dynamics,
             checkpoint["q"],
@@ -174,17 +235,21 @@ class Simulation:
             step=checkpoint["step"],
             time=checkpoint["time"],
             guess=guess,
+            history=history,
             **kw,
         )
 
-    def _create_ts(self, prefix, dt, t_end, max_steps):
+    def _create_ts(self, prefix, dt, t_end, max_steps, defaults):
         ts = PETSc.TS().create(comm=self.dynamics.comm)
         ts.setOptionsPrefix(prefix)
         ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
-        ts.setType(TS_DEFAULTS["ts_type"])
-        ts.setRKType(TS_DEFAULTS["ts_rk_type"])
-        _set_adapt_type(ts, TS_DEFAULTS["ts_adapt_type"])
-        ts.setExactFinalTime(_EXACT_FINAL_TIME[TS_DEFAULTS["ts_exact_final_time"]])
+        ts.setType(defaults["ts_type"])
+        if defaults["ts_type"] == PETSc.TS.Type.PYTHON:
+            ts.setPythonContext(AdamsBashforth2())
+        else:
+            ts.setRKType(defaults["ts_rk_type"])
+        _set_adapt_type(ts, defaults["ts_adapt_type"])
+        ts.setExactFinalTime(_EXACT_FINAL_TIME[defaults["ts_exact_final_time"]])
         ts.setRHSFunction(self.dynamics.rhs, self.Y.duplicate())
         ts.setPostStep(self._post_step)
         ts.setTimeStep(dt)
@@ -217,6 +282,20 @@ class Simulation:
     def ts_type(self):
         """Name of the TS scheme in use (after the options)."""
         return self.ts.getType()
+
+    @property
+    def multistep(self):
+        """The TS's python context if it keeps a history (ab2), else None."""
+        if self.ts.getType() != PETSc.TS.Type.PYTHON:
+            return None
+        ctx = self.ts.getPythonContext()
+        return ctx if hasattr(ctx, "set_history") else None
+
+    def history(self):
+        """(F_{n-1} (m, 7) local, dt_{n-1}) of a multistep scheme, or None (for a checkpoint)."""
+        ctx = self.multistep
+        h = None if ctx is None else ctx.history()
+        return None if h is None else (h[0].reshape(-1, 7), h[1])
 
     @property
     def t_end(self):
@@ -291,6 +370,7 @@ class Simulation:
         """Free the TS and the state vector (the dynamics' problem is its owner's)."""
         self.ts.destroy()
         self.Y.destroy()
+        _LIVE.discard(self)
 
     # -------------------------------------------------------------- TS callbacks
     def _monitor(self, ts, step, t, Y):

@@ -1,15 +1,15 @@
-"""bench step: milliseconds per rk2a time step of the production runs, with its parts.
+"""bench step: milliseconds per time step of the production runs, with its parts.
 
 The cases are exactly the run definitions ``runs/spheres.opts`` and ``runs/cubes.opts`` (their
 -rmb_* values and their -mob_* solver options, e.g. -mob_ksp_rtol 1e-5) at phi = 0.1 and 0.4,
-MC initial states (seed 1), dt = -rmb_dt t_s.  A step is a step of ``run``'s Simulation (its TS,
-rk2a unless -rmb_ts_* says otherwise): two RHS evaluations, each a configuration update, forces
-(gravity + steric) and a warm-started mobility solve; the split comes from the counters of
-``dynamics.Sedimentation``.  The first ``--warmup`` steps (default 10: numba, FFTW plans, the warm start
+MC initial states (seed 1), dt = -rmb_dt t_s.  A step is a step of ``run``'s Simulation (its TS
+of -rmb_integrator, rk2a by default, unless -rmb_ts_* says otherwise): rk2a makes two RHS
+evaluations per step, ab2 one, each a configuration update, forces (gravity + steric) and a
+warm-started mobility solve; the split comes from the counters of ``dynamics.Sedimentation``.  The first ``--warmup`` steps (default 10: numba, FFTW plans, the warm start
 settling) are untimed; the next ``--steps`` (default 5) are timed.
 
 Printed per case (times are the maximum over ranks): ms/step, its split into update / forces /
-solve (pc: its preconditioner part), products (mobility applications) per solve, GMRES iterations per solve, the backend's
+solve (pc: its preconditioner part), solves per step, products (mobility applications) per solve, GMRES iterations per solve, the backend's
 ms per step in each phase (real space, spreading, FFT, k-scaling, interpolation, communication;
 they include the backend's share of the update) and the peak resident memory of every rank
 (resource.getrusage ru_maxrss: the peak of the process so far, so of this case and the ones
@@ -104,12 +104,12 @@ def main(app, extra=()):
         )
     opts = PETSc.Options()
     _log.info(
-        f"# bench step: runs/*.opts settings, rk2a (2 solves/step), {args.steps} timed steps "
-        f"after {args.warmup}, {app.size} rank(s), warm-started solves; times max over ranks"
+        f"# bench step: runs/*.opts settings, integrator {app.config.integrator}, {args.steps} timed "
+        f"steps after {args.warmup}, {app.size} rank(s), warm-started solves; times max over ranks"
     )
     _log.info(
         f"  {'case':<10s} {'ms/step':>8s} {'update':>7s} {'forces':>7s} {'solve':>7s} "
-        f"{'pc':>6s} {'prod/sol':>8s} {'its/sol':>7s} | "
+        f"{'pc':>6s} {'sol/step':>8s} {'prod/sol':>8s} {'its/sol':>7s} | "
         + " ".join(f"{p:>6s}" for p in PHASES)
         + " | peak MB per rank"
     )
@@ -134,7 +134,7 @@ def main(app, extra=()):
         peaks = app.comm.allgather(peak_memory_mb())
         _log.info(
             f"  {label:<10s} {r['ms']:8.1f} {r['update']:7.1f} {r['forces']:7.1f} "
-            f"{r['solve']:7.1f} {r['pc']:6.1f} {r['products']:8.2f} {r['its']:7.2f} | "
+            f"{r['solve']:7.1f} {r['pc']:6.1f} {r['solves']:8.2f} {r['products']:8.2f} {r['its']:7.2f} | "
             + " ".join(f"{r['phase'][p]:6.1f}" for p in PHASES)
             + " | "
             + " ".join(f"{m:.0f}" for m in peaks)
@@ -199,7 +199,7 @@ def time_case(app, c, warmup, steps):
     -------
     dict
         ``ms`` per step and its parts ``update``, ``forces``, ``solve``, ``pc`` (ms per step, max
-        over ranks), ``products`` and ``its`` per solve, ``phase``: the backend's ms per step
+        over ranks), ``solves`` per step, ``products`` and ``its`` per solve, ``phase``: the backend's ms per step
         in each of PHASES.
     """
     system = System.from_config(app.comm, c, ewald_options=False)
@@ -211,7 +211,15 @@ def time_case(app, c, warmup, steps):
     pc_seconds = [0.0]
     _time_preconditioner(problem, pc_seconds)
     clock = _StepClock(warmup, pc_seconds)
-    sim = Simulation(sed, conf.q, conf.theta, c.dt * t_s, max_steps=warmup + steps, observers=[clock])
+    sim = Simulation(
+        sed,
+        conf.q,
+        conf.theta,
+        c.dt * t_s,
+        max_steps=warmup + steps,
+        integrator=c.integrator,
+        observers=[clock],
+    )
     sim.run()
     t = problem.backend.timings(reset=True)
     sim.destroy()
@@ -224,6 +232,7 @@ def time_case(app, c, warmup, steps):
         forces=mx(forces),
         solve=mx(solve),
         pc=mx(pc),
+        solves=solves / steps,
         products=products / max(solves, 1),
         its=its / max(solves, 1),
         phase={p: mx(t[p]) for p in PHASES},

@@ -17,7 +17,7 @@ from ..dynamics import Sedimentation
 from ..errors import UserError, WriteError, writing
 from ..observers import Checkpointer, FrameWriter, Observer, Progress, SignalGuard, WriteGuard
 from ..options import format_options, parse_options_string, restart_changes
-from ..simulation import END_TIME_RTOL, TS_DEFAULTS, Simulation
+from ..simulation import END_TIME_RTOL, Simulation, ts_defaults
 from ..system import System
 from .. import trajio
 
@@ -44,7 +44,7 @@ def main(app):
     step0, t0 = (restart["step"], restart["time"]) if restart else (0, 0.0)
     t_end, max_steps = stop_criteria(c, t_s, step0, t0, changed)
     wall0 = time.time()
-    stop = dict(t_end=t_end, max_steps=max_steps, prefix=TS_PREFIX)
+    stop = dict(t_end=t_end, max_steps=max_steps, prefix=TS_PREFIX, integrator=c.integrator)
     sim = (
         Simulation.resume(sed, restart, c.dt * t_s, **stop)
         if restart is not None
@@ -103,7 +103,7 @@ def starting_state(app):
                 f"-rmb_restart: the checkpoint in {c.output} is of case '{restart['case']}', "
                 f"these options give '{case}' (shapes, body count, L and mobility must match)"
             )
-        changed = check_restart_options(restart, run_options(app.opts.getAll()))
+        changed = check_restart_options(restart, run_options(app.opts.getAll(), c.integrator))
         system = system.with_state(restart["q"], restart["theta"], restart["species"])
         report = f"restart from {restart['path']} at step {restart['step']}"
         if changed:
@@ -139,7 +139,7 @@ def run_observers(app, sim, system, refs, t_s, restart, changed):
     list of Observer
     """
     c = app.config
-    text = format_options(run_options(app.opts.getAll()))  # with what make_problem added
+    text = format_options(run_options(app.opts.getAll(), c.integrator))  # with what make_problem added
     conf, L, case, box = system.conf, system.L, system.case, system.box
     guard = WriteGuard(app.comm, last_checkpoint=restart["step"] if restart else None)
     attrs = dict(
@@ -244,23 +244,25 @@ def stop_criteria(c, t_s, step0, t0, changed):
     return c.steps * c.dt * t_s, max(c.steps, step0)
 
 
-def run_options(given):
+def run_options(given, integrator="rk2a"):
     """The run's options as its files record them.
 
     The run's options as its files record them: the options given, and the TS defaults
-    (simulation.TS_DEFAULTS, set on the TS in code) that were not.
+    of the integrator (simulation.ts_defaults, set on the TS in code) that were not.
 
     Parameters
     ----------
     given : dict
         {name: value} of the PETSc options database (names without '-').
+    integrator : str
+        -rmb_integrator (rk2a or ab2).
 
     Returns
     -------
     dict
         {name: value}, the TS defaults under the prefix of the run's TS.
     """
-    return {**{TS_PREFIX + k: v for k, v in TS_DEFAULTS.items()}, **given}
+    return {**{TS_PREFIX + k: v for k, v in ts_defaults(integrator).items()}, **given}
 
 
 def failure_message(failure):

@@ -25,6 +25,7 @@ from pyrmb.trajio.spec import (
     CHECKPOINT_FORMAT,
     CHECKPOINT_NAME,
     CHECKPOINT_OPTIONAL,
+    CHECKPOINT_OPTIONAL_ATTRS,
     CHECKPOINT_PREV_NAME,
     CHECKPOINT_TMP_NAME,
     FORMAT_VERSION,
@@ -75,7 +76,9 @@ def write_checkpoint(folder, state: dict) -> Path:
         The attributes ``step, time, dt, ts_type, options, case, n_bodies, L, rng_state`` (dict
         or JSON string; runs write ``{"seed": S}``, docs/formats.md) and ``frames_written``;
         the arrays ``q`` (M, 3), ``theta`` (M, 4), ``species`` (M,); optionally the warm start
-        ``lambda_guess``, ``U_guess`` (None: not written).
+        ``lambda_guess``, ``U_guess`` (None: not written); optionally the multistep history:
+        the array ``rhs_prev`` (M, 7) with the float ``dt_prev`` (None: not written; both or
+        neither).
 
     Returns
     -------
@@ -99,6 +102,10 @@ def write_checkpoint(folder, state: dict) -> Path:
     m = int(state["n_bodies"])
     if arrays["q"].shape != (m, 3) or arrays["theta"].shape != (m, 4) or arrays["species"].shape != (m,):
         raise ValueError("write_checkpoint: q, theta, species must have shapes (M,3), (M,4), (M,)")
+    if ("rhs_prev" in arrays) != (state.get("dt_prev") is not None):
+        raise ValueError("write_checkpoint: give rhs_prev and dt_prev both or neither")
+    if "rhs_prev" in arrays and arrays["rhs_prev"].shape != (m, 7):
+        raise ValueError(f"write_checkpoint: rhs_prev has shape {arrays['rhs_prev'].shape}, need ({m}, 7)")
     rng = state["rng_state"]
     rng = rng if isinstance(rng, str) else json.dumps(rng)
     tmp = folder / CHECKPOINT_TMP_NAME
@@ -109,6 +116,9 @@ def write_checkpoint(folder, state: dict) -> Path:
                 f.attrs["format_version"] = FORMAT_VERSION
                 for k in CHECKPOINT_ATTRS:
                     f.attrs[k] = rng if k == "rng_state" else state[k]
+                for k in CHECKPOINT_OPTIONAL_ATTRS:
+                    if state.get(k) is not None:
+                        f.attrs[k] = float(state[k])
                 for k, a in arrays.items():
                     f.create_dataset(k, data=a)
                 f.attrs["checksum"] = _checksum(arrays)
@@ -141,6 +151,9 @@ def _load_one(path: Path) -> dict:
             if k not in f.attrs:
                 raise UserError(f"{path}: checkpoint attribute {k!r} is missing")
             out[k] = decode(f.attrs[k])
+        for k in CHECKPOINT_OPTIONAL_ATTRS:
+            if k in f.attrs:
+                out[k] = decode(f.attrs[k])
         for k in CHECKPOINT_DATASETS:
             if k not in f:
                 raise UserError(f"{path}: checkpoint dataset {k!r} is missing")
@@ -157,11 +170,19 @@ def _load_one(path: Path) -> dict:
     out.update(arrays)
     for k in ("step", "n_bodies", "frames_written"):
         out[k] = int(out[k])
-    for k in ("time", "dt", "L"):
+    for k in ("time", "dt", "L", "dt_prev"):
+        if k not in out:
+            continue
         out[k] = float(out[k])
         if not math.isfinite(out[k]):
             raise UserError(f"{path}: checkpoint attribute {k!r} = {out[k]} is not finite")
-    for k in ("q", "theta", "lambda_guess", "U_guess"):
+    if ("rhs_prev" in out) != ("dt_prev" in out):
+        raise UserError(f"{path}: checkpoint has one of rhs_prev and dt_prev without the other")
+    if "rhs_prev" in out and (out["rhs_prev"].shape != (out["n_bodies"], 7) or not out["dt_prev"] > 0):
+        raise UserError(
+            f"{path}: checkpoint rhs_prev shape {out['rhs_prev'].shape} or dt_prev {out['dt_prev']} invalid"
+        )
+    for k in ("q", "theta", "lambda_guess", "U_guess", "rhs_prev"):
         if k in out and not np.all(np.isfinite(out[k])):
             raise UserError(f"{path}: checkpoint dataset {k!r} holds non-finite numbers")
     if out["q"].shape != (out["n_bodies"], 3) or out["theta"].shape != (out["n_bodies"], 4):
@@ -189,7 +210,8 @@ def load_checkpoint(folder, expect: dict | None = None) -> dict:
     -------
     dict
         The keys of :func:`write_checkpoint`, with ``rng_state`` parsed (a dict, ``{"seed": S}``
-        for runs), ``step, n_bodies, frames_written`` as int, ``time, dt, L`` as float, the
+        for runs), ``step, n_bodies, frames_written`` as int, ``time, dt, L`` (and ``dt_prev``
+        when there) as float, the
         arrays as numpy arrays, plus ``format_version`` and ``path`` (the file loaded).
 
     Raises

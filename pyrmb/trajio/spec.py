@@ -30,6 +30,7 @@ __all__ = [
     "CHECKPOINT_ATTRS",
     "CHECKPOINT_DATASETS",
     "CHECKPOINT_OPTIONAL",
+    "CHECKPOINT_OPTIONAL_ATTRS",
     "attr_value",
     "decode",
     "open_read",
@@ -102,8 +103,11 @@ CHECKPOINT_ATTRS = (
 )
 #: Datasets every checkpoint holds: q (M, 3), theta (M, 4), species (M,).
 CHECKPOINT_DATASETS = ("q", "theta", "species")
-#: Datasets a checkpoint may hold: the warm start of the next solve.
-CHECKPOINT_OPTIONAL = ("lambda_guess", "U_guess")
+#: Datasets a checkpoint may hold: the warm start of the next solve, and the right-hand side of
+#: the previous step of a multistep scheme (ab2: rhs_prev (M, 7), with the attribute dt_prev).
+CHECKPOINT_OPTIONAL = ("lambda_guess", "U_guess", "rhs_prev")
+#: Root attributes a checkpoint may hold: dt_prev, the previous step of a multistep scheme.
+CHECKPOINT_OPTIONAL_ATTRS = ("dt_prev",)
 
 
 def attr_value(v):
