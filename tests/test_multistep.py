@@ -22,7 +22,9 @@ from petsc4py import PETSc
 
 from conftest import run_pyrmb
 from pyrmb.multistep import AdamsBashforth2
+from pyrmb.simulation import Simulation
 from test_run import BASE, assert_same_frames, frames
+from test_simulation import DT, STEPS, bodies, dynamics  # noqa: F401 (bodies: a fixture)
 
 #: Harmonic oscillator y'' = -y from (1, 0) to T: y = (cos t, -sin t).
 T_OSC = 2.0
@@ -181,3 +183,28 @@ def test_ab2_run_restart_equals_uninterrupted(reference, tmp_path):
 def test_ab2_two_ranks_agree(reference, tmp_path):
     run(tmp_path, 6, n=2)
     assert_same_frames(reference, frames(tmp_path), rtol=1e-6)  # solver tolerance
+
+
+# ------------------------------------------------------------------------------ the Simulation
+def test_simulation_ab2_one_solve_per_step_and_options_win(bodies):  # noqa: F811 (the fixture)
+    """-rmb_integrator ab2 sets a TS of type python; -<prefix>ts_type still overrides it."""
+    _, _, q, theta = bodies
+    sed = dynamics(bodies)
+    try:
+        sim = Simulation(sed, q, theta, DT, max_steps=STEPS, integrator="ab2", prefix="simab_")
+        assert sim.ts_type == "python" and sim.history() is None
+        sim.run()
+        assert sim.step == STEPS and sed.n_solves == STEPS + 1  # the first step is a Heun step
+        rhs, dt_prev = sim.history()
+        assert rhs.shape == (3, 7) and dt_prev == DT
+        sim.destroy()
+        opts = PETSc.Options()
+        opts.setValue("simab_ts_type", "rk")
+        try:
+            sim = Simulation(sed, q, theta, DT, max_steps=STEPS, integrator="ab2", prefix="simab_")
+            assert sim.ts_type == "rk" and sim.multistep is None
+            sim.destroy()
+        finally:
+            opts.delValue("simab_ts_type")
+    finally:
+        sed.problem.destroy()
