@@ -22,7 +22,9 @@ Given the relative tolerance eps of M F:
   so that r_c stays below L/2 (where 2a alone exceeds ~L/4, e.g. one blob with a/L = 0.4, the
   real-space sum runs over all periodic images instead), then the candidate of lowest predicted cost
   (``predicted_cost_ms``, constants ``COST_NS`` measured on the development machine) among
-  0.6 ... 1.45 times it.  ``PeriodicRPY.tune`` times a few xi instead.
+  0.6 ... 1.45 times it; with the ES window, the xi the Gaussian recipe picks (COST_NS was
+  measured with the Gaussian; docs/numerics.md#es-window).  ``PeriodicRPY.tune`` times a few xi
+  instead.
 """
 
 import math
@@ -312,6 +314,12 @@ def choose_parameters(
                 f"real-space cut-off r_c = {p.r_c:.4g} >= L/2 = {0.5 * L:.4g} with "
                 f"-rmb_ewald_xi {xi:g}: raise -rmb_ewald_xi (or -rmb_L)"
             )
+    elif window != "gaussian":
+        # ES: the split of the Gaussian recipe (COST_NS was measured with the Gaussian; with ES the
+        # model picked a smaller xi whose extra real-space pairs cost more than the smaller grid
+        # saved, docs/numerics.md#es-window), then the cheapest ES support at that xi.
+        gauss = choose_parameters(L, radii, tol, n_blobs, eta, None, nranks, replicated, memory_limit)
+        p = build(gauss.xi)
     else:
         x0 = max(1.15 * rho ** (1.0 / 3.0), (s + 1.0) / (0.45 * L))
         p = build(x0)
