@@ -158,3 +158,20 @@ def test_overview_has_the_paper_panels(every_figure):
     assert {"settling velocity", "hindered settling", "anisotropy", "microstructure"} <= titled
     for ax in fig.axes:  # every panel has data for these periodic runs
         assert ax.axison and ax.has_data(), ax.get_title()
+
+
+def test_mixture_alone_says_why_its_difference_panel_is_empty(tmp_path, monkeypatch):
+    """Panel (c) of bidisperse_used needs a monodisperse run at the mixture's phi; without one it says so."""
+    random_mixture_run(tmp_path / "mix", M=8, T=3, L=6.0)
+    figs = {}
+    original = plots.save
+
+    def keep(fig, out_dir, stem, header, rows):
+        figs[stem] = fig
+        return original(fig, out_dir, stem, header, rows)
+
+    monkeypatch.setattr(plots, "save", keep)
+    assert main_plot([str(tmp_path / "mix"), "-o", str(tmp_path / "fig"), "--rdf-frames", "2"]) == 0
+    axd = figs["bidisperse_used"].axes[2]
+    assert not axd.containers
+    assert any("no monodisperse" in t.get_text() for t in axd.texts), [t.get_text() for t in axd.texts]

@@ -86,10 +86,11 @@ def _used_figure(mix, species, sw_mono):
             if ph:
                 axd.errorbar(ph, dv, yerr=error_bars(de), fmt="d-", ms=4, capsize=2, label=f"{fam} - {mf}")
                 rows.extend(("U_mix - U_mono", f"{fam} - {mf}", p, v, e) for p, v, e in zip(ph, dv, de))
+    paired = axd.has_data()  # before the zero line, which counts as data
     axd.axhline(0.0, color="k", lw=0.6, ls=":")
     axd.set_xlabel(X_PHI)
     axd.set_ylabel(r"$(U_\mathrm{sed}^\mathrm{mixture} - U_\mathrm{sed}^\mathrm{mono}) / U_0$")
-    if axd.has_data():
+    if paired:
         legend(axd)
     else:
         axd.text(
