@@ -18,77 +18,19 @@ second order.  The history (F_{n-1}, dt_{n-1}) is what a checkpoint keeps for an
 
 With a python ``step``, petsc4py 3.18's TSStep counts the step but leaves the time alone
 (checked: the time stays at its start otherwise), so the step advances the time itself.  The
-next step size comes from the TS's adaptor (``TSAdaptChoose`` through ctypes, petsc4py 3.18 has
-no TSAdapt class), as in PETSc's own rk: with the adaptor ``none`` it is the same step, clipped
+next step size comes from the TS's adaptor (``ts_adapt.adapt_choose``: TSAdaptChoose through
+ctypes), as in PETSc's own rk: with the adaptor ``none`` it is the same step, clipped
 by ``matchstep`` to end at the final time.
 """
 
-import ctypes
-
 import numpy as np
-from petsc4py import PETSc
 
-__all__ = ["AdamsBashforth2", "adapt_choose", "adapt_type"]
+from .ts_adapt import adapt_choose, adapt_type
+
+__all__ = ["AdamsBashforth2"]
 
 #: The only adaptor type of this fixed-step scheme (it has no error estimate).
 FIXED_STEP_ADAPT = "none"
-
-
-def _lib():
-    """PETSc's C library as loaded by petsc4py, with the prototypes used here."""
-    lib = ctypes.CDLL(PETSc.__file__)
-    lib.TSGetAdapt.argtypes = (ctypes.c_void_p, ctypes.POINTER(ctypes.c_void_p))
-    lib.TSAdaptGetType.argtypes = (ctypes.c_void_p, ctypes.POINTER(ctypes.c_char_p))
-    lib.TSAdaptChoose.argtypes = (
-        ctypes.c_void_p,
-        ctypes.c_void_p,
-        ctypes.c_double,
-        ctypes.POINTER(ctypes.c_int),
-        ctypes.POINTER(ctypes.c_double),
-        ctypes.POINTER(ctypes.c_int),
-    )
-    return lib
-
-
-def _adapt(lib, ts):
-    adapt = ctypes.c_void_p()
-    if lib.TSGetAdapt(ts.handle, ctypes.byref(adapt)):
-        raise RuntimeError("TSGetAdapt failed")
-    return adapt
-
-
-def adapt_type(ts):
-    """The type name of the TS's adaptor (str)."""
-    lib = _lib()
-    name = ctypes.c_char_p()
-    if lib.TSAdaptGetType(_adapt(lib, ts), ctypes.byref(name)):
-        raise RuntimeError("TSAdaptGetType failed")
-    return name.value.decode()
-
-
-def adapt_choose(ts, h):
-    """The size of the step after a step of size h from the TS's current time.
-
-    Parameters
-    ----------
-    ts : PETSc.TS
-        The TS, still at the time before the step.
-    h : float
-        The step just taken (simulation units).
-
-    Returns
-    -------
-    float
-        The next step (simulation units): h, clipped by ``matchstep`` near the final time.
-    """
-    lib = _lib()
-    scheme, next_h, accept = ctypes.c_int(), ctypes.c_double(), ctypes.c_int()
-    ierr = lib.TSAdaptChoose(
-        _adapt(lib, ts), ts.handle, h, ctypes.byref(scheme), ctypes.byref(next_h), ctypes.byref(accept)
-    )
-    if ierr or not accept.value:
-        raise RuntimeError(f"TSAdaptChoose: error {ierr}, accept {accept.value}")
-    return next_h.value
 
 
 class AdamsBashforth2:

@@ -20,7 +20,6 @@ option layer (``commands/run.py``) turns the config into these numbers.
 """
 
 import atexit
-import ctypes
 import weakref
 
 import numpy as np
@@ -28,6 +27,7 @@ from petsc4py import PETSc
 
 from .dynamics import pack_state
 from .multistep import AdamsBashforth2
+from .ts_adapt import set_adapt_type
 
 __all__ = ["Simulation", "TS_DEFAULTS", "INTEGRATORS", "ts_defaults", "NO_STEP_LIMIT", "END_TIME_RTOL"]
 
@@ -91,22 +91,6 @@ _LIVE = weakref.WeakSet()
 def _destroy_live():
     for sim in list(_LIVE):
         sim.destroy()
-
-
-def _set_adapt_type(ts, name):
-    """Set the type of the TS's adaptor by name, through ctypes.
-
-    TSAdaptSetType(TSGetAdapt(ts), name): petsc4py 3.18 has no TSAdapt class, so PETSc's C
-    functions are called through ctypes (they are resolved in the libraries the petsc4py
-    extension module links).
-    """
-    lib = ctypes.CDLL(PETSc.__file__)
-    lib.TSGetAdapt.argtypes = (ctypes.c_void_p, ctypes.POINTER(ctypes.c_void_p))
-    lib.TSAdaptSetType.argtypes = (ctypes.c_void_p, ctypes.c_char_p)
-    adapt = ctypes.c_void_p()
-    ierr = lib.TSGetAdapt(ts.handle, ctypes.byref(adapt)) or lib.TSAdaptSetType(adapt, name.encode())
-    if ierr:
-        raise RuntimeError(f"TSAdaptSetType {name}: PETSc error {ierr}")
 
 
 class Simulation:
@@ -248,7 +232,7 @@ class Simulation:
             ts.setPythonContext(AdamsBashforth2())
         else:
             ts.setRKType(defaults["ts_rk_type"])
-        _set_adapt_type(ts, defaults["ts_adapt_type"])
+        set_adapt_type(ts, defaults["ts_adapt_type"])
         ts.setExactFinalTime(_EXACT_FINAL_TIME[defaults["ts_exact_final_time"]])
         ts.setRHSFunction(self.dynamics.rhs, self.Y.duplicate())
         ts.setPostStep(self._post_step)
