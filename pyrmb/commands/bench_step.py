@@ -14,7 +14,9 @@ ms per step in each phase (real space, spreading, FFT, k-scaling, interpolation,
 they include the backend's share of the update) and the peak resident memory of every rank
 (resource.getrusage ru_maxrss: the peak of the process so far, so of this case and the ones
 before it; ``--cases`` with one case gives that case's own peak).  Options after the word: ``--cases sphere0.1,cube0.4``
-(default all four), ``--steps N``, ``--warmup N``.  Options given on the command line override
+(default all four), ``--steps N``, ``--warmup N``, ``--state FILE`` (one case: start from the
+last frame of FILE, a trajectory or checkpoint .h5 of that case's run, instead of the Monte Carlo
+state, so that the steps are those of a relaxed suspension).  Options given on the command line override
 the run files' (``-mob_pc_python_type ...`` compares preconditioners, ``-rmb_dt 0.1`` steps).
 
 The module imports pyrmb absolutely.
@@ -95,8 +97,11 @@ def main(app, extra=()):
     ap.add_argument("--cases", default=",".join(c[0] for c in CASES))
     ap.add_argument("--steps", type=int, default=STEPS)
     ap.add_argument("--warmup", type=int, default=WARMUP)
+    ap.add_argument("--state", default="")
     args = ap.parse_args(list(extra))
     chosen = args.cases.split(",")
+    if args.state and len(chosen) != 1:
+        raise UserError(f"bench step --state {args.state}: give one case with --cases (have {args.cases})")
     unknown = [c for c in chosen if c not in [k[0] for k in CASES]]
     if unknown:
         raise UserError(
@@ -104,9 +109,10 @@ def main(app, extra=()):
             f"choose from {', '.join(k[0] for k in CASES)}"
         )
     opts = PETSc.Options()
+    start = f"from {args.state}" if args.state else "from the Monte Carlo state of seed 1"
     _log.info(
         f"# bench step: runs/*.opts settings, integrator {app.config.integrator}, {args.steps} timed "
-        f"steps after {args.warmup}, {app.size} rank(s), warm-started solves; times max over ranks"
+        f"steps after {args.warmup} {start}, {app.size} rank(s), warm-started solves; times max over ranks"
     )
     _log.info(
         f"  {'case':<10s} {'ms/step':>8s} {'update':>7s} {'forces':>7s} {'solve':>7s} "
@@ -125,7 +131,15 @@ def main(app, extra=()):
         try:
             r = time_case(
                 app,
-                dataclasses.replace(app.config, **rmb, phi=phi, L=0.0, config="", seed=1),
+                dataclasses.replace(
+                    app.config,
+                    **rmb,
+                    phi=phi,
+                    L=0.0,
+                    config=args.state,
+                    allow_overlaps=bool(args.state),
+                    seed=1,
+                ),
                 args.warmup,
                 args.steps,
             )
