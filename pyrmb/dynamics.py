@@ -9,8 +9,9 @@ dq/dt = u, dtheta/dt = 1/2 (0, omega) (x) theta.  Post-step: renormalise quatern
 What a run's observers need from the solver is exposed here, so that they never touch the
 mobility problem: the velocities at a state between steps (``state_velocities``: the frame's
 velocities, whose solve the next right-hand side at that state reuses), the warm-start vector
-of the next solve (``warm_start`` / ``set_warm_start``: the checkpoint's guess) and counters
-of the solves (``n_solves``, ``iterations``, ``products``, ``seconds``).
+of the next solve (``warm_start`` / ``set_warm_start``: the checkpoint's guess), the solutions
+it is extrapolated from (``solutions`` / ``set_solutions``, docs/numerics.md#initial-guess) and
+counters of the solves (``n_solves``, ``iterations``, ``products``, ``seconds``).
 """
 
 import time
@@ -19,6 +20,7 @@ import numpy as np
 from petsc4py import PETSc
 
 from . import quaternion as quat
+from .guess import GUESS_ORDER, SolutionHistory
 from .steric import body_forces_torques, steric_forces
 
 __all__ = ["Sedimentation", "pack_state", "unpack_state"]
@@ -64,6 +66,10 @@ class Sedimentation:
         Box side (0: unbounded fluid, no wrapping).
     psi0, b_over_a : float
         Steric strength and range (docs/numerics.md); psi0 = 0 switches it off.
+    guess_order : int
+        K of the initial guess (``guess.SolutionHistory``): each solve of a right-hand side
+        starts from the solutions of the last K + 1 solve times extrapolated to its time
+        (-rmb_guess_order; 0: from the last solution).
 
     Attributes
     ----------
@@ -78,7 +84,7 @@ class Sedimentation:
         ``iterations``, ``residual``, ``reason``, ``products`` of the last solve.
     """
 
-    def __init__(self, problem, loads, L, psi0, b_over_a):
+    def __init__(self, problem, loads, L, psi0, b_over_a, guess_order=GUESS_ORDER):
         self.problem = problem
         self.layout = problem.layout
         self.comm = problem.comm
@@ -92,7 +98,8 @@ class Sedimentation:
         self.seconds = np.zeros(len(TIMED_PARTS))
         self.last_velocities = None
         self.last_solve = {}
-        self._reuse = None  # (t, y, ydot, guess) of state_velocities, for the next RHS
+        self._reuse = None  # (t, y, ydot, guess, solutions) of state_velocities, for the next RHS
+        self.history = SolutionHistory(guess_order)
         self.event_steric = PETSc.Log.Event("rmb_steric_forces")
         self.global_blob_body = np.repeat(
             np.arange(self.layout.n_bodies), np.diff(self.layout.body_blob_offsets)
@@ -123,13 +130,17 @@ class Sedimentation:
             self.event_steric.end()
         return F
 
-    def velocities(self, y):
+    def velocities(self, y, t=None):
         """Velocities at a state: one configuration update, forces and a warm-started solve.
 
         Parameters
         ----------
         y : array, shape (7 m,)
             State of the local bodies (pack_state).
+        t : float or None
+            Time of the state (simulation units): the solve starts from the earlier solutions
+            extrapolated to t and is kept for the next ones (``history``).  None: from the
+            last solution, and not kept.
 
         Returns
         -------
@@ -144,7 +155,13 @@ class Sedimentation:
         t1 = time.perf_counter()
         F = self.forces(q)
         t2 = time.perf_counter()
+        if t is not None:
+            start = self.history.guess(t)
+            if start is not None:
+                self._write_guess(*start)
         U = self.problem.solve(F)
+        if t is not None:
+            self.history.record(t, *self.problem.split(self.problem.x, readonly=True))
         t3 = time.perf_counter()
         self.seconds += (t1 - t0, t2 - t1, t3 - t2)
         self.last_solve = dict(self.problem.last)
@@ -178,10 +195,10 @@ class Sedimentation:
         info : dict
             ``iterations``, ``residual``, ``reason``, ``products`` of its solve.
         """
-        guess = self.warm_start()
+        guess, solutions = self.warm_start(), self.solutions()
         y = np.array(y, dtype=float)
-        U, ydot = self.velocities(y)
-        self._reuse = (t, y, ydot, guess)
+        U, ydot = self.velocities(y, t)
+        self._reuse = (t, y, ydot, guess, solutions)
         return U, dict(self.last_solve)
 
     def warm_start(self):
@@ -202,9 +219,31 @@ class Sedimentation:
 
     def set_warm_start(self, lam, U):
         """Start the next solve from (lam (n, 3), U (m, 6)) of the local blobs and bodies."""
+        self._write_guess(lam, U)
+        self._reuse = None
+
+    def _write_guess(self, lam, U):
         x_lam, x_U = self.problem.split(self.problem.x)
         x_lam[:] = np.asarray(lam).reshape(-1, 3)
         x_U[:] = np.asarray(U).reshape(-1, 6)
+
+    def solutions(self):
+        """The solutions the next solve's guess is extrapolated from (what a checkpoint keeps).
+
+        Returns
+        -------
+        list of (float, array (n, 3), array (m, 6))
+            (t_k, lambda_k, U_k) of the local blobs and bodies, oldest first
+            (``guess.SolutionHistory.entries``); before the solve of ``state_velocities`` if
+            the next right-hand side will reuse it.
+        """
+        if self._reuse is not None:
+            return list(self._reuse[4])
+        return self.history.snapshot()
+
+    def set_solutions(self, entries):
+        """Extrapolate the next guesses from entries (t, lam (n, 3), U (m, 6)), oldest first."""
+        self.history.restore(entries)
         self._reuse = None
 
     # --------------------------------------------------------------- TS callbacks
@@ -215,7 +254,7 @@ class Sedimentation:
         if reuse is not None and reuse[0] == t and np.array_equal(reuse[1], y):
             ydot = reuse[2]
         else:
-            _, ydot = self.velocities(y)
+            _, ydot = self.velocities(y, t)
         F.getArray()[:] = ydot
 
     def post_step(self, ts):

@@ -16,6 +16,7 @@ import logging
 import signal
 import time
 
+import numpy as np
 from petsc4py import PETSc
 
 from . import trajio
@@ -215,7 +216,8 @@ class Checkpointer(Observer):
     early and at its end (docs/formats.md; ``trajio.write_checkpoint``).
 
     A checkpoint holds the state of all bodies, the step, time and time step, the guess of
-    the next solve (``sim.warm_start``) and, for a multistep scheme (ab2), the previous
+    the next solve (``sim.warm_start``), the solutions it is extrapolated from
+    (``sim.solutions``) and, for a multistep scheme (ab2), the previous
     right-hand side and step (``sim.history``), so that a restart reproduces the uninterrupted
     run.
 
@@ -268,6 +270,10 @@ class Checkpointer(Observer):
         lam, U = sim.warm_start()
         lam_g = lay.allgather_blobs(lam)
         U_g = lay.allgather_bodies(U)
+        sols = sim.solutions()  # the same count and times on every rank
+        guess_t = np.array([e[0] for e in sols]) if sols else None
+        guess_lam = np.array([lay.allgather_blobs(e[1]) for e in sols]) if sols else None
+        guess_U = np.array([lay.allgather_bodies(e[2]) for e in sols]) if sols else None
         history = sim.history()  # ab2's (F_{n-1}, dt_{n-1}), the same on every rank
         rhs_prev = None if history is None else lay.allgather_bodies(history[0])
         dt_prev = None if history is None else history[1]
@@ -292,6 +298,9 @@ class Checkpointer(Observer):
                     species=self.species,
                     lambda_guess=lam_g,
                     U_guess=U_g,
+                    guess_t=guess_t,
+                    guess_lambda=guess_lam,
+                    guess_U=guess_U,
                     rhs_prev=rhs_prev,
                     dt_prev=dt_prev,
                 ),

@@ -13,6 +13,7 @@ checks) :mod:`pyrmb.option_text`; their names are re-exported here.
 from dataclasses import dataclass
 
 from .errors import UserError
+from .guess import GUESS_ORDER, MAX_ORDER
 from .option_text import format_options, options_file_problem, parse_options_string
 from .option_values import Option, parse_value, suggestion
 from .packing import PHI_MAX  # the volume fractions the Monte Carlo makes: (0, PHI_MAX]
@@ -49,6 +50,10 @@ EWALD_TOL_MAX = 0.1
 
 def _ewald_tol(v):
     return None if 0 < v <= EWALD_TOL_MAX else f"allowed range is (0, {EWALD_TOL_MAX:g}]"
+
+
+def _guess_order(v):
+    return None if 0 <= v <= MAX_ORDER else f"allowed range is 0 to {MAX_ORDER}"
 
 
 def _phi(v):
@@ -170,6 +175,14 @@ OPTIONS = [
         "time stepper: rk2a (PETSc rk 2a, Heun: two solves per step) or ab2 (Adams-Bashforth 2, "
         "one solve per step; docs/numerics.md#time-stepping); -rmb_ts_* options override it",
         choices=("rk2a", "ab2"),
+    ),
+    Option(
+        "guess_order",
+        "int",
+        GUESS_ORDER,
+        "initial guess of each mobility solve: the solutions of the last K+1 solve times "
+        "extrapolated to its time, degree K (0 = the last solution; docs/numerics.md#initial-guess)",
+        check=_guess_order,
     ),
     # --- run: output
     Option("output", "str", "out/run", "output folder of a run"),

@@ -119,6 +119,10 @@ class Simulation:
     integrator : str
         ``rk2a`` or ``ab2`` (INTEGRATORS): the TS set in code (``ts_defaults``) before the
         user's options are read.
+    solutions : sequence of (float, array (N, 3), array (M, 6)) or None
+        (t_k, lambda_k, U_k) of all blobs and bodies: the earlier solves the next guesses are
+        extrapolated from (a checkpoint's ``guess_t``, ``guess_lambda``, ``guess_U``;
+        docs/numerics.md#initial-guess); None: none yet.
     history : (array (M, 7), float) or None
         (F_{n-1} of all bodies, dt_{n-1}) of a multistep scheme (a checkpoint's ``rhs_prev``,
         ``dt_prev``); used if the TS has a context with ``set_history`` (ab2), else ignored.
@@ -152,6 +156,7 @@ class Simulation:
         step=0,
         time=0.0,
         guess=None,
+        solutions=None,
         integrator="rk2a",
         history=None,
         observers=(),
@@ -180,6 +185,15 @@ class Simulation:
             dynamics.set_warm_start(
                 np.asarray(lam).reshape(-1, 3)[i0:i1], np.asarray(U).reshape(-1, 6)[b0:b1]
             )
+        if solutions is not None:
+            i0, i1 = lay.blob_range
+            b0, b1 = lay.body_range
+            dynamics.set_solutions(
+                [
+                    (t, np.asarray(lam).reshape(-1, 3)[i0:i1], np.asarray(U).reshape(-1, 6)[b0:b1])
+                    for t, lam, U in solutions
+                ]
+            )
 
     @classmethod
     def resume(cls, dynamics, checkpoint, dt, **kw):
@@ -194,8 +208,9 @@ class Simulation:
             The dynamics (of the checkpoint's bodies, in its species order).
         checkpoint : dict
             ``q`` (M, 3), ``theta`` (M, 4), ``step``, ``time``; optional ``lambda_guess``
-            (N, 3) and ``U_guess`` (M, 6), and the multistep history ``rhs_prev`` (M, 7) with
-            ``dt_prev``.
+            (N, 3) and ``U_guess`` (M, 6), the earlier solutions ``guess_t`` (K,),
+            ``guess_lambda`` (K, N, 3), ``guess_U`` (K, M, 6), and the multistep history
+            ``rhs_prev`` (M, 7) with ``dt_prev``.
         dt : float
             Time step (simulation units).
         **kw
@@ -208,6 +223,9 @@ class Simulation:
         guess = None
         if checkpoint.get("lambda_guess") is not None:
             guess = (checkpoint["lambda_guess"], checkpoint["U_guess"])
+        solutions = None
+        if checkpoint.get("guess_t") is not None:
+            solutions = list(zip(checkpoint["guess_t"], checkpoint["guess_lambda"], checkpoint["guess_U"]))
         history = None
         if checkpoint.get("rhs_prev") is not None:
             history = (checkpoint["rhs_prev"], checkpoint["dt_prev"])
@@ -219,6 +237,7 @@ class Simulation:
             step=checkpoint["step"],
             time=checkpoint["time"],
             guess=guess,
+            solutions=solutions,
             history=history,
             **kw,
         )
@@ -311,6 +330,10 @@ class Simulation:
     def warm_start(self):
         """(lam (n, 3), U (m, 6)): the local guess of the next solve (for a checkpoint)."""
         return self.dynamics.warm_start()
+
+    def solutions(self):
+        """[(t_k, lam_k (n, 3), U_k (m, 6))]: the local solutions the next guesses extrapolate."""
+        return self.dynamics.solutions()
 
     # -------------------------------------------------------------- control
     def add(self, *observers):

@@ -2,8 +2,9 @@
 
 - A custom observer sees every step, and the velocities it asks for at a state equal an
   independent dense solve at that state, without changing the trajectory or costing a solve.
-- A stop asked by an observer, then a Simulation resumed from the state and warm-start guess of
-  that step, continues bit-identically to the uninterrupted run.
+- A stop asked by an observer, then a Simulation resumed from the state, warm-start guess and
+  earlier solutions (the guesses' extrapolation) of that step, continues bit-identically to the
+  uninterrupted run.
 - An exception in an observer ends the run with that exception; ``after_loop`` still runs.
 - The TS defaults are set on the TS, not written into the options database, and the user's
   options under the TS prefix win.
@@ -71,6 +72,10 @@ class Recorder(Observer):
         if self.stop_at == step:
             lam, U = sim.warm_start()
             self.guess = (sim.layout.allgather_blobs(lam), sim.layout.allgather_bodies(U))
+            lay = sim.layout
+            self.solutions = [
+                (t, lay.allgather_blobs(a), lay.allgather_bodies(b)) for t, a, b in sim.solutions()
+            ]
 
     def wants_stop(self, sim):
         return sim.step == self.stop_at
@@ -136,6 +141,9 @@ def test_stop_and_resume_continue_bit_identically(bodies, plain, stop_at):
         time=first.times[-1],
         lambda_guess=first.guess[0],
         U_guess=first.guess[1],
+        guess_t=np.array([e[0] for e in first.solutions]),
+        guess_lambda=np.array([e[1] for e in first.solutions]),
+        guess_U=np.array([e[2] for e in first.solutions]),
     )
     second = Recorder(velocities=True)
     step, _ = run(bodies, second, start=checkpoint)

@@ -112,7 +112,8 @@ def main(app, extra=()):
     start = f"from {args.state}" if args.state else "from the Monte Carlo state of seed 1"
     _log.info(
         f"# bench step: runs/*.opts settings, integrator {app.config.integrator}, {args.steps} timed "
-        f"steps after {args.warmup} {start}, {app.size} rank(s), warm-started solves; times max over ranks"
+        f"steps after {args.warmup} {start}, {app.size} rank(s), warm-started solves (guess order "
+        f"{app.config.guess_order}); times max over ranks"
     )
     _log.info(
         f"  {'case':<10s} {'ms/step':>8s} {'update':>7s} {'forces':>7s} {'solve':>7s} "
@@ -222,7 +223,7 @@ def time_case(app, c, warmup, steps):
     U0 = system.reference_speeds()[0][0]  # of the run's own force
     t_s = 1.0 / U0  # t_s = R/U0 with R = 1, as in run
     problem = system.problem
-    sed = Sedimentation(problem, system.local(system.loads), L, c.psi0, c.steric_b)
+    sed = Sedimentation(problem, system.local(system.loads), L, c.psi0, c.steric_b, guess_order=c.guess_order)
     pc_seconds = [0.0]
     _time_preconditioner(problem, pc_seconds)
     clock = _StepClock(warmup, pc_seconds)

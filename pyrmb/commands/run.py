@@ -40,7 +40,9 @@ def main(app):
         f"# {conf.n_bodies} bodies ({system.case}), U0 = {U0:.6g}, U_St = {refs[0][1]:.6g}, t_s = {t_s:.6g}"
         f"; {app.size} rank(s)"
     )
-    sed = Sedimentation(system.problem, system.local(system.loads), box, c.psi0, c.steric_b)
+    sed = Sedimentation(
+        system.problem, system.local(system.loads), box, c.psi0, c.steric_b, guess_order=c.guess_order
+    )
     step0, t0 = (restart["step"], restart["time"]) if restart else (0, 0.0)
     t_end, max_steps = stop_criteria(c, t_s, step0, t0, changed)
     wall0 = time.time()

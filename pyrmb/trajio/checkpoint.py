@@ -23,6 +23,7 @@ from pyrmb.trajio.spec import (
     CHECKPOINT_ATTRS,
     CHECKPOINT_DATASETS,
     CHECKPOINT_FORMAT,
+    CHECKPOINT_GUESS_HISTORY,
     CHECKPOINT_NAME,
     CHECKPOINT_OPTIONAL,
     CHECKPOINT_OPTIONAL_ATTRS,
@@ -61,6 +62,26 @@ def _checksum(arrays: dict) -> int:
     return int(c)
 
 
+def _check_guess_history(arrays, m, error, where):
+    """Raise error unless guess_t (K,), guess_lambda (K, N, 3), guess_U (K, M, 6) are all or none."""
+    have = [k for k in CHECKPOINT_GUESS_HISTORY if k in arrays]
+    if not have:
+        return
+    if len(have) != len(CHECKPOINT_GUESS_HISTORY):
+        raise error(
+            f"{where}: give {', '.join(CHECKPOINT_GUESS_HISTORY)} all three or none (have {', '.join(have)})"
+        )
+    t, lam, U = (arrays[k] for k in CHECKPOINT_GUESS_HISTORY)
+    K = t.shape[0] if t.ndim == 1 else -1
+    if K < 1 or lam.ndim != 3 or lam.shape[0] != K or lam.shape[2] != 3 or U.shape != (K, m, 6):
+        raise error(
+            f"{where}: guess_t {t.shape}, guess_lambda {lam.shape}, guess_U {U.shape} do not match "
+            f"(need (K,), (K, N, 3), (K, {m}, 6))"
+        )
+    if np.any(np.diff(t) <= 0):
+        raise error(f"{where}: guess_t {t.tolist()} is not increasing")
+
+
 def write_checkpoint(folder, state: dict) -> Path:
     """Write ``folder/checkpoint.h5`` atomically, keeping the previous one as ``checkpoint.prev.h5``.
 
@@ -76,7 +97,9 @@ def write_checkpoint(folder, state: dict) -> Path:
         The attributes ``step, time, dt, ts_type, options, case, n_bodies, L, rng_state`` (dict
         or JSON string; runs write ``{"seed": S}``, docs/formats.md) and ``frames_written``;
         the arrays ``q`` (M, 3), ``theta`` (M, 4), ``species`` (M,); optionally the warm start
-        ``lambda_guess``, ``U_guess`` (None: not written); optionally the multistep history:
+        ``lambda_guess``, ``U_guess`` (None: not written) and the earlier solutions it is
+        extrapolated from, ``guess_t`` (K,), ``guess_lambda`` (K, N, 3), ``guess_U`` (K, M, 6)
+        (all three or none); optionally the multistep history:
         the array ``rhs_prev`` (M, 7) with the float ``dt_prev`` (None: not written; both or
         neither).
 
@@ -106,6 +129,7 @@ def write_checkpoint(folder, state: dict) -> Path:
         raise ValueError("write_checkpoint: give rhs_prev and dt_prev both or neither")
     if "rhs_prev" in arrays and arrays["rhs_prev"].shape != (m, 7):
         raise ValueError(f"write_checkpoint: rhs_prev has shape {arrays['rhs_prev'].shape}, need ({m}, 7)")
+    _check_guess_history(arrays, m, ValueError, "write_checkpoint")
     rng = state["rng_state"]
     rng = rng if isinstance(rng, str) else json.dumps(rng)
     tmp = folder / CHECKPOINT_TMP_NAME
@@ -182,7 +206,8 @@ def _load_one(path: Path) -> dict:
         raise UserError(
             f"{path}: checkpoint rhs_prev shape {out['rhs_prev'].shape} or dt_prev {out['dt_prev']} invalid"
         )
-    for k in ("q", "theta", "lambda_guess", "U_guess", "rhs_prev"):
+    _check_guess_history(out, out["n_bodies"], UserError, str(path))
+    for k in ("q", "theta", "lambda_guess", "U_guess", "rhs_prev") + CHECKPOINT_GUESS_HISTORY:
         if k in out and not np.all(np.isfinite(out[k])):
             raise UserError(f"{path}: checkpoint dataset {k!r} holds non-finite numbers")
     if out["q"].shape != (out["n_bodies"], 3) or out["theta"].shape != (out["n_bodies"], 4):

@@ -103,9 +103,13 @@ CHECKPOINT_ATTRS = (
 )
 #: Datasets every checkpoint holds: q (M, 3), theta (M, 4), species (M,).
 CHECKPOINT_DATASETS = ("q", "theta", "species")
-#: Datasets a checkpoint may hold: the warm start of the next solve, and the right-hand side of
-#: the previous step of a multistep scheme (ab2: rhs_prev (M, 7), with the attribute dt_prev).
-CHECKPOINT_OPTIONAL = ("lambda_guess", "U_guess", "rhs_prev")
+#: Datasets a checkpoint may hold: the warm start of the next solve, the earlier solutions its
+#: guess is extrapolated from (guess_t (K,), guess_lambda (K, N, 3), guess_U (K, M, 6)), and the
+#: right-hand side of the previous step of a multistep scheme (ab2: rhs_prev (M, 7), with the
+#: attribute dt_prev).
+CHECKPOINT_OPTIONAL = ("lambda_guess", "U_guess", "guess_t", "guess_lambda", "guess_U", "rhs_prev")
+#: The datasets of the earlier solutions: all three or none.
+CHECKPOINT_GUESS_HISTORY = ("guess_t", "guess_lambda", "guess_U")
 #: Root attributes a checkpoint may hold: dt_prev, the previous step of a multistep scheme.
 CHECKPOINT_OPTIONAL_ATTRS = ("dt_prev",)
 
