@@ -1,9 +1,13 @@
-"""Real-space neighbour list (cells beyond r_c pruned per target) against brute force."""
+"""Real-space neighbour list (cells beyond r_c pruned per target) against brute force.
+
+Also: the fused pair-coefficient tables against the closed-form RPY minus the W table.
+"""
 
 import numpy as np
 import pytest
 
 from pyrmb.periodic.pairlist import NeighbourList
+from pyrmb.periodic.pairlist_kernels import pair_coefficients
 from pyrmb.periodic.realspace import RealSpaceTable, _pair_coef
 
 
@@ -40,5 +44,64 @@ def test_neighbour_list_is_the_brute_force_pair_set(L, rc, nc, span):
     # and every stored coefficient is the kernel at the pair's distance
     r = np.linalg.norm(x[t] - x[j] + nl.shift * L, axis=1)
     for e in rng.choice(len(r), 50, replace=False):
-        F, D = _pair_coef(r[e], s[t[e]], s[j[e]], tb.radii, tb.F, tb.G, tb.inv_dr, 1.0)
-        assert nl.cF[e] == F and abs(nl.cD[e] - D / r[e] ** 2) <= 1e-15 * abs(D / r[e] ** 2)
+        r2 = float(np.sum((x[t[e]] - x[j[e]] + nl.shift[e] * L) ** 2))
+        F, D = pair_coefficients(
+            r2,
+            s[t[e]],
+            s[j[e]],
+            tb.radii,
+            tb.F,
+            tb.G,
+            tb.inv_dr,
+            1.0,
+            tb.PF,
+            tb.PD,
+            tb.inv_dr_fused,
+            tb.k_fused,
+        )
+        assert nl.cF[e] == F and abs(nl.cD[e] - D) <= 1e-15 * abs(D)
+
+
+#: The interpolation error of the W table itself (docs/numerics.md#real-space: a few 1e-12).
+W_TABLE_ERROR = 5e-12
+
+
+@pytest.mark.parametrize(
+    "radii,xi,rc", [([0.2, 0.3], 2.0, 1.1), ([0.2435], 0.81, 4.24), ([0.1746], 2.23, 1.96)]
+)
+def test_fused_coefficients_are_the_closed_form_kernel(radii, xi, rc):
+    """Fused tables against closed-form RPY minus the W table, from contact to r_c.
+
+    The fused tables (one interpolation of RPY - W) against the closed-form RPY minus the W
+    table, from inside the overlap to r_c, for every pair of radius species (the last two: the
+    blob radii and xi of the sphere42 and cube125 production runs).
+    """
+    tb = RealSpaceTable(radii, xi, rc * 1.001)
+    mu0 = 1.0 / (6.0 * np.pi * max(radii))
+    rng = np.random.default_rng(7)
+    for si in range(len(radii)):
+        for sj in range(len(radii)):
+            reach = radii[si] + radii[sj]
+            r = np.concatenate(
+                [rng.uniform(0.5 * reach, rc, 3000), reach + tb.dr_fused * np.arange(-3.0, 6.0)]
+            )
+            for rv in r:
+                F, D = pair_coefficients(
+                    rv * rv,
+                    si,
+                    sj,
+                    tb.radii,
+                    tb.F,
+                    tb.G,
+                    tb.inv_dr,
+                    1.0,
+                    tb.PF,
+                    tb.PD,
+                    tb.inv_dr_fused,
+                    tb.k_fused,
+                )
+                Fc, Dc = _pair_coef(rv, si, sj, tb.radii, tb.F, tb.G, tb.inv_dr, 1.0)
+                if rv >= reach + 2.0 * tb.dr_fused:  # beyond the overlap by the stencil: fused
+                    assert int(rv * tb.inv_dr_fused) >= tb.k_fused[si, sj]
+                assert abs(F - Fc) <= W_TABLE_ERROR * mu0
+                assert abs(D - Dc / rv**2) * rv**2 <= W_TABLE_ERROR * mu0

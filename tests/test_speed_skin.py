@@ -17,7 +17,8 @@ from mpi4py import MPI
 
 from pyrmb.periodic import PeriodicRPY
 from pyrmb.periodic.pairlist import NeighbourList
-from pyrmb.periodic.realspace import RealSpaceTable, _pair_coef
+from pyrmb.periodic.pairlist_kernels import pair_coefficients
+from pyrmb.periodic.realspace import RealSpaceTable
 
 sys.path.insert(0, str(Path(__file__).parent))
 import skin_mpi_script  # noqa: E402
@@ -57,8 +58,21 @@ def brute_velocity(x, s, f, tb):
     np.fill_diagonal(r2, np.inf)
     u = tb.self_value[s][:, None] * f
     for t, j in zip(*np.nonzero(r2 < RC * RC)):
-        F, D = _pair_coef(np.sqrt(r2[t, j]), s[t], s[j], tb.radii, tb.F, tb.G, tb.inv_dr, 1.0)
-        u[t] += F * f[j] + D / r2[t, j] * (d[t, j] @ f[j]) * d[t, j]
+        F, D = pair_coefficients(
+            r2[t, j],
+            s[t],
+            s[j],
+            tb.radii,
+            tb.F,
+            tb.G,
+            tb.inv_dr,
+            1.0,
+            tb.PF,
+            tb.PD,
+            tb.inv_dr_fused,
+            tb.k_fused,
+        )
+        u[t] += F * f[j] + D * (d[t, j] @ f[j]) * d[t, j]
     return u
 
 

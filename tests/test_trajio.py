@@ -12,6 +12,7 @@ import pytest
 from pyrmb.errors import UserError
 from pyrmb import trajio
 from pyrmb.trajio import TrajectoryWriter, load_checkpoint, read_trajectory, write_checkpoint
+from pyrmb.trajio.checkpoint import _checksum as trajio_checksum
 from pyrmb.analysis.synthetic import synthetic_attrs, toy_shape
 
 M = 5
@@ -329,3 +330,37 @@ def test_trajio_does_not_import_petsc():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
     assert trajio.FORMAT_VERSION == 1
+
+
+def _guess_history(K, N=6 * M):
+    rng = np.random.default_rng(K)
+    return dict(
+        guess_t=0.1 * np.arange(1.0, K + 1),
+        guess_lambda=rng.standard_normal((K, N, 3)),
+        guess_U=rng.standard_normal((K, M, 6)),
+    )
+
+
+def test_checkpoint_solutions_roundtrip_and_bad_ones_refused(tmp_path):
+    s = dict(_state(10), **_guess_history(3))
+    write_checkpoint(tmp_path, s)
+    ck = load_checkpoint(tmp_path)
+    for k in ("guess_t", "guess_lambda", "guess_U"):
+        np.testing.assert_array_equal(ck[k], s[k])
+    bad = dict(_state(10), **_guess_history(3))
+    del bad["guess_U"]
+    with pytest.raises(ValueError, match="all three or none"):
+        write_checkpoint(tmp_path, bad)
+    bad = dict(_state(10), **_guess_history(3))
+    bad["guess_U"] = bad["guess_U"][:2]
+    with pytest.raises(ValueError, match="do not match"):
+        write_checkpoint(tmp_path, bad)
+    with h5py.File(tmp_path / "checkpoint.h5", "r+") as f:  # a file written by other means
+        del f["guess_t"]
+        f.create_dataset("guess_t", data=np.array([0.3, 0.2, 0.1]))
+        arrays = {k: f[k][()] for k in sorted(f.keys())}
+        f.attrs["checksum"] = trajio_checksum(arrays)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(UserError, match="not increasing"):
+            load_checkpoint(tmp_path)

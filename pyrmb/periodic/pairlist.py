@@ -168,6 +168,10 @@ class NeighbourList:
             tb.G,
             tb.inv_dr,
             self.eta,
+            tb.PF,
+            tb.PD,
+            tb.inv_dr_fused,
+            tb.k_fused,
             self._pend,
             *buf,
         )

@@ -147,6 +147,31 @@ def _canonical_order(start, nbr, shift, skey):
             shift[a + e, 2] = sh[o[e], 2]
 
 
+@njit(cache=True, inline="always")
+def pair_coefficients(r2, si, sj, radii, Ftab, Gtab, inv_dr, eta, PF, PD, inv_drf, k_fused):
+    """The two coefficients F and (G - F)/r^2 of the real-space kernel of a pair at r^2 = r2 > 0.
+
+    A pair whose interpolation stencil lies beyond the overlap (table index >= k_fused[si, sj])
+    interpolates the fused tables PF, PD of ``realspace.RealSpaceTable`` (node spacing
+    1/inv_drf; one cubic interpolation); a closer one takes the closed-form RPY minus the tabulated W
+    (``realspace._pair_coef``).  Both are the same kernel to the tables' interpolation error.
+    """
+    r = math.sqrt(r2)
+    t = r * inv_drf
+    k = int(t)
+    if k >= k_fused[si, sj]:
+        x = t - k
+        l0 = -x * (x - 1.0) * (x - 2.0) / 6.0
+        l1 = (x + 1.0) * (x - 1.0) * (x - 2.0) / 2.0
+        l2 = -(x + 1.0) * x * (x - 2.0) / 2.0
+        l3 = (x + 1.0) * x * (x - 1.0) / 6.0
+        F = l0 * PF[si, sj, k] + l1 * PF[si, sj, k + 1] + l2 * PF[si, sj, k + 2] + l3 * PF[si, sj, k + 3]
+        D = l0 * PD[si, sj, k] + l1 * PD[si, sj, k + 1] + l2 * PD[si, sj, k + 2] + l3 * PD[si, sj, k + 3]
+        return F, D
+    F, D = _pair_coef(r, si, sj, radii, Ftab, Gtab, inv_dr, eta)
+    return F, D / r2
+
+
 @njit(parallel=True, cache=True)
 def _activate(
     xt,
@@ -164,6 +189,10 @@ def _activate(
     Gtab,
     inv_dr,
     eta,
+    PF,
+    PD,
+    inv_drf,
+    k_fused,
     pend,
     nbr,
     shift,
@@ -199,9 +228,15 @@ def _activate(
                 shift[pos, 0] = sx
                 shift[pos, 1] = sy
                 shift[pos, 2] = sz
-                F, D = _pair_coef(math.sqrt(r2), st[t], ss[j], radii, Ftab, Gtab, inv_dr, eta)
+                if r2 > 0.0:
+                    F, D = pair_coefficients(
+                        r2, st[t], ss[j], radii, Ftab, Gtab, inv_dr, eta, PF, PD, inv_drf, k_fused
+                    )
+                else:  # a blob on top of another (an overlap): the self value's F, no direction
+                    F, D = _pair_coef(0.0, st[t], ss[j], radii, Ftab, Gtab, inv_dr, eta)
+                    D = 0.0
                 cF[pos] = F
-                cD[pos] = D / r2 if r2 > 0.0 else 0.0
+                cD[pos] = D
                 pos += 1
         pend[t] = pos
 

@@ -155,6 +155,66 @@ class RealSpaceTable:
         self.self_value = np.array(
             [1.0 / (6.0 * math.pi * eta * a) - self.F[s, s, 1] for s, a in enumerate(self.radii)]
         )
+        self._fuse(eta)
+
+    def _fuse(self, eta):
+        """Tables of the whole pair coefficients, for the pairs that do not overlap.
+
+        PF[i, j, k] = F_RPY(r_k) - F_W(r_k) and PD[i, j, k] = (G - F)(r_k) / r_k^2 of the real
+        kernel at the nodes r_k = (k - 1) dr_fused, dr_fused = dr / FUSED_REFINE, for
+        r_k >= a_i + a_j (0 below): beyond the overlap the RPY tensor is smooth, so a pair costs
+        one cubic interpolation instead of the closed form plus one of W
+        (docs/numerics.md#real-space-pair-lists).  The finer nodes keep the interpolation error
+        of the 1/r^3 part of (G - F)/r^2 near contact below that of W (W at the fine nodes is
+        the interpolation of its own table).  k_fused[i, j]: the smallest index k whose
+        interpolation stencil (entries k .. k + 3, the nodes (k - 1) .. (k + 2) dr_fused of a
+        distance in [k, k + 1) dr_fused) lies entirely at r >= a_i + a_j.
+        """
+        ns, n = self.radii.size, self.F.shape[2] - 3
+        self.dr_fused = self.dr / FUSED_REFINE
+        self.inv_dr_fused = 1.0 / self.dr_fused
+        nf = FUSED_REFINE * (n - 1) + 1
+        r = (np.arange(nf + 3) - 1.0) * self.dr_fused
+        w = _cubic_weights(np.maximum(r, 0.0) * self.inv_dr)
+        kc = np.minimum((np.maximum(r, 0.0) * self.inv_dr).astype(np.int64), n - 1)
+        self.PF = np.zeros((ns, ns, nf + 3))
+        self.PD = np.zeros((ns, ns, nf + 3))
+        self.k_fused = np.empty((ns, ns), dtype=np.int64)
+        for i in range(ns):
+            for j in range(ns):
+                reach = self.radii[i] + self.radii[j]
+                FW = sum(w[m] * self.F[i, j, kc + m] for m in range(4))
+                GW = sum(w[m] * self.G[i, j, kc + m] for m in range(4))
+                FR, GR = _rpy_far(r, self.radii[i], self.radii[j], eta)
+                far = r >= reach
+                F = FR - FW
+                D = (GR - GW) - F
+                self.PF[i, j] = np.where(far, F, 0.0)
+                self.PD[i, j] = np.where(far, D / np.where(far, r * r, 1.0), 0.0)
+                self.k_fused[i, j] = int(np.nonzero(far)[0][0])
+
+
+#: The fused pair tables have FUSED_REFINE nodes per node of the W table.
+FUSED_REFINE = 4
+
+
+def _cubic_weights(t):
+    """The four cubic Lagrange weights at the fractional parts of t (array): as ``_table_FG``."""
+    x = t - np.floor(t)
+    return (
+        -x * (x - 1.0) * (x - 2.0) / 6.0,
+        (x + 1.0) * (x - 1.0) * (x - 2.0) / 2.0,
+        -(x + 1.0) * x * (x - 2.0) / 2.0,
+        (x + 1.0) * x * (x - 1.0) / 6.0,
+    )
+
+
+def _rpy_far(r, ai, aj, eta):
+    """The non-overlapping RPY coefficients F, G at r > 0 (array; the r > ai + aj branch of rpy_FG)."""
+    r = np.maximum(np.asarray(r, dtype=float), 1e-300)
+    c = 1.0 / (8.0 * math.pi * eta * r)
+    s = (ai * ai + aj * aj) / (r * r)
+    return c * (1.0 + s / 3.0), c * (2.0 - 2.0 * s / 3.0)
 
 
 @njit(cache=True, inline="always")
