@@ -93,6 +93,12 @@ def _destroy_live():
         sim.destroy()
 
 
+def _local_solution(layout, lam, U):
+    """The rows of this rank of a solution (lam (N, 3), U (M, 6)) of all blobs and bodies."""
+    (i0, i1), (b0, b1) = layout.blob_range, layout.body_range
+    return np.asarray(lam).reshape(-1, 3)[i0:i1], np.asarray(U).reshape(-1, 6)[b0:b1]
+
+
 class Simulation:
     """A sedimentation run: the TS, its start, its stop criteria and its observers.
 
@@ -179,21 +185,9 @@ class Simulation:
             rhs, dt_prev = history
             self.multistep.set_history(lay.local(np.asarray(rhs).reshape(-1, 7)).ravel(), dt_prev)
         if guess is not None:
-            lam, U = guess
-            i0, i1 = lay.blob_range
-            b0, b1 = lay.body_range
-            dynamics.set_warm_start(
-                np.asarray(lam).reshape(-1, 3)[i0:i1], np.asarray(U).reshape(-1, 6)[b0:b1]
-            )
+            dynamics.set_warm_start(*_local_solution(lay, *guess))
         if solutions is not None:
-            i0, i1 = lay.blob_range
-            b0, b1 = lay.body_range
-            dynamics.set_solutions(
-                [
-                    (t, np.asarray(lam).reshape(-1, 3)[i0:i1], np.asarray(U).reshape(-1, 6)[b0:b1])
-                    for t, lam, U in solutions
-                ]
-            )
+            dynamics.set_solutions([(t, *_local_solution(lay, lam, U)) for t, lam, U in solutions])
 
     @classmethod
     def resume(cls, dynamics, checkpoint, dt, **kw):
