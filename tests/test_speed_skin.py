@@ -121,6 +121,32 @@ def test_backend_keeps_the_list_within_half_the_skin_and_rebuilds_beyond():
     kept.destroy()
 
 
+def test_a_common_translation_keeps_the_list_and_its_products():
+    """All blobs settling together by several skins (plus small relative moves) keep the list.
+
+    The pair vectors change only by the relative moves, so the kept list is refreshed, not
+    rebuilt, and its products equal those of a fresh build bitwise.
+    """
+    x0, s, rng = cloud(800, 6)
+    a = np.array(RADII)[s]
+    kept = PeriodicRPY(MPI.COMM_SELF, L, RADII, tol=1e-5, xi=1.5 * XI)
+    kept.update(x0, a)
+    half = 0.5 * kept.nlist.skin
+    f = rng.standard_normal(x0.shape)
+    for k in (1, 2, 3):
+        x1 = moved(x0, rng, 0.5 * half) + [0.3 * half, -0.2 * half, -3.0 * k * half]
+        x1 -= L * np.floor(x1 / L)
+        builds = kept.list_builds
+        kept.update(x1, a)
+        assert kept.list_builds == builds  # refreshed, though every blob moved by > 3 half skins
+        fresh = PeriodicRPY(MPI.COMM_SELF, L, RADII, tol=1e-5, xi=1.5 * XI, skin_over_rc=0.0)
+        fresh.update(x1, a)
+        assert kept.nlist.n_pairs == fresh.nlist.n_pairs
+        assert np.array_equal(kept.apply(f), fresh.apply(f))
+        fresh.destroy()
+    kept.destroy()
+
+
 @pytest.mark.mpi
 @pytest.mark.skipif(MPIRUN is None, reason="mpirun not found")
 def test_kept_lists_with_halos_agree_across_ranks(tmp_path):

@@ -20,7 +20,8 @@ velocities go back to the owners.  When a halo would cover the whole box (few pl
 the direct all-images sum of small boxes) and in the replicated layout, every rank sums its own
 blobs and gathers all positions and forces (Allgatherv) instead.  The candidate pair list (within
 r_c + skin) and this real-space layout are kept from one configuration to the next until some
-blob has moved by half the skin (Verlet list, docs/numerics.md#real-space-pair-lists); every
+blob has moved by half the skin relative to the mean displacement of all blobs (Verlet list,
+docs/numerics.md#real-space-pair-lists); every
 configuration selects the pairs within r_c again, so a kept list gives exactly the pairs and sums
 of a fresh build.
 """
@@ -212,7 +213,8 @@ class PeriodicRPY:
         """The real-space pair list of the new configuration.
 
         Real-space pair list of the new configuration: a fresh build, or a refresh of the
-        candidate list when no blob has moved by skin/2 since its build (same blobs on the same
+        candidate list when no blob has moved by skin/2 since its build, less the mean
+        displacement of all blobs (same blobs on the same
         ranks: the real-space layout is the one of the build, docs/numerics.md#real-space-pair-lists).
 
         In the distributed layout each rank sums the pairs of the blobs of its slab (at the
@@ -233,6 +235,7 @@ class PeriodicRPY:
         if ref is not None and ref[1] == self.counts:
             d = xw - ref[0]
             d -= L * np.rint(d / L)  # displacement at its minimum image
+            d -= self.comm.allreduce(d.sum(axis=0)) / self.n_total  # less the common translation
             moved = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d), initial=0.0)))
             reuse = 2.0 * self.comm.allreduce(moved, op=MPI.MAX) < nl.skin
         ev.begin("comm")
