@@ -29,3 +29,15 @@ def dense_saddle_velocities(shapes, species, q, theta, F, eta=1.0):
     Minv_K = np.linalg.solve(M, K)
     N = np.linalg.inv(K.T @ Minv_K)
     return (N @ np.asarray(F).ravel()).reshape(-1, 6)
+
+
+def fused_coefficients(tb, r2, si, sj):
+    """F and (G - F)/r^2 of the real-space kernel at r^2 = r2 as the pair lists compute them.
+
+    ``pairlist_kernels.pair_coefficients`` with the tables of the RealSpaceTable tb (eta = 1).
+    """
+    from pyrmb.periodic.pairlist_kernels import pair_coefficients
+
+    return pair_coefficients(
+        r2, si, sj, tb.radii, tb.F, tb.G, tb.inv_dr, 1.0, tb.PF, tb.PD, tb.inv_dr_fused, tb.k_fused
+    )

@@ -6,8 +6,8 @@ Also: the fused pair-coefficient tables against the closed-form RPY minus the W 
 import numpy as np
 import pytest
 
+from helpers import fused_coefficients
 from pyrmb.periodic.pairlist import NeighbourList
-from pyrmb.periodic.pairlist_kernels import pair_coefficients
 from pyrmb.periodic.realspace import RealSpaceTable, _pair_coef
 
 
@@ -45,20 +45,7 @@ def test_neighbour_list_is_the_brute_force_pair_set(L, rc, nc, span):
     r = np.linalg.norm(x[t] - x[j] + nl.shift * L, axis=1)
     for e in rng.choice(len(r), 50, replace=False):
         r2 = float(np.sum((x[t[e]] - x[j[e]] + nl.shift[e] * L) ** 2))
-        F, D = pair_coefficients(
-            r2,
-            s[t[e]],
-            s[j[e]],
-            tb.radii,
-            tb.F,
-            tb.G,
-            tb.inv_dr,
-            1.0,
-            tb.PF,
-            tb.PD,
-            tb.inv_dr_fused,
-            tb.k_fused,
-        )
+        F, D = fused_coefficients(tb, r2, s[t[e]], s[j[e]])
         assert nl.cF[e] == F and abs(nl.cD[e] - D) <= 1e-15 * abs(D)
 
 
@@ -86,20 +73,7 @@ def test_fused_coefficients_are_the_closed_form_kernel(radii, xi, rc):
                 [rng.uniform(0.5 * reach, rc, 3000), reach + tb.dr_fused * np.arange(-3.0, 6.0)]
             )
             for rv in r:
-                F, D = pair_coefficients(
-                    rv * rv,
-                    si,
-                    sj,
-                    tb.radii,
-                    tb.F,
-                    tb.G,
-                    tb.inv_dr,
-                    1.0,
-                    tb.PF,
-                    tb.PD,
-                    tb.inv_dr_fused,
-                    tb.k_fused,
-                )
+                F, D = fused_coefficients(tb, rv * rv, si, sj)
                 Fc, Dc = _pair_coef(rv, si, sj, tb.radii, tb.F, tb.G, tb.inv_dr, 1.0)
                 if rv >= reach + 2.0 * tb.dr_fused:  # beyond the overlap by the stencil: fused
                     assert int(rv * tb.inv_dr_fused) >= tb.k_fused[si, sj]

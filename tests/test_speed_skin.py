@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
+from helpers import fused_coefficients
 from pyrmb.periodic import PeriodicRPY
 from pyrmb.periodic.pairlist import NeighbourList
-from pyrmb.periodic.pairlist_kernels import pair_coefficients
 from pyrmb.periodic.realspace import RealSpaceTable
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -58,20 +58,7 @@ def brute_velocity(x, s, f, tb):
     np.fill_diagonal(r2, np.inf)
     u = tb.self_value[s][:, None] * f
     for t, j in zip(*np.nonzero(r2 < RC * RC)):
-        F, D = pair_coefficients(
-            r2[t, j],
-            s[t],
-            s[j],
-            tb.radii,
-            tb.F,
-            tb.G,
-            tb.inv_dr,
-            1.0,
-            tb.PF,
-            tb.PD,
-            tb.inv_dr_fused,
-            tb.k_fused,
-        )
+        F, D = fused_coefficients(tb, r2[t, j], s[t], s[j])
         u[t] += F * f[j] + D * (d[t, j] @ f[j]) * d[t, j]
     return u
 

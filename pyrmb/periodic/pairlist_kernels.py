@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from pyrmb.periodic.realspace import _pair_coef
+from pyrmb.periodic.realspace import _pair_coef, _table_FG
 
 
 @njit(cache=True, inline="always")
@@ -157,17 +157,8 @@ def pair_coefficients(r2, si, sj, radii, Ftab, Gtab, inv_dr, eta, PF, PD, inv_dr
     (``realspace._pair_coef``).  Both are the same kernel to the tables' interpolation error.
     """
     r = math.sqrt(r2)
-    t = r * inv_drf
-    k = int(t)
-    if k >= k_fused[si, sj]:
-        x = t - k
-        l0 = -x * (x - 1.0) * (x - 2.0) / 6.0
-        l1 = (x + 1.0) * (x - 1.0) * (x - 2.0) / 2.0
-        l2 = -(x + 1.0) * x * (x - 2.0) / 2.0
-        l3 = (x + 1.0) * x * (x - 1.0) / 6.0
-        F = l0 * PF[si, sj, k] + l1 * PF[si, sj, k + 1] + l2 * PF[si, sj, k + 2] + l3 * PF[si, sj, k + 3]
-        D = l0 * PD[si, sj, k] + l1 * PD[si, sj, k + 1] + l2 * PD[si, sj, k + 2] + l3 * PD[si, sj, k + 3]
-        return F, D
+    if int(r * inv_drf) >= k_fused[si, sj]:
+        return _table_FG(PF, PD, si, sj, inv_drf, r)  # the same cubic interpolation as W's
     F, D = _pair_coef(r, si, sj, radii, Ftab, Gtab, inv_dr, eta)
     return F, D / r2
 
