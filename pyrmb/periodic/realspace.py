@@ -210,8 +210,12 @@ def _cubic_weights(t):
 
 
 def _rpy_far(r, ai, aj, eta):
-    """The non-overlapping RPY coefficients F, G at r > 0 (array; the r > ai + aj branch of rpy_FG)."""
-    r = np.maximum(np.asarray(r, dtype=float), 1e-300)
+    """The non-overlapping RPY coefficients F, G at r > 0 (array; the r > ai + aj branch of rpy_FG).
+
+    Nodes at r <= 0 (below every overlap, never used) get the values at r = 1 instead.
+    """
+    r = np.asarray(r, dtype=float)
+    r = np.where(r > 0.0, r, 1.0)
     c = 1.0 / (8.0 * math.pi * eta * r)
     s = (ai * ai + aj * aj) / (r * r)
     return c * (1.0 + s / 3.0), c * (2.0 - 2.0 * s / 3.0)
