@@ -175,50 +175,18 @@ class RealSpaceTable:
         self.inv_dr_fused = 1.0 / self.dr_fused
         nf = FUSED_REFINE * (n - 1) + 1
         r = (np.arange(nf + 3) - 1.0) * self.dr_fused
-        w = _cubic_weights(np.maximum(r, 0.0) * self.inv_dr)
-        kc = np.minimum((np.maximum(r, 0.0) * self.inv_dr).astype(np.int64), n - 1)
         self.PF = np.zeros((ns, ns, nf + 3))
         self.PD = np.zeros((ns, ns, nf + 3))
         self.k_fused = np.empty((ns, ns), dtype=np.int64)
         for i in range(ns):
             for j in range(ns):
-                reach = self.radii[i] + self.radii[j]
-                FW = sum(w[m] * self.F[i, j, kc + m] for m in range(4))
-                GW = sum(w[m] * self.G[i, j, kc + m] for m in range(4))
-                FR, GR = _rpy_far(r, self.radii[i], self.radii[j], eta)
-                far = r >= reach
-                F = FR - FW
-                D = (GR - GW) - F
-                self.PF[i, j] = np.where(far, F, 0.0)
-                self.PD[i, j] = np.where(far, D / np.where(far, r * r, 1.0), 0.0)
-                self.k_fused[i, j] = int(np.nonzero(far)[0][0])
+                far = np.nonzero(r >= self.radii[i] + self.radii[j])[0]
+                _fused_nodes(r, far, i, j, self.radii, self.F, self.G, self.inv_dr, eta, self.PF, self.PD)
+                self.k_fused[i, j] = int(far[0])
 
 
 #: The fused pair tables have FUSED_REFINE nodes per node of the W table.
 FUSED_REFINE = 4
-
-
-def _cubic_weights(t):
-    """The four cubic Lagrange weights at the fractional parts of t (array): as ``_table_FG``."""
-    x = t - np.floor(t)
-    return (
-        -x * (x - 1.0) * (x - 2.0) / 6.0,
-        (x + 1.0) * (x - 1.0) * (x - 2.0) / 2.0,
-        -(x + 1.0) * x * (x - 2.0) / 2.0,
-        (x + 1.0) * x * (x - 1.0) / 6.0,
-    )
-
-
-def _rpy_far(r, ai, aj, eta):
-    """The non-overlapping RPY coefficients F, G at r > 0 (array; the r > ai + aj branch of rpy_FG).
-
-    Nodes at r <= 0 (below every overlap, never used) get the values at r = 1 instead.
-    """
-    r = np.asarray(r, dtype=float)
-    r = np.where(r > 0.0, r, 1.0)
-    c = 1.0 / (8.0 * math.pi * eta * r)
-    s = (ai * ai + aj * aj) / (r * r)
-    return c * (1.0 + s / 3.0), c * (2.0 - 2.0 * s / 3.0)
 
 
 @njit(cache=True, inline="always")
@@ -240,3 +208,12 @@ def _pair_coef(r, si, sj, radii, Ftab, Gtab, inv_dr, eta):
     FR, GR = rpy_FG(r, radii[si], radii[sj], eta)
     FW, GW = _table_FG(Ftab, Gtab, si, sj, inv_dr, r)
     return FR - FW, (GR - GW) - (FR - FW)
+
+
+@njit(cache=True)
+def _fused_nodes(r, nodes, si, sj, radii, Ftab, Gtab, inv_dr, eta, PF, PD):
+    """PF, PD[si, sj, k] = F and (G - F)/r^2 of ``_pair_coef`` at the nodes r[k], k in nodes."""
+    for k in nodes:
+        F, D = _pair_coef(r[k], si, sj, radii, Ftab, Gtab, inv_dr, eta)
+        PF[si, sj, k] = F
+        PD[si, sj, k] = D / (r[k] * r[k])
