@@ -25,6 +25,15 @@ def _cell_gap(x, k, w, slack):
     return max(0.0, lo - slack, hi - slack)
 
 
+@njit(cache=True, inline="always")
+def _put(nbr, shift, at, j, sx, sy, sz):
+    """Store candidate j with its image shift (sx, sy, sz) in slot `at`."""
+    nbr[at] = j
+    shift[at, 0] = sx
+    shift[at, 1] = sy
+    shift[at, 2] = sz
+
+
 @njit(parallel=True, cache=True)
 def _build(xt, gt, xs, L, rc, nc, span, cstart, corder, start, nbr, shift, fill):
     """Count (fill=False) or fill (fill=True) the candidate list of the targets xt (pairs < rc).
@@ -65,10 +74,7 @@ def _build(xt, gt, xs, L, rc, nc, span, cstart, corder, start, nbr, shift, fill)
                             sx, sy, sz, r2 = _min_image(x0, y0, z0, xs[j, 0], xs[j, 1], xs[j, 2], L, hL)
                             if r2 < rc2:
                                 if fill:
-                                    nbr[pos + n] = j
-                                    shift[pos + n, 0] = sx
-                                    shift[pos + n, 1] = sy
-                                    shift[pos + n, 2] = sz
+                                    _put(nbr, shift, pos + n, j, sx, sy, sz)
                                 n += 1
         else:
             for j in range(xs.shape[0]):
@@ -83,10 +89,7 @@ def _build(xt, gt, xs, L, rc, nc, span, cstart, corder, start, nbr, shift, fill)
                             r2 = rx * rx + ry * ry + rz * rz
                             if r2 < rc2:
                                 if fill:
-                                    nbr[pos + n] = j
-                                    shift[pos + n, 0] = sx
-                                    shift[pos + n, 1] = sy
-                                    shift[pos + n, 2] = sz
+                                    _put(nbr, shift, pos + n, j, sx, sy, sz)
                                 n += 1
         if not fill:
             start[t + 1] = n
