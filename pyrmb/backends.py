@@ -25,6 +25,7 @@ def _free(layout, config, L):
 
 def _periodic(layout, config, L):
     from .periodic import PeriodicRPY, check_box
+    from .periodic.rigid_pairs import RigidBodies
 
     check_box(L, max(2 * (np.linalg.norm(s.r_ref, axis=1).max() + s.a) for s in layout.shapes))
     radii = sorted({float(s.a) for s in layout.shapes})
@@ -37,6 +38,7 @@ def _periodic(layout, config, L):
         xi=config.ewald_xi or None,
         n_blobs=layout.n_blobs,
         window=config.ewald_window,
+        bodies=RigidBodies.from_layout(layout),
     )
 
 
@@ -75,6 +77,7 @@ def tune_and_view(layout, config, L, backend, q, theta):
         `backend`; with -rmb_ewald_view its parameters are logged.
     """
     from .periodic import PeriodicRPY
+    from .periodic.rigid_pairs import RigidBodies
 
     if config.ewald_tune:
         r = layout.blob_positions(np.asarray(q), rotation_matrix(np.asarray(theta)))
@@ -88,6 +91,7 @@ def tune_and_view(layout, config, L, backend, q, theta):
             eta=config.eta,
             tol=config.ewald_tol,
             window=config.ewald_window,
+            bodies=RigidBodies.from_layout(layout),
         )
         _log.info("# -rmb_ewald_tune: xi, grid M, r_c, seconds per product")
         for xi, M, rc, t in table:

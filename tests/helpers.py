@@ -1,5 +1,10 @@
 """Independent dense references for tests (numpy only)."""
 
+import os
+import shutil
+import subprocess
+import sys
+
 import numpy as np
 
 from pyrmb.quaternion import rotation_matrix
@@ -41,3 +46,16 @@ def fused_coefficients(tb, r2, si, sj):
     return pair_coefficients(
         r2, si, sj, tb.radii, tb.F, tb.G, tb.inv_dr, 1.0, tb.PF, tb.PD, tb.inv_dr_fused, tb.k_fused
     )
+
+
+#: mpirun, if installed (the MPI tests are skipped, and say so, without it).
+MPIRUN = shutil.which("mpirun")
+
+
+def mpirun_script(script, n, out, timeout=300):
+    """Run ``python SCRIPT OUT`` under ``mpirun -n N`` (one numba thread per rank) and load OUT.npy."""
+    env = dict(os.environ, NUMBA_NUM_THREADS="1", OMPI_MCA_rmaps_base_oversubscribe="1")
+    cmd = [MPIRUN, "-n", str(n), sys.executable, str(script), str(out)]
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
+    assert res.returncode == 0, res.stdout + res.stderr
+    return np.load(out)

@@ -4,9 +4,6 @@
 without real-space halos.
 """
 
-import os
-import shutil
-import subprocess
 import sys
 from pathlib import Path
 
@@ -16,18 +13,13 @@ from mpi4py import MPI
 
 sys.path.insert(0, str(Path(__file__).parent))
 import periodic_mpi_script  # noqa: E402
+from helpers import MPIRUN, mpirun_script  # noqa: E402
 
 SCRIPT = Path(__file__).parent / "periodic_mpi_script.py"
-MPIRUN = shutil.which("mpirun")
 
 
 def run(n, tmp):
-    out = tmp / f"u_{n}.npy"
-    env = dict(os.environ, NUMBA_NUM_THREADS="1", OMPI_MCA_rmaps_base_oversubscribe="1")
-    cmd = [MPIRUN, "-n", str(n), sys.executable, str(SCRIPT), str(out)]
-    res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stdout + res.stderr
-    return np.load(out)
+    return mpirun_script(SCRIPT, n, tmp / f"u_{n}.npy")
 
 
 @pytest.mark.mpi

@@ -21,9 +21,9 @@ the direct all-images sum of small boxes) and in the replicated layout, every ra
 blobs and gathers all positions and forces (Allgatherv) instead.  The candidate pair list (within
 r_c + skin) and this real-space layout are kept from one configuration to the next until some
 blob has moved by half the skin relative to the mean displacement of all blobs (Verlet list,
-docs/numerics.md#real-space-pair-lists); every
-configuration selects the pairs within r_c again, so a kept list gives exactly the pairs and sums
-of a fresh build.
+docs/numerics.md#real-space-pair-lists); every configuration selects the pairs within r_c again,
+so a kept list gives exactly the pairs and sums of a fresh build.  With ``bodies`` the pairs
+inside one body are summed by ``rigid_pairs`` with fixed coefficients, on the blobs' owners.
 """
 
 import numpy as np
@@ -33,11 +33,12 @@ from pyrmb.errors import UserError
 from pyrmb.layout import allgather_rows
 from pyrmb.periodic import gridding
 from pyrmb.periodic.es_window import es_weights
-from pyrmb.periodic.report import PHASES, Events, view_text
+from pyrmb.periodic.report import Events, describe, view_text
 from pyrmb.periodic.decomposition import GhostExchange, Halo, Migration, halo_rows
 from pyrmb.periodic.parameters import WINDOWS, check_tolerance, choose_parameters
 from pyrmb.periodic.pairlist import SKIN_OVER_RC, NeighbourList
 from pyrmb.periodic.realspace import RealSpaceTable
+from pyrmb.periodic.rigid_pairs import RigidPairs
 from pyrmb.periodic.wavespace import WaveSpace
 from pyrmb.periodic.xi_tuning import tune_xi
 
@@ -60,6 +61,9 @@ class PeriodicRPY:
     skin_over_rc : Verlet skin of the real-space pair list over r_c (None: SKIN_OVER_RC; 0 builds
         the list at every configuration).
     window : spreading window, "gaussian" or "es" (-rmb_ewald_window, docs/numerics.md#es-window).
+    bodies : ``rigid_pairs.RigidBodies`` of the blobs (None: blobs only).  With cell lists the
+        real-space pairs inside one body then have fixed coefficients
+        (docs/numerics.md#pairs-inside-one-body); update's r must be the unwrapped positions.
     """
 
     def __init__(
@@ -76,6 +80,7 @@ class PeriodicRPY:
         params=None,
         skin_over_rc=None,
         window="gaussian",
+        bodies=None,
     ):
         if window not in WINDOWS:
             raise UserError(f"unknown Ewald window {window!r}: one of {', '.join(WINDOWS)}")
@@ -92,7 +97,7 @@ class PeriodicRPY:
         self._ready = False
         self.skin_over_rc = SKIN_OVER_RC if skin_over_rc is None else float(skin_over_rc)
         self.list_builds = self.list_refreshes = 0
-        self._fixed = params
+        self._fixed, self.bodies, self.rigid = params, bodies, None
         if params is not None:
             self._build(params)
         elif n_blobs is not None:
@@ -103,17 +108,8 @@ class PeriodicRPY:
     # ------------------------------------------------------------------ set-up
     def _setup(self, n_total):
         rep = self.layout == "replicated"
-        p = choose_parameters(
-            self.L,
-            self.radii,
-            self.tol,
-            n_total,
-            self.eta,
-            self.xi_opt,
-            nranks=self.comm.size,
-            replicated=rep,
-            window=self.window,
-        )
+        args = (self.L, self.radii, self.tol, n_total, self.eta, self.xi_opt)
+        p = choose_parameters(*args, nranks=self.comm.size, replicated=rep, window=self.window)
         q = self.params
         if q is not None and (p.M, p.P, p.xi, p.beta) == (q.M, q.P, q.xi, q.beta):
             self.params = p
@@ -127,6 +123,9 @@ class PeriodicRPY:
         table = RealSpaceTable(self.radii, p.xi, p.r_c * 1.001 + 1e-12, self.eta)
         self.nlist = NeighbourList(table, self.L, p.r_c, self.eta, skin=self.skin_over_rc * p.r_c)
         self._list_at = None  # (positions, counts) of the last list build
+        on = self.bodies is not None and self.nlist.nc >= 3  # cell lists: minimum images only
+        rigid = RigidPairs(self.bodies, table, p.r_c, self.eta, self._species) if on else None
+        self.rigid = rigid if on and rigid.extent <= self.L - self.nlist.r_list else None
         self.halo = self.rmig = None
         if getattr(self, "wave", None) is not None:
             self.wave.destroy()
@@ -171,7 +170,7 @@ class PeriodicRPY:
         sp = self._species(radius)
         xw = r - L * np.floor(r / L)
         xw[xw >= L] -= L
-        self.n_local, self.sp = n, sp
+        self.n_local, self.sp, self.r = n, sp, r.copy()
         ev = self.events
         if self.layout == "replicated":
             ev.begin("spread")
@@ -199,7 +198,8 @@ class PeriodicRPY:
             )
             ev.end("spread")
         self._real_space(xw, sp, xt, st)
-        self._pairs_total = int(self.comm.allreduce(self.nlist.n_pairs))
+        n_rigid = self.rigid.n_pairs if self.rigid is not None else 0
+        self._pairs_total = int(self.comm.allreduce(self.nlist.n_pairs + n_rigid))
         self._ready = True
 
     def _weights(self, x, x0=0, wrap_x=True):
@@ -268,19 +268,22 @@ class PeriodicRPY:
                 ss = np.concatenate([st, self.halo.forward(st)])
                 skey = np.concatenate([gr, self.halo.forward(gr)])
                 gt = np.arange(xt.shape[0], dtype=np.int64)
+                tg = gr
             else:
                 xr, sr = xw, sp
                 xs = allgather_rows(self.comm, xw, self.counts)
                 ss = allgather_rows(self.comm, sp, self.counts)
                 skey = None  # the sources are in global order
-                gt = gid
+                gt = tg = gid
         ev.end("comm")
         ev.begin("real")
         if reuse:
             nl.refresh(xr, xs)
             self.list_refreshes += 1
         else:
-            nl.build(xr, gt, sr, xs, ss, skey)
+            bb = self.bodies.blob_body if self.rigid is not None else None
+            ids = {} if bb is None else {"tbody": bb[tg], "sbody": bb if skey is None else bb[skey]}
+            nl.build(xr, gt, sr, xs, ss, skey, **ids)
             self._list_at = (xw.copy(), list(self.counts)) if reusable else None
             self.list_builds += 1
         ev.end("real")
@@ -290,7 +293,7 @@ class PeriodicRPY:
         if not self._ready:
             raise RuntimeError("PeriodicRPY.apply called before update")
         f = np.ascontiguousarray(np.asarray(f, dtype=float).reshape(-1, 3))
-        ev, p = self.events, self.params
+        ev = self.events
         rep = self.layout == "replicated"
         ev.begin("comm")
         fm = f if rep else self.mig.forward(f)
@@ -304,6 +307,18 @@ class PeriodicRPY:
         ev.begin("real")
         u = self.nlist.apply(fr, fs)
         ev.end("real")
+        u = self._wave_part(fm, u)
+        if self.rigid is not None:
+            ev.begin("real")
+            self.rigid.add(self.r, f, u)
+            ev.end("real")
+        ev.n_apply += 1
+        return u
+
+    def _wave_part(self, fm, u):
+        """Add the wave part to u, the real part of the targets, both back on the blobs' owners."""
+        ev, p = self.events, self.params
+        rep = self.layout == "replicated"
         ev.begin("spread")
         grid = self.grid
         grid.fill(0.0)
@@ -348,37 +363,19 @@ class PeriodicRPY:
             uw = self.mig.backward(uw)
             ev.end("comm")
             u += uw
-        ev.n_apply += 1
         return u
 
     def describe(self):
         """Chosen parameters and predicted cost split (for -rmb_ewald_view); not collective."""
-        d = {"layout": self.layout, "ranks": self.comm.size}
-        if self.params is not None:
-            d.update(self.params.as_dict())
-            d["pairs"] = self._pairs_total if self._ready else None
-            d["real_space"] = (
-                (("halo" if self.comm.size > 1 else "local") if self.halo is not None else "gather")
-                if self._ready
-                else None
-            )
-        return d
+        return describe(self)
 
     def view(self):
         """Human-readable lines of ``describe()`` (for -rmb_ewald_view), on every rank."""
-        d = self.describe()
-        if "xi" not in d:
-            return "periodic RPY (spectral Ewald): parameters chosen at the first update"
-        return view_text(d)
+        return view_text(self.describe())
 
     def timings(self, reset=False):
         """Accumulated seconds per phase on this rank and the number of products."""
-        t = dict(self.events.t)
-        t["n_apply"] = self.events.n_apply
-        if reset:
-            self.events.t = dict.fromkeys(PHASES, 0.0)
-            self.events.n_apply = 0
-        return t
+        return self.events.read(reset)
 
     @classmethod
     def tune(cls, comm, L, radii, r, radius, eta=1.0, tol=1e-6, **kw):

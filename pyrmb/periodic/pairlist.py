@@ -73,7 +73,7 @@ class NeighbourList:
             return int(L // rl), 1, rl
         return 1, 1, rl
 
-    def build(self, xt, gt, st, xs, ss, skey=None):
+    def build(self, xt, gt, st, xs, ss, skey=None, tbody=None, sbody=None):
         """Build a fresh candidate list, then the pairs.
 
         Fresh candidate list for targets xt (n_t, 3) [indices gt into the sources, species
@@ -81,12 +81,17 @@ class NeighbourList:
 
         skey : (n_s,) int array, the order of every target's pairs (the global blob index, so
             that sums agree bitwise across builds and rank counts); None: the source index.
+        tbody, sbody : (n_t,) and (n_s,) int arrays, body ids of targets and sources: with cell
+            lists the pairs of one body are left out (``rigid_pairs.RigidPairs`` sums them);
+            None keeps all pairs.
         """
         nc, L = self.nc, self.L
         ss = np.asarray(ss).astype(np.int64)
         self.torder = None
         self.sorder = None
         gt = np.asarray(gt, dtype=np.int64)
+        tb = np.full(xt.shape[0], -1, dtype=np.int64) if tbody is None else np.asarray(tbody, dtype=np.int64)
+        sb = np.full(xs.shape[0], -1, dtype=np.int64) if sbody is None else np.asarray(sbody, dtype=np.int64)
         if nc >= 3:
             cell = np.minimum((xs / L * nc).astype(np.int64), nc - 1)
             cid = (cell[:, 0] * nc + cell[:, 1]) * nc + cell[:, 2]
@@ -95,12 +100,12 @@ class NeighbourList:
             np.cumsum(np.bincount(cid, minlength=nc**3), out=cstart[1:])
             tcell = np.minimum((xt / L * nc).astype(np.int64), nc - 1)
             self.torder = np.argsort((tcell[:, 0] * nc + tcell[:, 1]) * nc + tcell[:, 2], kind="stable")
-            xt, gt, st = xt[self.torder], gt[self.torder], st[self.torder]
+            xt, gt, st, tb = xt[self.torder], gt[self.torder], st[self.torder], tb[self.torder]
             # sources stored in cell order as well
             inv = np.empty_like(corder)
             inv[corder] = np.arange(corder.size)
             gt = inv[gt]
-            xs, ss = np.ascontiguousarray(xs[corder]), ss[corder]
+            xs, ss, sb = np.ascontiguousarray(xs[corder]), ss[corder], sb[corder]
             self.sorder = corder
             corder = np.arange(corder.size, dtype=np.int64)
         else:
@@ -110,7 +115,7 @@ class NeighbourList:
         xt = np.ascontiguousarray(xt)
         nt = xt.shape[0]
         start = np.zeros(nt + 1, dtype=np.int64)
-        args = (xt, gt, xs, L, self.r_list, nc, self.span, cstart, corder)
+        args = (xt, gt, tb, xs, sb, L, self.r_list, nc, self.span, cstart, corder)
         _build(*args, start, np.zeros(1, dtype=np.int32), np.zeros((1, 3), dtype=np.int8), False)
         np.cumsum(start, out=start)
         self.cstart = start

@@ -35,7 +35,7 @@ def _put(nbr, shift, at, j, sx, sy, sz):
 
 
 @njit(parallel=True, cache=True)
-def _build(xt, gt, xs, L, rc, nc, span, cstart, corder, start, nbr, shift, fill):
+def _build(xt, gt, tb, xs, sb, L, rc, nc, span, cstart, corder, start, nbr, shift, fill):
     """Count (fill=False) or fill (fill=True) the candidate list of the targets xt (pairs < rc).
 
     Cells of side L/nc >= rc/span; the (2 span + 1)^3 cells around a target's cell are searched
@@ -43,6 +43,8 @@ def _build(xt, gt, xs, L, rc, nc, span, cstart, corder, start, nbr, shift, fill)
     target (a pair within rc lies in the cell copy at its minimum image, which is kept, so the
     list and its order are those of the full search); nc = 1 means all pairs and images.
     Here rc is the list radius r_c + skin; ``_activate`` keeps the pairs within r_c.
+    tb, sb: body ids of the targets and sources; with cell lists a pair of one body (tb[t] ==
+    sb[j] >= 0) is left out (``rigid_pairs`` sums it); -1 keeps every pair.
     """
     nt = xt.shape[0]
     rc2 = rc * rc
@@ -69,7 +71,7 @@ def _build(xt, gt, xs, L, rc, nc, span, cstart, corder, start, nbr, shift, fill)
                         c = (((cx + dx) % nc) * nc + (cy + dy) % nc) * nc + (cz + dz) % nc
                         for e in range(cstart[c], cstart[c + 1]):
                             j = corder[e]
-                            if j == gt[t]:
+                            if j == gt[t] or (tb[t] >= 0 and tb[t] == sb[j]):
                                 continue
                             sx, sy, sz, r2 = _min_image(x0, y0, z0, xs[j, 0], xs[j, 1], xs[j, 2], L, hL)
                             if r2 < rc2:

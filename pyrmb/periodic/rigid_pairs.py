@@ -1,0 +1,145 @@
+"""Real-space pairs inside one rigid body: fixed distances, so coefficients computed once.
+
+The blobs of a rigid body keep their distances, so the two coefficients F(r) and (G - F)/r^2 of
+the real-space kernel of a pair inside one body never change; only the pair vector turns with
+the body (docs/numerics.md#pairs-inside-one-body).  ``RigidPairs`` tabulates them once per shape
+from the body-frame offsets, and adds their part of the real-space product,
+
+    u_i += F f_j + ((G - F)/r^2) (r_ij . f_j) r_ij    for the pairs i != j of one body, |r_ij| < r_c,
+
+from the current (unwrapped) positions of the rank's own blobs.  The neighbour list leaves these
+pairs out (``NeighbourList.build`` with body ids), so every pair is summed once.  That saves the
+per-configuration rescan of these pairs: 20 % of the pairs within r_c for 42-blob spheres, about
+half for 125-blob cubes.
+"""
+
+import dataclasses
+
+import numpy as np
+from numba import njit, prange
+
+from pyrmb.periodic.pairlist_kernels import pair_coefficients
+
+__all__ = ["RigidBodies", "RigidPairs"]
+
+
+@dataclasses.dataclass(frozen=True)
+class RigidBodies:
+    """The rigid bodies behind a blob configuration, as the periodic backend needs them.
+
+    Attributes
+    ----------
+    shapes : tuple of (r_ref (n_s, 3) float array, a float)
+        Body-frame blob offsets and blob radius of every shape (units of R).
+    groups : tuple of (shape index, blob_index (B, n_s) int array)
+        Per shape, the rows of the rank's own blobs of each of its B local bodies.
+    blob_body : (N,) int array
+        The global body index of every blob, in the global blob order.
+    """
+
+    shapes: tuple
+    groups: tuple
+    blob_body: np.ndarray
+
+    @classmethod
+    def from_layout(cls, layout):
+        """The bodies of a ``pyrmb.layout.BodyLayout``."""
+        index = {id(s): k for k, s in enumerate(layout.shapes)}
+        shapes = tuple((np.asarray(s.r_ref, dtype=float), float(s.a)) for s in layout.shapes)
+        groups = tuple((index[id(s)], np.asarray(b, dtype=np.int64)) for s, _, b in layout.groups)
+        counts = np.diff(layout.body_blob_offsets)
+        blob_body = np.repeat(np.arange(layout.n_bodies, dtype=np.int64), counts)
+        return cls(shapes, groups, blob_body)
+
+
+@njit(cache=True)
+def _shape_pairs(r_ref, sp, rc, radii, Ftab, Gtab, inv_dr, eta, PF, PD, inv_drf, k_fused):
+    """The pairs i < j of one shape within rc and their coefficients F and (G - F)/r^2."""
+    n = r_ref.shape[0]
+    pi = np.empty(n * (n - 1) // 2, dtype=np.int64)
+    pj = np.empty_like(pi)
+    cF = np.empty(pi.size)
+    cD = np.empty(pi.size)
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            rx = r_ref[i, 0] - r_ref[j, 0]
+            ry = r_ref[i, 1] - r_ref[j, 1]
+            rz = r_ref[i, 2] - r_ref[j, 2]
+            r2 = rx * rx + ry * ry + rz * rz
+            if 0.0 < r2 < rc * rc:
+                F, D = pair_coefficients(r2, sp, sp, radii, Ftab, Gtab, inv_dr, eta, PF, PD, inv_drf, k_fused)
+                pi[k], pj[k], cF[k], cD[k] = i, j, F, D
+                k += 1
+    return pi[:k], pj[:k], cF[:k], cD[:k]
+
+
+@njit(parallel=True, cache=True)
+def _add_pairs(blob_index, pi, pj, cF, cD, r, f, u):
+    """Add to u the products of the pairs (pi, pj) inside every body b (rows blob_index[b])."""
+    for b in prange(blob_index.shape[0]):  # the bodies' blobs are disjoint: no races
+        for e in range(pi.size):
+            i = blob_index[b, pi[e]]
+            j = blob_index[b, pj[e]]
+            rx = r[i, 0] - r[j, 0]
+            ry = r[i, 1] - r[j, 1]
+            rz = r[i, 2] - r[j, 2]
+            F = cF[e]
+            pj_ = cD[e] * (rx * f[j, 0] + ry * f[j, 1] + rz * f[j, 2])
+            pi_ = cD[e] * (rx * f[i, 0] + ry * f[i, 1] + rz * f[i, 2])
+            u[i, 0] += F * f[j, 0] + pj_ * rx
+            u[i, 1] += F * f[j, 1] + pj_ * ry
+            u[i, 2] += F * f[j, 2] + pj_ * rz
+            u[j, 0] += F * f[i, 0] + pi_ * rx
+            u[j, 1] += F * f[i, 1] + pi_ * ry
+            u[j, 2] += F * f[i, 2] + pi_ * rz
+
+
+class RigidPairs:
+    """The real-space pairs inside the rank's own bodies, with coefficients fixed per shape.
+
+    Parameters
+    ----------
+    bodies : RigidBodies
+    table : pyrmb.periodic.realspace.RealSpaceTable
+        The real-space kernel tables of the backend.
+    rc : float
+        Cut-off r_c (units of R): the pairs at a body-frame distance below it are kept.
+    eta : float
+        Viscosity.
+    species : callable
+        Radius array -> the table's species indices (``PeriodicRPY._species``).
+    """
+
+    def __init__(self, bodies, table, rc, eta, species):
+        self.bodies = bodies
+        self.per_shape = []
+        for r_ref, a in bodies.shapes:
+            sp = int(species(np.array([a]))[0])
+            self.per_shape.append(
+                _shape_pairs(
+                    np.ascontiguousarray(r_ref),
+                    sp,
+                    float(rc),
+                    table.radii,
+                    table.F,
+                    table.G,
+                    table.inv_dr,
+                    float(eta),
+                    table.PF,
+                    table.PD,
+                    table.inv_dr_fused,
+                    table.k_fused,
+                )
+            )
+        self.n_pairs = int(sum(2 * self.per_shape[s][0].size * b.shape[0] for s, b in bodies.groups))
+        #: The largest blob distance inside a body: a pair list of radius r_l may leave the pairs of
+        #: one body out only if extent <= L - r_l (no periodic image of a body's blob within r_l).
+        self.extent = max(
+            float(np.max(np.linalg.norm(r[:, None] - r[None], axis=2))) for r, _ in bodies.shapes
+        )
+
+    def add(self, r, f, u):
+        """Add to u (n_local, 3) the intra-body products of forces f (n_local, 3) at positions r."""
+        for s, blob_index in self.bodies.groups:
+            _add_pairs(blob_index, *self.per_shape[s], r, f, u)
