@@ -68,6 +68,7 @@ def main(argv=None):
         return 2
     if command == "help" or "-help" in rest or "-h" in rest:
         return _help(argv[0], rest)
+    os.environ.update(thread_counts(os.environ))  # before numba, numpy and its BLAS are loaded
     from .options import options_file_problem
 
     problem = options_file_problem(rest, os.environ.get("PETSC_OPTIONS", ""))
@@ -80,7 +81,6 @@ def main(argv=None):
         from .presets import run_definition
 
         rest = ["-options_file", run_definition("demo")] + rest
-    _one_numba_thread_per_rank()
     import petsc4py
 
     petsc4py.init([argv[0]] + rest)  # before the first 'from petsc4py import PETSc'
@@ -121,15 +121,33 @@ def _help(argv0, rest):
     return 0
 
 
-def _one_numba_thread_per_rank():
-    """Use one numba thread per rank under mpirun with several ranks.
+def thread_counts(env):
+    """The thread-count variables to add to the environment `env` of a PETSc command.
 
-    Unless NUMBA_NUM_THREADS is set (docs/architecture.md#mpi-layout: the ranks already fill the
-    cores).  Must run before numba is imported.
+    - Under mpirun with several ranks the numba kernels get one thread per rank, unless
+      NUMBA_NUM_THREADS is set: the ranks already fill the cores (docs/architecture.md#mpi-layout).
+    - The BLAS (OpenBLAS: PETSc's vector operations, the per-shape factors) gets the numba
+      count whenever that is set, unless OPENBLAS_NUM_THREADS or OMP_NUM_THREADS is. Left to
+      itself, OpenBLAS starts a thread per core in every rank, and next to busy cores each short
+      vector operation then spins: VecDot and VecAXPY took 50x longer (README, Performance).
+
+    Parameters
+    ----------
+    env : mapping of str to str
+
+    Returns
+    -------
+    dict of str to str
+        The variables to set (none that `env` has).
     """
-    size = os.environ.get("OMPI_COMM_WORLD_SIZE") or os.environ.get("PMI_SIZE")
-    if size and int(size) > 1 and "NUMBA_NUM_THREADS" not in os.environ:
-        os.environ["NUMBA_NUM_THREADS"] = "1"
+    out = {}
+    size = env.get("OMPI_COMM_WORLD_SIZE") or env.get("PMI_SIZE")
+    if size and int(size) > 1 and "NUMBA_NUM_THREADS" not in env:
+        out["NUMBA_NUM_THREADS"] = "1"
+    numba = env.get("NUMBA_NUM_THREADS", out.get("NUMBA_NUM_THREADS"))
+    if numba and "OPENBLAS_NUM_THREADS" not in env and "OMP_NUM_THREADS" not in env:
+        out["OPENBLAS_NUM_THREADS"] = numba
+    return out
 
 
 if __name__ == "__main__":
