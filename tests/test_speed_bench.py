@@ -1,6 +1,8 @@
 """bench step times exactly the run definitions: its reading of runs/*.opts."""
 
 import dataclasses
+import subprocess
+import sys
 
 import pytest
 from petsc4py import PETSc
@@ -31,3 +33,13 @@ def test_run_file_values_are_those_petsc_reads(fname):
     finally:
         for k in set(opts.getAll()) - before:
             opts.delValue(k)
+
+
+def test_a_missing_state_file_is_named_as_the_bench_flag(tmp_path):
+    missing = tmp_path / "no_state.txt"
+    cmd = [sys.executable, "-m", "pyrmb", "bench", "step", "--cases", "sphere0.1", "--state", str(missing)]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2
+    lines = [line for line in res.stderr.splitlines() if "error" in line]
+    assert len(lines) == 1 and "--state" in lines[0] and str(missing) in lines[0], res.stderr
+    assert "-rmb_config" not in res.stderr

@@ -102,6 +102,10 @@ def main(app, extra=()):
     chosen = args.cases.split(",")
     if args.state and len(chosen) != 1:
         raise UserError(f"bench step --state {args.state}: give one case with --cases (have {args.cases})")
+    if args.state and not os.path.isfile(args.state):
+        raise UserError(
+            f"bench step --state {args.state}: no such file (a .txt configuration or a run's .h5)"
+        )
     unknown = [c for c in chosen if c not in [k[0] for k in CASES]]
     if unknown:
         raise UserError(
