@@ -124,8 +124,8 @@ class PeriodicRPY:
         self.nlist = NeighbourList(table, self.L, p.r_c, self.eta, skin=self.skin_over_rc * p.r_c)
         self._list_at = None  # (positions, counts) of the last list build
         on = self.bodies is not None and self.nlist.nc >= 3  # cell lists: minimum images only
-        rigid = RigidPairs(self.bodies, table, p.r_c, self.eta, self._species) if on else None
-        self.rigid = rigid if on and rigid.extent <= self.L - self.nlist.r_list else None
+        on = on and self.bodies.extent <= self.L - self.nlist.r_list
+        self.rigid = RigidPairs(self.bodies, table, p.r_c, self.eta, self._species) if on else None
         self.halo = self.rmig = None
         if getattr(self, "wave", None) is not None:
             self.wave.destroy()

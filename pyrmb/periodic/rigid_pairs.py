@@ -51,6 +51,15 @@ class RigidBodies:
         blob_body = np.repeat(np.arange(layout.n_bodies, dtype=np.int64), counts)
         return cls(shapes, groups, blob_body)
 
+    @property
+    def extent(self):
+        """The largest blob distance inside a body (units of R).
+
+        A pair list of radius r_l may leave the pairs of one body out only if extent <= L - r_l:
+        then no periodic image of a body's own blob lies within r_l.
+        """
+        return max(float(np.max(np.linalg.norm(r[:, None] - r[None], axis=2))) for r, _ in self.shapes)
+
 
 @njit(cache=True)
 def _shape_pairs(r_ref, sp, rc, radii, Ftab, Gtab, inv_dr, eta, PF, PD, inv_drf, k_fused):
@@ -133,11 +142,6 @@ class RigidPairs:
                 )
             )
         self.n_pairs = int(sum(2 * self.per_shape[s][0].size * b.shape[0] for s, b in bodies.groups))
-        #: The largest blob distance inside a body: a pair list of radius r_l may leave the pairs of
-        #: one body out only if extent <= L - r_l (no periodic image of a body's blob within r_l).
-        self.extent = max(
-            float(np.max(np.linalg.norm(r[:, None] - r[None], axis=2))) for r, _ in bodies.shapes
-        )
 
     def add(self, r, f, u):
         """Add to u (n_local, 3) the intra-body products of forces f (n_local, 3) at positions r."""
