@@ -77,7 +77,6 @@ def tune_and_view(layout, config, L, backend, q, theta):
         `backend`; with -rmb_ewald_view its parameters are logged.
     """
     from .periodic import PeriodicRPY
-    from .periodic.rigid_pairs import RigidBodies
 
     if config.ewald_tune:
         r = layout.blob_positions(np.asarray(q), rotation_matrix(np.asarray(theta)))
@@ -91,7 +90,7 @@ def tune_and_view(layout, config, L, backend, q, theta):
             eta=config.eta,
             tol=config.ewald_tol,
             window=config.ewald_window,
-            bodies=RigidBodies.from_layout(layout),
+            bodies=backend.bodies,
         )
         _log.info("# -rmb_ewald_tune: xi, grid M, r_c, seconds per product")
         for xi, M, rc, t in table:
