@@ -37,10 +37,17 @@ def test_neighbour_list_is_the_brute_force_pair_set(L, rc, nc, span):
     # back to the caller's numbering: targets and sources are stored in cell order
     t = np.repeat(np.arange(len(x)), np.diff(nl.start))
     j = nl.nbr.astype(int)
-    if nl.torder is not None:
+    if nl.once:  # cell lists: rows are the sources, each pair stored once (smaller index first)
+        t, j = nl.sorder[t], nl.sorder[j]
+        assert np.all(t < j)
+    elif nl.torder is not None:
         t, j = nl.torder[t], nl.sorder[j]
     got = {(a, b, tuple(int(v) for v in sh)) for a, b, sh in zip(t, j, nl.shift)}
+    if nl.once:
+        got |= {(b, a, tuple(-int(v) for v in sh)) for a, b, sh in zip(t, j, nl.shift)}
+        assert len(got) == 2 * len(t)  # no pair twice
     assert got == brute_pairs(x, L, rc)
+    assert nl.n_pairs == len(got)
     # and every stored coefficient is the kernel at the pair's distance
     r = np.linalg.norm(x[t] - x[j] + nl.shift * L, axis=1)
     for e in rng.choice(len(r), 50, replace=False):

@@ -171,6 +171,8 @@ class PeriodicRPY:
         xw = r - L * np.floor(r / L)
         xw[xw >= L] -= L
         self.n_local, self.sp, self.r = n, sp, r.copy()
+        if self.rigid is not None:
+            self.rigid.configure(self.r)
         ev = self.events
         if self.layout == "replicated":
             ev.begin("spread")
@@ -310,7 +312,7 @@ class PeriodicRPY:
         u = self._wave_part(fm, u)
         if self.rigid is not None:
             ev.begin("real")
-            self.rigid.add(self.r, f, u)
+            self.rigid.add(f, u)
             ev.end("real")
         ev.n_apply += 1
         return u

@@ -9,14 +9,24 @@ periodic images within r_c (so one blob with a/L = 0.4 meets its own images).  T
 are stored in cell order for cache locality.  The neighbour list
 with the two scalar coefficients F and (G - F)/r^2 of each pair is built in ``build()`` and
 reused by every ``apply()``.  The cell search finds the candidates within r_c + skin (a Verlet
-list, docs/numerics.md#real-space-pair-lists); ``refresh()`` rescans them for moved blobs.
+list, docs/numerics.md#real-space-pair-lists); ``refresh()`` rescans them for moved blobs.  With
+cell lists every pair is stored once, in the row of its blob of smaller global index, and the
+product adds it to both blobs (docs/numerics.md#each-pair-stored-once); the small-box
+all-images lists store each target's pairs.
 The compiled kernels of the search, the selection and the product are in
 ``pyrmb.periodic.pairlist_kernels``.
 """
 
 import numpy as np
 
-from pyrmb.periodic.pairlist_kernels import _activate, _apply, _build, _canonical_order
+from pyrmb.periodic.pairlist_kernels import (
+    _activate,
+    _apply,
+    _apply_once,
+    _build,
+    _canonical_order,
+    _directed_count,
+)
 
 #: Verlet skin of the real-space candidate list, as a fraction of r_c
 #: (docs/numerics.md#real-space-pair-lists): the list holds the pairs within (1 + SKIN_OVER_RC) r_c
@@ -48,15 +58,19 @@ class NeighbourList:
     L : float, box side.  rc : float, cut-off r_c.  eta : float, viscosity.
     skin : float, list radius minus r_c (>= 0); used only with cell lists (r_c + skin <= L/3,
         else 0: the small-box all-images lists are rebuilt at every configuration).
+    once : bool, optional
+        Store every pair once (rows = sources; default with cell lists, which it needs).  False
+        stores each target's pairs, as the all-images lists do (the tests' reference).
     """
 
-    def __init__(self, table, L, rc, eta=1.0, skin=0.0):
+    def __init__(self, table, L, rc, eta=1.0, skin=0.0, once=None):
         self.table, self.L, self.rc, self.eta = table, float(L), float(rc), float(eta)
         self.skin = max(float(skin), 0.0)
         self.nc, self.span, self.r_list = self._cells(self.L, self.rc + self.skin)
         if self.nc < 3:
             self.skin = 0.0
             self.nc, self.span, self.r_list = self._cells(self.L, self.rc)
+        self.once = self.nc >= 3 and once is not False  # every pair stored once (rows = sources)
         self.n_pairs = 0
         self.n_candidates = 0
 
@@ -108,6 +122,14 @@ class NeighbourList:
             xs, ss, sb = np.ascontiguousarray(xs[corder]), ss[corder], sb[corder]
             self.sorder = corder
             corder = np.arange(corder.size, dtype=np.int64)
+            if self.once:
+                key = (
+                    np.arange(xs.shape[0], dtype=np.int64)
+                    if skey is None
+                    else np.asarray(skey, dtype=np.int64)
+                )
+                self._build_once(xt, gt, xs, ss, sb, cstart, key[self.sorder])
+                return
         else:
             corder = np.arange(xs.shape[0], dtype=np.int64)
             cstart = np.array([0, xs.shape[0]], dtype=np.int64)
@@ -116,17 +138,48 @@ class NeighbourList:
         nt = xt.shape[0]
         start = np.zeros(nt + 1, dtype=np.int64)
         args = (xt, gt, tb, xs, sb, L, self.r_list, nc, self.span, cstart, corder)
-        _build(*args, start, np.zeros(1, dtype=np.int32), np.zeros((1, 3), dtype=np.int8), False)
+        rule = (False, gt, np.zeros(1, dtype=np.bool_))  # every pair of every target
+        _build(*args, start, np.zeros(1, dtype=np.int32), np.zeros((1, 3), dtype=np.int8), False, *rule)
         np.cumsum(start, out=start)
         self.cstart = start
         self.cnbr = np.empty(int(start[-1]), dtype=np.int32)
         self.cshift = np.empty((int(start[-1]), 3), dtype=np.int8)
-        _build(*args, start, self.cnbr, self.cshift, True)
+        _build(*args, start, self.cnbr, self.cshift, True, *rule)
         key = np.arange(xs.shape[0], dtype=np.int64) if skey is None else np.asarray(skey, dtype=np.int64)
         _canonical_order(start, self.cnbr, self.cshift, key[self.sorder] if self.sorder is not None else key)
         self.n_candidates = int(start[-1])
         self.src = np.empty((xs.shape[0], 6))
         self._select(xt, xs)
+
+    def _build_once(self, xt, gt, xs, ss, sb, cells, key):
+        """The candidates stored once (cell lists): rows are the sources, in stored order.
+
+        xt (n_t, 3) and gt (n_t,): the targets in stored target order, gt their stored source
+        index; xs, ss, sb, key: the sources' positions, species, body ids and order keys in
+        stored (cell) order; cells: the sources' cell offsets.
+        """
+        ns = xs.shape[0]
+        self.own = np.zeros(ns, dtype=np.bool_)
+        self.own[gt] = True
+        self.tsrc = np.empty(gt.size, dtype=np.int64)
+        self.tsrc[self.torder] = gt  # stored source index of every target, caller's target order
+        self.row_order = np.argsort(key, kind="stable")
+        self.st = self.ss = ss
+        start = np.zeros(ns + 1, dtype=np.int64)
+        rows = np.arange(ns, dtype=np.int64)
+        args = (xs, rows, sb, xs, sb, self.L, self.r_list, self.nc, self.span, cells, rows, start)
+        rule = (True, key, self.own)
+        _build(*args, np.zeros(1, dtype=np.int32), np.zeros((1, 3), dtype=np.int8), False, *rule)
+        np.cumsum(start, out=start)
+        self.cstart = start
+        self.cnbr = np.empty(int(start[-1]), dtype=np.int32)
+        self.cshift = np.empty((int(start[-1]), 3), dtype=np.int8)
+        _build(*args, self.cnbr, self.cshift, True, *rule)
+        _canonical_order(start, self.cnbr, self.cshift, key)
+        self.n_candidates = int(start[-1])
+        self.src = np.empty((ns, 6))
+        self._us = np.empty((ns, 3))
+        self._select(xs, xs)
 
     def refresh(self, xt, xs):
         """Update the pairs of the last build at new blob positions.
@@ -134,6 +187,10 @@ class NeighbourList:
         New positions (caller's order, wrapped into [0, L)) of the blobs of the last build;
         the caller guarantees that none has moved by skin/2 or more since that build.
         """
+        if self.once:
+            xs = np.ascontiguousarray(xs[self.sorder])
+            self._select(xs, xs)
+            return
         if self.torder is not None:
             xt, xs = xt[self.torder], xs[self.sorder]
         self._select(np.ascontiguousarray(xt), np.ascontiguousarray(xs))
@@ -180,7 +237,10 @@ class NeighbourList:
             self._pend,
             *buf,
         )
-        self.n_pairs = int(np.sum(self._pend - self.cstart[:-1]))
+        if self.once:  # pairs (t, j) with t a blob of this rank, as the full list counts them
+            self.n_pairs = int(_directed_count(self.cstart, self._pend, buf[0], self.own))
+        else:
+            self.n_pairs = int(np.sum(self._pend - self.cstart[:-1]))
 
     def _compact(self):
         """(start, nbr, shift, cF, cD): the pairs of all targets, contiguous, target by target."""
@@ -210,6 +270,21 @@ class NeighbourList:
         ft: forces (n_t, 3) of the targets (for the self term), fs: forces (n_s, 3) of all
         sources, caller's order; returns the velocities (n_t, 3) of the targets.
         """
+        if self.once:
+            self.src[:, 3:] = fs[self.sorder]
+            us = self._us
+            _apply_once(
+                self.row_order,
+                self.ss,
+                self.table.self_value,
+                self.src,
+                self.L,
+                self.cstart,
+                self._pend,
+                *self._buf,
+                us,
+            )
+            return us[self.tsrc]
         u = np.empty_like(ft)
         if self.torder is not None:
             ft = ft[self.torder]

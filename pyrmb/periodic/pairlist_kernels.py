@@ -3,7 +3,8 @@
 The numba kernels of :class:`pyrmb.periodic.pairlist.NeighbourList`: the candidate search with
 cell lists or over all images (``_build``), the canonical order of each target's candidates
 (``_canonical_order``), the selection of the pairs within r_c with their coefficients
-(``_activate``) and the real-space product (``_apply``); docs/numerics.md#real-space-pair-lists.
+(``_activate``) and the real-space product (``_apply``); with cell lists each pair is stored
+once (``_build`` with ``once``, ``_apply_once``); docs/numerics.md#real-space-pair-lists.
 They call one another only within this file (and ``realspace._pair_coef``, the tabulated pair
 kernel), so numba's on-disk cache of a kernel is invalidated with the file that holds its
 callees, except for a change of ``realspace._pair_coef`` alone (as before the split).
@@ -35,7 +36,7 @@ def _put(nbr, shift, at, j, sx, sy, sz):
 
 
 @njit(parallel=True, cache=True)
-def _build(xt, gt, tb, xs, sb, L, rc, nc, span, cstart, corder, start, nbr, shift, fill):
+def _build(xt, gt, tb, xs, sb, L, rc, nc, span, cstart, corder, start, nbr, shift, fill, once, key, own):
     """Count (fill=False) or fill (fill=True) the candidate list of the targets xt (pairs < rc).
 
     Cells of side L/nc >= rc/span; the (2 span + 1)^3 cells around a target's cell are searched
@@ -45,6 +46,9 @@ def _build(xt, gt, tb, xs, sb, L, rc, nc, span, cstart, corder, start, nbr, shif
     Here rc is the list radius r_c + skin; ``_activate`` keeps the pairs within r_c.
     tb, sb: body ids of the targets and sources; with cell lists a pair of one body (tb[t] ==
     sb[j] >= 0) is left out (``rigid_pairs`` sums it); -1 keeps every pair.
+    once (cell lists): the targets are the sources themselves (xt = xs, gt = 0..n_s-1), and row t
+    keeps only the sources j with key[j] > key[t] and own[t] or own[j]: every pair with a blob of
+    this rank once, in the row of its smaller key (docs/numerics.md#each-pair-stored-once).
     """
     nt = xt.shape[0]
     rc2 = rc * rc
@@ -72,6 +76,8 @@ def _build(xt, gt, tb, xs, sb, L, rc, nc, span, cstart, corder, start, nbr, shif
                         for e in range(cstart[c], cstart[c + 1]):
                             j = corder[e]
                             if j == gt[t] or (tb[t] >= 0 and tb[t] == sb[j]):
+                                continue
+                            if once and (key[j] <= key[t] or not (own[t] or own[j])):
                                 continue
                             sx, sy, sz, r2 = _min_image(x0, y0, z0, xs[j, 0], xs[j, 1], xs[j, 2], L, hL)
                             if r2 < rc2:
@@ -263,3 +269,55 @@ def _apply(xt, st, selfv, src, L, start, pend, nbr, shift, cF, cD, ft, u):
         u[t, 0] = ux
         u[t, 1] = uy
         u[t, 2] = uz
+
+
+@njit(cache=True)
+def _apply_once(order, ss, selfv, src, L, start, pend, nbr, shift, cF, cD, us):
+    """Real-space velocities us (n_s, 3) of the sources from the pairs stored once.
+
+    us[a] starts at the self term; the rows are then visited in increasing key (``order``), and
+    each stored pair (a, j) adds M_aj f_j to a and M_ja f_a to j, with the vector r_ja = -r_aj
+    (exact in floating point).  So every blob of this rank sums its self term and then its
+    sources in increasing key, the order of the full list (``_apply``), bitwise.  The entries
+    of blobs of other ranks are left incomplete.  Sequential: the rows scatter to their partners.
+    """
+    for a in range(src.shape[0]):
+        s = selfv[ss[a]]
+        us[a, 0] = s * src[a, 3]
+        us[a, 1] = s * src[a, 4]
+        us[a, 2] = s * src[a, 5]
+    for o in range(order.size):
+        a = order[o]
+        x0, y0, z0 = src[a, 0], src[a, 1], src[a, 2]
+        ga, gb, gc = src[a, 3], src[a, 4], src[a, 5]
+        ux, uy, uz = us[a, 0], us[a, 1], us[a, 2]
+        for e in range(start[a], pend[a]):
+            j = nbr[e]
+            rx = x0 - src[j, 0] + shift[e, 0] * L
+            ry = y0 - src[j, 1] + shift[e, 1] * L
+            rz = z0 - src[j, 2] + shift[e, 2] * L
+            fx, fy, fz = src[j, 3], src[j, 4], src[j, 5]
+            F = cF[e]
+            D = cD[e]
+            proj = D * (rx * fx + ry * fy + rz * fz)
+            ux += F * fx + proj * rx
+            uy += F * fy + proj * ry
+            uz += F * fz + proj * rz
+            qx, qy, qz = -rx, -ry, -rz  # r_ja
+            back = D * (qx * ga + qy * gb + qz * gc)
+            us[j, 0] += F * ga + back * qx
+            us[j, 1] += F * gb + back * qy
+            us[j, 2] += F * gc + back * qz
+        us[a, 0] = ux
+        us[a, 1] = uy
+        us[a, 2] = uz
+
+
+@njit(cache=True)
+def _directed_count(cstart, pend, nbr, own):
+    """Pairs (t, j) with t a blob of this rank among the stored pairs: own[a] + own[j] each."""
+    n = 0
+    for a in range(cstart.size - 1):
+        for e in range(cstart[a], pend[a]):
+            n += int(own[a]) + int(own[nbr[e]])
+    return n

@@ -7,7 +7,8 @@ from the body-frame offsets, and adds their part of the real-space product,
 
     u_i += F f_j + ((G - F)/r^2) (r_ij . f_j) r_ij    for the pairs i != j of one body, |r_ij| < r_c,
 
-from the current (unwrapped) positions of the rank's own blobs.  The neighbour list leaves these
+as one dense product per shape in the body frame, with each body's rotation recovered from the
+current (unwrapped) positions of the rank's own blobs.  The neighbour list leaves these
 pairs out (``NeighbourList.build`` with body ids), so every pair is summed once.  That saves the
 per-configuration rescan of these pairs: 20 % of the pairs within r_c for 42-blob spheres, about
 half for 125-blob cubes.
@@ -16,7 +17,7 @@ half for 125-blob cubes.
 import dataclasses
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from pyrmb.periodic.pairlist_kernels import pair_coefficients
 
@@ -83,25 +84,18 @@ def _shape_pairs(r_ref, sp, rc, radii, Ftab, Gtab, inv_dr, eta, PF, PD, inv_drf,
     return pi[:k], pj[:k], cF[:k], cD[:k]
 
 
-@njit(parallel=True, cache=True)
-def _add_pairs(blob_index, pi, pj, cF, cD, r, f, u):
-    """Add to u the products of the pairs (pi, pj) inside every body b (rows blob_index[b])."""
-    for b in prange(blob_index.shape[0]):  # the bodies' blobs are disjoint: no races
-        for e in range(pi.size):
-            i = blob_index[b, pi[e]]
-            j = blob_index[b, pj[e]]
-            rx = r[i, 0] - r[j, 0]
-            ry = r[i, 1] - r[j, 1]
-            rz = r[i, 2] - r[j, 2]
-            F = cF[e]
-            pj_ = cD[e] * (rx * f[j, 0] + ry * f[j, 1] + rz * f[j, 2])
-            pi_ = cD[e] * (rx * f[i, 0] + ry * f[i, 1] + rz * f[i, 2])
-            u[i, 0] += F * f[j, 0] + pj_ * rx
-            u[i, 1] += F * f[j, 1] + pj_ * ry
-            u[i, 2] += F * f[j, 2] + pj_ * rz
-            u[j, 0] += F * f[i, 0] + pi_ * rx
-            u[j, 1] += F * f[i, 1] + pi_ * ry
-            u[j, 2] += F * f[i, 2] + pi_ * rz
+def _dense_block(n, pi, pj, cF, cD, r_ref):
+    """The body-frame real-space block B (3n, 3n) of one shape from its pairs.
+
+    B[3i:3i+3, 3j:3j+3] = F I + ((G - F)/r^2) r r^T with r = r_ref[i] - r_ref[j], for the pairs
+    within r_c (i != j; B is symmetric, zero elsewhere and on the diagonal blocks).
+    """
+    B = np.zeros((n, 3, n, 3))
+    r = r_ref[pi] - r_ref[pj]
+    blk = cF[:, None, None] * np.eye(3) + cD[:, None, None] * r[:, :, None] * r[:, None, :]
+    B[pi, :, pj, :] = blk
+    B[pj, :, pi, :] = blk
+    return B.reshape(3 * n, 3 * n)
 
 
 class RigidPairs:
@@ -142,8 +136,35 @@ class RigidPairs:
                 )
             )
         self.n_pairs = int(sum(2 * self.per_shape[s][0].size * b.shape[0] for s, b in bodies.groups))
+        self.blocks, self.frames = [], []
+        for (r_ref, _), (pi, pj, cF, cD) in zip(bodies.shapes, self.per_shape):
+            self.blocks.append(_dense_block(len(r_ref), pi, pj, cF, cD, r_ref))
+            d = r_ref - r_ref.mean(axis=0)
+            self.frames.append((d, np.linalg.inv(d.T @ d)))
+        self.R = None
 
-    def add(self, r, f, u):
-        """Add to u (n_local, 3) the intra-body products of forces f (n_local, 3) at positions r."""
+    def configure(self, r):
+        """The rotation of every local body from its blobs' (unwrapped) positions r (n_local, 3).
+
+        With x the blob positions less their mean and d the body-frame offsets less theirs,
+        x = d R^T, so R = x^T d (d^T d)^-1 (exact for a rigid body, to round-off).
+        """
+        self.R = []
         for s, blob_index in self.bodies.groups:
-            _add_pairs(blob_index, *self.per_shape[s], r, f, u)
+            d, dtd_inv = self.frames[s]
+            x = r[blob_index]
+            x = x - x.mean(axis=1, keepdims=True)
+            self.R.append(np.einsum("bni,nj->bij", x, d) @ dtd_inv)
+
+    def add(self, f, u):
+        """Add to u (n_local, 3) the intra-body products of forces f (n_local, 3).
+
+        Per shape one dense product in the body frame, u_b += R_b B (R_b^T f_b), with the
+        rotations of the last ``configure``: the pairs' blocks F I + ((G - F)/r^2) r r^T turn
+        with the body (docs/numerics.md#pairs-inside-one-body).
+        """
+        for (s, blob_index), R in zip(self.bodies.groups, self.R):
+            B = blob_index.shape[0]
+            fb = (f[blob_index] @ R).reshape(B, -1)  # rows f_n^T R = (R^T f_n)^T
+            ub = (fb @ self.blocks[s]).reshape(B, -1, 3)  # B is symmetric
+            u[blob_index] += ub @ R.transpose(0, 2, 1)  # rows (R u'_n)^T
