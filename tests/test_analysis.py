@@ -114,6 +114,28 @@ def test_species_statistics_and_ratio(tmp_path):
     _within(m, se, 1.2)
 
 
+def test_species_statistics_when_every_run_orders_its_species_differently(tmp_path):
+    """Each seed's Monte Carlo start orders the species differently: masks are per run."""
+    rng = np.random.default_rng(5)
+    for s in range(3):
+        write_synthetic_run(
+            tmp_path / f"r{s}",
+            M=32,
+            T=400,
+            species=rng.permutation(np.repeat([0, 1], 16)),
+            mean=[1.2, 0.8],
+            sd_par=[0.1, 0.1],
+            sd_perp=[0.1, 0.1],
+            seed=s,
+        )
+    r = analyze_ensemble(load_ensemble([tmp_path]), transient=0.0, pair=False)
+    # 16 bodies x 400 frames per species and run with spreads of 0.1: the means are known to
+    # about 1e-3; one run's mask on the others' bodies would give about 1.07 and 0.93
+    assert r.stats["U_sed"][1] == pytest.approx(1.2, abs=0.02)
+    assert r.stats["U_sed"][2] == pytest.approx(0.8, abs=0.02)
+    assert r.ratio[1] == pytest.approx(1.5, abs=0.05)
+
+
 def test_ensemble_standard_error_shrinks_as_inverse_sqrt_runs():
     rng = np.random.default_rng(7)
     sd = 0.3

@@ -110,8 +110,10 @@ def analyze_ensemble(
         For a transient < 0 or beyond the end of the shortest run.
     """
     trajs = ens.runs
-    groups, mask = obs.group_masks(trajs[0].species, trajs[0].species_names)
-    moms = [obs.frame_moments(tr, groups, mask) for tr in trajs]
+    # one mask per run: the Monte Carlo start orders the species differently in every seed
+    groups, _ = obs.group_masks(trajs[0].species, trajs[0].species_names)
+    masks = [obs.group_masks(tr.species, tr.species_names)[1] for tr in trajs]
+    moms = [obs.frame_moments(tr, groups, mask) for tr, mask in zip(trajs, masks)]
     t_end = min(float(m.t[-1]) for m in moms)
     t, used_t, used_t_se = obs.ensemble_series([m.t for m in moms], [m.used for m in moms])
     if transient is not None:
@@ -151,7 +153,7 @@ def analyze_ensemble(
     edges = obs.pdf_edges(sig, bins)
     width = edges[1] - edges[0]
     dens = []
-    for tr, m, i0, v in zip(trajs, moms, idx0, per_run):
+    for tr, m, i0, v, mask in zip(trajs, moms, idx0, per_run, masks):
         if len(trajs) == 1:  # single run: time batches give the error bar
             cuts = np.linspace(i0, tr.n_frames, min(5, tr.n_frames - i0) + 1).round().astype(int)
             parts = [
@@ -168,9 +170,9 @@ def analyze_ensemble(
 
     rdf = None
     if pair and ens.L > 0:
-        pg = [mask[:, g] for g in range(mask.shape[1])]
         res = []
-        for tr, i0 in zip(trajs, idx0):
+        for tr, i0, mask in zip(trajs, idx0, masks):
+            pg = [mask[:, g] for g in range(mask.shape[1])]
             sel = _rdf_frames(tr.n_frames - i0, rdf_frames) + i0
             q = tr.read_frames("q", sel)
             if len(trajs) == 1:  # single run: time batches for an error estimate
