@@ -90,3 +90,27 @@ def test_ranks_agree_with_the_full_list_on_one_rank(tmp_path):
     for n in (2, 4):
         u = run(n, tmp_path)
         assert np.abs(u - ref).max() <= ROUND_OFF * np.abs(ref).max(), n
+
+
+def test_the_tuned_backend_keeps_the_pairs_inside_the_bodies():
+    """-rmb_ewald_tune's backends (PeriodicRPY.tune with bodies=) sum the pairs inside a body.
+
+    The kept backend has the fixed body pairs, and its product agrees with a plain backend at
+    its own xi to round-off.
+    """
+    shapes = [load_shape("sphere42"), load_shape("cube125")]
+    species = np.array([0, 1, 0, 1, 1, 0, 1, 0])
+    layout = BodyLayout(MPI.COMM_SELF, shapes, species)
+    q, theta, f, L = rigid_mpi_script.bodies_in_a_box(layout)
+    r = layout.blob_positions(q, rotation_matrix(theta))
+    radii = sorted({float(s.a) for s in layout.shapes})
+    bodies = RigidBodies.from_layout(layout)
+    tuned, table = PeriodicRPY.tune(
+        layout.comm, L, radii, r, layout.blob_radius, tol=1e-3, factors=(1.3, 1.5), repeats=1, bodies=bodies
+    )
+    assert len(table) == 2 and tuned.rigid is not None and tuned.bodies is bodies
+    plain = PeriodicRPY(layout.comm, L, radii, tol=1e-3, xi=tuned.params.xi, n_blobs=layout.n_blobs)
+    for b in (tuned, plain):
+        b.update(r, layout.blob_radius)
+    u, ref = tuned.apply(f), plain.apply(f)
+    assert np.abs(u - ref).max() <= ROUND_OFF * np.abs(ref).max()
