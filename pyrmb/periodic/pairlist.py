@@ -106,6 +106,7 @@ class NeighbourList:
         gt = np.asarray(gt, dtype=np.int64)
         tb = np.full(xt.shape[0], -1, dtype=np.int64) if tbody is None else np.asarray(tbody, dtype=np.int64)
         sb = np.full(xs.shape[0], -1, dtype=np.int64) if sbody is None else np.asarray(sbody, dtype=np.int64)
+        key = np.arange(xs.shape[0], dtype=np.int64) if skey is None else np.asarray(skey, dtype=np.int64)
         if nc >= 3:
             cell = np.minimum((xs / L * nc).astype(np.int64), nc - 1)
             cid = (cell[:, 0] * nc + cell[:, 1]) * nc + cell[:, 2]
@@ -119,16 +120,11 @@ class NeighbourList:
             inv = np.empty_like(corder)
             inv[corder] = np.arange(corder.size)
             gt = inv[gt]
-            xs, ss, sb = np.ascontiguousarray(xs[corder]), ss[corder], sb[corder]
+            xs, ss, sb, key = np.ascontiguousarray(xs[corder]), ss[corder], sb[corder], key[corder]
             self.sorder = corder
             corder = np.arange(corder.size, dtype=np.int64)
             if self.once:
-                key = (
-                    np.arange(xs.shape[0], dtype=np.int64)
-                    if skey is None
-                    else np.asarray(skey, dtype=np.int64)
-                )
-                self._build_once(xt, gt, xs, ss, sb, cstart, key[self.sorder])
+                self._build_once(gt, xs, ss, sb, cstart, key)
                 return
         else:
             corder = np.arange(xs.shape[0], dtype=np.int64)
@@ -145,17 +141,15 @@ class NeighbourList:
         self.cnbr = np.empty(int(start[-1]), dtype=np.int32)
         self.cshift = np.empty((int(start[-1]), 3), dtype=np.int8)
         _build(*args, start, self.cnbr, self.cshift, True, *rule)
-        key = np.arange(xs.shape[0], dtype=np.int64) if skey is None else np.asarray(skey, dtype=np.int64)
-        _canonical_order(start, self.cnbr, self.cshift, key[self.sorder] if self.sorder is not None else key)
+        _canonical_order(start, self.cnbr, self.cshift, key)
         self.n_candidates = int(start[-1])
         self.src = np.empty((xs.shape[0], 6))
         self._select(xt, xs)
 
-    def _build_once(self, xt, gt, xs, ss, sb, cells, key):
+    def _build_once(self, gt, xs, ss, sb, cells, key):
         """The candidates stored once (cell lists): rows are the sources, in stored order.
 
-        xt (n_t, 3) and gt (n_t,): the targets in stored target order, gt their stored source
-        index; xs, ss, sb, key: the sources' positions, species, body ids and order keys in
+        gt (n_t,): the stored source index of every target, in stored target order; xs, ss, sb, key: the sources' positions, species, body ids and order keys in
         stored (cell) order; cells: the sources' cell offsets.
         """
         ns = xs.shape[0]
