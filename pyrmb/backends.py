@@ -77,6 +77,7 @@ def tune_and_view(layout, config, L, backend, q, theta):
         `backend`; with -rmb_ewald_view its parameters are logged.
     """
     from .periodic import PeriodicRPY
+    from .periodic.xi_tuning import PRODUCTS_PER_UPDATE, UPDATES_PER_BUILD
 
     if config.ewald_tune:
         r = layout.blob_positions(np.asarray(q), rotation_matrix(np.asarray(theta)))
@@ -92,10 +93,13 @@ def tune_and_view(layout, config, L, backend, q, theta):
             window=config.ewald_window,
             bodies=backend.bodies,
         )
-        _log.info("# -rmb_ewald_tune: xi, grid M, r_c, seconds per product")
-        for xi, M, rc, t in table:
+        _log.info(
+            "# -rmb_ewald_tune: xi, grid M, r_c, ms per product, per update (a refresh and "
+            f"1/{UPDATES_PER_BUILD} of a list build), per step (the update and {PRODUCTS_PER_UPDATE} products)"
+        )
+        for xi, M, rc, t, tu, ts in table:
             _log.info(
-                f"#   xi {xi:.4f}  M {M:4d}  r_c {rc:.3f}  {1e3 * t:8.2f} ms"
+                f"#   xi {xi:.4f}  M {M:4d}  r_c {rc:.3f}  {1e3 * t:8.2f} {1e3 * tu:8.2f} {1e3 * ts:8.2f} ms"
                 + ("  <- kept" if xi == backend.params.xi else "")
             )
     if config.ewald_view:

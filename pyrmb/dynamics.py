@@ -105,6 +105,9 @@ class Sedimentation:
             np.arange(self.layout.n_bodies), np.diff(self.layout.body_blob_offsets)
         )
         self.all_radius = self.layout.allgather_blobs(self.layout.blob_radius)
+        i0, i1 = self.layout.blob_range
+        self.own_blobs = np.zeros(self.layout.n_blobs, dtype=bool)  # steric forces of this rank's blobs
+        self.own_blobs[i0:i1] = True
 
     def forces(self, q):
         """External plus steric force/torque on the local bodies (m,6); blobs from problem.r."""
@@ -120,6 +123,7 @@ class Sedimentation:
                 self.L if self.L > 0 else None,
                 self.psi0,
                 self.b_over_a,
+                own=self.own_blobs,
             )
             i0, i1 = lay.blob_range
             Fs, Ts = body_forces_torques(

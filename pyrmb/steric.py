@@ -103,11 +103,13 @@ def _neighbour_offsets(n, periodic):
 
 
 @numba.njit(cache=True)
-def _pair_kernel(r, body, radius, L, periodic, origin, cell, ncell, psi0, b_over_a, want_energy, f):
+def _pair_kernel(r, body, radius, L, periodic, origin, cell, ncell, psi0, b_over_a, want_energy, own, f):
     """Steric forces (and energy) over the cell pairs.
 
     Loop over each unordered cell pair once (neighbour c2 >= c1); adds forces into f and
-    returns the total energy (if want_energy).
+    returns the total energy (if want_energy).  Pairs with neither blob in ``own`` are skipped
+    and only the own blobs' forces are added: each own blob gets its pairs in the same order as
+    with every blob own, so its force is bitwise the same.
     """
     order, start = _cell_list(r, origin, cell, ncell, periodic, L)
     nx, ny, nz = ncell[0], ncell[1], ncell[2]
@@ -150,7 +152,7 @@ def _pair_kernel(r, body, radius, L, periodic, origin, cell, ncell, psi0, b_over
                                     q0 = p + 1
                                 for qq in range(q0, start[c2 + 1]):
                                     j = order[qq]
-                                    if body[i] == body[j]:
+                                    if body[i] == body[j] or not (own[i] or own[j]):
                                         continue
                                     dx = r[i, 0] - r[j, 0]
                                     dy = r[i, 1] - r[j, 1]
@@ -176,12 +178,14 @@ def _pair_kernel(r, body, radius, L, periodic, origin, cell, ncell, psi0, b_over
                                         if want_energy:
                                             energy += psi0 * (1.0 + (d0 - rr) / b)
                                     s = fm / rr
-                                    f[i, 0] += s * dx
-                                    f[i, 1] += s * dy
-                                    f[i, 2] += s * dz
-                                    f[j, 0] -= s * dx
-                                    f[j, 1] -= s * dy
-                                    f[j, 2] -= s * dz
+                                    if own[i]:
+                                        f[i, 0] += s * dx
+                                        f[i, 1] += s * dy
+                                        f[i, 2] += s * dz
+                                    if own[j]:
+                                        f[j, 0] -= s * dx
+                                        f[j, 1] -= s * dy
+                                        f[j, 2] -= s * dz
     return energy
 
 
@@ -217,19 +221,22 @@ def _prepare(r, body, radius):
     return r, body, radius
 
 
-def steric_forces(r, body, radius, L, psi0=PSI0, b_over_a=B_OVER_A):
+def steric_forces(r, body, radius, L, psi0=PSI0, b_over_a=B_OVER_A, own=None):
     """Steric forces on the blobs, shape (N, 3).
 
     r (N, 3) blob positions (any image; the kernel wraps), body (N,) integer body ids (pairs with
     equal ids are skipped), radius (N,) blob radii (or a scalar), L the periodic box side or None
-    for unbounded space.  The forces of each pair are equal and opposite.
+    for unbounded space.  The forces of each pair are equal and opposite.  own (N,) bool: only
+    these blobs' forces are computed (the rows of the others are zero), bitwise as with all;
+    None: all blobs.
     """
     r, body, radius = _prepare(r, body, radius)
     f = np.zeros_like(r)
+    own = np.ones(r.shape[0], dtype=np.bool_) if own is None else np.ascontiguousarray(own, dtype=np.bool_)
     if r.shape[0] > 1:
         periodic, Lf, origin, cell, ncell = _grid(r, radius, L, b_over_a)
         _pair_kernel(
-            r, body, radius, Lf, periodic, origin, cell, ncell, float(psi0), float(b_over_a), False, f
+            r, body, radius, Lf, periodic, origin, cell, ncell, float(psi0), float(b_over_a), False, own, f
         )
     return f
 
@@ -240,10 +247,11 @@ def steric_energy(r, body, radius, L, psi0=PSI0, b_over_a=B_OVER_A):
     if r.shape[0] < 2:
         return 0.0
     f = np.zeros_like(r)
+    own = np.ones(r.shape[0], dtype=np.bool_)
     periodic, Lf, origin, cell, ncell = _grid(r, radius, L, b_over_a)
     return float(
         _pair_kernel(
-            r, body, radius, Lf, periodic, origin, cell, ncell, float(psi0), float(b_over_a), True, f
+            r, body, radius, Lf, periodic, origin, cell, ncell, float(psi0), float(b_over_a), True, own, f
         )
     )
 

@@ -142,6 +142,20 @@ def test_cell_list_equals_brute_force(L):
     np.testing.assert_allclose(f, ref, rtol=1e-11, atol=1e-15)
 
 
+@pytest.mark.parametrize("L", [None, 9.0, 2.5])
+def test_forces_of_a_ranks_blobs_only_are_those_of_all_bitwise(L):
+    """own= (a rank's contiguous blob range, as dynamics passes it) gives those rows bitwise, zeros elsewhere."""
+    box = 9.0 if L is None or L > 3 else L
+    r, body, radius, _ = random_blobs(60, 12, box, seed=7)
+    full = steric_forces(r, body, radius, L)
+    for i0, i1 in ((0, 300), (300, 720), (97, 530)):
+        own = np.zeros(len(r), bool)
+        own[i0:i1] = True
+        part = steric_forces(r, body, radius, L, own=own)
+        assert np.array_equal(part[i0:i1], full[i0:i1]) and not part[~own].any()
+    assert np.abs(full).max() > 1e-3
+
+
 def test_sparse_cloud_in_free_space():
     """Two bodies far apart along z must not allocate a grid over the empty space."""
     r = np.array([[0.0, 0, 0], [0.45, 0, 0], [0.0, 0, 1e6], [0.3, 0, 1e6]])

@@ -375,16 +375,21 @@ class PeriodicRPY:
         """Human-readable lines of ``describe()`` (for -rmb_ewald_view), on every rank."""
         return view_text(self.describe())
 
+    def forget_lists(self):
+        """Make the next update build the real-space pair list afresh (for timing a build)."""
+        self._list_at = None
+
     def timings(self, reset=False):
         """Accumulated seconds per phase on this rank and the number of products."""
         return self.events.read(reset)
 
     @classmethod
     def tune(cls, comm, L, radii, r, radius, eta=1.0, tol=1e-6, **kw):
-        """Time a few xi around the default at fixed tol; return (fastest backend, table).
+        """Time a few xi around the default at fixed tol; return (cheapest backend, table).
 
-        ``xi_tuning.tune_xi``: keywords factors (default (0.7, 0.85, 1, 1.2, 1.45)) and repeats
-        (default 3); the other keywords go to the constructor.
+        ``xi_tuning.tune_xi`` (the cheapest predicted step: an update and PRODUCTS_PER_UPDATE
+        products); keywords factors (default (0.7, 0.85, 1, 1.2, 1.45)) and repeats (default 3);
+        the other keywords go to the constructor.
         """
         return tune_xi(cls, comm, L, radii, r, radius, eta, tol, **kw)
 

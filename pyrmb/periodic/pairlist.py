@@ -26,6 +26,7 @@ from pyrmb.periodic.pairlist_kernels import (
     _build,
     _canonical_order,
     _directed_count,
+    _fill_once,
 )
 
 #: Verlet skin of the real-space candidate list, as a fraction of r_c
@@ -168,8 +169,10 @@ class NeighbourList:
         self.cstart = start
         self.cnbr = np.empty(int(start[-1]), dtype=np.int32)
         self.cshift = np.empty((int(start[-1]), 3), dtype=np.int8)
-        _build(*args, self.cnbr, self.cshift, True, *rule)
-        _canonical_order(start, self.cnbr, self.cshift, key)
+        cell_args = (self.L, self.r_list, self.nc, self.span, cells, rows)
+        bad = _fill_once(xs, sb, *cell_args, self.row_order, key, self.own, start, self.cnbr, self.cshift)
+        if bad:
+            raise RuntimeError(f"real-space pair list: {bad} rows filled unlike their counts")
         self.n_candidates = int(start[-1])
         self.src = np.empty((ns, 6))
         self._us = np.empty((ns, 3))

@@ -4,7 +4,8 @@ The numba kernels of :class:`pyrmb.periodic.pairlist.NeighbourList`: the candida
 cell lists or over all images (``_build``), the canonical order of each target's candidates
 (``_canonical_order``), the selection of the pairs within r_c with their coefficients
 (``_activate``) and the real-space product (``_apply``); with cell lists each pair is stored
-once (``_build`` with ``once``, ``_apply_once``); docs/numerics.md#real-space-pair-lists.
+once (``_build`` with ``once`` counts, ``_fill_once`` fills in key order, ``_apply_once``);
+docs/numerics.md#real-space-pair-lists.
 They call one another only within this file (and ``realspace._pair_coef``, the tabulated pair
 kernel), so numba's on-disk cache of a kernel is invalidated with the file that holds its
 callees, except for a change of ``realspace._pair_coef`` alone (as before the split).
@@ -24,6 +25,32 @@ def _cell_gap(x, k, w, slack):
     lo = k * w - x
     hi = x - (k + 1) * w
     return max(0.0, lo - slack, hi - slack)
+
+
+@njit(cache=True, inline="always")
+def _near_cells(x0, y0, z0, L, nc, span, rc2, near):
+    """The cells to search around (x0, y0, z0): ids into near, returns their count.
+
+    The (2 span + 1)^3 cells around the point's cell (distinct: nc >= 2 span + 1), except those
+    whose box is rc or more away (rc2 = rc^2; a slack of 1e-9 L against the round-off of the
+    cell assignment never prunes a cell wrongly).
+    """
+    w = L / nc
+    slack = 1e-9 * L
+    cx = min(int(x0 / L * nc), nc - 1)
+    cy = min(int(y0 / L * nc), nc - 1)
+    cz = min(int(z0 / L * nc), nc - 1)
+    n = 0
+    for dx in range(-span, span + 1):
+        gx = _cell_gap(x0, cx + dx, w, slack)
+        for dy in range(-span, span + 1):
+            gy = _cell_gap(y0, cy + dy, w, slack)
+            for dz in range(-span, span + 1):
+                gz = _cell_gap(z0, cz + dz, w, slack)
+                if gx * gx + gy * gy + gz * gz < rc2:
+                    near[n] = (((cx + dx) % nc) * nc + (cy + dy) % nc) * nc + (cz + dz) % nc
+                    n += 1
+    return n
 
 
 @njit(cache=True, inline="always")
@@ -53,37 +80,26 @@ def _build(xt, gt, tb, xs, sb, L, rc, nc, span, cstart, corder, start, nbr, shif
     nt = xt.shape[0]
     rc2 = rc * rc
     hL = 0.5 * L  # positions in [0, L): one image shift at most
-    w = L / nc
-    slack = 1e-9 * L  # cell assignment round-off: never prune a cell wrongly
     nimg = int(math.ceil(rc / L)) + 1
     for t in prange(nt):
         n = 0
         pos = start[t]
         x0, y0, z0 = xt[t, 0], xt[t, 1], xt[t, 2]
         if nc >= 3:
-            cx = min(int(x0 / L * nc), nc - 1)
-            cy = min(int(y0 / L * nc), nc - 1)
-            cz = min(int(z0 / L * nc), nc - 1)
-            for dx in range(-span, span + 1):
-                gx = _cell_gap(x0, cx + dx, w, slack)
-                for dy in range(-span, span + 1):
-                    gy = _cell_gap(y0, cy + dy, w, slack)
-                    for dz in range(-span, span + 1):
-                        gz = _cell_gap(z0, cz + dz, w, slack)
-                        if gx * gx + gy * gy + gz * gz >= rc2:
-                            continue  # the whole cell is beyond rc
-                        c = (((cx + dx) % nc) * nc + (cy + dy) % nc) * nc + (cz + dz) % nc
-                        for e in range(cstart[c], cstart[c + 1]):
-                            j = corder[e]
-                            if j == gt[t] or (tb[t] >= 0 and tb[t] == sb[j]):
-                                continue
-                            if once and (key[j] <= key[t] or not (own[t] or own[j])):
-                                continue
-                            sx, sy, sz, r2 = _min_image(x0, y0, z0, xs[j, 0], xs[j, 1], xs[j, 2], L, hL)
-                            if r2 < rc2:
-                                if fill:
-                                    _put(nbr, shift, pos + n, j, sx, sy, sz)
-                                n += 1
+            near = np.empty((2 * span + 1) ** 3, dtype=np.int64)
+            for k in range(_near_cells(x0, y0, z0, L, nc, span, rc2, near)):
+                c = near[k]
+                for e in range(cstart[c], cstart[c + 1]):
+                    j = corder[e]
+                    if j == gt[t] or (tb[t] >= 0 and tb[t] == sb[j]):
+                        continue
+                    if once and (key[j] <= key[t] or not (own[t] or own[j])):
+                        continue
+                    sx, sy, sz, r2 = _min_image(x0, y0, z0, xs[j, 0], xs[j, 1], xs[j, 2], L, hL)
+                    if r2 < rc2:
+                        if fill:
+                            _put(nbr, shift, pos + n, j, sx, sy, sz)
+                        n += 1
         else:
             for j in range(xs.shape[0]):
                 for sx in range(-nimg, nimg + 1):
@@ -101,6 +117,44 @@ def _build(xt, gt, tb, xs, sb, L, rc, nc, span, cstart, corder, start, nbr, shif
                                 n += 1
         if not fill:
             start[t + 1] = n
+
+
+@njit(cache=True)
+def _fill_once(xs, sb, L, rc, nc, span, cstart, corder, key_order, key, own, start, nbr, shift):
+    """Fill the rows of the pairs stored once, every row already in increasing key of its partners.
+
+    The counts come from ``_build`` with ``once`` (start: row offsets).  Here the partners j are
+    visited in increasing key (``key_order``), each with a cell search around j, and j is
+    appended to the row of every t with key[t] < key[j], own[t] or own[j], another body, within
+    rc: so each row comes out sorted by key with no sort (the order ``_canonical_order`` gives).
+    The minimum image and distance are those of ``_build`` (r_t - r_j, exact under the swap).
+    Returns the number of rows whose fill does not match their count (0 unless a bug).
+    Sequential: the rows of different partners interleave.
+    """
+    rc2 = rc * rc
+    hL = 0.5 * L
+    pos = start[:-1].copy()
+    near = np.empty((2 * span + 1) ** 3, dtype=np.int64)
+    for o in range(key_order.size):
+        j = key_order[o]
+        x0, y0, z0 = xs[j, 0], xs[j, 1], xs[j, 2]
+        for k in range(_near_cells(x0, y0, z0, L, nc, span, rc2, near)):
+            c = near[k]
+            for e in range(cstart[c], cstart[c + 1]):
+                t = corder[e]
+                if t == j or key[t] >= key[j] or not (own[t] or own[j]):
+                    continue
+                if sb[t] >= 0 and sb[t] == sb[j]:
+                    continue
+                sx, sy, sz, r2 = _min_image(xs[t, 0], xs[t, 1], xs[t, 2], x0, y0, z0, L, hL)
+                if r2 < rc2:
+                    _put(nbr, shift, pos[t], j, sx, sy, sz)
+                    pos[t] += 1
+    bad = 0
+    for t in range(pos.size):
+        if pos[t] != start[t + 1]:
+            bad += 1
+    return bad
 
 
 @njit(cache=True, inline="always")

@@ -24,12 +24,17 @@ from pyrmb.system import System  # noqa: E402
 REFERENCE_RTOL = 1e-12
 
 
-def main(argv):
+def reference(argv):
+    """The system of the options argv and its solution to REFERENCE_RTOL: (system, problem, U)."""
     app = App(argv, "solve")
     system = System.from_config(MPI.COMM_WORLD, app.config, ewald_options=False)
     ref = system.new_problem(petsc_options={"ksp_rtol": REFERENCE_RTOL, "ksp_max_it": 400})
     system.update(ref)
-    U_ref = system.solve(ref, zero_guess=True)
+    return system, ref, system.solve(ref, zero_guess=True)
+
+
+def main(argv):
+    system, ref, U_ref = reference(argv)
     lam_ref = ref.lam.copy()
     problem = system.new_problem(petsc_options={"ksp_rtol": 1e-6})
     system.update(problem)
