@@ -314,15 +314,16 @@ class MobilityProblem:
         U_out = U_out.reshape(-1, 6)
         for shape, bodies, blob_index in self.layout.groups:
             f = shape.factors
-            R = self.R_pc[bodies]  # (B,3,3)
-            sb = np.einsum("bji,bnj->bni", R, s[blob_index]).reshape(len(bodies), -1)  # R^T s
-            gb = g[bodies].reshape(-1, 2, 3)
-            gb = np.einsum("bji,bkj->bki", R, gb).reshape(-1, 6)  # Q^T g
+            R = self.R_pc[bodies]  # (B,3,3); rows of 3-vectors v rotate to the body frame as v R
+            B = len(bodies)
+            sb = np.matmul(s[blob_index], R).reshape(B, -1)  # R^T s
+            gb = np.matmul(g[bodies].reshape(B, 2, 3), R).reshape(B, 6)  # Q^T g
             lt = sb @ f["Minv"]  # M_ref^-1 s'
             Ub = -(gb + sb @ f["W"]) @ f["N"]  # -N (g' + K^T M^-1 s')
             lb = lt + Ub @ f["W"].T  # M^-1 (s' + K U')
-            lam_out[blob_index] = np.einsum("bij,bnj->bni", R, lb.reshape(len(bodies), -1, 3))
-            U_out[bodies] = np.einsum("bij,bkj->bki", R, Ub.reshape(-1, 2, 3)).reshape(-1, 6)
+            RT = R.transpose(0, 2, 1)  # back to the lab frame: v R^T
+            lam_out[blob_index] = np.matmul(lb.reshape(B, -1, 3), RT)
+            U_out[bodies] = np.matmul(Ub.reshape(B, 2, 3), RT).reshape(B, 6)
         if coarse is not None:
             U_out += coarse(-g)
         self.event_pc.end()
@@ -334,9 +335,9 @@ class MobilityProblem:
         lam_out = lam_out.reshape(-1, 3)
         for shape, bodies, blob_index in self.layout.groups:
             R = self.R_pc[bodies]
-            sb = np.einsum("bji,bnj->bni", R, s[blob_index]).reshape(len(bodies), -1)
+            sb = np.matmul(s[blob_index], R).reshape(len(bodies), -1)
             lb = sb @ shape.factors["Minv"]
-            lam_out[blob_index] = np.einsum("bij,bnj->bni", R, lb.reshape(len(bodies), -1, 3))
+            lam_out[blob_index] = np.matmul(lb.reshape(len(bodies), -1, 3), R.transpose(0, 2, 1))
         self.event_pc.end()
 
     # ----------------------------------------------------------------- solve

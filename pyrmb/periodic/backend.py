@@ -200,9 +200,12 @@ class PeriodicRPY:
             )
             ev.end("spread")
         self._real_space(xw, sp, xt, st)
-        n_rigid = self.rigid.n_pairs if self.rigid is not None else 0
-        self._pairs_total = int(self.comm.allreduce(self.nlist.n_pairs + n_rigid))
         self._ready = True
+
+    def pairs_total(self):
+        """Real-space pairs within r_c over all ranks, the fixed ones inside bodies included (collective)."""
+        n_rigid = self.rigid.n_pairs if self.rigid is not None else 0
+        return int(self.comm.allreduce(self.nlist.n_pairs + n_rigid))
 
     def _weights(self, x, x0=0, wrap_x=True):
         """Window weights, node indices and nearest x-nodes of blobs x (n, 3) (``gridding``)."""
@@ -368,7 +371,7 @@ class PeriodicRPY:
         return u
 
     def describe(self):
-        """Chosen parameters and predicted cost split (for -rmb_ewald_view); not collective."""
+        """Chosen parameters, pair counts and predicted cost split (-rmb_ewald_view; collective)."""
         return describe(self)
 
     def view(self):
@@ -385,11 +388,9 @@ class PeriodicRPY:
 
     @classmethod
     def tune(cls, comm, L, radii, r, radius, eta=1.0, tol=1e-6, **kw):
-        """Time a few xi around the default at fixed tol; return (cheapest backend, table).
+        """(backend of the cheapest timed step, table) over a few xi at fixed tol: ``xi_tuning.tune_xi``.
 
-        ``xi_tuning.tune_xi`` (the cheapest predicted step: an update and PRODUCTS_PER_UPDATE
-        products); keywords factors (default (0.7, 0.85, 1, 1.2, 1.45)) and repeats (default 3);
-        the other keywords go to the constructor.
+        Keywords factors (default (0.7, 0.85, 1, 1.2, 1.45)), repeats (3); the others go to the constructor.
         """
         return tune_xi(cls, comm, L, radii, r, radius, eta, tol, **kw)
 

@@ -72,7 +72,7 @@ class NeighbourList:
             self.skin = 0.0
             self.nc, self.span, self.r_list = self._cells(self.L, self.rc)
         self.once = self.nc >= 3 and once is not False  # every pair stored once (rows = sources)
-        self.n_pairs = 0
+        self._n_pairs = 0
         self.n_candidates = 0
 
     @staticmethod
@@ -234,10 +234,17 @@ class NeighbourList:
             self._pend,
             *buf,
         )
-        if self.once:  # pairs (t, j) with t a blob of this rank, as the full list counts them
-            self.n_pairs = int(_directed_count(self.cstart, self._pend, buf[0], self.own))
-        else:
-            self.n_pairs = int(np.sum(self._pend - self.cstart[:-1]))
+        self._n_pairs = None  # counted when asked (``n_pairs``), not at every configuration
+
+    @property
+    def n_pairs(self):
+        """Pairs (t, j) within r_c with t a blob of this rank, as the per-target list counts them."""
+        if self._n_pairs is None:
+            if self.once:
+                self._n_pairs = int(_directed_count(self.cstart, self._pend, self._buf[0], self.own))
+            else:
+                self._n_pairs = int(np.sum(self._pend - self.cstart[:-1]))
+        return self._n_pairs
 
     def _compact(self):
         """(start, nbr, shift, cF, cD): the pairs of all targets, contiguous, target by target."""

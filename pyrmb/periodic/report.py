@@ -58,12 +58,12 @@ class Events:
 
 
 def describe(backend):
-    """Layout, ranks and, once chosen, the parameters and pair counts of a ``PeriodicRPY``."""
+    """Layout, ranks and, once chosen, the parameters and pair counts of a ``PeriodicRPY`` (collective)."""
     d = {"layout": backend.layout, "ranks": backend.comm.size}
     if backend.params is not None:
         d.update(backend.params.as_dict())
         ready = backend._ready
-        d["pairs"] = backend._pairs_total if ready else None
+        d["pairs"] = backend.pairs_total() if ready else None
         d["pairs_rigid"] = backend.rigid.n_pairs if ready and backend.rigid is not None else 0
         local = "halo" if backend.comm.size > 1 else "local"
         d["real_space"] = (local if backend.halo is not None else "gather") if ready else None
