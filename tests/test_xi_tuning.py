@@ -49,6 +49,7 @@ class TimedStandIn:
 
 
 def test_the_kept_xi_is_that_of_the_cheapest_step():
+    TimedStandIn.destroyed.clear()
     x = np.random.default_rng(1).uniform(0, L, (20, 3))
     kept, table = tune_xi(
         TimedStandIn, MPI.COMM_SELF, L, RADII, x, np.full(20, 0.25), 1.0, TOL, factors=FACTORS, repeats=2

@@ -148,7 +148,8 @@ def _fill_once(xs, sb, L, rc, nc, span, cstart, corder, key_order, key, own, sta
                     continue
                 sx, sy, sz, r2 = _min_image(xs[t, 0], xs[t, 1], xs[t, 2], x0, y0, z0, L, hL)
                 if r2 < rc2:
-                    _put(nbr, shift, pos[t], j, sx, sy, sz)
+                    if pos[t] < start[t + 1]:  # a row never writes past its count (then: bad)
+                        _put(nbr, shift, pos[t], j, sx, sy, sz)
                     pos[t] += 1
     bad = 0
     for t in range(pos.size):
