@@ -319,7 +319,9 @@ def help_table():
         d = ",".join(str(x) for x in o.default) if o.kind == "vec3" else o.default
         extra = f" [{'|'.join(o.choices)}]" if o.choices else ""
         lines.append(f"  -rmb_{o.name:<20s} {o.kind:<6s} default {str(d)!r:<16s} {o.help}{extra}")
-    return "\n".join(lines)
+    from .preconditioners import help_lines
+
+    return "\n".join(lines + help_lines())
 
 
 #: Options that define the physics (and identity) of a run: a restart that changes one of them

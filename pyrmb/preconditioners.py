@@ -5,13 +5,16 @@ They can be built with no arguments, so options select them by name:
   -mob_fieldsplit_0_pc_type python
   -mob_fieldsplit_0_pc_python_type pyrmb.preconditioners.BlockDiagonalMobilityPC
   -mob_pc_type python -mob_pc_python_type pyrmb.preconditioners.CoarseBodyPC
+  -mob_pc_type python -mob_pc_python_type pyrmb.preconditioners.PairDeflationPC
 The per-body algebra lives in pyrmb.saddle.MobilityProblem (it owns the body rotations and the
 per-shape factors); the contexts find the problem through the shell Mat's Python context.
 """
 
 import numpy as np
 
-__all__ = ["BodyBlockPC", "BlockDiagonalMobilityPC", "CoarseBodyPC", "find_problem"]
+from .pair_deflation import PAIR_DISTANCE, PAIR_SIGMA
+
+__all__ = ["BodyBlockPC", "BlockDiagonalMobilityPC", "CoarseBodyPC", "PairDeflationPC", "find_problem"]
 
 
 def find_problem(A):
@@ -137,4 +140,107 @@ class CoarseBodyPC(_ProblemPC):
         viewer.printfASCII(
             "  pyrmb body-block preconditioner with a body-level coarse correction "
             "(one RPY sphere of radius R_h per body)\n"
+        )
+
+
+#: The options of PairDeflationPC, under the PC's prefix: (name, default, meaning), for -help.
+PAIR_OPTIONS = (
+    ("pc_pairs_distance", PAIR_DISTANCE, "centre distance (R) below which two bodies are a pair"),
+    ("pc_pairs_sigma", PAIR_SIGMA, "deflate a pair's modes with eigenvalue outside [1 - s, 1 + s]"),
+    ("pc_pairs_reuse", 0.0, "keep the coarse space while bodies move < X R (0: rebuild)"),
+)
+
+
+def help_lines(prefix="mob_"):
+    """The -help lines of the preconditioners' own options."""
+    lines = ["Options of PairDeflationPC (solvers/body_pairs.opts), under the KSP's prefix:"]
+    lines += [f"  -{prefix}{n:<22s} real   default {str(d)!r:<16s} {h}" for n, d, h in PAIR_OPTIONS]
+    return lines
+
+
+class PairDeflationPC(_ProblemPC):
+    """Body blocks deflated by the slow modes of close pairs of bodies (``pyrmb.pair_deflation``).
+
+    Per application: c = E^-1 Z^T s, the body blocks on (s - M_near Z c, g), then lambda += Z c
+    (docs/numerics.md#pair-deflation).  Options, under the PC's prefix (``-mob_`` for the
+    runs' solve): ``-mob_pc_pairs_distance D`` (centre distance in R, default 3.2),
+    ``-mob_pc_pairs_sigma S`` (keep the pair modes with |mu - 1| > S, default 0.25) and
+    ``-mob_pc_pairs_reuse X`` (keep the coarse space until a body has moved by more than X R
+    relative to the mean motion, blob displacement by rotation included; default 0: rebuild at
+    every configuration).  A kept coarse space is a fixed linear map, so GMRES still converges
+    to the solve's tolerance; it only needs more iterations as the configuration drifts.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._q = None
+        self.deflation = None
+        self.distance, self.sigma, self.reuse = PAIR_DISTANCE, PAIR_SIGMA, 0.0
+        self.built_at = None  # (q, R) of all bodies at the last build
+        self.builds = 0
+
+    def setFromOptions(self, pc):
+        from petsc4py import PETSc
+
+        from .errors import UserError
+
+        prefix = pc.getOptionsPrefix() or ""
+        opts = PETSc.Options(prefix)
+        self.distance = opts.getReal("pc_pairs_distance", self.distance)
+        self.sigma = opts.getReal("pc_pairs_sigma", self.sigma)
+        self.reuse = opts.getReal("pc_pairs_reuse", self.reuse)
+        if not self.distance > 0:
+            raise UserError(f"-{prefix}pc_pairs_distance {self.distance:g}: must be positive (units of R)")
+        if not 0.0 < self.sigma < 1.0:
+            raise UserError(f"-{prefix}pc_pairs_sigma {self.sigma:g}: must lie in (0, 1)")
+        if not self.reuse >= 0:
+            raise UserError(f"-{prefix}pc_pairs_reuse {self.reuse:g}: must be 0 or positive (units of R)")
+        self.deflation = None
+
+    def _rebuild(self):
+        from petsc4py import PETSc
+
+        from .pair_deflation import PairDeflation, moved_since
+
+        p = self.problem
+        lay = p.layout
+        q, R = lay.allgather_bodies(p.q), lay.allgather_bodies(p.R)
+        self._q = p.q
+        if self.deflation is not None and self.reuse > 0:
+            if moved_since(self.built_at, q, R, lay, getattr(p.backend, "L", 0.0)) <= self.reuse:
+                return
+        if self.deflation is None:
+            self.deflation = PairDeflation(
+                lay, p.backend.eta, getattr(p.backend, "L", 0.0), self.distance, self.sigma
+            )
+            self.event_build = PETSc.Log.Event("rmb_pair_deflation_build")
+        self.event_build.begin()
+        self.deflation.build(q, R)
+        self.event_build.end()
+        self.built_at = (q, R)
+        self.builds += 1
+
+    def apply(self, pc, x, y):
+        p = self.problem
+        if self._q is not p.q:
+            self._rebuild()
+        s, g = p.split(x, readonly=True)
+        lam, U = p.split(y)
+        defl = self.deflation
+        if defl.m == 0:  # no close pairs: plain body blocks
+            p.body_block_inverse(s, g, lam, U)
+            return
+        c = defl.coefficients(s)
+        s2, zc = defl.deflate(s, c)
+        p.body_block_inverse(s2, g, lam, U)
+        lam += zc
+
+    def view(self, pc, viewer):
+        st = self.deflation.stats if self.deflation is not None else {}
+        viewer.printfASCII(
+            f"  pyrmb body blocks deflated by close-pair modes: pairs closer than {self.distance:g} R, "
+            f"modes with |mu - 1| > {self.sigma:g}"
+            + (f", kept while bodies move less than {self.reuse:g} R" if self.reuse > 0 else "")
+            + (f"; {st['pairs']} pairs, {st['columns']} coarse columns, {self.builds} builds" if st else "")
+            + "\n"
         )

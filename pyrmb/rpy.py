@@ -15,7 +15,7 @@ For equal radii these reduce to mu0 [(1 - 9r/32a) I + (3r/32a) rr] inside 2a, mu
 import numpy as np
 from numba import njit, prange
 
-__all__ = ["rpy_coefficients", "rpy_matrix", "rpy_apply"]
+__all__ = ["rpy_coefficients", "rpy_matrix", "rpy_block", "rpy_apply"]
 
 
 @njit(cache=True, inline="always")
@@ -37,17 +37,18 @@ def rpy_coefficients(r, ai, aj, eta):
 
 
 @njit(cache=True)
-def _rpy_matrix(r, radius, eta):
-    n = r.shape[0]
-    M = np.zeros((3 * n, 3 * n))
-    for i in range(n):
-        for j in range(n):
-            d0 = r[i, 0] - r[j, 0]
-            d1 = r[i, 1] - r[j, 1]
-            d2 = r[i, 2] - r[j, 2]
+def _rpy_block(rt, at, rs, as_, eta):
+    nt, ns = rt.shape[0], rs.shape[0]
+    M = np.zeros((3 * nt, 3 * ns))
+    e = np.zeros(3)
+    for i in range(nt):
+        for j in range(ns):
+            d0 = rt[i, 0] - rs[j, 0]
+            d1 = rt[i, 1] - rs[j, 1]
+            d2 = rt[i, 2] - rs[j, 2]
             dist = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            A, B = rpy_coefficients(dist, radius[i], radius[j], eta)
-            e = np.zeros(3)
+            A, B = rpy_coefficients(dist, at[i], as_[j], eta)
+            e[:] = 0.0
             if dist > 0.0:
                 e[0] = d0 / dist
                 e[1] = d1 / dist
@@ -59,11 +60,25 @@ def _rpy_matrix(r, radius, eta):
     return M
 
 
+def _radii(radius, n):
+    return np.broadcast_to(np.asarray(radius, dtype=float), (n,)).copy()
+
+
 def rpy_matrix(r, radius, eta=1.0):
     """Dense free-space RPY mobility, r (n,3), radius (n,) or scalar -> (3n, 3n)."""
     r = np.ascontiguousarray(r, dtype=float)
-    radius = np.broadcast_to(np.asarray(radius, dtype=float), (r.shape[0],)).copy()
-    return _rpy_matrix(r, radius, float(eta))
+    a = _radii(radius, r.shape[0])
+    return _rpy_block(r, a, r, a, float(eta))
+
+
+def rpy_block(rt, at, rs, as_, eta=1.0):
+    """Dense free-space RPY couplings of targets rt (nt,3) to sources rs (ns,3) -> (3nt, 3ns).
+
+    at, as_: the radii (arrays or scalars).  rpy_matrix(r, a) is rpy_block(r, a, r, a).
+    """
+    rt = np.ascontiguousarray(rt, dtype=float)
+    rs = np.ascontiguousarray(rs, dtype=float)
+    return _rpy_block(rt, _radii(at, rt.shape[0]), rs, _radii(as_, rs.shape[0]), float(eta))
 
 
 @njit(cache=True, parallel=True, fastmath=True)

@@ -25,6 +25,16 @@ def run_pyrmb(args, n=1, timeout=300, cwd=None, check=False):
     return proc
 
 
+def solve_json(config, preset, n=1, L=None, rtol=1e-9):
+    """``solve -rmb_config CONFIG -options_file PRESET`` (periodic, box L) on n ranks: its JSON record."""
+    import json
+
+    args = ["solve", "-rmb_mobility", "periodic", "-rmb_config", str(config), "-rmb_format", "json"]
+    args += (["-rmb_L", str(L)] if L else []) + ["-options_file", preset, "-mob_ksp_rtol", str(rtol)]
+    proc = run_pyrmb(args, n=n, check=True)
+    return json.loads([ln for ln in proc.stdout.splitlines() if ln.startswith("{")][-1])
+
+
 @pytest.fixture
 def pyrmb_cli():
     return run_pyrmb

@@ -48,6 +48,57 @@ def fused_coefficients(tb, r2, si, sj):
     )
 
 
+def six_bodies_problem(pc, mobility, L, rtol, prefix, extra=None):
+    """Three sphere42 and three cube125, the mobility problem with PCPYTHON ``pc`` under ``prefix``.
+
+    Returns (problem, q (6,3), theta (6,4), F (6,6)); the PETSc options are set for the
+    problem's setFromOptions and removed again.
+    """
+    from mpi4py import MPI
+    from petsc4py import PETSc
+
+    from pyrmb.options import read_config
+    from pyrmb.quaternion import random_unit
+    from pyrmb.shapes import load_shape
+    from pyrmb.system import make_problem
+
+    shapes = [load_shape("sphere42"), load_shape("cube125")]
+    species = np.array([0, 1, 0, 1, 1, 0])
+    rng = np.random.default_rng(2)
+    q = np.array(
+        [[1.0, 1.0, 1.0], [3.6, 1.2, 0.8], [1.1, 3.7, 1.3], [3.4, 3.5, 3.9], [1.2, 1.3, 3.8], [3.9, 1.0, 3.6]]
+    ) + (2.0 if L else 0.0)
+    theta = random_unit(rng, len(species))
+    F = rng.standard_normal((len(species), 6))
+    c = read_config({"rmb_mobility": mobility, "rmb_ewald_tol": "1e-6"})
+    values = {
+        f"{prefix}ksp_rtol": str(rtol),
+        f"{prefix}pc_type": "python",
+        f"{prefix}pc_python_type": f"pyrmb.preconditioners.{pc}",
+    }
+    values.update(extra or {})
+    opts = PETSc.Options()
+    for k, v in values.items():
+        opts.setValue(k, v)
+    prob = make_problem(MPI.COMM_WORLD, c, shapes, species, L, prefix=prefix)
+    for k in values:
+        opts.delValue(k)
+    return prob, q, theta, F
+
+
+def mixed_cluster_file(folder, counts, phi, seed):
+    """A random cluster of counts = [n sphere42, n cube125] at phi written as text into folder."""
+    from pyrmb.clusters import random_cluster
+    from pyrmb.configuration import Configuration, write_text_configuration
+    from pyrmb.shapes import load_shape
+
+    shapes = [load_shape("sphere42"), load_shape("cube125")]
+    q, theta, species = random_cluster(shapes, counts, phi=phi, seed=seed)
+    path = str(folder / "cluster.txt")
+    write_text_configuration(path, Configuration(shapes, species, q, theta))
+    return path
+
+
 #: mpirun, if installed (the MPI tests are skipped, and say so, without it).
 MPIRUN = shutil.which("mpirun")
 

@@ -1,23 +1,16 @@
 """Coarse body-level preconditioner: its dense body mobility and its solves."""
 
-import json
 import math
 
 import numpy as np
 import pytest
 from mpi4py import MPI
-from petsc4py import PETSc
 
-from conftest import run_pyrmb
-from pyrmb.clusters import random_cluster
-from pyrmb.configuration import Configuration, write_text_configuration
-from pyrmb.options import read_config
+from conftest import solve_json
+from helpers import mixed_cluster_file, six_bodies_problem
 from pyrmb.periodic import PeriodicRPY
 from pyrmb.periodic.body_mobility import XI_RC, BodyEwald, free_rows
-from pyrmb.quaternion import random_unit
 from pyrmb.rpy import rpy_matrix
-from pyrmb.shapes import load_shape
-from pyrmb.system import make_problem
 
 RADII = [0.7, 1.1]
 
@@ -60,22 +53,7 @@ def test_free_rows_equal_the_dense_rpy_matrix():
 
 
 def _solve(mobility, pc, L=0.0, rtol=1e-10):
-    shapes = [load_shape("sphere42"), load_shape("cube125")]
-    species = np.array([0, 1, 0, 1, 1, 0])
-    rng = np.random.default_rng(2)
-    q = np.array(
-        [[1.0, 1.0, 1.0], [3.6, 1.2, 0.8], [1.1, 3.7, 1.3], [3.4, 3.5, 3.9], [1.2, 1.3, 3.8], [3.9, 1.0, 3.6]]
-    ) + (2.0 if L else 0.0)
-    theta = random_unit(rng, len(species))
-    F = rng.standard_normal((len(species), 6))
-    c = read_config({"rmb_mobility": mobility, "rmb_ewald_tol": "1e-6"})
-    opts = PETSc.Options()
-    opts.setValue("co_ksp_rtol", str(rtol))
-    opts.setValue("co_pc_type", "python")
-    opts.setValue("co_pc_python_type", f"pyrmb.preconditioners.{pc}")
-    prob = make_problem(MPI.COMM_WORLD, c, shapes, species, L, prefix="co_")
-    for k in ("co_ksp_rtol", "co_pc_type", "co_pc_python_type"):
-        opts.delValue(k)
+    prob, q, theta, F = six_bodies_problem(pc, mobility, L, rtol, prefix="co_")
     prob.update(q, theta)
     U1 = prob.solve(F, zero_guess=True)
     prob.update(q + 0.1, theta)  # a new configuration rebuilds the coarse matrix
@@ -93,32 +71,8 @@ def test_coarse_pc_gives_the_body_block_velocities(mobility, L):
 
 @pytest.mark.mpi
 def test_coarse_preset_ranks_agree(tmp_path):
-    shapes = [load_shape("sphere42"), load_shape("cube125")]
-    q, theta, species = random_cluster(shapes, [3, 3], phi=0.1, seed=11)
-    path = str(tmp_path / "cluster.txt")
-    write_text_configuration(path, Configuration(shapes, species, q, theta))
-    out = []
-    for n in (1, 2):
-        proc = run_pyrmb(
-            [
-                "solve",
-                "-rmb_mobility",
-                "periodic",
-                "-rmb_L",
-                "12",
-                "-rmb_config",
-                path,
-                "-rmb_format",
-                "json",
-                "-options_file",
-                "solvers/body_coarse.opts",
-                "-mob_ksp_rtol",
-                "1e-9",
-            ],
-            n=n,
-            check=True,
-        )
-        out.append(json.loads([ln for ln in proc.stdout.splitlines() if ln.startswith("{")][-1]))
+    path = mixed_cluster_file(tmp_path, [3, 3], phi=0.1, seed=11)
+    out = [solve_json(path, "solvers/body_coarse.opts", n=n, L=12) for n in (1, 2)]
     U1, U2 = (np.array(o["U"]) for o in out)
     assert out[1]["n_ranks"] == 2
     assert np.linalg.norm(U2 - U1) / np.linalg.norm(U1) < 40 * 1e-9
