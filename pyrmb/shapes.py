@@ -284,6 +284,12 @@ def read_vertex_file(path, blob_radius=0.0, eta=1.0, volume=UNIT_VOLUME):
         k, words = lines[1 + bad[0]]
         raise UserError(f"{path}:{k}: blob position ({', '.join(words[:3])}) is not finite")
     r -= r.mean(axis=0)
+    if np.linalg.matrix_rank(body_kinematics(r)) < 6:
+        raise UserError(
+            f"vertex file '{path}': its {n} blob(s) lie on one line, so a rotation about that line "
+            "moves no blob and the body's mobility is singular; a rigid body needs 3 or more "
+            "blobs not on one line"
+        )
     a = blob_radius if blob_radius > 0 else (0.5 * s if s > 0 else (0.5 * min_distance(r) if n > 1 else 0.0))
     if a <= 0:
         raise UserError(

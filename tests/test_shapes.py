@@ -50,11 +50,22 @@ def test_vertex_file_roundtrip(tmp_path):
     assert v.translational_radius == pytest.approx(s.translational_radius, rel=1e-12)
 
 
-@pytest.mark.parametrize("text", ["3\n0 0 0\n1 0 0\n", "x\n", "2\n0 0\n1 1 1\n"])
-def test_vertex_file_malformed(tmp_path, text):
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("3\n0 0 0\n1 0 0\n", "header says 3 blobs"),
+        ("x\n", "malformed"),
+        ("2\n0 0\n1 1 1\n", "malformed"),
+        # blobs on one line: K has rank 5 (or 3), so N = (K^T M^-1 K)^-1 does not exist
+        ("1 0.5\n0 0 0\n", "lie on one line"),
+        ("2\n0 0 0\n1 0 0\n", "lie on one line"),
+        ("3\n0 0 0\n1 1 1\n2 2 2\n", "lie on one line"),
+    ],
+)
+def test_vertex_file_malformed(tmp_path, text, match):
     path = tmp_path / "bad.vertex"
     path.write_text(text)
-    with pytest.raises(UserError, match="bad.vertex"):
+    with pytest.raises(UserError, match=f"bad.vertex.*{match}"):
         read_vertex_file(str(path))
 
 
