@@ -97,10 +97,16 @@ def test_pair_deflation_gives_the_body_block_velocities_in_fewer_iterations(mobi
 
 
 def test_a_kept_coarse_space_still_solves_to_the_tolerance():
-    Ub, _, _ = _solve("BodyBlockPC", moves=(0.01, 0.02))
-    Ud, _, builds = _solve("PairDeflationPC", moves=(0.01, 0.02), extra={"pd_pc_pairs_reuse": "0.5"})
-    assert builds == 1  # rigid shifts of all bodies: no relative motion, nothing rebuilt
+    # the bodies move apart by up to 0.43 R (relative to the mean): below the reuse limit of 0.5,
+    # so the coarse space of the first configuration is kept, stale, and the solves still reach
+    # the body-block velocities; a limit of 0.1 rebuilds at the second and third configuration
+    spread = np.linspace(-1.0, 1.0, 6)[:, None] * np.array([0.15, 0.1, -0.12])
+    moves = (spread, 2 * spread)
+    Ub, _, _ = _solve("BodyBlockPC", moves=moves)
+    Ud, _, builds = _solve("PairDeflationPC", moves=moves, extra={"pd_pc_pairs_reuse": "0.5"})
+    assert builds == 1
     assert np.linalg.norm(Ud - Ub) / np.linalg.norm(Ub) < 1e-8
+    assert _solve("PairDeflationPC", moves=moves, extra={"pd_pc_pairs_reuse": "0.1"})[2] == 3
 
 
 def test_moved_since_measures_motion_relative_to_the_mean():
