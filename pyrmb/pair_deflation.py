@@ -177,11 +177,7 @@ class PairDeflation:
         # E is symmetric up to round-off (M_ba = M_ab^T exactly), so E^T, a Fortran-ordered view,
         # is factored in place instead of a copy of E
         self.E = scipy.linalg.lu_factor(E.T, overwrite_a=True, check_finite=False) if m else None
-        self.stats = {
-            "pairs": int(lay.comm.allreduce(n_pairs)),
-            "columns": m,
-            "modes_per_body": float(m / M),
-        }
+        self.stats = {"pairs": int(lay.comm.allreduce(n_pairs)), "columns": m}
 
     # ----------------------------------------------------------------- apply
     def coefficients(self, s):

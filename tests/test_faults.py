@@ -138,17 +138,24 @@ def test_unknown_petsc_type(tmp_path, option, value, kind, n):
 
 
 # ------------------------------------------------------------------ 4. non-finite numbers
+PAIRS_PRESET = ["-options_file", "solvers/body_pairs.opts"]
+
+
 @pytest.mark.parametrize("n", RANKS)
 @pytest.mark.parametrize(
-    "option, value, message",
+    "args, message",
     [
-        ("-rmb_force", "nan,0,-1", "-rmb_force nan,0,-1: not three finite numbers"),
-        ("-rmb_torque", "0,inf,0", "-rmb_torque 0,inf,0: not three finite numbers"),
-        ("-mob_ksp_rtol", "nan", "-mob_ksp_rtol nan: not a finite number"),
+        (["-rmb_force", "nan,0,-1"], "-rmb_force nan,0,-1: not three finite numbers"),
+        (["-rmb_torque", "0,inf,0"], "-rmb_torque 0,inf,0: not three finite numbers"),
+        (["-mob_ksp_rtol", "nan"], "-mob_ksp_rtol nan: not a finite number"),
+        # the options of a PCPYTHON preconditioner, read by its setFromOptions
+        (PAIRS_PRESET + ["-mob_pc_pairs_sigma", "1.5"], "-mob_pc_pairs_sigma 1.5: must lie in (0, 1)"),
+        (PAIRS_PRESET + ["-mob_pc_pairs_distance", "0"], "-mob_pc_pairs_distance 0: must be positive"),
+        (PAIRS_PRESET + ["-mob_pc_pairs_reuse", "-1"], "-mob_pc_pairs_reuse -1: must be 0 or positive"),
     ],
 )
-def test_non_finite_option(tmp_path, option, value, message, n):
-    assert_clean_error(solve(tmp_path, n, [option, value]), "solve", message)
+def test_bad_option_value(tmp_path, args, message, n):
+    assert_clean_error(solve(tmp_path, n, args), "solve", message)
 
 
 @pytest.mark.parametrize("n", RANKS)

@@ -5,12 +5,10 @@ import pytest
 import scipy.linalg
 from mpi4py import MPI
 
-from conftest import run_pyrmb, solve_json
+from conftest import solve_json
 from helpers import mixed_cluster_file, six_bodies_problem
-from pyrmb.clusters import random_cluster
-from pyrmb.configuration import Configuration, write_text_configuration
 from pyrmb.layout import BodyLayout
-from pyrmb.pair_deflation import PairDeflation, moved_since, whitened_basis
+from pyrmb.pair_deflation import PairDeflation, _rotate, moved_since, whitened_basis
 from pyrmb.quaternion import random_unit, rotation_matrix
 from pyrmb.rpy import rpy_block, rpy_matrix
 from pyrmb.shapes import load_shape
@@ -50,10 +48,7 @@ def test_pair_eigenvalues_are_one_plus_minus_the_singular_values():
     lay = BodyLayout(MPI.COMM_SELF, shapes, species)
     pd = PairDeflation(lay, 1.0, 0.0, distance=10.0, sigma=0.1)
     d, _ = pd._geometry(q)
-    T = [pd.bases[s][0] for s in species]
-    T = [
-        np.einsum("ij,njk->nik", R[b], T[b].reshape(-1, 3, T[b].shape[1])).reshape(T[b].shape) for b in (0, 1)
-    ]
+    T = [_rotate(R[b], pd.bases[s][0]) for b, s in enumerate(species)]
     S = T[0].T @ pd._cross(0, 1, q, R, d) @ T[1]
     sigma = np.linalg.svd(S, compute_uv=False)
     r = [q[b] + shapes[s].r_ref @ R[b].T for b, s in enumerate(species)]
@@ -123,29 +118,6 @@ def test_moved_since_measures_motion_relative_to_the_mean():
     R2[0] = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ R[0]
     rho = np.linalg.norm(shapes[0].r_ref, axis=1).max()
     assert abs(moved_since((q, R), q, R2, lay, 0.0) - rho * turn) < 1e-9
-
-
-@pytest.mark.parametrize("flag,value", [("sigma", "1.5"), ("distance", "0"), ("reuse", "-1")])
-def test_bad_pair_options_name_the_flag(tmp_path, flag, value):
-    shapes = [load_shape("sphere42")]
-    q, theta, species = random_cluster(shapes, [4], phi=0.1, seed=3)
-    path = str(tmp_path / "four.txt")
-    write_text_configuration(path, Configuration(shapes, species, q, theta))
-    proc = run_pyrmb(
-        [
-            "solve",
-            "-rmb_config",
-            path,
-            "-rmb_mobility",
-            "free",
-            "-options_file",
-            "solvers/body_pairs.opts",
-            f"-mob_pc_pairs_{flag}",
-            value,
-        ]
-    )
-    assert proc.returncode != 0
-    assert f"-mob_pc_pairs_{flag} {value}" in proc.stderr + proc.stdout
 
 
 def test_help_lists_the_pair_options():
