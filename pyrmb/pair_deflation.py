@@ -52,7 +52,81 @@ def _rotate(R, A):
     return np.einsum("ij,njk->nik", R, A.reshape(n3 // 3, 3, k)).reshape(n3, k)
 
 
-class PairDeflation:
+class CoarseSpace:
+    """What the deflation coarse spaces share: the replicated coarse matrix and its application.
+
+    A subclass's ``build`` sets, for every local body a, ``Z[a]`` (its columns, (3 n_a, k_a)),
+    ``H[a]`` = M_p Z[a] and ``P[a]``, a list of (b, M_ab Z[b]) over its near bodies; ``off``
+    (the column offsets of all bodies), ``m``, and calls ``_factor`` with its rows of E.
+    ``_far_velocities(c)`` may add a far part to the residual update (none here).
+    """
+
+    def _geometry(self, q):
+        """Centre differences d (M, M, 3) at the minimum image and their lengths (M, M)."""
+        d = q[:, None, :] - q[None, :, :]
+        if self.L > 0:
+            d -= self.L * np.rint(d / self.L)
+        return d, np.linalg.norm(d, axis=2)
+
+    def _blobs(self, b, q_at, R):
+        """Body b's blob positions with its centre at q_at, and their radii."""
+        shape = self.layout.shapes[self.layout.species[b]]
+        return q_at + shape.r_ref @ R[b].T, np.full(shape.n_blobs, shape.a)
+
+    def _factor(self, rows):
+        """Gather the local rows of E on every rank (collective) and LU-factor it."""
+        lay, off = self.layout, self.off
+        if lay.comm.size > 1:
+            counts = [
+                int(off[lay.body_starts[r + 1]] - off[lay.body_starts[r]]) for r in range(lay.comm.size)
+            ]
+            E = allgather_rows(lay.comm, rows, counts)
+        else:
+            E = rows
+        # E is symmetric up to round-off (M_ba = M_ab^T exactly), so E^T, a Fortran-ordered view,
+        # is factored in place instead of a copy of E
+        self.E = scipy.linalg.lu_factor(E.T, overwrite_a=True, check_finite=False) if self.m else None
+
+    def _far_velocities(self, c):
+        return None
+
+    # ----------------------------------------------------------------- apply
+    def coefficients(self, s):
+        """The coefficients c = E^-1 Z^T s (m,), the same on every rank (collective); s (n_local_blobs, 3)."""
+        lay = self.layout
+        b0, b1 = lay.body_range
+        starts = lay.body_blob_offsets
+        local = [
+            self.Z[a].T @ s[starts[a] - starts[b0] : starts[a + 1] - starts[b0]].ravel()
+            for a in range(b0, b1)
+        ]
+        local = np.concatenate(local) if local else np.zeros(0)
+        ZTs = np.concatenate(lay.comm.allgather(local)) if lay.comm.size > 1 else local
+        return scipy.linalg.lu_solve(self.E, ZTs, trans=1)  # E c = Z^T s (E^T was factored)
+
+    def deflate(self, s, c):
+        """(s - A_coarse Z c, Z c) on the local blobs, both (n_local_blobs, 3)."""
+        lay = self.layout
+        b0, b1 = lay.body_range
+        starts = lay.body_blob_offsets
+        off = self.off
+        s2 = np.array(s, dtype=float).reshape(-1, 3)
+        zc = np.zeros_like(s2)
+        far = self._far_velocities(c)
+        for a in range(b0, b1):
+            sl = slice(starts[a] - starts[b0], starts[a + 1] - starts[b0])
+            ca = c[off[a] : off[a + 1]]
+            u = self.H[a] @ ca
+            for b, Pab in self.P[a]:
+                u += Pab @ c[off[b] : off[b + 1]]
+            if far is not None:
+                u += far[a - b0]
+            s2[sl] -= u.reshape(-1, 3)
+            zc[sl] = (self.Z[a] @ ca).reshape(-1, 3)
+        return s2, zc
+
+
+class PairDeflation(CoarseSpace):
     """The pair-mode coarse space of one configuration, replicated on every rank.
 
     Parameters
@@ -81,15 +155,6 @@ class PairDeflation:
         self.stats = {}
 
     # ----------------------------------------------------------------- build
-    def _geometry(self, q):
-        d = q[:, None, :] - q[None, :, :]
-        if self.L > 0:
-            d -= self.L * np.rint(d / self.L)
-        return d, np.linalg.norm(d, axis=2)
-
-    def _blobs(self, b, q_at, R):
-        shape = self.layout.shapes[self.layout.species[b]]
-        return q_at + shape.r_ref @ R[b].T, np.full(shape.n_blobs, shape.a)
 
     def _cross(self, a, b, q, R, d):
         """M_ab (3 n_a, 3 n_b): free-space couplings of a's blobs to b's, b at its image next to a."""
@@ -165,51 +230,9 @@ class PairDeflation:
                 Pab = self._cross(a, b, q_all, R_all, d) @ (basis(b) @ X[b])
                 self.P[a].append((b, Pab))
                 r[:, off[b] : off[b + 1]] = Za.T @ Pab
-        if lay.comm.size > 1:
-            counts = [
-                int(off[lay.body_starts[r + 1]] - off[lay.body_starts[r]]) for r in range(lay.comm.size)
-            ]
-            E = allgather_rows(lay.comm, rows, counts)
-        else:
-            E = rows
-        del rows
         self.off, self.m = off, m
-        # E is symmetric up to round-off (M_ba = M_ab^T exactly), so E^T, a Fortran-ordered view,
-        # is factored in place instead of a copy of E
-        self.E = scipy.linalg.lu_factor(E.T, overwrite_a=True, check_finite=False) if m else None
-        self.stats = {"pairs": int(lay.comm.allreduce(n_pairs)), "columns": m}
-
-    # ----------------------------------------------------------------- apply
-    def coefficients(self, s):
-        """The coefficients c = E^-1 Z^T s (m,), the same on every rank (collective); s (n_local_blobs, 3)."""
-        lay = self.layout
-        b0, b1 = lay.body_range
-        starts = lay.body_blob_offsets
-        local = [
-            self.Z[a].T @ s[starts[a] - starts[b0] : starts[a + 1] - starts[b0]].ravel()
-            for a in range(b0, b1)
-        ]
-        local = np.concatenate(local) if local else np.zeros(0)
-        ZTs = np.concatenate(lay.comm.allgather(local)) if lay.comm.size > 1 else local
-        return scipy.linalg.lu_solve(self.E, ZTs, trans=1)  # E c = Z^T s (E^T was factored)
-
-    def deflate(self, s, c):
-        """(s - M_near Z c, Z c) on the local blobs, both (n_local_blobs, 3)."""
-        lay = self.layout
-        b0, b1 = lay.body_range
-        starts = lay.body_blob_offsets
-        off = self.off
-        s2 = np.array(s, dtype=float).reshape(-1, 3)
-        zc = np.zeros_like(s2)
-        for a in range(b0, b1):
-            sl = slice(starts[a] - starts[b0], starts[a + 1] - starts[b0])
-            ca = c[off[a] : off[a + 1]]
-            u = self.H[a] @ ca
-            for b, Pab in self.P[a]:
-                u += Pab @ c[off[b] : off[b + 1]]
-            s2[sl] -= u.reshape(-1, 3)
-            zc[sl] = (self.Z[a] @ ca).reshape(-1, 3)
-        return s2, zc
+        self._factor(rows)
+        self.stats = {"pairs": int(lay.comm.allreduce(n_pairs)), "coarse columns": m}
 
 
 def moved_since(built, q, R, layout, L):

@@ -139,6 +139,7 @@ def test_unknown_petsc_type(tmp_path, option, value, kind, n):
 
 # ------------------------------------------------------------------ 4. non-finite numbers
 PAIRS_PRESET = ["-options_file", "solvers/body_pairs.opts"]
+MULTIPOLES_PRESET = ["-options_file", "solvers/body_multipoles.opts"]
 
 
 @pytest.mark.parametrize("n", RANKS)
@@ -152,6 +153,11 @@ PAIRS_PRESET = ["-options_file", "solvers/body_pairs.opts"]
         (PAIRS_PRESET + ["-mob_pc_pairs_sigma", "1.5"], "-mob_pc_pairs_sigma 1.5: must lie in (0, 1)"),
         (PAIRS_PRESET + ["-mob_pc_pairs_distance", "0"], "-mob_pc_pairs_distance 0: must be positive"),
         (PAIRS_PRESET + ["-mob_pc_pairs_reuse", "-1"], "-mob_pc_pairs_reuse -1: must be 0 or positive"),
+        (
+            MULTIPOLES_PRESET + ["-mob_pc_multipoles_degree", "4"],
+            "-mob_pc_multipoles_degree 4: must be 1, 2 or 3",
+        ),
+        (MULTIPOLES_PRESET + ["-mob_pc_multipoles_far", "3"], "-mob_pc_multipoles_far 3: must be 0, 1 or 2"),
     ],
 )
 def test_bad_option_value(tmp_path, args, message, n):

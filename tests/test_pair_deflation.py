@@ -1,4 +1,7 @@
-"""Pair deflation (PairDeflationPC, pyrmb/pair_deflation.py; docs/numerics.md#pair-deflation)."""
+"""Pair deflation (PairDeflationPC, pyrmb/pair_deflation.py; docs/numerics.md#pair-deflation).
+
+The help and rank-count tests cover both deflation presets (body_pairs and body_multipoles).
+"""
 
 import numpy as np
 import pytest
@@ -120,18 +123,20 @@ def test_moved_since_measures_motion_relative_to_the_mean():
     assert abs(moved_since((q, R), q, R2, lay, 0.0) - rho * turn) < 1e-9
 
 
-def test_help_lists_the_pair_options():
+@pytest.mark.parametrize("table", ["PAIR_OPTIONS", "MULTIPOLE_OPTIONS"])
+def test_help_lists_the_deflation_options(table):
+    from pyrmb import preconditioners
     from pyrmb.options import help_table
-    from pyrmb.preconditioners import PAIR_OPTIONS
 
     text = help_table()
-    assert all(f"-mob_{name} " in text for name, _, _ in PAIR_OPTIONS)
+    assert all(f"-mob_{name} " in text for name, _, _ in getattr(preconditioners, table))
 
 
 @pytest.mark.mpi
-def test_pair_preset_ranks_agree(tmp_path):
+@pytest.mark.parametrize("preset", ["solvers/body_pairs.opts", "solvers/body_multipoles.opts"])
+def test_deflation_presets_ranks_agree(tmp_path, preset):
     path = mixed_cluster_file(tmp_path, [5, 3], phi=0.15, seed=11)
-    out = [solve_json(path, "solvers/body_pairs.opts", n=n, L=10) for n in (1, 2, 4)]
+    out = [solve_json(path, preset, n=n, L=10) for n in (1, 2, 4)]
     U1 = np.array(out[0]["U"])
     for o in out[1:]:
         assert np.linalg.norm(np.array(o["U"]) - U1) / np.linalg.norm(U1) < 40 * 1e-9

@@ -23,6 +23,11 @@ Environment variables:
 - DEFLATION_MODES: "strain" (5 per body), "quad" (5 + 18 quadratic), "cubic" (+ 30 cubic), or
   "none"; the directions that are rigid motions on the body's blobs drop out.
 - DEFLATION_NEAR: 0 (A Z exact) or d (A Z from the free-space couplings closer than d only).
+- DEFLATION_FAR=1 (with DEFLATION_NEAR > 0): add the periodic far field of each column's
+  force moments up to degree PROXY_DEGREE (1 or 2), carried by proxy points at PROXY_H times
+  the largest blob offset.  The shipped form (columns without U part, proxies turning with the
+  body) is pyrmb.preconditioners.MultipoleDeflationPC (solvers/body_multipoles.opts).
+- DEFLATION_ADDITIVE=1: the additive coarse correction y = Z E^-1 Z^T r + P^-1 r instead.
 - PAIR_DISTANCE, MU_LO, MU_HI: add the modes of every pair of bodies closer than PAIR_DISTANCE
   with eigenvalue outside [MU_LO, MU_HI] (the generalised eigenproblem of the pair, dense).
   PAIR_NO_U=1 leaves out their U part.  The shipped form of the pair modes, without the U part
@@ -40,6 +45,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 
+from pyrmb.multipole_deflation import polynomial_fields
 from pyrmb.preconditioners import _ProblemPC
 
 DEFLATION_MODES = os.environ.get("DEFLATION_MODES", "strain")
@@ -48,6 +54,14 @@ RANK_TOL = 1e-6
 #: 0: A Z exact (one product per column).  d > 0: A Z from the free-space self block and the
 #: free-space blob couplings to the bodies whose centres are closer than d (minimum image) only.
 DEFLATION_NEAR = float(os.environ.get("DEFLATION_NEAR", "0"))
+#: 1: add the periodic far field of every column's force dipole to the near A Z (proxies).
+DEFLATION_FAR = os.environ.get("DEFLATION_FAR", "0") == "1"
+#: Proxy offset h as a fraction of the largest blob offset of any body.
+PROXY_H = float(os.environ.get("PROXY_H", "0.5"))
+#: 1: additive coarse correction y = Z E^-1 Z^T r + P^-1 r (no A Z in the apply).
+DEFLATION_ADDITIVE = os.environ.get("DEFLATION_ADDITIVE", "0") == "1"
+#: Moments of the force carried by the proxies: 1 (dipoles, 6 proxies) or 2 (14 proxies).
+PROXY_DEGREE = int(os.environ.get("PROXY_DEGREE", "1"))
 #: Pairs of bodies closer than this (centres, minimum image) add their slow modes; 0: none.
 PAIR_DISTANCE = float(os.environ.get("PAIR_DISTANCE", "0"))
 #: A pair's modes with eigenvalue below MU_LO or above MU_HI are added.
@@ -57,32 +71,13 @@ MU_HI = float(os.environ.get("MU_HI", "1.6"))
 EIG_TOL = 1e-10
 
 
-def _strains():
-    """The five traceless symmetric 3x3 matrices of a linear strain (rows: u = E d)."""
-    out = []
-    for a, b in ((0, 1), (0, 2), (1, 2)):
-        E = np.zeros((3, 3))
-        E[a, b] = E[b, a] = 1.0
-        out.append(E)
-    out.append(np.diag([1.0, -1.0, 0.0]))
-    out.append(np.diag([0.0, 1.0, -1.0]))
-    return out
-
-
 def mode_fields(d, which):
     """Incident velocity fields on blob offsets d (n,3): list of (n,3) arrays."""
-    fields = [d @ E.T for E in _strains()]
     degree = {"strain": 1, "quad": 2, "cubic": 3}.get(which)
     if degree is None:
         raise ValueError(f"DEFLATION_MODES must be strain, quad or cubic, got {which!r}")
-    for order in range(2, degree + 1):
-        for powers in itertools.combinations_with_replacement(range(3), order):
-            mono = np.prod(d[:, list(powers)], axis=1)
-            for c in range(3):
-                u = np.zeros_like(d)
-                u[:, c] = mono
-                fields.append(u)
-    return fields
+    F = polynomial_fields(d, degree)
+    return [F[:, j].reshape(-1, 3) for j in range(F.shape[1])]
 
 
 def _null_of_KT(r, q):
@@ -252,7 +247,7 @@ class DeflationPC(_ProblemPC):
     def _near_AZ(self, p):
         """A Z with M replaced by its free-space blocks between bodies closer than DEFLATION_NEAR."""
         from pairpc import centre_geometry
-        from pyrmb.rpy import rpy_apply, rpy_matrix
+        from pyrmb.rpy import rpy_block, rpy_matrix
         from pyrmb.shapes import body_kinematics
 
         lay, eta = p.layout, p.backend.eta
@@ -281,10 +276,73 @@ class DeflationPC(_ProblemPC):
                 ia = np.arange(starts[a], starts[a + 1])
                 ra = p.r[ia] + (p.q[b] - d[b, a] - p.q[a])  # body a at its image next to b
                 rows_a = np.arange(3 * starts[a], 3 * starts[a + 1])
-                for c, col in enumerate(used):
-                    u = rpy_apply(ra, a_blob[ia], p.r[bi], a_blob[bi], lam[c].reshape(-1, 3), eta)
-                    AZ[col, rows_a] += u.ravel()
+                AZ[np.ix_(used, rows_a)] += lam @ rpy_block(ra, a_blob[ia], p.r[bi], a_blob[bi], eta).T
+        if DEFLATION_FAR:
+            self._add_far_dipoles(p, AZ, Zcsr, d, dist)
         return AZ
+
+    def _add_far_dipoles(self, p, AZ, Zcsr, d, dist):
+        """Add to the near A Z the periodic far field of each column's low force moments (proxies).
+
+        Every body b carries proxy points q_b + h o_p (PROXY_DEGREE 1: the six o_p = +-e_k;
+        2: those and the eight cube corners (+-1, +-1, +-1)).  A blob force density lam on b is
+        replaced by the proxy forces Pi_b lam of least norm with the same moments
+        sum_i lam_i d_i^alpha, |alpha| <= PROXY_DEGREE (d_i the blob offsets).  The correction is
+        Pi^T (C_per - C_near) Pi with C_per the periodic RPY mobility of all proxies (``BodyEwald``)
+        and C_near its free-space part between the proxies of one body and of the body pairs closer
+        than DEFLATION_NEAR, which the near A Z already has blob by blob.  So far pairs couple
+        through their low moments with the full periodic sum (the stresslet sum is only
+        conditionally convergent: truncating it is what the near coupling misses), and near pairs
+        and each body gain the low-moment part of their periodic images.
+        """
+        from pyrmb.periodic.body_mobility import BodyEwald
+        from pyrmb.rpy import rpy_block
+
+        lay, eta = p.layout, p.backend.eta
+        starts = lay.body_blob_offsets
+        nb = lay.n_local_bodies
+        h = PROXY_H * float(np.max(np.linalg.norm(p.r - p.q[lay.blob_body], axis=1)))
+        o = np.concatenate([np.eye(3), -np.eye(3)])
+        if PROXY_DEGREE >= 2:
+            o = np.concatenate([o, np.array(list(itertools.product((-1.0, 1.0), repeat=3)))])
+        offs = h * o
+        npb = offs.shape[0]
+        powers = [a for a in itertools.product(range(PROXY_DEGREE + 1), repeat=3) if sum(a) <= PROXY_DEGREE]
+
+        def moments(x):  # (3 n_mom, 3 n): rows (alpha, component)
+            mono = np.stack([np.prod(x ** np.array(a), axis=1) for a in powers])  # (n_alpha, n)
+            return np.einsum("an,ij->ainj", mono, np.eye(3)).reshape(3 * len(powers), 3 * x.shape[0])
+
+        proxy_pinv = np.linalg.pinv(moments(offs))  # (3 npb, 3 n_mom)
+        xp = (p.q[:, None, :] + offs[None]).reshape(-1, 3)
+        a_p = float(lay.blob_radius.min())
+        ew = BodyEwald(p.backend.L, [a_p], eta)
+        n_p = xp.shape[0]
+        zeros = np.zeros(n_p, dtype=np.int64)
+        C = ew.rows(xp, np.arange(n_p), zeros, xp, zeros).reshape(nb, 3 * npb, nb, 3 * npb)
+        for b in range(nb):
+            for a in np.flatnonzero(dist[b] < DEFLATION_NEAR):  # includes b itself
+                xa = p.q[b] - d[b, a]  # a's centre at its image next to b
+                C[b, :, a, :] -= rpy_block(xp[npb * b : npb * (b + 1)], a_p, xa + offs, a_p, eta)
+        C = C.reshape(3 * npb * nb, 3 * npb * nb)
+        m = AZ.shape[0]
+        PZ = np.zeros((nb, 3 * npb, m))
+        Pis = []
+        for b in range(nb):
+            lrows = np.arange(3 * starts[b], 3 * starts[b + 1])
+            Pi = proxy_pinv @ moments(p.r[starts[b] : starts[b + 1]] - p.q[b])  # (3 npb, 3 n_b)
+            Pis.append(Pi)
+            sub = Zcsr[lrows]
+            used = np.unique(sub.indices)
+            if used.size:
+                PZ[b][:, used] = Pi @ sub[:, used].toarray()
+        V = (C @ PZ.reshape(-1, m)).reshape(nb, 3 * npb, m)  # proxy velocities
+        for b in range(nb):
+            AZ[:, 3 * starts[b] : 3 * starts[b + 1]] += (Pis[b].T @ V[b]).T
+        print(
+            f"# far moments: degree {PROXY_DEGREE}, h = {h:.3f}, proxy radius {a_p:.3f}, {n_p} proxies",
+            flush=True,
+        )
 
     def apply(self, pc, x, y):
         p = self.problem
@@ -294,7 +352,7 @@ class DeflationPC(_ProblemPC):
         s, g = p.split(x, readonly=True)
         r = np.concatenate([s.ravel(), g.ravel()])
         c = self.Einv @ (self.Z.T @ r)
-        r2 = r - self.AZ.T @ c
+        r2 = r if DEFLATION_ADDITIVE else r - self.AZ.T @ c
         n3 = 3 * p.layout.n_local_blobs
         lam, U = p.split(y)
         p.body_block_inverse(r2[:n3], r2[n3:], lam, U)
