@@ -122,3 +122,38 @@ def test_multipole_deflation_gives_the_body_block_velocities_in_fewer_iterations
     Ud, its_d = _solve("MultipoleDeflationPC", mobility, L)
     assert np.linalg.norm(Ud - Ub) / np.linalg.norm(Ub) < 1e-8
     assert all(d < b for d, b in zip(its_d, its_b)), (its_d, its_b)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "case, runs, goal", [("cube0.4", "runs/cubes.opts", 12), ("sphere0.1", "runs/spheres.opts", 8)]
+)
+def test_multipole_preset_meets_the_zero_guess_iteration_goals(case, runs, goal):
+    # issue 9's goals: from a zero guess to rtol 1e-6, at most 12 iterations for 125 cube125 at
+    # phi 0.4 and 8 for 125 sphere42 at phi 0.1 (the body blocks need 23 and 13)
+    import json
+
+    from conftest import run_pyrmb
+
+    args = ["tune", "-options_file", runs, "-rmb_phi", case[-3:], "-rmb_allow_overlaps"]
+    args += [
+        "-rmb_config",
+        f"studies/bench/states/{case}.txt",
+        "-mob_ksp_rtol",
+        "1e-6",
+        "-rmb_format",
+        "json",
+    ]
+    args += [
+        "-rmb_tune_presets",
+        "body_block,body_multipoles",
+        "-rmb_tune_repeats",
+        "0",
+        "-rmb_tune_step",
+        "0",
+    ]
+    proc = run_pyrmb(args, check=True, timeout=600)
+    rows = {r["preset"]: r for r in json.loads(proc.stdout.splitlines()[-1])["rows"]}
+    block, multi = rows["body_block.opts"], rows["body_multipoles.opts"]
+    assert block["converged"] and multi["converged"]
+    assert multi["iterations"] <= goal < block["iterations"], (multi["iterations"], block["iterations"])
