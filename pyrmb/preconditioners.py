@@ -193,7 +193,8 @@ class _DeflationPC(_ProblemPC):
     configuration drifts.
     """
 
-    event_name = ""
+    event_name = ""  # the -log_view event of the build
+    reuse_option = ""  # the option, under the prefix, of the reuse distance
 
     def __init__(self):
         super().__init__()

@@ -1,9 +1,12 @@
 """Multipole deflation (MultipoleDeflationPC, pyrmb/multipole_deflation.py; docs/numerics.md#multipole-deflation)."""
 
+import json
+
 import numpy as np
 import pytest
 from mpi4py import MPI
 
+from conftest import run_pyrmb
 from helpers import six_bodies_problem
 from pyrmb.layout import BodyLayout
 from pyrmb.multipole_deflation import MultipoleDeflation, mode_basis, moment_matrix
@@ -129,12 +132,9 @@ def test_multipole_deflation_gives_the_body_block_velocities_in_fewer_iterations
     "case, runs, goal", [("cube0.4", "runs/cubes.opts", 12), ("sphere0.1", "runs/spheres.opts", 8)]
 )
 def test_multipole_preset_meets_the_zero_guess_iteration_goals(case, runs, goal):
-    # issue 9's goals: from a zero guess to rtol 1e-6, at most 12 iterations for 125 cube125 at
-    # phi 0.4 and 8 for 125 sphere42 at phi 0.1 (the body blocks need 23 and 13)
-    import json
-
-    from conftest import run_pyrmb
-
+    # the iteration goals of README.md (Performance: multipole deflation): from a zero guess to
+    # rtol 1e-6, at most 12 iterations for 125 cube125 at phi 0.4 and 8 for 125 sphere42 at
+    # phi 0.1 (the body blocks need 23 and 13)
     args = ["tune", "-options_file", runs, "-rmb_phi", case[-3:], "-rmb_allow_overlaps"]
     args += [
         "-rmb_config",

@@ -66,7 +66,7 @@ def test_fit_errors_match_numpy_polyfit_covariance():
 def test_theory_columns_published_values():
     th = se.theory_columns(0.1, "sphere")
     assert th["batchelor"] == pytest.approx(0.345)
-    assert th["richardson_zaki"] == pytest.approx(0.537, abs=5e-4)  # the 0.537
+    assert th["richardson_zaki"] == pytest.approx(0.537, abs=5e-4)  # (1 - phi)^5.9, docs/reproduction.md
     assert th["hayakawa_ichiki"] == pytest.approx(0.729 / (1.2 + 0.1492 * 0.729))
     assert se.theory_columns(0.1, "cube")["richardson_zaki"] == pytest.approx(0.9**6.2)
     assert math.isnan(se.theory_columns(0.1, "generic")["richardson_zaki"])

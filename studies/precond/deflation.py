@@ -37,7 +37,6 @@ Environment variables:
 Results: docs/numerics.md#coarse-spaces-of-force-free-body-modes.
 """
 
-import itertools
 import os
 import time
 
@@ -45,7 +44,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 
-from pyrmb.multipole_deflation import polynomial_fields
+from pyrmb.multipole_deflation import moment_matrix, polynomial_fields, proxy_offsets
 from pyrmb.preconditioners import _ProblemPC
 
 DEFLATION_MODES = os.environ.get("DEFLATION_MODES", "strain")
@@ -302,18 +301,9 @@ class DeflationPC(_ProblemPC):
         starts = lay.body_blob_offsets
         nb = lay.n_local_bodies
         h = PROXY_H * float(np.max(np.linalg.norm(p.r - p.q[lay.blob_body], axis=1)))
-        o = np.concatenate([np.eye(3), -np.eye(3)])
-        if PROXY_DEGREE >= 2:
-            o = np.concatenate([o, np.array(list(itertools.product((-1.0, 1.0), repeat=3)))])
-        offs = h * o
+        offs = proxy_offsets(h, PROXY_DEGREE)
         npb = offs.shape[0]
-        powers = [a for a in itertools.product(range(PROXY_DEGREE + 1), repeat=3) if sum(a) <= PROXY_DEGREE]
-
-        def moments(x):  # (3 n_mom, 3 n): rows (alpha, component)
-            mono = np.stack([np.prod(x ** np.array(a), axis=1) for a in powers])  # (n_alpha, n)
-            return np.einsum("an,ij->ainj", mono, np.eye(3)).reshape(3 * len(powers), 3 * x.shape[0])
-
-        proxy_pinv = np.linalg.pinv(moments(offs))  # (3 npb, 3 n_mom)
+        proxy_pinv = np.linalg.pinv(moment_matrix(offs, PROXY_DEGREE))  # (3 npb, 3 n_mom)
         xp = (p.q[:, None, :] + offs[None]).reshape(-1, 3)
         a_p = float(lay.blob_radius.min())
         ew = BodyEwald(p.backend.L, [a_p], eta)
@@ -330,7 +320,8 @@ class DeflationPC(_ProblemPC):
         Pis = []
         for b in range(nb):
             lrows = np.arange(3 * starts[b], 3 * starts[b + 1])
-            Pi = proxy_pinv @ moments(p.r[starts[b] : starts[b + 1]] - p.q[b])  # (3 npb, 3 n_b)
+            offsets = p.r[starts[b] : starts[b + 1]] - p.q[b]
+            Pi = proxy_pinv @ moment_matrix(offsets, PROXY_DEGREE)  # (3 npb, 3 n_b)
             Pis.append(Pi)
             sub = Zcsr[lrows]
             used = np.unique(sub.indices)
