@@ -129,7 +129,7 @@ def thread_counts(env):
     - The BLAS (OpenBLAS: PETSc's vector operations, the per-shape factors) gets the numba
       count whenever that is set, unless OPENBLAS_NUM_THREADS or OMP_NUM_THREADS is. Left to
       itself, OpenBLAS starts a thread per core in every rank, and next to busy cores each short
-      vector operation then spins: VecDot and VecAXPY took 50x longer (README, Performance).
+      vector operation then spins: VecDot and VecAXPY took 50x longer (docs/performance.md).
 
     Parameters
     ----------

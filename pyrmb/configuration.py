@@ -12,9 +12,10 @@ import os
 
 import numpy as np
 
-from .errors import UserError, writing
+from .errors import UserError, read_text, writing
 from .quaternion import NORM_TOLERANCE, normalise
 from .shapes import load_shape
+from .value_lists import parse_real  # the one rule of numbers in lists and files
 
 __all__ = ["Configuration", "read_configuration", "write_text_configuration", "write_atomically"]
 
@@ -81,19 +82,15 @@ def read_configuration(path, blob_radius=0.0, eta=1.0, frame=-1):
     """
     if not path:
         raise UserError("no configuration: give -rmb_config FILE")
+    if os.path.isdir(path):
+        raise UserError(f"-rmb_config {path}: is a folder, not a configuration file")
     if not os.path.isfile(path):
         raise UserError(f"-rmb_config {path}: file does not exist")
     if path.endswith((".h5", ".hdf5")):
         return _read_h5(path, blob_radius, eta, frame)
     base = os.path.dirname(os.path.abspath(path))
     shapes, index, species, q, theta, loads, lines = [], {}, [], [], [], [], []
-    try:
-        with open(path) as fh:
-            text = fh.read()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(
-            f"-rmb_config {path}: cannot read it as text ({getattr(exc, 'strerror', None) or exc})"
-        )
+    text = read_text(path, "configuration file")
     for lineno, line in enumerate(text.splitlines(), 1):
         words = line.split("#")[0].split()
         if not words:
@@ -104,10 +101,12 @@ def read_configuration(path, blob_radius=0.0, eta=1.0, frame=-1):
                 f"{where}: expected 8 fields 'shape x y z qw qx qy qz' (or 14 with "
                 f"'fx fy fz tx ty tz'), got {len(words)}"
             )
-        try:
-            nums = [float(w) for w in words[1:]]
-        except ValueError as exc:
-            raise UserError(f"{where}: {exc}")
+        nums = []
+        for k, w in enumerate(words[1:]):
+            try:
+                nums.append(parse_real(w))
+            except ValueError as exc:
+                raise UserError(f"{where}: field {k + 2} ('{_FIELDS[k]}') {exc}") from None
         bad = [k for k, v in enumerate(nums) if not np.isfinite(v)]
         if bad:
             raise UserError(

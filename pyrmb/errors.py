@@ -1,9 +1,11 @@
 """User-facing errors: bad options and files, failed writes (one line each, exit status 2)."""
 
 from contextlib import contextmanager
+import os
 import re
+import tempfile
 
-__all__ = ["UserError", "WriteError", "reason", "writing"]
+__all__ = ["UserError", "WriteError", "reason", "writing", "read_text", "check_output_folder"]
 
 
 class UserError(Exception):
@@ -135,3 +137,91 @@ def on_rank0(comm, fn, errors):
         except errors as exc:
             problem = str(exc)
     return result, comm.bcast(problem)
+
+
+#: Characters a text input file may not hold: C0 controls but tab, line feed and carriage return,
+#: DEL and the C1 controls (NUL ends a C string in PETSc, the others split or hide words).
+_CONTROL = re.compile("[\x00-\x08\x0b-\x0c\x0e-\x1f\x7f-\x9f]")
+
+
+def read_text(path, what):
+    """The text of an input file (UTF-8), or a UserError naming the file and the line.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    what : str
+        What the file is, for the message (e.g. ``"options file"``).
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    UserError
+        For a folder, a file that cannot be read, bytes that are not UTF-8, or a control
+        character (see ``_CONTROL``): ``WHAT PATH: ...`` or ``PATH:LINE: ...``.
+    """
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except IsADirectoryError:
+        raise UserError(f"{what} {path} is a folder, not a file") from None
+    except OSError as exc:
+        raise UserError(f"{what} {path}: cannot read it ({reason(exc)})") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise UserError(
+            f"{path}:{line}: byte 0x{data[exc.start]:02x} is not UTF-8 text: not a text {what}"
+        ) from None
+    bad = _CONTROL.search(text)
+    if bad:
+        line = text.count("\n", 0, bad.start()) + 1
+        raise UserError(f"{path}:{line}: control character 0x{ord(bad.group()):02x}: not a text {what}")
+    return text
+
+
+def check_output_folder(path, flag):
+    """Check, without creating anything, that the output folder `path` is or can be made.
+
+    The folder must be a folder where a file can be written, or be missing below a folder
+    where a folder can be made (tried with a temporary folder, removed again).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The output folder.
+    flag : str
+        The option that names it, for the message (e.g. ``"-o"``).
+
+    Raises
+    ------
+    UserError
+        ``FLAG PATH: ...`` naming what is in the way (a file, a broken link, no permission).
+    """
+    head = f"{flag} {path}"
+    if os.path.exists(path):
+        if not os.path.isdir(path):
+            raise UserError(f"{head}: is a file, not a folder")
+        try:
+            fd, probe = tempfile.mkstemp(dir=path, prefix=".pyrmb_write_test")
+            os.close(fd)
+            os.remove(probe)
+        except OSError as exc:
+            raise UserError(f"{head}: cannot write in it ({reason(exc)})") from None
+        return
+    above = os.path.abspath(path)
+    while not os.path.exists(above):
+        if os.path.lexists(above):
+            raise UserError(f"{head}: {above} is a broken symbolic link")
+        above = os.path.dirname(above)
+    if not os.path.isdir(above):
+        raise UserError(f"{head}: {above} is a file, not a folder")
+    try:
+        os.rmdir(tempfile.mkdtemp(dir=above, prefix=".pyrmb_write_test"))
+    except OSError as exc:
+        raise UserError(f"{head}: cannot create it in {above} ({reason(exc)})") from None

@@ -17,7 +17,7 @@ import numpy as np
 __all__ = ["SolutionHistory", "GUESS_ORDER", "MAX_REACH", "lagrange_weights"]
 
 #: Default order K of the extrapolation (-rmb_guess_order): quadratic, from the last three
-#: solves (measured in README.md, Performance).
+#: solves (measured in docs/performance.md#initial-guess-and-relaxed-states).
 GUESS_ORDER = 2
 #: Largest orders accepted (-rmb_guess_order).
 MAX_ORDER = 3

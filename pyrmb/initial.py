@@ -1,5 +1,7 @@
 """Initial configurations of a run: from -rmb_config, or equilibrium hard particles by MC."""
 
+import logging
+import time
 import warnings
 
 import numpy as np
@@ -7,11 +9,14 @@ import numpy as np
 from .case import box_side
 from .configuration import Configuration, read_configuration
 from .errors import UserError
+from .log import LARGE_BODIES, PROGRESS, SLOW_STAGE_SECONDS
 from .packing import PackingError, HardShape, equilibrium_configuration, overlap_depths
 from .packing import box_side as packing_box_side
 from .shapes import parse_species
 
 __all__ = ["hard_shape", "initial_configuration", "check_overlaps"]
+
+_log = logging.getLogger(__name__)
 
 
 def hard_shape(shape):
@@ -61,12 +66,20 @@ def initial_configuration(config):
         raise UserError("give the volume fraction -rmb_phi (or the box side -rmb_L)")
     L = config.L if config.L > 0 else packing_box_side(shapes, counts, config.phi)
     option = "-rmb_L" if config.L > 0 else "-rmb_phi"
+    large, t0 = sum(counts) > LARGE_BODIES, time.time()
+    if large:
+        _log.log(
+            PROGRESS,
+            f"# set-up: Monte Carlo of {sum(counts)} bodies in L = {L:.6g}, {config.mc_sweeps} sweeps",
+        )
     try:
         packing = equilibrium_configuration(
             [hard_shape(s) for s in shapes], counts, L, config.seed, sweeps=config.mc_sweeps
         )
     except PackingError as exc:
         raise UserError(f"{option} {exc}") from None
+    if large or time.time() - t0 > SLOW_STAGE_SECONDS:
+        _log.log(PROGRESS, f"# set-up: Monte Carlo done in {time.time() - t0:.1f} s")
     conf = Configuration(shapes, packing.species, packing.q, packing.theta)
     return conf, L, "Monte Carlo: " + packing.summary()
 

@@ -167,13 +167,49 @@ class BodyLayout:
         """
         return self._allgather(a, self.blob_counts)
 
+    def gather_bodies(self, a, root=0):
+        """The global per-body array on rank ``root`` only, None elsewhere (collective).
+
+        What the writers need: only the writing rank holds the M rows.
+
+        Parameters
+        ----------
+        a : array_like, shape (m_local, ...)
+            This rank's rows.
+        root : int
+            The rank that receives them.
+
+        Returns
+        -------
+        ndarray of float, shape (M, ...), or None on the other ranks
+        """
+        return allgather_rows(self.comm, np.asarray(a, dtype=float), self.body_counts, root=root)
+
+    def gather_blobs(self, a, root=0):
+        """The global per-blob array on rank ``root`` only, None elsewhere (collective).
+
+        Parameters
+        ----------
+        a : array_like, shape (n_local_blobs, ...)
+            This rank's rows.
+        root : int
+            The rank that receives them.
+
+        Returns
+        -------
+        ndarray of float, shape (N, ...), or None on the other ranks
+        """
+        return allgather_rows(self.comm, np.asarray(a, dtype=float), self.blob_counts, root=root)
+
     def _allgather(self, a, counts):
         """Allgatherv of this rank's float rows (counts per rank, in rows)."""
         return allgather_rows(self.comm, np.asarray(a, dtype=float), counts)
 
 
-def allgather_rows(comm, a, counts):
-    """Allgatherv of contiguous row blocks, in rank order: the one wrapper of pyrmb.
+def allgather_rows(comm, a, counts, root=None):
+    """Allgatherv (or Gatherv to one rank) of contiguous row blocks, in rank order.
+
+    The one wrapper of pyrmb around MPI's v-collectives of rows.
 
     Parameters
     ----------
@@ -182,11 +218,14 @@ def allgather_rows(comm, a, counts):
         This rank's rows, of any dtype MPI knows.
     counts : sequence of int
         Rows of every rank.
+    root : int, optional
+        Gather to this rank only (MPI Gatherv); None: to every rank (Allgatherv).
 
     Returns
     -------
-    ndarray, shape (sum(counts), ...)
-        All rows, rank 0's first, on every rank (collective).
+    ndarray, shape (sum(counts), ...), or None
+        All rows, rank 0's first, on every rank (collective), or on ``root`` only (None on the
+        other ranks).
     """
     from mpi4py import MPI
 
@@ -195,7 +234,13 @@ def allgather_rows(comm, a, counts):
     counts = rows * int(np.prod(a.shape[1:]))
     displs = np.zeros_like(counts)
     np.cumsum(counts[:-1], out=displs[1:])
-    out = np.empty((int(rows.sum()),) + a.shape[1:], dtype=a.dtype)
     mt = MPI._typedict[a.dtype.char]
-    comm.Allgatherv([a, mt], [out, (counts, displs), mt])
+    if root is not None and comm.rank != root:
+        comm.Gatherv([a, mt], None, root=root)
+        return None
+    out = np.empty((int(rows.sum()),) + a.shape[1:], dtype=a.dtype)
+    if root is None:
+        comm.Allgatherv([a, mt], [out, (counts, displs), mt])
+    else:
+        comm.Gatherv([a, mt], [out, (counts, displs), mt], root=root)
     return out

@@ -23,7 +23,7 @@ import logging
 import os
 import sys
 
-__all__ = ["ALL_RANKS", "LOGGER_NAME", "configure", "launcher_rank", "get_logger"]
+__all__ = ["ALL_RANKS", "LOGGER_NAME", "PROGRESS", "configure", "launcher_rank", "get_logger"]
 
 #: Name of the package's logger; every module's ``logging.getLogger(__name__)`` is a child.
 LOGGER_NAME = "pyrmb"
@@ -31,6 +31,14 @@ LOGGER_NAME = "pyrmb"
 ALL_RANKS = {"all_ranks": True}
 #: Environment variables holding the process's rank under mpirun (Open MPI) or srun/hydra (PMI).
 RANK_VARIABLES = ("OMPI_COMM_WORLD_RANK", "PMI_RANK")
+#: Level of the set-up progress lines (Monte Carlo, backend, first solve), just below INFO: off
+#: unless a command lowers the ``pyrmb`` logger to it (``run`` unless -rmb_quiet,
+#: pyrmb.memory.before_setup); a line per stage for more than LARGE_BODIES bodies, or a stage
+#: slower than SLOW_STAGE_SECONDS (docs/reliability.md#memory-before-set-up).
+PROGRESS = logging.INFO - 1
+LARGE_BODIES = 1000
+SLOW_STAGE_SECONDS = 10.0
+logging.addLevelName(PROGRESS, "PROGRESS")
 
 
 def launcher_rank():

@@ -178,8 +178,8 @@ class FrameWriter(Observer):
             return
         U, info = sim.velocities(t, y)
         lay = sim.layout
-        state = lay.allgather_bodies(y.reshape(-1, 7))
-        Ug = lay.allgather_bodies(U)
+        state = lay.gather_bodies(y.reshape(-1, 7))  # on the writing rank 0 only
+        Ug = lay.gather_bodies(U)
 
         def append():
             with writing(self.writer.path):
@@ -244,9 +244,15 @@ class Checkpointer(Observer):
         Seed of the initial state (``rng_state``).
     species : array of int, shape (M,)
         Species of every body.
+    inputs : str, optional
+        The digests of the files the run read (JSON of ``pyrmb.inputs.run_inputs``), recorded
+        in every checkpoint so that a restart refuses an input file edited since.
     """
 
-    def __init__(self, folder, guard, frames, every, minutes, at_start, options, case, L, seed, species):
+    def __init__(
+        self, folder, guard, frames, every, minutes, at_start, options, case, L, seed, species, inputs=None
+    ):
+        self.inputs = inputs
         self.folder, self.guard, self.frames = folder, guard, frames
         self.every, self.minutes, self.at_start = every, minutes, at_start
         self.options, self.case, self.L, self.seed, self.species = options, case, L, seed, species
@@ -265,17 +271,19 @@ class Checkpointer(Observer):
 
     def write(self, sim, step, t, y):
         """Write the checkpoint of the state (step, t, y (7 m,)) (collective)."""
-        lay = sim.layout
-        state = lay.allgather_bodies(y.reshape(-1, 7))
+        lay = sim.layout  # the global arrays are gathered to the writing rank 0 only
+        state = lay.gather_bodies(y.reshape(-1, 7))
         lam, U = sim.warm_start()
-        lam_g = lay.allgather_blobs(lam)
-        U_g = lay.allgather_bodies(U)
+        lam_g = lay.gather_blobs(lam)
+        U_g = lay.gather_bodies(U)
         sols = sim.solutions()  # the same count and times on every rank
         guess_t = np.array([e[0] for e in sols]) if sols else None
-        guess_lam = np.array([lay.allgather_blobs(e[1]) for e in sols]) if sols else None
-        guess_U = np.array([lay.allgather_bodies(e[2]) for e in sols]) if sols else None
+        guess_lam = [lay.gather_blobs(e[1]) for e in sols] if sols else None
+        guess_U = [lay.gather_bodies(e[2]) for e in sols] if sols else None
+        if sols and sim.comm.rank == 0:
+            guess_lam, guess_U = np.array(guess_lam), np.array(guess_U)
         history = sim.history()  # ab2's (F_{n-1}, dt_{n-1}), the same on every rank
-        rhs_prev = None if history is None else lay.allgather_bodies(history[0])
+        rhs_prev = None if history is None else lay.gather_bodies(history[0])
         dt_prev = None if history is None else history[1]
         self.guard.event.begin()
         self.guard.write(
@@ -303,6 +311,7 @@ class Checkpointer(Observer):
                     guess_U=guess_U,
                     rhs_prev=rhs_prev,
                     dt_prev=dt_prev,
+                    inputs=self.inputs,
                 ),
             ),
         )

@@ -195,7 +195,7 @@ OPTIONS = [
     Option("progress_every", "int", 10, "print a progress line every N steps", check=_positive),
     Option("quiet", "bool", False, "no progress lines"),
     Option("plots", "bool", True, "main job: draw the plots"),
-    # --- campaign: many runs (python -m pyrmb campaign CASE.opts ...; README 'Campaigns')
+    # --- campaign: many runs (python -m pyrmb campaign CASE.opts ...; docs/campaigns.md)
     Option(
         "campaign_phi",
         "str",
@@ -236,6 +236,20 @@ OPTIONS = [
         "str",
         "",
         "campaign: write this SLURM job-array script instead of running (one array task per run)",
+    ),
+    Option(
+        "campaign_submit",
+        "bool",
+        False,
+        "campaign: write the SLURM script (-rmb_campaign_slurm, default DIR/campaign.sh), submit it "
+        "with sbatch and record the job id in campaign.json",
+    ),
+    Option(
+        "campaign_srun",
+        "str",
+        "",
+        "campaign: words that start a run's ranks in a SLURM task (empty = srun, with "
+        "SLURM_MPI_TYPE=pmix when srun --mpi=list offers it; e.g. 'srun --mpi=pmi2')",
     ),
     Option("campaign_time", "str", "24:00:00", "campaign: SLURM wall-time limit of one array task"),
     Option(

@@ -2,7 +2,7 @@ r"""Render the bodies of a run with ParaView: ``pvpython pyrmb/paraview_scene.py
 
 A script for ParaView's own Python (``pvpython``, Debian package ``paraview``; headless with
 ``xvfb-run -a pvpython ...`` or ``pvpython --force-offscreen-rendering ...``).  It does what the
-README's "ParaView" steps do in the GUI, and writes one PNG:
+"ParaView" steps of docs/usage.md#paraview do in the GUI, and writes one PNG:
 
 1. open ``trajectory.xdmf`` (ParaView's default reader for ``.xdmf``, Xdmf3ReaderS), the
    per-species surfaces ``trajectory_shapes.vtm`` and the box ``trajectory_box.xdmf``;

@@ -92,7 +92,7 @@ class CoarseBodyPC(_ProblemPC):
     (``MobilityProblem.body_block_inverse``).  C is built once per configuration (the rows of
     the local bodies) and applied as a dense product (M = 125: 375 x 375).
 
-    Measured (README, Performance): the same GMRES iterations as BodyBlockPC.  After each body-block
+    Measured (docs/performance.md): the same GMRES iterations as BodyBlockPC.  After each body-block
     application K^T lambda = F holds exactly, so the net-force (Stokeslet) coupling is resolved
     in one iteration already; the slow modes are force-free couplings (stresslets, near
     field), which one point force per body cannot represent.  Applying C to the force the body

@@ -14,9 +14,9 @@ building a wheel copies the files into the package.  See docs/architecture.md#pa
 import glob
 from importlib import resources
 import os
-import shlex
 
 from .errors import UserError
+from .option_text import read_options_file
 
 __all__ = [
     "solvers_dir",
@@ -83,33 +83,24 @@ def _find(name, folder, what):
 
 
 def read_preset(path):
-    """[(key, value)] of an options file: '-key value' pairs, '#' comments."""
-    entries = []
-    with open(path) as fh:
-        for lineno, line in enumerate(fh, 1):
-            words = shlex.split(line.split("#")[0])
-            i = 0
-            while i < len(words):
-                key = words[i]
-                if not key.startswith("-") or len(key) < 2:
-                    raise UserError(f"{path}:{lineno}: '{key}' is not an option (options start with -)")
-                value = ""
-                if i + 1 < len(words) and not _is_option(words[i + 1]):
-                    value = words[i + 1]
-                    i += 1
-                entries.append((key[1:], value))
-                i += 1
-    return entries
+    """[(key, value)] of an options file, read as PETSc reads it (option_text.read_options_file).
 
+    Parameters
+    ----------
+    path : str
+        The options file.
 
-def _is_option(word):
-    if not word.startswith("-"):
-        return False
-    try:
-        float(word)
-        return False
-    except ValueError:
-        return True
+    Returns
+    -------
+    list of (str, str)
+        ``(key without "-", value)`` in file order (``""`` for a flag without value).
+
+    Raises
+    ------
+    UserError
+        Naming the file and line of what PETSc would not read, or a file that is not text.
+    """
+    return [(key[1:], "" if value is None else value) for _, key, value in read_options_file(path)]
 
 
 def preset_options(path):

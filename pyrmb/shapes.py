@@ -14,9 +14,11 @@ import os
 
 import numpy as np
 import scipy.linalg
+from scipy.spatial import cKDTree
 
-from .errors import UserError
+from .errors import UserError, read_text
 from .rpy import rpy_matrix
+from .value_lists import parse_integer, parse_real  # the one rule of numbers in lists and files
 
 __all__ = ["Shape", "load_shape", "BUILTIN_SHAPES", "parse_species", "CUBE_SIDE"]
 
@@ -28,6 +30,9 @@ A_CUBE125 = 0.1746
 CUBE_SIDE = (4.0 * np.pi / 3.0) ** (1.0 / 3.0)
 #: Volume of the unit sphere: the volume of every built-in body (R = 1).
 UNIT_VOLUME = 4.0 * np.pi / 3.0
+#: Two blobs of a vertex file closer than this fraction of the body's size (its largest blob
+#: distance from the centroid) are at one position: their rows of the blob mobility coincide.
+SAME_POSITION_RTOL = 1e-9
 
 
 def icosphere42(radius):
@@ -91,6 +96,31 @@ def min_distance(r):
     """
     d = np.linalg.norm(r[:, None] - r[None], axis=-1)
     return d[~np.eye(len(r), dtype=bool)].min()
+
+
+def coincident_pair(r, rtol=SAME_POSITION_RTOL):
+    """The first pair of points at one position, if any.
+
+    Parameters
+    ----------
+    r : ndarray, shape (n, 3)
+        Points centred on their centroid, in units of R.
+    rtol : float
+        Points closer than rtol times the largest distance from the origin count as one.
+
+    Returns
+    -------
+    (int, int) or None
+        Indices i < j of the first such pair (smallest i, then j), None if there is none.
+    """
+    if len(r) < 2:
+        return None
+    size = float(np.linalg.norm(r, axis=1).max())
+    pairs = cKDTree(r).query_pairs(rtol * size, output_type="ndarray")
+    if not len(pairs):
+        return None
+    i, j = min(map(tuple, pairs.tolist()))
+    return i, j
 
 
 def body_kinematics(r):
@@ -171,13 +201,26 @@ class Shape:
             mobility.  The matrices are symmetrised.
         """
         M = rpy_matrix(self.r_ref, self.a, self.eta)
-        chol = scipy.linalg.cho_factor(M)
-        Minv = scipy.linalg.cho_solve(chol, np.eye(len(M)))
-        Minv = 0.5 * (Minv + Minv.T)
-        W = Minv @ self.K_ref
-        Ninv = self.K_ref.T @ W
-        N = np.linalg.inv(0.5 * (Ninv + Ninv.T))
+        try:
+            chol = scipy.linalg.cho_factor(M)  # checks that M is finite
+            Minv = scipy.linalg.cho_solve(chol, np.eye(len(M)))
+            Minv = 0.5 * (Minv + Minv.T)
+            W = Minv @ self.K_ref
+            Ninv = self.K_ref.T @ W
+            N = np.linalg.inv(0.5 * (Ninv + Ninv.T))
+        except (np.linalg.LinAlgError, ValueError):
+            raise UserError(self._singular()) from None
+        if not (np.all(np.isfinite(Minv)) and np.all(np.isfinite(N))):
+            raise UserError(self._singular())
         return {"Minv": Minv, "W": W, "N": 0.5 * (N + N.T), "Ninv": 0.5 * (Ninv + Ninv.T)}
+
+    def _singular(self):
+        """The message for a body whose blob or body mobility cannot be inverted."""
+        close = f", smallest blob distance {min_distance(self.r_ref):g}" if self.n_blobs > 1 else ""
+        return (
+            f"shape '{self.name}' ({self.source}): its mobility matrix cannot be inverted (blob "
+            f"radius {self.a:g}{close}): blobs too close together, or coordinates out of range"
+        )
 
     @property
     def body_mobility(self):
@@ -227,10 +270,38 @@ def _cube125h5(eta):
 BUILTIN_SHAPES = {"sphere42": _sphere42, "cube125": _cube125, "cube125h5": _cube125h5}
 
 
+def _vertex_lines(path):
+    """The non-blank lines of a vertex file, comments removed: [(line number, [words])].
+
+    Raises
+    ------
+    UserError
+        For a file that is missing, unreadable or not text.
+    """
+    if os.path.isdir(path):
+        raise UserError(f"vertex file '{path}' is a folder, not a file")
+    if not os.path.isfile(path):
+        raise UserError(
+            f"vertex file '{path}' does not exist (shapes are one of "
+            f"{', '.join(BUILTIN_SHAPES)} or a vertex file)"
+        )
+    text = read_text(path, "vertex file")
+    lines = [(k, ln.split("#")[0].split()) for k, ln in enumerate(text.splitlines(), 1)]
+    return [(k, words) for k, words in lines if words]
+
+
+def _vertex_number(path, k, word, what):
+    """The number of one word of line k of a vertex file (UserError naming the line if none)."""
+    try:
+        return parse_real(word)
+    except ValueError:
+        raise UserError(f"{path}:{k}: malformed {what} '{word}': not a number") from None
+
+
 def read_vertex_file(path, blob_radius=0.0, eta=1.0, volume=UNIT_VOLUME):
     """Read a shape from a vertex file: line 1 ``N [s]``, then N lines ``x y z`` (body frame).
 
-    The offsets are re-centred on their centroid.
+    Blank lines and ``#`` comments are skipped.  The offsets are re-centred on their centroid.
 
     Parameters
     ----------
@@ -252,38 +323,58 @@ def read_vertex_file(path, blob_radius=0.0, eta=1.0, volume=UNIT_VOLUME):
     Raises
     ------
     UserError
-        For a missing, unreadable or malformed file, or no way to find the blob radius.
+        Naming the file (and line) for a missing, unreadable or malformed file, a header count
+        that is not the number of blob lines, two blobs at one position, blobs on one line, or
+        no way to find the blob radius.
     """
-    if not os.path.isfile(path):
-        raise UserError(
-            f"vertex file '{path}' does not exist (shapes are one of "
-            f"{', '.join(BUILTIN_SHAPES)} or a vertex file)"
-        )
+    lines = _vertex_lines(path)
+    expected = "expected 'N [s]' then N lines 'x y z'"
+    if not lines:
+        raise UserError(f"vertex file '{path}': malformed (no header line); {expected}")
+    k0, head = lines[0]
+    if len(head) > 2:
+        raise UserError(f"{path}:{k0}: malformed header '{' '.join(head)}'; {expected}")
     try:
-        with open(path) as fh:
-            lines = [(k, ln.split("#")[0].split()) for k, ln in enumerate(fh, 1)]
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(
-            f"vertex file '{path}': cannot read it as text ({getattr(exc, 'strerror', None) or exc})"
-        )
-    lines = [(k, ln) for k, ln in lines if ln]
-    try:
-        n = int(lines[0][1][0])
-        s = float(lines[0][1][1]) if len(lines[0][1]) > 1 else 0.0
-        r = np.array([[float(x) for x in ln[:3]] for _, ln in lines[1 : 1 + n]])
-    except (ValueError, IndexError) as exc:
-        raise UserError(f"vertex file '{path}': malformed ({exc}); expected 'N [s]' then N lines 'x y z'")
-    if n < 1 or r.shape != (n, 3):
-        raise UserError(f"vertex file '{path}': header says {n} blobs, found {len(r)} lines of 3 numbers")
+        n = parse_integer(head[0])
+    except ValueError:
+        raise UserError(f"{path}:{k0}: malformed header: blob count '{head[0]}' is not an integer") from None
+    s = _vertex_number(path, k0, head[1], "blob spacing") if len(head) > 1 else 0.0
+    if n < 1:
+        raise UserError(f"{path}:{k0}: header says {n} blobs; a body needs 1 or more")
     if not np.isfinite(s) or s < 0:
+        raise UserError(f"{path}:{k0}: blob spacing s = {head[1]} is not a finite number >= 0")
+    body = lines[1:]
+    if len(body) != n:
+        where = f" (lines {body[0][0]}-{body[-1][0]})" if body else ""
         raise UserError(
-            f"{path}:{lines[0][0]}: blob spacing s = {lines[0][1][1]} is not a finite number >= 0"
+            f"vertex file '{path}': header says {n} blobs (line {k0}), found {len(body)} "
+            f"blob lines{where}; {expected}"
         )
+    for k, words in body:
+        if len(words) != 3:
+            raise UserError(
+                f"{path}:{k}: malformed blob line '{' '.join(words)}': expected 3 numbers 'x y z'"
+            )
+    r = np.array([[_vertex_number(path, k, w, "coordinate") for w in words] for k, words in body])
     bad = np.flatnonzero(~np.all(np.isfinite(r), axis=1))
     if bad.size:
-        k, words = lines[1 + bad[0]]
-        raise UserError(f"{path}:{k}: blob position ({', '.join(words[:3])}) is not finite")
-    r -= r.mean(axis=0)
+        k, words = body[bad[0]]
+        raise UserError(f"{path}:{k}: blob position ({', '.join(words)}) is not finite")
+    with np.errstate(over="ignore", invalid="ignore"):
+        r -= r.mean(axis=0)
+        size = np.linalg.norm(r, axis=1).max()
+    if not np.isfinite(size):
+        raise UserError(
+            f"vertex file '{path}': blob coordinates out of range (their distances from the "
+            "centroid overflow)"
+        )
+    same = coincident_pair(r)
+    if same is not None:
+        (ki, wi), (kj, _) = body[same[0]], body[same[1]]
+        raise UserError(
+            f"vertex file '{path}': lines {ki} and {kj} put two blobs at one position "
+            f"({', '.join(wi)}); every blob needs a position of its own"
+        )
     if np.linalg.matrix_rank(body_kinematics(r)) < 6:
         raise UserError(
             f"vertex file '{path}': its {n} blob(s) lie on one line, so a rotation about that line "
@@ -361,9 +452,9 @@ def parse_species(spec, blob_radius=0.0, eta=1.0):
         if not sep:
             raise UserError(f"-rmb_shapes '{spec}': item '{item}' must be SHAPE:COUNT")
         try:
-            c = int(count)
+            c = parse_integer(count)
         except ValueError:
-            raise UserError(f"-rmb_shapes '{spec}': count '{count}' is not an integer")
+            raise UserError(f"-rmb_shapes '{spec}': count '{count}' is not an integer") from None
         if c < 1:
             raise UserError(f"-rmb_shapes '{spec}': count {c} must be >= 1")
         shapes.append(load_shape(name, blob_radius, eta))

@@ -33,7 +33,6 @@ statistics and the fit are :mod:`pyrmb.static_statistics`, the files :mod:`pyrmb
 """
 
 from dataclasses import dataclass
-import math
 
 import numpy as np
 
@@ -51,11 +50,16 @@ from .static_tables import (
     EXTRAPOLATION_FIELDS,
     SAMPLE_FIELDS,
     SUMMARY_FIELDS,
+    CASE_PREFIX,
+    SampleFile,
     append_sample,
+    read_sample_file,
     read_samples,
+    repair_samples,
     write_table,
 )
-from .value_lists import parse_seeds  # the one seed parser (a seed given twice is an error)
+from . import value_lists  # the one rule of number lists (a value given twice is an error)
+from .value_lists import parse_seeds
 
 __all__ = [
     "SampleRow",
@@ -74,7 +78,11 @@ __all__ = [
     "SAMPLE_FIELDS",
     "SUMMARY_FIELDS",
     "EXTRAPOLATION_FIELDS",
+    "CASE_PREFIX",
+    "SampleFile",
+    "read_sample_file",
     "read_samples",
+    "repair_samples",
     "append_sample",
     "write_table",
     "low_mode_oseen_sum",
@@ -83,22 +91,13 @@ __all__ = [
 
 # ------------------------------------------------------------------------------ sweep parsing
 def parse_real_list(text):
-    """'0.05,0.1' -> [0.05, 0.1] (ValueError on an empty item or a non-number)."""
-    items = [t.strip() for t in str(text).split(",")]
-    if not items or any(not t for t in items):
-        raise ValueError(f"'{text}' is not a comma-separated list of numbers")
-    values = [float(t) for t in items]
-    if not all(math.isfinite(v) for v in values):
-        raise ValueError(f"'{text}' holds a non-finite number")
-    return values
+    """'0.05,0.1' -> [0.05, 0.1] (:func:`pyrmb.value_lists.parse_real_list`; ValueError)."""
+    return value_lists.parse_real_list(text)
 
 
 def parse_int_list(text):
-    """'27,64,125' -> [27, 64, 125]."""
-    items = [t.strip() for t in str(text).split(",")]
-    if not items or any(not t for t in items):
-        raise ValueError(f"'{text}' is not a comma-separated list of integers")
-    return [int(t) for t in items]
+    """'27,64,125' -> [27, 64, 125] (:func:`pyrmb.value_lists.parse_int_list`; a value twice is a ValueError)."""
+    return value_lists.parse_int_list(text)
 
 
 def scaled_counts(counts, M):

@@ -10,6 +10,8 @@ solve for one body alone, are here.
 """
 
 import dataclasses
+import logging
+import time
 
 import numpy as np
 
@@ -20,6 +22,7 @@ from .errors import UserError
 from .initial import initial_configuration
 from .layout import BodyLayout
 from .loads import body_force, external_loads
+from .log import LARGE_BODIES, PROGRESS, SLOW_STAGE_SECONDS
 from .saddle import MobilityProblem
 
 __all__ = [
@@ -35,6 +38,8 @@ __all__ = [
     "reference_speeds",
     "body_force",
 ]
+
+_log = logging.getLogger(__name__)
 
 
 class System:
@@ -163,22 +168,38 @@ class System:
         -rmb_ewald_tune and -rmb_ewald_view act on it here (with ewald_options and a state).
         """
         if self._backend is None:
-            lay = self.layout
+            lay, t0 = self.layout, time.time()
+            if self.n_bodies > LARGE_BODIES:
+                _log.log(
+                    PROGRESS, f"# set-up: {self.config.mobility} mobility backend of {lay.n_blobs} blobs"
+                )
             backend = make_backend(lay, self.config, self.box)
             if self.ewald_options and self.config.mobility == "periodic" and self.conf.q is not None:
                 backend = tune_and_view(
                     lay, self.config, self.box, backend, lay.local(self.conf.q), lay.local(self.conf.theta)
                 )
             self._backend = backend
+            p = getattr(backend, "params", None)
+            ewald = f" (Ewald grid {p.M}^3, r_c {p.r_c:.4g}, xi {p.xi:.4g})" if p is not None else ""
+            self._stage_line(f"mobility backend ready{ewald}", t0)
         return self._backend
+
+    def _stage_line(self, text, t0):
+        """A set-up progress line (log.PROGRESS): for a large system, or a stage slower than SLOW_STAGE_SECONDS."""
+        if self.n_bodies > LARGE_BODIES or time.time() - t0 > SLOW_STAGE_SECONDS:
+            _log.log(PROGRESS, f"# set-up: {text} in {time.time() - t0:.1f} s")
 
     @property
     def problem(self):
         """The mobility problem (saddle.MobilityProblem) under `prefix` (default -mob_)."""
         if self._problem is None:
+            backend, t0 = self.backend, time.time()
             self._problem = MobilityProblem(
-                self.layout, self.backend, prefix=self.prefix, pc_reuse_tol=self.config.reuse_pc_tol
+                self.layout, backend, prefix=self.prefix, pc_reuse_tol=self.config.reuse_pc_tol
             )
+            self._stage_line("mobility problem ready", t0)
+            if self.n_bodies > LARGE_BODIES and _log.isEnabledFor(PROGRESS):
+                self._problem.ksp.setMonitor(_FirstSolveLines())
         return self._problem
 
     def new_problem(self, prefix=None, petsc_options=None, preset=None, pc_reuse_tol=None):
@@ -281,6 +302,45 @@ class System:
         if self._backend is not None and hasattr(self._backend, "destroy"):
             self._backend.destroy()
         self._problem = self._backend = None
+
+
+class _FirstSolveLines:
+    """KSP monitor: the set-up progress lines of a problem's first solve (log.PROGRESS).
+
+    At the first solve's start (the first configuration, with its real-space pair list, is
+    then built), a line every SLOW_STAGE_SECONDS of its iterations, and one when the next solve
+    starts; then silent.
+    """
+
+    def __init__(self):
+        self.ready = self.started = self.line_at = time.time()
+        self.solves = self.iterations = 0
+
+    def __call__(self, ksp, its, rnorm):
+        if self.solves > 1:
+            return
+        now = time.time()
+        if its == 0:
+            self.solves += 1
+            if self.solves == 2:
+                _log.log(
+                    PROGRESS,
+                    f"# set-up: first solve done: {self.iterations} iterations in {now - self.started:.1f} s",
+                )
+                return
+            self.started = self.line_at = now
+            _log.log(
+                PROGRESS,
+                f"# set-up: first solve started {now - self.ready:.1f} s after the problem was ready "
+                "(the first configuration and its real-space pair list built)",
+            )
+        self.iterations = its
+        if now - self.line_at >= SLOW_STAGE_SECONDS:
+            self.line_at = now
+            _log.log(
+                PROGRESS,
+                f"# set-up: first solve: iteration {its}, residual {rnorm:.3g} ({now - self.started:.0f} s)",
+            )
 
 
 def make_problem(comm, config, shapes, species, L, prefix="mob_", q=None, theta=None):

@@ -15,7 +15,7 @@
     species, in species order (see :mod:`pyrmb.surfaces`).  ParaView draws every body as its
     shape, turned by its quaternion, with the "3D Glyphs" representation of the trajectory:
     glyph type "Pipeline Connection" = this file, orientation mode ``Quaternion`` on ``theta``,
-    no scaling, glyph table indexed by ``species`` (README, "ParaView").  It is a VTK file, not
+    no scaling, glyph table indexed by ``species`` (docs/usage.md#paraview).  It is a VTK file, not
     XDMF, because ParaView's XDMF 3 reader merges the grids of a file into one block, and the
     glyph table needs one top-level block per species.
 ``trajectory_box.xdmf``

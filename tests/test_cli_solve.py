@@ -89,7 +89,7 @@ def test_table_output_and_force_option(cluster_file):
 BAD_CONFIGS = {
     "unknown_shape": ("sphere43 0 0 0 1 0 0 0\n", "unknown shape 'sphere43'"),
     "short_line": ("sphere42 0 0 0 1 0 0\n", "expected 8 fields"),
-    "malformed": ("sphere42 0 0 zero 1 0 0 0\n", "could not convert"),
+    "malformed": ("sphere42 0 0 zero 1 0 0 0\n", "field 4 ('z') 'zero' is not a number"),
     "quaternion": ("sphere42 0 0 0 1 1 0 0\n", "has norm 1.41421"),
     "zero_quaternion": ("sphere42 0 0 0 0 0 0 0\n", "has norm 0"),
     "vertex_missing": ("missing/ball.vertex 0 0 0 1 0 0 0\n", "does not exist"),

@@ -20,6 +20,24 @@ from conftest import ROOT, run_pyrmb
 from pyrmb import trajio
 
 RANKS = [1, pytest.param(2, marks=pytest.mark.mpi)]
+
+
+def with_ranks(cases):
+    """Parameters (*case, n): every case on 1 rank, the first also on 2 ranks.
+
+    The 2-rank property is one mechanism per test (every rank detects the error and exits 2
+    without an abort), so the default suite checks it with one case; the other cases run on 2
+    ranks in the slow suite.
+    """
+    out = []
+    for i, case in enumerate(cases):
+        case = case if isinstance(case, tuple) else (case,)
+        out.append(pytest.param(*case, 1))
+        marks = [pytest.mark.mpi] + ([pytest.mark.slow] if i else [])
+        out.append(pytest.param(*case, 2, marks=marks))
+    return out
+
+
 #: Two spheres 3 R apart (no overlap) in free space.
 PAIR = "sphere42 0 0 0 1 0 0 0\nsphere42 3 0 0 1 0 0 0\n"
 #: A small free-space run: 4 spheres from the MC at phi 0.05, steps of 0.2 t_s.
@@ -87,8 +105,7 @@ OVERLAPS = {
 }
 
 
-@pytest.mark.parametrize("n", RANKS)
-@pytest.mark.parametrize("case", sorted(OVERLAPS))
+@pytest.mark.parametrize("case, n", with_ranks(sorted(OVERLAPS)))
 def test_overlapping_bodies_refused(tmp_path, case, n):
     text, extra, message = OVERLAPS[case]
     proc = solve(tmp_path, n, extra, config=text)
@@ -123,14 +140,15 @@ def test_misspelt_petsc_options_warned_once_with_suggestion(tmp_path, n):
 
 
 # ------------------------------------------------------------------ 3. unknown PETSc types
-@pytest.mark.parametrize("n", RANKS)
 @pytest.mark.parametrize(
-    "option, value, kind",
-    [
-        ("-mob_ksp_type", "nosuchksp", "KSP"),
-        ("-mob_pc_type", "nosuchpc", "PC"),
-        ("-rmb_ts_type", "nosuchts", "TS"),
-    ],
+    "option, value, kind, n",
+    with_ranks(
+        [
+            ("-mob_ksp_type", "nosuchksp", "KSP"),
+            ("-mob_pc_type", "nosuchpc", "PC"),
+            ("-rmb_ts_type", "nosuchts", "TS"),
+        ]
+    ),
 )
 def test_unknown_petsc_type(tmp_path, option, value, kind, n):
     proc = solve(tmp_path, n, [option, value])
@@ -142,23 +160,27 @@ PAIRS_PRESET = ["-options_file", "solvers/body_pairs.opts"]
 MULTIPOLES_PRESET = ["-options_file", "solvers/body_multipoles.opts"]
 
 
-@pytest.mark.parametrize("n", RANKS)
 @pytest.mark.parametrize(
-    "args, message",
-    [
-        (["-rmb_force", "nan,0,-1"], "-rmb_force nan,0,-1: not three finite numbers"),
-        (["-rmb_torque", "0,inf,0"], "-rmb_torque 0,inf,0: not three finite numbers"),
-        (["-mob_ksp_rtol", "nan"], "-mob_ksp_rtol nan: not a finite number"),
-        # the options of a PCPYTHON preconditioner, read by its setFromOptions
-        (PAIRS_PRESET + ["-mob_pc_pairs_sigma", "1.5"], "-mob_pc_pairs_sigma 1.5: must lie in (0, 1)"),
-        (PAIRS_PRESET + ["-mob_pc_pairs_distance", "0"], "-mob_pc_pairs_distance 0: must be positive"),
-        (PAIRS_PRESET + ["-mob_pc_pairs_reuse", "-1"], "-mob_pc_pairs_reuse -1: must be 0 or positive"),
-        (
-            MULTIPOLES_PRESET + ["-mob_pc_multipoles_degree", "4"],
-            "-mob_pc_multipoles_degree 4: must be 1, 2 or 3",
-        ),
-        (MULTIPOLES_PRESET + ["-mob_pc_multipoles_far", "3"], "-mob_pc_multipoles_far 3: must be 0, 1 or 2"),
-    ],
+    "args, message, n",
+    with_ranks(
+        [
+            (["-rmb_force", "nan,0,-1"], "-rmb_force nan,0,-1: not three finite numbers"),
+            (["-rmb_torque", "0,inf,0"], "-rmb_torque 0,inf,0: not three finite numbers"),
+            (["-mob_ksp_rtol", "nan"], "-mob_ksp_rtol nan: not a finite number"),
+            # the options of a PCPYTHON preconditioner, read by its setFromOptions
+            (PAIRS_PRESET + ["-mob_pc_pairs_sigma", "1.5"], "-mob_pc_pairs_sigma 1.5: must lie in (0, 1)"),
+            (PAIRS_PRESET + ["-mob_pc_pairs_distance", "0"], "-mob_pc_pairs_distance 0: must be positive"),
+            (PAIRS_PRESET + ["-mob_pc_pairs_reuse", "-1"], "-mob_pc_pairs_reuse -1: must be 0 or positive"),
+            (
+                MULTIPOLES_PRESET + ["-mob_pc_multipoles_degree", "4"],
+                "-mob_pc_multipoles_degree 4: must be 1, 2 or 3",
+            ),
+            (
+                MULTIPOLES_PRESET + ["-mob_pc_multipoles_far", "3"],
+                "-mob_pc_multipoles_far 3: must be 0, 1 or 2",
+            ),
+        ]
+    ),
 )
 def test_bad_option_value(tmp_path, args, message, n):
     assert_clean_error(solve(tmp_path, n, args), "solve", message)
@@ -187,8 +209,7 @@ def test_missing_options_file(tmp_path, n):
 
 
 # ------------------------------------------------------------------ 6. write failures
-@pytest.mark.parametrize("n", RANKS)
-@pytest.mark.parametrize("command", ["init", "run"])
+@pytest.mark.parametrize("command, n", with_ranks(["init", "run"]))
 def test_output_below_a_regular_file(tmp_path, command, n):
     blocker = tmp_path / "file"
     blocker.write_text("x")

@@ -132,7 +132,7 @@ def test_multipole_deflation_gives_the_body_block_velocities_in_fewer_iterations
     "case, runs, goal", [("cube0.4", "runs/cubes.opts", 12), ("sphere0.1", "runs/spheres.opts", 8)]
 )
 def test_multipole_preset_meets_the_zero_guess_iteration_goals(case, runs, goal):
-    # the iteration goals of README.md (Performance: multipole deflation): from a zero guess to
+    # the iteration goals of docs/performance.md#multipole-deflation: from a zero guess to
     # rtol 1e-6, at most 12 iterations for 125 cube125 at phi 0.4 and 8 for 125 sphere42 at
     # phi 0.1 (the body blocks need 23 and 13)
     args = ["tune", "-options_file", runs, "-rmb_phi", case[-3:], "-rmb_allow_overlaps"]

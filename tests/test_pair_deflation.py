@@ -132,12 +132,16 @@ def test_help_lists_the_deflation_options(table):
     assert all(f"-mob_{name} " in text for name, _, _ in getattr(preconditioners, table))
 
 
+#: 2 ranks in the default suite, 4 (oversubscribed on the 2-core machines) in the slow one.
+RANK_COUNTS = [2, pytest.param(4, marks=pytest.mark.slow)]
+
+
 @pytest.mark.mpi
+@pytest.mark.parametrize("n", RANK_COUNTS)
 @pytest.mark.parametrize("preset", ["solvers/body_pairs.opts", "solvers/body_multipoles.opts"])
-def test_deflation_presets_ranks_agree(tmp_path, preset):
+def test_deflation_presets_ranks_agree(tmp_path, preset, n):
     path = mixed_cluster_file(tmp_path, [5, 3], phi=0.15, seed=11)
-    out = [solve_json(path, preset, n=n, L=10) for n in (1, 2, 4)]
+    out = [solve_json(path, preset, n=k, L=10) for k in (1, n)]
     U1 = np.array(out[0]["U"])
-    for o in out[1:]:
-        assert np.linalg.norm(np.array(o["U"]) - U1) / np.linalg.norm(U1) < 40 * 1e-9
-    assert [o["n_ranks"] for o in out] == [1, 2, 4]
+    assert np.linalg.norm(np.array(out[1]["U"]) - U1) / np.linalg.norm(U1) < 40 * 1e-9
+    assert [o["n_ranks"] for o in out] == [1, n]

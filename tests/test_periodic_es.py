@@ -144,21 +144,25 @@ def mpi_products(comm):
     return out
 
 
+#: 2 ranks in the default suite, 4 (oversubscribed on the 2-core machines) in the slow one.
+RANK_COUNTS = [2, pytest.param(4, marks=pytest.mark.slow)]
+
+
 @pytest.mark.mpi
 @pytest.mark.skipif(MPIRUN is None, reason="mpirun not found")
-def test_es_ranks_agree(tmp_path):
+@pytest.mark.parametrize("n", RANK_COUNTS)
+def test_es_ranks_agree(tmp_path, n):
     ref = mpi_products(MPI.COMM_SELF)
     assert ref[1] % 2 == 0 and ref[5] % 2 == 1  # even (ghosts w/2) and odd supports
     assert rel(ref[0], ref[2]) < 1e-12
     env = dict(os.environ, NUMBA_NUM_THREADS="1", OMPI_MCA_rmaps_base_oversubscribe="1")
-    for n in (2, 4):
-        out = tmp_path / f"u_{n}.npy"
-        cmd = [MPIRUN, "-n", str(n), sys.executable, __file__, str(out)]
-        res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
-        assert res.returncode == 0, res.stdout + res.stderr
-        got = np.load(out)
-        for i, u in enumerate(got):
-            assert rel(u, ref[2 * i]) < 1e-12, (n, i)
+    out = tmp_path / f"u_{n}.npy"
+    cmd = [MPIRUN, "-n", str(n), sys.executable, __file__, str(out)]
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stdout + res.stderr
+    got = np.load(out)
+    for i, u in enumerate(got):
+        assert rel(u, ref[2 * i]) < 1e-12, (n, i)
 
 
 if __name__ == "__main__":

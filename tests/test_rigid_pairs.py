@@ -83,13 +83,17 @@ def run(n, tmp):
     return mpirun_script(SCRIPT, n, tmp / f"u_{n}.npy")
 
 
+#: 2 ranks in the default suite, 4 (oversubscribed on the 2-core machines) in the slow one.
+RANK_COUNTS = [2, pytest.param(4, marks=pytest.mark.slow)]
+
+
 @pytest.mark.mpi
 @pytest.mark.skipif(MPIRUN is None, reason="mpirun not found")
-def test_ranks_agree_with_the_full_list_on_one_rank(tmp_path):
+@pytest.mark.parametrize("n", RANK_COUNTS)
+def test_ranks_agree_with_the_full_list_on_one_rank(tmp_path, n):
     ref = rigid_mpi_script.main(tmp_path / "ref.npy", MPI.COMM_SELF, bodies=False)
-    for n in (2, 4):
-        u = run(n, tmp_path)
-        assert np.abs(u - ref).max() <= ROUND_OFF * np.abs(ref).max(), n
+    u = run(n, tmp_path)
+    assert np.abs(u - ref).max() <= ROUND_OFF * np.abs(ref).max(), n
 
 
 def test_the_tuned_backend_keeps_the_pairs_inside_the_bodies():

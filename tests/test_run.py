@@ -178,7 +178,7 @@ def test_two_ranks_agree_and_restart(reference, reference2, tmp_path):
         (["-rmb_phi", "0.7"], "-rmb_phi 0.7"),
         (["-rmb_dt", "-1"], "-rmb_dt -1: must be > 0"),
         (["-rmb_dt", "0"], "-rmb_dt 0: must be > 0"),
-        (["-rmb_restart"], "no loadable checkpoint"),
+        (["-rmb_restart"], "is no folder, so there is no run to continue"),
     ],
 )
 def test_bad_run_input(tmp_path, args, message):

@@ -109,8 +109,8 @@ from pyrmb.analysis.synthetic import synthetic_attrs, toy_shape
 from pyrmb.trajio import TrajectoryWriter
 w = TrajectoryWriter({str(tmp_path / "trajectory.h5")!r}, synthetic_attrs(3, 10.0), [toy_shape()], np.zeros(3, int))
 def frame(k):
-    return dict(step=k, time=0.1 * k, q=np.full((3, 3), k), theta=np.tile([1.0, 0, 0, 0], (3, 1)),
-                u=np.zeros((3, 3)), omega=np.zeros((3, 3)), iterations=1, residual=0.0)
+    return dict(step=k, time=0.1 * k, q=np.full((3, 3), k + 1.0), theta=np.tile([1.0, 0, 0, 0], (3, 1)),
+                u=np.ones((3, 3)), omega=np.ones((3, 3)), iterations=1, residual=0.0)
 for k in range(5):
     w.append(**frame(k))
 w.flush()
@@ -125,7 +125,7 @@ os.kill(os.getpid(), signal.SIGKILL)
     w = TrajectoryWriter.reopen(tmp_path / "trajectory.h5", truncate_to_frames=5)
     w.close()
     tr = read_trajectory(tmp_path)
-    assert tr.n_frames == 5 and np.all(tr.q[4] == 4.0)
+    assert tr.n_frames == 5 and np.all(tr.q[4] == 5.0)
 
 
 def test_leftover_temporary_checkpoint_is_harmless(tmp_path):

@@ -7,8 +7,10 @@ Modules: ``observables`` (numerics on arrays; re-exports ``averaging``, ``pair_s
 ``settling_laws``), ``ensemble`` (runs of one case, the analysis of a case, phi sweeps),
 ``plots`` (one function per figure of the paper; ``figure_style``, ``panels``,
 ``mixture_figures``, ``validation_figures`` and ``overview`` draw them), ``snapshot`` (pictures
-of the bodies), ``cli`` (the commands; ``tables`` the table and CSV files of ``analyze``),
-``synthetic`` (trajectories with known answers, for tests and benchmarks).
+of the bodies), ``paper_figures`` (every figure of the paper at once, ``plot --paper``),
+``cli`` (the commands; ``tables`` the table and CSV files of ``analyze``, ``curve`` its
+``--curve`` table of the paper's curves), ``synthetic`` (trajectories with known answers, for
+tests and benchmarks).
 """
 
 from pyrmb.analysis.ensemble import (
@@ -22,6 +24,7 @@ from pyrmb.analysis.ensemble import (
 )
 
 __all__ = [
+    "summary",
     "CaseResult",
     "Ensemble",
     "analyze_ensemble",
@@ -30,3 +33,22 @@ __all__ = [
     "load_ensemble",
     "sweep_table",
 ]
+
+
+def summary(*paths) -> str:
+    """The analysis table of runs or campaign folders (what ``python -m pyrmb analyze`` prints).
+
+    Parameters
+    ----------
+    *paths : str or os.PathLike
+        Run folders, trajectories or campaign folders.
+
+    Returns
+    -------
+    str
+        One row per case: U_sed/U0, the velocity fluctuations, Gamma, N_Uz, ... with their
+        standard errors, after the MSER transient (docs/formats.md#analysis-definitions).
+    """
+    from pyrmb.analysis.tables import format_table
+
+    return format_table(analyze_folders([str(p) for p in paths]))

@@ -1,8 +1,8 @@
 """``python -m pyrmb analyze`` and ``python -m pyrmb plot`` (argparse; not PETSc commands).
 
     python -m pyrmb analyze RUN_DIR... [-o OUT] [--transient T] [--bins N] [--dr DR]
-                                       [--rdf-frames F] [--no-pair]
-    python -m pyrmb plot    RUN_DIR... [-o OUT] [--figure NAME|snapshot|all] [--frame K]
+                                       [--rdf-frames F] [--no-pair] [--curve FILE]
+    python -m pyrmb plot    RUN_DIR... [-o OUT] [--figure NAME|snapshot|all] [--frame K] [--paper]
                                        (same analysis options)
 
 RUN_DIR is a run folder (with trajectory.h5), a trajectory file, a folder of run folders, or a
@@ -22,7 +22,7 @@ import logging
 from pathlib import Path
 
 from pyrmb.analysis.tables import format_table, write_tables
-from pyrmb.errors import UserError
+from pyrmb.errors import UserError, check_output_folder, writing
 from pyrmb.log import configure
 
 __all__ = ["main_analyze", "main_plot", "write_tables", "format_table"]
@@ -30,9 +30,16 @@ __all__ = ["main_analyze", "main_plot", "write_tables", "format_table"]
 _log = logging.getLogger(__name__)
 
 
-def _parser(prog, out_default):
+class _Parser(argparse.ArgumentParser):
+    """argparse whose errors are UserErrors: one line ``pyrmb COMMAND: error: ...``, exit 2."""
+
+    def error(self, message):
+        raise UserError(f"{message} (see {self.prog} -h)")
+
+
+def _parser(command, out_default):
     """The argparse parser shared by ``analyze`` and ``plot``."""
-    p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
+    p = _Parser(prog=f"python -m pyrmb {command}", description=__doc__.split("\n\n")[0])
     p.add_argument(
         "runs",
         nargs="+",
@@ -72,10 +79,8 @@ def _parser(prog, out_default):
     return p
 
 
-def _run_analysis(a):
-    """Check the analysis options and analyse the runs; the campaign notes are logged."""
-    from pyrmb.analysis.ensemble import analyze_folders
-
+def _check_options(a):
+    """Check the analysis options and the output folder (a.output, defaulted here), before any work."""
     if a.bins < 2:
         raise UserError(f"--bins {a.bins}: need at least 2")
     if not a.dr > 0:
@@ -87,6 +92,13 @@ def _run_analysis(a):
 
         one = len(a.runs) == 1 and is_campaign(a.runs[0])
         a.output = str(Path(a.runs[0]) / a.out_default) if one else a.out_default
+    check_output_folder(a.output, "-o")
+
+
+def _run_analysis(a):
+    """Analyse the runs (options checked by :func:`_check_options`); the campaign notes are logged."""
+    from pyrmb.analysis.ensemble import analyze_folders
+
     notes = []
     results = analyze_folders(
         a.runs,
@@ -103,9 +115,9 @@ def _run_analysis(a):
     return results
 
 
-def _fail(prog, e):
-    """Log ``PROG: error: E`` on stderr; returns the exit status 2."""
-    _log.error(f"{prog}: error: {e}")
+def _fail(command, e):
+    """Log ``pyrmb COMMAND: error: E`` on stderr; returns the exit status 2."""
+    _log.error(f"pyrmb {command}: error: {e}")
     return 2
 
 
@@ -122,19 +134,37 @@ def main_analyze(argv=None) -> int:
     int
         The exit status (0, or 2 on a user error).
     """
-    prog = "python -m pyrmb analyze"
     configure("analyze", replace=False)  # main runs analyze and plot itself
-    a = _parser(prog, "analysis").parse_args(argv)
+    p = _parser("analyze", "analysis")
+    p.add_argument(
+        "--curve",
+        default=None,
+        metavar="FILE",
+        help="also write the paper's curves, one row per (shape, phi), to FILE (CSV; pyrmb.analysis.curve)",
+    )
     try:
+        a = p.parse_args(argv)
+        _check_options(a)
+        if a.curve is not None:
+            from pyrmb.analysis.curve import check_curve_path, curve_rows, write_curve
+
+            check_curve_path(a.curve)
         results = _run_analysis(a)
-        paths = write_tables(results, a.output)
+        curve = curve_rows(results) if a.curve is not None else None
+        with writing(a.output):
+            paths = write_tables(results, a.output)
+        if curve is not None:
+            with writing(a.curve):
+                write_curve(curve, a.curve)
     except UserError as e:
-        return _fail(prog, e)
+        return _fail("analyze", e)
     _log.info(format_table(results))
     _log.info(
         f"wrote {len(paths)} tables to {a.output}/ (summary.csv, sweep.csv, "
         "richardson_zaki.csv, per case _used_t, _pdf, _rdf, _gzr)"
     )
+    if curve is not None:
+        _log.info(f"wrote the curve table {a.curve}: {len(curve)} rows (shape, phi)")
     return 0
 
 
@@ -153,9 +183,8 @@ def main_plot(argv=None) -> int:
     """
     from pyrmb.analysis.plots import FIGURES, NotApplicable
 
-    prog = "python -m pyrmb plot"
     configure("plot", replace=False)
-    p = _parser(prog, "figures")
+    p = _parser("plot", "figures")
     p.add_argument(
         "--figure",
         action="append",
@@ -172,19 +201,31 @@ def main_plot(argv=None) -> int:
         metavar="K",
         help="frame drawn by --figure snapshot (negative: from the end; default -1; repeatable)",
     )
-    a = p.parse_args(argv)
+    p.add_argument(
+        "--paper",
+        action="store_true",
+        help="draw the paper's figures (files figNN_*; --figure then picks among them: "
+        "pyrmb.analysis.paper_figures)",
+    )
+    try:
+        a = p.parse_args(argv)
+    except UserError as e:
+        return _fail("plot", e)
+    if a.paper:
+        from pyrmb.analysis.paper_figures import PAPER_FIGURES as FIGURES
     names = a.figure or ["all"]
     if "all" in names:
         names = list(FIGURES) + [n for n in names if n == "snapshot"]
     bad = [n for n in names if n not in FIGURES and n != "snapshot"]
     if bad:
         return _fail(
-            prog, f"unknown figure {', '.join(bad)}; choose from {', '.join(FIGURES)}, snapshot, all"
+            "plot", f"unknown figure {', '.join(bad)}; choose from {', '.join(FIGURES)}, snapshot, all"
         )
     if a.frame is not None and "snapshot" not in names:
-        return _fail(prog, f"--frame {a.frame[0]}: frames are chosen for --figure snapshot only")
+        return _fail("plot", f"--frame {a.frame[0]}: frames are chosen for --figure snapshot only")
     explicit = a.figure is not None and "all" not in a.figure
     try:
+        _check_options(a)
         results = _run_analysis(a) if set(names) != {"snapshot"} else []
         written = []
         for n in names:
@@ -194,7 +235,8 @@ def main_plot(argv=None) -> int:
 
                     paths = plot_snapshots(a.runs, a.output, a.frame or [-1])
                 else:
-                    paths = FIGURES[n](results, a.output)
+                    with writing(a.output):
+                        paths = FIGURES[n](results, a.output)
             except NotApplicable as e:
                 if explicit:
                     raise
@@ -203,6 +245,6 @@ def main_plot(argv=None) -> int:
             written += paths
             _log.info(f"{n:<11} " + ", ".join(str(x) for x in paths if x.suffix == ".png"))
     except UserError as e:
-        return _fail(prog, e)
+        return _fail("plot", e)
     _log.info(f"wrote {len(written)} files to {a.output}/ (PNG, PDF and CSV per figure)")
     return 0

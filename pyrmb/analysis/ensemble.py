@@ -32,10 +32,13 @@ __all__ = [
     "sweep_table",
     "is_campaign",
     "campaign_ensembles",
+    "pool_ensembles",
     "richardson_zaki_rows",
     "COMPARED_ATTRS",
 ]
 
+#: Decimal digits to which the phi of two campaign folders' ensembles must agree to be pooled.
+PHI_DIGITS = 9
 #: (attribute, relative tolerance or None for exact equality) compared between runs of a case.
 COMPARED_ATTRS = (
     ("case", None),
@@ -279,13 +282,54 @@ def campaign_ensembles(folder, include_unfinished: bool = False) -> tuple[list, 
     return out, note
 
 
+def pool_ensembles(name: str, ensembles) -> Ensemble:
+    """One ensemble of the runs of a campaign case at one phi, from one or more campaign folders.
+
+    Parameters
+    ----------
+    name : str
+        The campaign case (for the messages).
+    ensembles : sequence of Ensemble
+        Its ensembles at one phi, one per campaign folder.
+
+    Returns
+    -------
+    Ensemble
+        All their runs.
+
+    Raises
+    ------
+    UserError
+        Runs of different cases (:func:`check_same_case`), or one seed in two folders (the
+        same initial configuration: not an independent run).
+    """
+    runs = tuple(t for e in ensembles for t in e.runs)
+    if len(ensembles) > 1:
+        check_same_case(runs)
+    first: dict = {}
+    for t in runs:
+        seed = t.attrs.get("seed")
+        if seed is None:
+            continue
+        if int(seed) in first:
+            raise UserError(
+                f"campaign case {name!r} at phi {float(t.attrs['phi']):g}: seed {int(seed)} is both "
+                f"{first[int(seed)]} and {t.path}; one seed is one run (the same initial "
+                "configuration), so pass only one of these campaign folders"
+            )
+        first[int(seed)] = t.path
+    return Ensemble(runs)
+
+
 def analyze_folders(
     paths, include_unfinished: bool = False, notes: list | None = None, **kw
 ) -> list[CaseResult]:
     """Analyse every case of the given paths.
 
     Campaign folders (:func:`is_campaign`) give one result per campaign case and phi, labelled
-    ``<composition> (<case>)``; other paths are grouped by their ``case`` attribute.
+    ``<composition> (<case>)``: the runs of a campaign case at one phi in several campaign
+    folders are pooled (:func:`pool_ensembles`).  Other paths are grouped by their ``case``
+    attribute.
 
     Parameters
     ----------
@@ -302,6 +346,7 @@ def analyze_folders(
     list of CaseResult
     """
     results, plain = [], []
+    pooled: dict[tuple, list] = {}  # (campaign case, phi) -> its ensembles, one per folder
     for p in paths:
         if not is_campaign(p):
             plain.append(p)
@@ -310,8 +355,10 @@ def analyze_folders(
         if notes is not None:
             notes.append(note)
         for name, e in ens:
-            r = analyze_ensemble(e, **kw)
-            results.append(dataclasses.replace(r, family=f"{r.family} ({name})", case=f"{name}: {r.case}"))
+            pooled.setdefault((name, round(e.phi, PHI_DIGITS)), []).append(e)
+    for (name, _), es in pooled.items():
+        r = analyze_ensemble(pool_ensembles(name, es), **kw)
+        results.append(dataclasses.replace(r, family=f"{r.family} ({name})", case=f"{name}: {r.case}"))
     if plain:
         results += [analyze_ensemble(e, **kw) for e in group_by_case(plain)]
     return sorted(results, key=lambda r: (r.family, r.phi, r.L))

@@ -40,9 +40,12 @@ from pyrmb.analysis.averaging import (
     ensemble_series,
     transient_index,
 )
-from pyrmb.analysis.pair_statistics import coordination_number, pair_distribution
+from pyrmb.analysis.pair_statistics import coordination_number, pair_distribution, rdf_peak
 from pyrmb.analysis.settling_laws import (
     batchelor,
+    PAPER_RICHARDSON_ZAKI_N,
+    SQRT_PHI_GUIDE_PHI_MAX,
+    SQRT_PHI_INSET_PHI_MAX,
     fit_richardson_zaki,
     hayakawa_ichiki,
     richardson_zaki,
@@ -72,7 +75,11 @@ __all__ = [
     "pdf_edges",
     "pair_distribution",
     "coordination_number",
+    "rdf_peak",
     "batchelor",
+    "PAPER_RICHARDSON_ZAKI_N",
+    "SQRT_PHI_GUIDE_PHI_MAX",
+    "SQRT_PHI_INSET_PHI_MAX",
     "hayakawa_ichiki",
     "richardson_zaki",
     "fit_richardson_zaki",

@@ -12,7 +12,7 @@ import numpy as np
 
 from pyrmb.errors import UserError
 
-__all__ = ["pair_distribution", "coordination_number"]
+__all__ = ["pair_distribution", "coordination_number", "rdf_peak"]
 
 
 def _shell_volumes(r_edges) -> np.ndarray:
@@ -148,3 +148,27 @@ def coordination_number(r_edges, g, n_bodies, V, r_lo, r_hi) -> float:
     mid = 0.5 * (r_edges[1:] + r_edges[:-1])
     sel = (mid >= r_lo) & (mid < r_hi)
     return float((n_bodies - 1.0) / V * np.sum(np.asarray(g)[sel] * shell[sel]))
+
+
+def rdf_peak(r_edges, g) -> float:
+    """Position of the largest value of g(r): the centre of its bin.
+
+    Parameters
+    ----------
+    r_edges : array_like, shape (Nr + 1,)
+        Bin edges of g, in units of R.
+    g : array_like, shape (Nr,)
+        g(r) of one group.
+
+    Returns
+    -------
+    float
+        r/R of the first bin with the largest finite g (NaN when no bin has a finite g).
+    """
+    r_edges = np.asarray(r_edges, dtype=np.float64)
+    g = np.asarray(g, dtype=np.float64)
+    ok = np.isfinite(g)
+    if not np.any(ok):
+        return float("nan")
+    k = int(np.argmax(np.where(ok, g, -np.inf)))
+    return float(0.5 * (r_edges[k] + r_edges[k + 1]))

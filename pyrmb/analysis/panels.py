@@ -18,7 +18,9 @@ __all__ = [
     "SIGMA_HEADER",
     "PDF_HEADER",
     "used_t_axes",
+    "paper_n",
     "used_phi_axes",
+    "sqrt_phi_inset",
     "sigma_axes",
     "pdf_axes",
     "nuz_axes",
@@ -38,6 +40,14 @@ SIGMA_HEADER = [
     "Gamma",
     "Gamma_stderr",
 ]
+#: Where the phi^(1/2) inset sits in its axes (x0, y0, width, height in axes fractions): upper
+#: left, above the data (see INSET_HEADROOM).
+INSET_BOUNDS = (0.13, 0.6, 0.3, 0.36)
+#: The y range of axes with an inset is this many times the data's, so the data fill the lower
+#: half and the inset and legend the upper.
+INSET_HEADROOM = 2.0
+#: Font size of the inset's tick labels, points (its axis labels keep the common size).
+INSET_TICK_PT = 7.5
 #: CSV columns of the rows of :func:`pdf_axes` and :func:`nuz_axes`.
 PDF_HEADER = ["quantity", "series", "phi", "x (-u_z/U_sed for pdf, phi for N_Uz)", "value", "stderr"]
 
@@ -76,7 +86,27 @@ def used_t_axes(ax, r, rows, max_points) -> None:
     legend(ax)
 
 
-def used_phi_axes(ax, sw, rows) -> None:
+def paper_n(family: str) -> float:
+    """The paper's Richardson-Zaki exponent for a family, NaN if the paper fits none.
+
+    Parameters
+    ----------
+    family : str
+        A family label, ``sphere42:125`` or ``sphere42:125 (case)``; mixtures
+        (``a:75+b:75``) have none.
+
+    Returns
+    -------
+    float
+        :data:`pyrmb.analysis.settling_laws.PAPER_RICHARDSON_ZAKI_N` of its body model.
+    """
+    comp = family.split(" ")[0]
+    if "+" in comp:
+        return float("nan")
+    return float(obs.PAPER_RICHARDSON_ZAKI_N.get(comp.split(":")[0], float("nan")))
+
+
+def used_phi_axes(ax, sw, rows, paper=False) -> None:
     """U_sed/U0 against phi per family with its Richardson-Zaki fit, Batchelor and Hayakawa-Ichiki.
 
     Parameters
@@ -87,7 +117,10 @@ def used_phi_axes(ax, sw, rows) -> None:
         ``phi``, ``U_sed``, ``U_sed_se`` and the fitted ``n_RZ``, ``n_RZ_se``.
     rows : list
         Receives (family, phi, U_sed/U0, stderr, n_RZ, n_RZ_stderr, richardson_zaki, batchelor,
-        hayakawa_ichiki) per point.
+        hayakawa_ichiki, n_RZ_paper, richardson_zaki_paper) per point.
+    paper : bool
+        Also draw Richardson-Zaki with the paper's n of each family's body model
+        (:func:`paper_n`; the CSV columns are filled either way).
     """
     pmax = max(d["phi"].max() for d in sw.values())
     p = np.linspace(0.0, max(pmax * 1.1, 0.05), 200)
@@ -104,6 +137,16 @@ def used_phi_axes(ax, sw, rows) -> None:
             lw=1,
             label=f"Richardson-Zaki, n = {n:.2f} $\\pm$ {ne:.2f}",
         )
+        n_paper = paper_n(fam)
+        if paper and np.isfinite(n_paper):
+            ax.plot(
+                p,
+                obs.richardson_zaki(p, n_paper),
+                ls=(0, (1, 2)),
+                color=eb[0].get_color(),
+                lw=1.2,
+                label=f"Richardson-Zaki, the paper's n = {n_paper:.1f}",
+            )
         for i in range(d["phi"].size):
             rows.append(
                 (
@@ -116,6 +159,8 @@ def used_phi_axes(ax, sw, rows) -> None:
                     float(obs.richardson_zaki(d["phi"][i], n)),
                     float(obs.batchelor(d["phi"][i])),
                     float(obs.hayakawa_ichiki(d["phi"][i])),
+                    n_paper,
+                    float(obs.richardson_zaki(d["phi"][i], n_paper)),
                 )
             )
     pb = p[obs.batchelor(p) > 0]
@@ -186,6 +231,68 @@ def sigma_axes(axes, sw, rows, label_suffix="", guide=True, fmt="o-") -> None:
         ax.set_xlabel(X_PHI)
         ax.set_ylabel(y)
         legend(ax)
+
+
+def sqrt_phi_inset(ax, sw, key, phi_max=obs.SQRT_PHI_INSET_PHI_MAX) -> object:
+    """An inset of sigma against phi^(1/2) for phi <= phi_max, with the C phi^(1/2) guides.
+
+    On these axes the phi^(1/2) law is a straight line through the origin (the paper's fig. 6
+    insets); C is :func:`pyrmb.analysis.settling_laws.sqrt_phi_guide` of each family, as on the
+    main axes.  The main axes' y range is raised by ``INSET_HEADROOM`` so that the inset (upper
+    left) and the legend (upper right) sit above the data.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        The main axes (sigma against phi, drawn by :func:`sigma_axes`: each family's colour is
+        taken from its points there).
+    sw : dict
+        family -> sweep table with ``phi``, ``key`` and ``key + "_se"``.
+    key : str
+        ``"sigma_par"`` or ``"sigma_perp"``.
+    phi_max : float
+        The largest phi shown.
+
+    Returns
+    -------
+    matplotlib.axes.Axes or None
+        The inset (labelled ``"sqrt_phi_inset"``), None when no family has a point with
+        0 < phi <= phi_max.
+    """
+    sel = {f: (d["phi"] > 0) & (d["phi"] <= phi_max) & np.isfinite(d[key]) for f, d in sw.items()}
+    if not any(np.any(m) for m in sel.values()):
+        return None
+    colour = {c.get_label(): c.lines[0].get_color() for c in ax.containers}
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, lo + INSET_HEADROOM * (hi - lo))
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper right")
+    ins = ax.inset_axes(INSET_BOUNDS, label="sqrt_phi_inset")
+    x_max = np.sqrt(phi_max)
+    for fam, d in sw.items():
+        m = sel[fam]
+        if not np.any(m):
+            continue
+        col = colour.get(fam)
+        x = np.sqrt(d["phi"][m])
+        ins.errorbar(x, d[key][m], yerr=error_bars(d[key + "_se"][m]), fmt="o", ms=3, capsize=1.5, color=col)
+        c = obs.sqrt_phi_guide(d["phi"], d[key])
+        ins.plot([0.0, x_max], [0.0, c * x_max], ls=":", lw=1, color=col)
+    ins.set_xlim(0.0, x_max * 1.05)
+    ins.set_ylim(bottom=0.0)
+    ins.set_xlabel(r"$\phi^{1/2}$", labelpad=1)
+    ins.set_ylabel(r"$\sigma$ (relative)", labelpad=1)
+    ins.tick_params(labelsize=INSET_TICK_PT, pad=1.5)
+    ins.text(
+        0.04,
+        0.96,
+        f"$\\phi \\leq$ {phi_max:g}",
+        transform=ins.transAxes,
+        ha="left",
+        va="top",
+        fontsize=INSET_TICK_PT,
+    )
+    return ins
 
 
 def pdf_axes(ax, rs, g_of, rows, fam, label=phi_label) -> None:

@@ -11,8 +11,10 @@ name           figure
 ``pairs``      two bodies in free space: U/U0 vs r/R, vertical and horizontal (paper fig. 2b)
 ``domainsize`` U_sed/U0 vs M at fixed phi, extrapolated in M^(-1/3) (fig. 3)
 ``usedt``      U_sed(t)/U0 per case, per species for mixtures (paper figs. 4 and 10)
-``usedphi``    U_sed/U0 vs phi with Batchelor, Richardson-Zaki (fitted n), Hayakawa-Ichiki (fig. 5)
-``sigma``      sigma_par, sigma_perp with a phi^(1/2) guide, and Gamma vs phi (fig. 6)
+``usedphi``    U_sed/U0 vs phi with Batchelor, Richardson-Zaki (fitted n and the paper's n),
+               Hayakawa-Ichiki (fig. 5)
+``sigma``      sigma_par, sigma_perp with a phi^(1/2) guide and an inset against phi^(1/2) for
+               phi <= 0.1, and Gamma vs phi (fig. 6)
 ``pdf``        PDF of U_z/U_sed per family and N_Uz vs phi (fig. 7)
 ``rdf``        g(r) per family (fig. 8)
 ``gzr``        g(z, r) heat maps, families x phi (fig. 9)
@@ -47,13 +49,30 @@ from pyrmb.analysis.panels import (
     pdf_axes,
     rdf_axes,
     sigma_axes,
+    sqrt_phi_inset,
     used_phi_axes,
     used_t_axes,
 )
 from pyrmb.analysis.validation_figures import domain_size_figure, pairs_figure
 
+#: CSV columns of the ``usedphi`` figure (the rows of :func:`pyrmb.analysis.panels.used_phi_axes`).
+USED_PHI_HEADER = [
+    "family",
+    "phi",
+    "U_sed/U0",
+    "stderr",
+    "n_RZ",
+    "n_RZ_stderr",
+    "richardson_zaki",
+    "batchelor",
+    "hayakawa_ichiki",
+    "n_RZ_paper",
+    "richardson_zaki_paper",
+]
+
 __all__ = [
     "NotApplicable",
+    "USED_PHI_HEADER",
     "FIGURES",
     "FIG_DPI",
     "STYLE",
@@ -108,6 +127,9 @@ def _sweep(results, group):
 def plot_used_phi(results, out_dir, stem="usedphi", group="all"):
     """U_sed/U0 vs phi per family with the Batchelor, Richardson-Zaki and Hayakawa-Ichiki curves.
 
+    Richardson-Zaki is drawn with our fitted n (and its error) and, for the paper's body models,
+    with the paper's n (:data:`pyrmb.analysis.settling_laws.PAPER_RICHARDSON_ZAKI_N`).
+
     Parameters
     ----------
     results, out_dir, stem : list of CaseResult, str or Path, str
@@ -128,29 +150,16 @@ def plot_used_phi(results, out_dir, stem="usedphi", group="all"):
     sw = _sweep(results, group)
     fig, ax = plt.subplots(figsize=(5.0, 4.0))
     rows = []
-    used_phi_axes(ax, sw, rows)
+    used_phi_axes(ax, sw, rows, paper=True)
     fig.tight_layout()
-    return save(
-        fig,
-        out_dir,
-        stem,
-        [
-            "family",
-            "phi",
-            "U_sed/U0",
-            "stderr",
-            "n_RZ",
-            "n_RZ_stderr",
-            "richardson_zaki",
-            "batchelor",
-            "hayakawa_ichiki",
-        ],
-        rows,
-    )
+    return save(fig, out_dir, stem, USED_PHI_HEADER, rows)
 
 
 def plot_sigma(results, out_dir, stem="sigma", group="all"):
     """sigma_par and sigma_perp (with C phi^(1/2) guides) and Gamma against phi.
+
+    sigma_par and sigma_perp get an inset against phi^(1/2) for phi <= 0.1, where the law is a
+    straight line (:func:`pyrmb.analysis.panels.sqrt_phi_inset`; none without such a point).
 
     Parameters
     ----------
@@ -170,9 +179,11 @@ def plot_sigma(results, out_dir, stem="sigma", group="all"):
         No periodic case for a phi sweep of ``group``.
     """
     sw = _sweep(results, group)
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    fig, axes = plt.subplots(1, 3, figsize=(12, 4.6))
     rows = []
     sigma_axes(axes, sw, rows)
+    for ax, key in zip(axes, ("sigma_par", "sigma_perp")):
+        sqrt_phi_inset(ax, sw, key)
     fig.tight_layout()
     return save(fig, out_dir, stem, SIGMA_HEADER, rows)
 

@@ -16,7 +16,9 @@ from pyrmb.errors import UserError
 __all__ = [
     "BATCHELOR_SLOPE",
     "HAYAKAWA_ICHIKI_COEFFICIENT",
+    "PAPER_RICHARDSON_ZAKI_N",
     "SQRT_PHI_GUIDE_PHI_MAX",
+    "SQRT_PHI_INSET_PHI_MAX",
     "batchelor",
     "hayakawa_ichiki",
     "richardson_zaki",
@@ -33,6 +35,12 @@ HAYAKAWA_ICHIKI_COEFFICIENT = 1.492
 #: The sigma ~ phi^(1/2) guide is fitted to points with phi <= 0.04, the range in which the paper
 #: sees that growth (docs/numerics.md#settling-laws, docs/validation.md#the-papers-results).
 SQRT_PHI_GUIDE_PHI_MAX = 0.04
+#: The inset of the paper's velocity-fluctuation figure shows sigma against phi^(1/2) for
+#: phi <= 0.1 (its fig. 6).
+SQRT_PHI_INSET_PHI_MAX = 0.1
+#: The Richardson-Zaki exponents n of U/U0 = (1 - phi)^n that the paper fits over its whole phi
+#: range, per body model (docs/validation.md#hindered-settling); drawn beside ours.
+PAPER_RICHARDSON_ZAKI_N = {"sphere42": 5.9, "cube125": 6.2}
 
 
 def batchelor(phi):

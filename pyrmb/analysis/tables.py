@@ -16,7 +16,7 @@ import numpy as np
 from pyrmb.analysis.ensemble import richardson_zaki_rows, sweep_table
 from pyrmb.analysis.observables import STAT_NAMES
 
-__all__ = ["format_table", "write_tables"]
+__all__ = ["format_table", "write_tables", "write_csv"]
 
 
 def _pm(v, e, digits=4):
@@ -90,8 +90,23 @@ def format_table(results) -> str:
     return "\n".join(out)
 
 
-def _write_csv(path, header, rows):
-    """Write a CSV file (floats with 8 significant digits); returns its path."""
+def write_csv(path, header, rows):
+    """Write a CSV file, floats with 8 significant digits.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file (its folder must exist).
+    header : sequence of str
+        The column names.
+    rows : iterable of sequence
+        The rows; floats (numpy's too) are written with 8 significant digits, others as str.
+
+    Returns
+    -------
+    str or os.PathLike
+        ``path``.
+    """
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(header)
@@ -157,7 +172,7 @@ def write_tables(results, out_dir) -> list[Path]:
                 ]
                 + [""] * (2 * len(STAT_NAMES) - 2)
             )
-    paths.append(_write_csv(out / "summary.csv", head, rows))
+    paths.append(write_csv(out / "summary.csv", head, rows))
     rows = []
     for g in sorted({g for r in results for g in r.groups}):
         for fam, d in sweep_table(results, g).items():
@@ -168,7 +183,7 @@ def write_tables(results, out_dir) -> list[Path]:
                     + [d["n_RZ"], d["n_RZ_se"]]
                 )
     paths.append(
-        _write_csv(
+        write_csv(
             out / "sweep.csv",
             ["family", "group", "phi", "n_runs"]
             + [x for k in STAT_NAMES for x in (k, k + "_stderr")]
@@ -177,7 +192,7 @@ def write_tables(results, out_dir) -> list[Path]:
         )
     )
     paths.append(
-        _write_csv(
+        write_csv(
             out / "richardson_zaki.csv",
             ["family", "group", "n_RZ", "n_RZ_stderr", "n_phi", "phi_min", "phi_max"],
             richardson_zaki_rows(results),
@@ -189,7 +204,7 @@ def write_tables(results, out_dir) -> list[Path]:
             for i, t in enumerate(r.t)
         ]
         paths.append(
-            _write_csv(
+            write_csv(
                 out / f"{r.tag}_used_t.csv",
                 ["t/t_s"] + [x for g in r.groups for x in (f"U_sed/U0[{g}]", f"stderr[{g}]")],
                 rows,
@@ -201,7 +216,7 @@ def write_tables(results, out_dir) -> list[Path]:
             for i, x in enumerate(c)
         ]
         paths.append(
-            _write_csv(
+            write_csv(
                 out / f"{r.tag}_pdf.csv",
                 ["U_z/U_sed"] + [x for g in r.groups for x in (f"pdf[{g}]", f"stderr[{g}]")],
                 rows,
@@ -215,7 +230,7 @@ def write_tables(results, out_dir) -> list[Path]:
                 for i in range(e.size - 1)
             ]
             paths.append(
-                _write_csv(
+                write_csv(
                     out / f"{r.tag}_rdf.csv",
                     ["r/R"] + [x for g in r.groups for x in (f"g[{g}]", f"stderr[{g}]")],
                     rows,
@@ -232,5 +247,5 @@ def write_tables(results, out_dir) -> list[Path]:
                 for a in range(ze.size - 1)
                 for b in range(re_.size - 1)
             ]
-            paths.append(_write_csv(out / f"{r.tag}_gzr.csv", ["z/R", "r/R", "g", "stderr"], rows))
+            paths.append(write_csv(out / f"{r.tag}_gzr.csv", ["z/R", "r/R", "g", "stderr"], rows))
     return paths

@@ -25,6 +25,7 @@ __all__ = [
     "record_start",
     "record_end",
     "read_progress",
+    "checkpoint_step",
     "failure_message",
     "eligible",
 ]
@@ -71,6 +72,23 @@ def _checkpoint(folder):
             return trajio.load_checkpoint(folder)
     except UserError:
         return None
+
+
+def checkpoint_step(folder) -> int | None:
+    """The step of the loadable checkpoint in a run folder (what a restart continues from).
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The run folder.
+
+    Returns
+    -------
+    int or None
+        None if the folder has no loadable checkpoint (the next attempt starts afresh).
+    """
+    ck = _checkpoint(Path(folder))
+    return None if ck is None else int(ck["step"])
 
 
 def _reaches_end(folder: Path, ck, rec) -> bool:
@@ -140,7 +158,7 @@ def record_start(rec, log, pid) -> None:
     )
 
 
-def record_end(rec, rc, stopped: bool, retries: int, log_file, wall: float) -> str:
+def record_end(rec, rc, stopped: bool, retries: int, log_file, wall: float, folder=None) -> str:
     """Store the result of an attempt in the run's record.
 
     Parameters
@@ -157,6 +175,10 @@ def record_end(rec, rc, stopped: bool, retries: int, log_file, wall: float) -> s
         The attempt's log (progress and error lines).
     wall : float
         Wall time of the attempt, in seconds.
+    folder : str or os.PathLike, optional
+        The run folder (default: the folder of `log_file`).  An interrupted run's ``step``
+        becomes that of its checkpoint (0 without one: the next attempt starts afresh), not
+        that of its last progress line.
 
     Returns
     -------
@@ -175,7 +197,8 @@ def record_end(rec, rc, stopped: bool, retries: int, log_file, wall: float) -> s
         record_complete(rec)
         return "done"
     if stopped or rc == EXIT_INTERRUPTED:
-        rec.update(status="pending", interrupted=True)
+        ck_step = checkpoint_step(Path(log_file).parent if folder is None else folder)
+        rec.update(status="pending", interrupted=True, step=ck_step or 0)
         return "interrupted"
     rec["failures"].append(
         {

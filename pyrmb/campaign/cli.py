@@ -5,6 +5,7 @@ Usage:
         -rmb_campaign_phi 0.1,0.24,0.36  -rmb_campaign_seeds 1:15
         -rmb_campaign_jobs K  -rmb_campaign_ranks P  -rmb_campaign_retries R
         -rmb_campaign_slurm FILE [-rmb_campaign_time 24:00:00 -rmb_campaign_signal 300]
+        -rmb_campaign_submit [-rmb_campaign_srun 'srun --mpi=pmix']   (sbatch it, record the job)
     python -m pyrmb campaign -rmb_output DIR -rmb_campaign_status
     python -m pyrmb campaign -rmb_output DIR -rmb_campaign_task N     (one SLURM array task)
 
@@ -94,12 +95,13 @@ def _main(argv) -> int:
                 f" reads the runs from {d}/campaign.json; give no options files"
             )
         if s.campaign_task >= 0:
-            return slurm.run_task(d, s.campaign_task)
+            return slurm.run_task(d, s.campaign_task, srun=s.campaign_srun)
         st = state.load_state(d)
         if st is None:
             raise UserError(f"-rmb_output {d}: no campaign.json there")
         _log.info(state.status_table(st))
         return 0
+    state.check_folder(d)  # a folder that cannot be made is refused before anything is written
     if os.environ.get("OMPI_COMM_WORLD_SIZE") or os.environ.get("PMI_SIZE"):
         raise UserError(
             "run the campaign command without mpirun/srun; it starts the runs' "
@@ -108,35 +110,59 @@ def _main(argv) -> int:
     cores = local.available_cores()
     ranks = s.campaign_ranks
     jobs = s.campaign_jobs or max(1, cores // ranks)
-    if jobs * ranks > cores and not s.campaign_oversubscribe and not s.campaign_slurm:
+    on_slurm = bool(s.campaign_slurm or s.campaign_submit)
+    if jobs * ranks > cores and not s.campaign_oversubscribe and not on_slurm:
         raise UserError(
             f"-rmb_campaign_jobs {jobs} x -rmb_campaign_ranks {ranks} = {jobs * ranks} "
             f"ranks, but this machine has {cores} cores; lower them or add "
             "-rmb_campaign_oversubscribe"
         )
     launcher = shlex.split(s.campaign_launcher)
-    if ranks > 1 and not s.campaign_slurm and not (launcher and shutil.which(launcher[0])):
+    if ranks > 1 and not on_slurm and not (launcher and shutil.which(launcher[0])):
         raise UserError(
             f"-rmb_campaign_launcher {s.campaign_launcher}: "
             f"'{(launcher or [''])[0]}' is not a program on PATH"
         )
-    if s.campaign_slurm:
-        slurm.check_time(s.campaign_time)
+    if on_slurm:  # every check before anything is written
+        slurm.check_time(s.campaign_time, s.campaign_signal)
+        slurm.check_srun(s.campaign_srun)
+        if s.campaign_slurm:
+            slurm.check_script_path(s.campaign_slurm)
+        if s.campaign_submit:
+            slurm.check_submittable({})
     p = plan.build_plan(inv)
     st = state.open_campaign(d, p, s, argv)
     with state.session_lock(d):
+        if s.campaign_submit:
+            slurm.check_submittable(st)  # no earlier job of the campaign still queued
         state.save_state(d, st)
-        if s.campaign_slurm:
-            path = slurm.write_script(
-                s.campaign_slurm, d, st, ranks, s.campaign_jobs, s.campaign_time, s.campaign_signal
+        if not on_slurm:
+            runner = local.LocalRunner(
+                d, st, jobs, ranks, s.campaign_retries, s.campaign_launcher, s.campaign_oversubscribe
             )
-            _log.info(
-                f"wrote {path}: {len(st['runs'])} array tasks of {ranks} rank(s); submit with "
-                f"'sbatch {path}' (again to continue), follow with 'python -m pyrmb campaign "
-                f"-rmb_output {d} -rmb_campaign_status'"
-            )
-            return 0
-        runner = local.LocalRunner(
-            d, st, jobs, ranks, s.campaign_retries, s.campaign_launcher, s.campaign_oversubscribe
+            return runner.run()
+        path = slurm.write_script(
+            s.campaign_slurm or Path(d) / slurm.SCRIPT_NAME,
+            d,
+            st,
+            ranks,
+            s.campaign_jobs,
+            s.campaign_time,
+            s.campaign_signal,
+            s.campaign_srun,
         )
-        return runner.run()
+    if not s.campaign_submit:
+        _log.info(
+            f"wrote {path}: {len(st['runs'])} array tasks of {ranks} rank(s); submit with "
+            f"'sbatch {path}' (again to continue), follow with 'python -m pyrmb campaign "
+            f"-rmb_output {d} -rmb_campaign_status'"
+        )
+        return 0
+    # after the lock: the array's tasks take it (shared) as soon as they start
+    job = slurm.submit(path, d)
+    _log.info(
+        f"submitted {path} as SLURM job {job} ({len(st['runs'])} array tasks of {ranks} rank(s)); "
+        f"follow with 'squeue -j {job}' and 'python -m pyrmb campaign -rmb_output {d} "
+        "-rmb_campaign_status'"
+    )
+    return 0

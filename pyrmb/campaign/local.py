@@ -183,17 +183,23 @@ class LocalRunner:
         fh.close()
         rec = self.state["runs"][i]
         wall = time.monotonic() - t0
+        folder = self.d / rec["folder"]
         outcome = attempt.record_end(
-            rec, rc, self.stop_signal is not None, self.retries, self.d / rec["log"], wall
+            rec, rc, self.stop_signal is not None, self.retries, self.d / rec["log"], wall, folder
         )
         save_state(self.d, self.state)
         log = self.d / rec["log"]
         if outcome == "done":
             _log.info(f"[{_stamp()}] done   {rec['id']} in {_duration(wall)} | {self._progress()}")
         elif outcome == "interrupted":
+            step = attempt.checkpoint_step(folder)  # what the next attempt continues from
             _log.info(
-                f"[{_stamp()}] stopped {rec['id']} at step {rec['step']} (exit {rc}); it "
-                f"continues from its checkpoint next time"
+                f"[{_stamp()}] stopped {rec['id']} (exit {rc}); "
+                + (
+                    f"its checkpoint is at step {step}: it continues from there next time"
+                    if step is not None
+                    else "it has no checkpoint yet: it starts afresh next time"
+                )
             )
         else:
             f = rec["failures"][-1]
@@ -303,7 +309,8 @@ class LocalRunner:
         for r in runs:  # a 'running' record of a dead process, or a
             if r["status"] == "running":  # failed run given more retries
                 _check_not_alive(self.d, r)
-                r.update(status="pending", interrupted=True, pid=None)
+                step = attempt.checkpoint_step(self.d / r["folder"])  # what it continues from
+                r.update(status="pending", interrupted=True, pid=None, step=step or 0)
             if r["status"] == "failed" and attempt.eligible(r, self.retries):
                 r["status"] = "pending"
         save_state(self.d, self.state)

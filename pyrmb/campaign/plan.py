@@ -9,9 +9,11 @@ ordinary run in ``DIR/<case>/phi<phi>_seed<seed>/``, started with the case's opt
 the common ones and ``-rmb_phi phi -rmb_seed seed -rmb_output FOLDER``.
 
 The options are read here without PETSc, with its options-file rules: ``#`` starts a comment,
-``-name`` takes the next word as its value unless that word starts with ``-`` and is not a
-number.  Every case's merged ``-rmb_*`` options are checked by :func:`pyrmb.options.read_config`,
-so an unknown or misspelt option is an error naming it before any run starts.
+``-name`` takes the next word as its value unless that word is itself an option name
+(:func:`pyrmb.value_lists.is_option_name`, PETSc's rule: ``-1,2``, ``-.5`` and ``-inf`` are
+values), so every word means here what it means to the runs' PETSc.  Every case's merged
+``-rmb_*`` options are checked by :func:`pyrmb.options.read_config`, so an unknown or misspelt
+option is an error naming it before any run starts.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import math
 import re
 from pathlib import Path
 
-from pyrmb import value_lists
+from pyrmb import option_text, value_lists
 from pyrmb.errors import UserError
 from pyrmb.options import read_config
 from pyrmb.packing import PHI_MAX  # largest volume fraction the Monte Carlo makes
@@ -46,12 +48,7 @@ CAMPAIGN_PREFIX = "rmb_campaign_"
 RUN_CONTROLLED = ("rmb_output", "rmb_restart", "rmb_phi", "rmb_seed", "options_file", "help", "h")
 #: Nesting depth of -options_file inside options files beyond which a cycle is assumed.
 MAX_INCLUDE_DEPTH = 10
-_NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
 _CASE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]*$")
-
-
-def _is_value(word: str) -> bool:
-    return not word.startswith("-") or bool(_NUMBER.match(word))
 
 
 def parse_options(words, source="the command line", depth=0) -> list:
@@ -60,10 +57,14 @@ def parse_options(words, source="the command line", depth=0) -> list:
     i = 0
     while i < len(words):
         w = words[i]
-        if not w.startswith("-") or len(w) < 2:
-            raise UserError(f"{source}: '{w}' is not an option (options start with '-')")
+        if not value_lists.is_option_name(w):
+            follows = f" after the value of -{out[-1][0]}" if out and out[-1][1] is not None else ""
+            raise UserError(
+                f"{source}: '{w}'{follows} is not an option (an option is '-' and a letter, "
+                "then letters, digits or '_'; a list of values is one word, e.g. 1,2,5)"
+            )
         value = None
-        if i + 1 < len(words) and _is_value(words[i + 1]):
+        if i + 1 < len(words) and value_lists.is_value(words[i + 1]):
             value = words[i + 1]
             i += 1
         i += 1
@@ -84,12 +85,12 @@ def parse_options(words, source="the command line", depth=0) -> list:
 def read_options_file(path, depth=0) -> list:
     """The options of a PETSc options file (see :func:`parse_options`)."""
     try:
-        text = Path(path).read_text()
+        Path(path).stat()
     except OSError as e:
         raise UserError(f"{path}: cannot read the options file ({e.strerror})") from None
-    words = []
-    for line in text.splitlines():
-        words += line.split("#", 1)[0].split()
+    words = []  # the one reader of options files: line by line as PETSc reads them
+    for _, name, value in option_text.read_options_file(path):
+        words += [name] if value is None else [name, value]
     return parse_options(words, source=str(path), depth=depth)
 
 
@@ -234,6 +235,12 @@ def build_plan(inv: Invocation) -> Plan:
             "-rmb_campaign_seeds 1:3 -rmb_output out/campaign"
         )
     s = inv.settings
+    for name, example in (("campaign_phi", "0.1,0.24"), ("campaign_seeds", "1:15")):
+        if name in inv.given and not getattr(s, name):
+            raise UserError(
+                f"-rmb_{name} is given without a value; give one (e.g. -rmb_{name} {example}) "
+                "or leave the option out to take each case's own"
+            )
     phi_all = parse_phi_list(s.campaign_phi) if s.campaign_phi else None
     seeds_all = parse_seeds(s.campaign_seeds) if s.campaign_seeds else None
     cases, phi, seeds = [], {}, {}

@@ -1,6 +1,6 @@
 """``DIR/campaign.json``: the expansion of a campaign and the status of each of its runs.
 
-The file is JSON (see README 'Campaigns')::
+The file is JSON (see docs/campaigns.md)::
 
     {"format": "pyrmb-campaign", "format_version": 1, "created": ..., "updated": ...,
      "command": [...], "expansion": {"cases": ..., "common": ..., "phi": ..., "seeds": ...},
@@ -34,6 +34,8 @@ __all__ = [
     "save_state",
     "new_state",
     "open_campaign",
+    "check_folder",
+    "make_folder",
     "session_lock",
     "update_state",
     "counts",
@@ -64,6 +66,26 @@ RUN_KEYS = (
     "failures",
     "interrupted",
 )
+
+
+#: The JSON types of the keys of a run record (``None`` allowed where listed): a record of other
+#: types is a corrupt file, refused when it is loaded rather than a traceback later.
+RUN_TYPES = {
+    "id": (str,),
+    "case": (str,),
+    "phi": (int, float),
+    "seed": (int,),
+    "folder": (str,),
+    "options": (list,),
+    "steps_total": (int,),
+    "t_end": (int, float),
+    "status": (str,),
+    "attempts": (int,),
+    "exit_status": (int, type(None)),
+    "log": (str, type(None)),
+    "failures": (list,),
+    "interrupted": (bool,),
+}
 
 
 def now() -> str:
@@ -123,6 +145,9 @@ def _check(state) -> str | None:
         missing = [k for k in RUN_KEYS if k not in r]
         if missing:
             return f"run {i} lacks {', '.join(missing)}"
+        for k, types in RUN_TYPES.items():
+            if not isinstance(r[k], types) or (isinstance(r[k], bool) and bool not in types):
+                return f"run {i} has {k} = {r[k]!r}, not {' or '.join(t.__name__ for t in types)}"
         if r["status"] not in STATUSES:
             return f"run {i} has status {r['status']!r}, not one of {', '.join(STATUSES)}"
     return None
@@ -270,15 +295,20 @@ def open_campaign(d, plan, settings, argv) -> dict:
         holds other files.
     """
     d = Path(d)
+    check_folder(d)
     state = load_state(d)
     expansion = json.loads(json.dumps(plan.expansion()))
     if state is None:
-        if d.exists() and any(f.name not in (LOCK_NAME, UPDATE_LOCK_NAME) for f in d.iterdir()):
+        try:
+            others = d.exists() and any(f.name not in (LOCK_NAME, UPDATE_LOCK_NAME) for f in d.iterdir())
+        except OSError as e:
+            raise UserError(f"-rmb_output {d}: cannot list the folder ({e.strerror})") from None
+        if others:
             raise UserError(
                 f"-rmb_output {d}: the folder holds files but no {STATE_NAME}; nothing "
                 "was changed: give a new or empty folder"
             )
-        d.mkdir(parents=True, exist_ok=True)
+        make_folder(d)
         return new_state(plan, settings, argv)
     if json.dumps(state["expansion"], sort_keys=True) != json.dumps(expansion, sort_keys=True):
         raise UserError(
@@ -288,6 +318,76 @@ def open_campaign(d, plan, settings, argv) -> dict:
         )
     state["settings"] = _settings(settings)
     return state
+
+
+def _first_existing(path: Path) -> Path:
+    """The path itself or its nearest ancestor that exists (as a file, folder or link)."""
+    p = path.absolute()
+    while not (p.exists() or p.is_symlink()) and p != p.parent:
+        p = p.parent
+    return p
+
+
+def check_folder(d, flag="-rmb_output") -> None:
+    """Refuse a campaign folder that cannot be made or written, without writing anything.
+
+    Parameters
+    ----------
+    d : str or os.PathLike
+        The folder (it need not exist yet).
+    flag : str
+        The option that gave it, for the message.
+
+    Raises
+    ------
+    UserError
+        One line naming the option, the path and why: a file stands where the folder or one of
+        its parents should be, or the nearest existing folder is not writable.
+    """
+    d = Path(d)
+    base = _first_existing(d)
+    if not base.is_dir():
+        what = "" if base == d.absolute() else f" {base}, a parent of it, is"
+        raise UserError(f"-{flag.lstrip('-')} {d}:{what} a file, not a folder; give a folder path")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise UserError(
+            f"-{flag.lstrip('-')} {d}: the folder {base} is not writable"
+            + ("" if base == d.absolute() else " (the campaign folder would be made in it)")
+        )
+
+
+def make_folder(d, flag="-rmb_output") -> None:
+    """Make the campaign folder and its missing parents, or refuse with nothing left behind.
+
+    Parameters
+    ----------
+    d : str or os.PathLike
+    flag : str
+        The option that gave it, for the message.
+
+    Raises
+    ------
+    UserError
+        If a folder cannot be made (a read-only or virtual file system such as /proc, say); the
+        folders made before the failure are removed again.
+    """
+    missing = []
+    p = Path(d).absolute()
+    while not (p.exists() or p.is_symlink()) and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    made = []
+    try:
+        for p in reversed(missing):
+            p.mkdir(exist_ok=True)  # made meanwhile by another process: fine
+            made.append(p)
+    except OSError as e:
+        for q in reversed(made):
+            with contextlib.suppress(OSError):
+                q.rmdir()
+        raise UserError(
+            f"-{flag.lstrip('-')} {d}: cannot make the folder {e.filename or p} ({e.strerror}); nothing was written"
+        ) from None
 
 
 @contextlib.contextmanager

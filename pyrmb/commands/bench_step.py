@@ -43,7 +43,7 @@ from pyrmb.system import System
 
 _log = logging.getLogger(__name__)
 
-#: (label, run file, phi) of the benchmark cases (README, Performance).
+#: (label, run file, phi) of the benchmark cases (docs/performance.md#the-benchmarks).
 CASES = (
     ("sphere0.1", "spheres.opts", 0.1),
     ("sphere0.4", "spheres.opts", 0.4),
@@ -66,20 +66,17 @@ def runs_dir():
 
 def read_run_file(path):
     """(rmb values {name: value}, mob options {key: raw}) of a run definition .opts file."""
+    from ..presets import read_preset  # the one reader of options files (option_text)
+
     rmb, mob = {}, {}
-    with open(path) as fh:
-        for line in fh:
-            words = line.split("#", 1)[0].split()
-            if not words:
-                continue
-            key, raw = words[0].lstrip("-"), " ".join(words[1:])
-            if key.startswith("rmb_") and key[4:] not in IGNORED:
-                opt = _BY_NAME.get(key[4:])
-                if opt is None:
-                    raise UserError(f"{path}: unknown option -{key}")
-                rmb[key[4:]] = _parse(opt, raw)
-            elif key.startswith("mob_"):
-                mob[key] = raw
+    for key, raw in read_preset(path):
+        if key.startswith("rmb_") and key[4:] not in IGNORED:
+            opt = _BY_NAME.get(key[4:])
+            if opt is None:
+                raise UserError(f"{path}: unknown option -{key}")
+            rmb[key[4:]] = _parse(opt, raw)
+        elif key.startswith("mob_"):
+            mob[key] = raw
     return rmb, mob
 
 

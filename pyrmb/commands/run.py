@@ -6,15 +6,20 @@ observers of ``pyrmb.observers`` (frames, checkpoints, progress, signals).  See
 docs/numerics.md#time-stepping and docs/formats.md.
 """
 
+import atexit
+import dataclasses
+import json
 import logging
 import os
 import time
 import warnings
 
 
-from .. import __version__
 from ..dynamics import Sedimentation
 from ..errors import UserError, WriteError, writing
+from ..api import trajectory_record
+from ..inputs import changed_inputs, run_inputs
+from ..memory import before_setup
 from ..observers import Checkpointer, FrameWriter, Observer, Progress, SignalGuard, WriteGuard
 from ..options import format_options, parse_options_string, restart_changes
 from ..simulation import END_TIME_RTOL, Simulation, ts_defaults
@@ -30,8 +35,8 @@ TS_PREFIX = "rmb_"
 
 def main(app):
     """Run (or continue) the sedimentation run that the options describe."""
-    c = app.config
     system, restart, changed = starting_state(app)
+    c = app.config  # a restart keeps its checkpoint's integrator and window (starting_state)
     conf, box = system.conf, system.box
     refs = system.reference_speeds()
     U0 = refs[0][0]
@@ -92,10 +97,14 @@ def starting_state(app):
         {flag: [old, new]} of the numerics options a restart changes.
     """
     c = app.config
+    before_setup(app.comm, c)  # memory check, set-up progress lines (docs/reliability.md)
     restart = app.rank0(lambda: prepare_output(c.output, c.restart))
     if restart is not None and restart.get("note"):
         _log.warning(restart.pop("note"))
         restart = None
+    kept = {} if restart is None else kept_numerics(restart, app.opts.getAll(), c)
+    if kept:
+        app.config = c = dataclasses.replace(c, **kept)
     system = System.from_config(app.comm, c)
     case = system.case
     changed = {}
@@ -105,11 +114,22 @@ def starting_state(app):
                 f"-rmb_restart: the checkpoint in {c.output} is of case '{restart['case']}', "
                 f"these options give '{case}' (shapes, body count, L and mobility must match)"
             )
-        changed = check_restart_options(restart, run_options(app.opts.getAll(), c.integrator))
+        changed = check_restart_options(restart, run_options(app.opts.getAll(), c))
+        edited = app.rank0(lambda: changed_inputs(restart.get("inputs"), run_inputs(system.shapes, c.config)))
+        if edited:
+            raise UserError(
+                f"-rmb_restart: the run in {c.output} was defined by other files: "
+                + "; ".join(edited)
+                + " (start a new run to change them)"
+            )
         system = system.with_state(restart["q"], restart["theta"], restart["species"])
         report = f"restart from {restart['path']} at step {restart['step']}"
         if changed:
             report += "; changed: " + ", ".join(f"{k} {a} -> {b}" for k, (a, b) in changed.items())
+        if kept:
+            report += "; kept from the checkpoint (not given): " + ", ".join(
+                f"-rmb_{k} {v}" for k, v in kept.items()
+            )
         system.report = report
     _log.info(f"# pyrmb run: {system.report}")
     return system, restart, changed
@@ -141,33 +161,11 @@ def run_observers(app, sim, system, refs, t_s, restart, changed):
     list of Observer
     """
     c = app.config
-    text = format_options(run_options(app.opts.getAll(), c.integrator))  # with what make_problem added
-    conf, L, case, box = system.conf, system.L, system.case, system.box
+    text = format_options(run_options(app.opts.getAll(), c))  # with what make_problem added
+    conf, L, case = system.conf, system.L, system.case
     guard = WriteGuard(app.comm, last_checkpoint=restart["step"] if restart else None)
-    attrs = dict(
-        code_version=__version__,
-        n_ranks=app.size,
-        L=box,
-        phi=system.phi,
-        eta=c.eta,
-        gravity=-c.force[2],
-        force=c.force,
-        torque=c.torque,
-        U0=refs[0][0],
-        U_St=refs[0][1],
-        options=text,
-        seed=c.seed,
-        dt=c.dt * t_s,
-        ts_type=sim.ts_type,
-        mobility=c.mobility,
-        case=case,
-        t_s=t_s,
-        box_L=L,
-    )
-    shapes = [
-        dict(name=s.name, a=s.a, volume=s.volume, U0=u0, U_St=ust, r_ref=s.r_ref)
-        for s, (u0, ust) in zip(conf.shapes, refs)
-    ]
+    inputs = app.rank0(lambda: json.dumps(run_inputs(conf.shapes, c.config), sort_keys=True))
+    attrs, shapes = trajectory_record(system, c, refs, text, c.dt * t_s, sim.ts_type, app.size, inputs)
     resume = (
         None
         if restart is None
@@ -197,6 +195,7 @@ def run_observers(app, sim, system, refs, t_s, restart, changed):
         L,
         c.seed,
         conf.species,
+        inputs=attrs["inputs"],
     )
     progress = [] if c.quiet else [Progress(t_s, c.progress_every)]
     # frames after progress: a frame's solve counts in the GMRES figures of the next step
@@ -241,30 +240,73 @@ def stop_criteria(c, t_s, step0, t0, changed):
         raise UserError(f"-rmb_t_end {c.t_end}: the run is already at t = {t0 / t_s:.6g} t_s")
     if c.t_end > 0:
         return c.t_end * t_s, None
+    if step0 > 0 and c.steps <= step0:
+        raise UserError(
+            f"-rmb_steps {c.steps}: the run is already at step {step0} (-rmb_steps counts from the "
+            "run's start; give a larger value or -rmb_t_end)"
+        )
     if "-rmb_dt" in changed:  # -rmb_steps counts steps of the new dt
         return t0 + max(c.steps - step0, 0) * c.dt * t_s, max(c.steps, step0)
     return c.steps * c.dt * t_s, max(c.steps, step0)
 
 
-def run_options(given, integrator="rk2a"):
+#: Numerics a restart keeps from its checkpoint unless the options give them, with the value
+#: that a checkpoint which does not name them ran with (the defaults when it was written):
+#: their defaults may change, a run's statistics must not (docs/formats.md#run-segments-reference-speeds-and-restart-rules).
+KEPT_NUMERICS = {"integrator": "rk2a", "ewald_window": "gaussian"}
+
+
+def kept_numerics(restart, given, config):
+    """The integrator and window of a checkpoint that a restart keeps.
+
+    Parameters
+    ----------
+    restart : dict
+        The checkpoint (its ``options`` string).
+    given : dict
+        {name: value} of the options given to the restart.
+    config : Config
+        The restart's options.
+
+    Returns
+    -------
+    dict
+        {name: value} of each of ``KEPT_NUMERICS`` not given to the restart whose checkpoint
+        value (or, unnamed there, its ``KEPT_NUMERICS`` value) differs from ``config``.
+    """
+    old = parse_options_string(restart["options"])
+    kept = {}
+    for name, unnamed in KEPT_NUMERICS.items():
+        if "rmb_" + name in given:
+            continue
+        value = old.get("rmb_" + name, unnamed)
+        if value != getattr(config, name):
+            kept[name] = value
+    return kept
+
+
+def run_options(given, config):
     """The run's options as its files record them.
 
-    The run's options as its files record them: the options given, and the TS defaults
-    of the integrator (simulation.ts_defaults, set on the TS in code) that were not.
+    The options given, the TS defaults of the integrator (simulation.ts_defaults, set on the
+    TS in code) that were not, and the integrator and window the run uses (``KEPT_NUMERICS``),
+    named even when they were not given, so that the record does not depend on the defaults.
 
     Parameters
     ----------
     given : dict
         {name: value} of the PETSc options database (names without '-').
-    integrator : str
-        -rmb_integrator (rk2a or ab2).
+    config : Config
+        The run's options (for a restart, with what it keeps from its checkpoint).
 
     Returns
     -------
     dict
         {name: value}, the TS defaults under the prefix of the run's TS.
     """
-    return {**{TS_PREFIX + k: v for k, v in ts_defaults(integrator).items()}, **given}
+    ts = {TS_PREFIX + k: v for k, v in ts_defaults(config.integrator).items()}
+    kept = {"rmb_" + name: str(getattr(config, name)) for name in KEPT_NUMERICS}
+    return {**ts, **given, **kept}
 
 
 def failure_message(failure):
@@ -278,6 +320,48 @@ def failure_message(failure):
     return f"{failure.error}; {last}"
 
 
+def make_output_folder(out):
+    """Create the run folder `out` and check that a file can be written there (rank 0).
+
+    The folders this creates are removed again at the exit of the process if they are still
+    empty then: a run whose input checks fail leaves nothing behind.
+
+    Parameters
+    ----------
+    out : str
+        -rmb_output.
+
+    Raises
+    ------
+    UserError
+        ``cannot write PATH: REASON (-rmb_output)``.
+    """
+    missing, above = [], os.path.abspath(out)
+    while not os.path.lexists(above):
+        missing.append(above)
+        above = os.path.dirname(above)
+    probe = os.path.join(out, ".pyrmb_write_test")
+    try:
+        os.makedirs(out, exist_ok=True)
+        if missing:
+            atexit.register(_remove_if_empty, missing)
+        with open(probe, "w"):
+            pass
+        os.remove(probe)
+    except OSError as exc:
+        err = WriteError(getattr(exc, "filename", None) or out, exc)
+        raise UserError(f"{err} (-rmb_output)") from None
+
+
+def _remove_if_empty(folders):
+    """Remove the folders (innermost first) while they are empty."""
+    for folder in folders:
+        try:
+            os.rmdir(folder)
+        except OSError:  # not empty (the run wrote into it), or gone
+            return
+
+
 def prepare_output(out, restart):
     """Check the run folder before a run (rank 0).
 
@@ -286,19 +370,13 @@ def prepare_output(out, restart):
     of a run that has no loadable checkpoint).  UserError if the folder cannot be written, or
     holds a run that a fresh start would overwrite, or a restart finds nothing to continue.
     """
-    probe = os.path.join(out, ".pyrmb_write_test")
-    try:
-        os.makedirs(out, exist_ok=True)
-        with open(probe, "w"):
-            pass
-        os.remove(probe)
-    except OSError as exc:
-        err = WriteError(getattr(exc, "filename", None) or out, exc)
-        raise UserError(f"{err} (-rmb_output)") from None
+    if restart and not os.path.isdir(out):
+        raise UserError(f"-rmb_restart: -rmb_output {out} is no folder, so there is no run to continue")
+    make_output_folder(out)
     files = trajio.run_files(out)
     if restart:
         try:
-            return trajio.load_checkpoint(out)
+            ck = trajio.load_checkpoint(out)
         except UserError as exc:
             if not files:
                 raise
@@ -306,6 +384,17 @@ def prepare_output(out, restart):
                 f"{exc}; run without -rmb_restart to start afresh (the files "
                 f"{', '.join(files)} are then kept as *{trajio.PARTIAL}<k>)"
             ) from None
+        try:
+            trajio.check_continuable(
+                os.path.join(out, trajio.TRAJECTORY_NAME), ck["frames_written"], ck["step"]
+            )
+        except UserError as exc:
+            raise UserError(
+                f"-rmb_restart: cannot continue the trajectory of the checkpoint at step {ck['step']} "
+                f"({exc}); nothing was written: the folder is kept as it is, start afresh in "
+                "another folder"
+            ) from None
+        return ck
     if not files:
         return None
     try:

@@ -7,37 +7,115 @@ writes, in the output folder, samples.csv (one row per configuration, appended a
 a re-invocation skips the rows already there), summary.csv (per phi and M: means over seeds
 +- standard errors beside the theories) and extrapolation.csv (per phi: the M -> infinity fit in
 M^(-1/3)).  The physics is in pyrmb.static_ensemble.
+
+samples.csv records every option that defines its rows (its ``# case:`` line): a re-invocation
+with another value of one of them (-rmb_eta, -rmb_ewald_tol, -mob_ksp_rtol, ...) is refused,
+naming the old and the new value.  A last line cut by an interruption is set aside in
+samples.csv.partial<k> before anything is appended.  SIGTERM/SIGINT stop the sweep after the
+configuration in progress (exit status 4, as ``run``); the same command continues it.
 """
 
+import contextlib
+import fcntl
+import json
 import logging
 import os
 
 import numpy as np
 
 from ..errors import UserError
+from ..inputs import run_inputs
+from ..observers import SignalGuard
+from ..options import OPTIONS, PETSC_SUBPREFIXES
 from ..packing import PHI_MAX, PackingError
 from ..shapes import parse_species
 from .. import static_ensemble as se
-from ..value_lists import parse_phi_list
+from ..value_lists import parse_phi_list, parse_real
+from .run import EXIT_INTERRUPTED
 
 _log = logging.getLogger(__name__)
+
+#: The -rmb_* options that can change a row of samples.csv (the static solve and its
+#: configuration): a folder's rows are all of one value of each (see :func:`case_record`).
+SAMPLE_RESULT_OPTIONS = (
+    "shapes",
+    "blob_radius",
+    "eta",
+    "force",
+    "force_per",
+    "torque",
+    "mobility",
+    "ewald_tol",
+    "ewald_window",
+    "ewald_xi",
+    "ewald_tune",
+    "reuse_pc_tol",
+    "mc_sweeps",
+)
+#: The -rmb_* options that cannot change a row: the sweep itself (phi, M, seeds, folder), what
+#: sample does not read (run, tune and configuration-file options; every -rmb_campaign_* option,
+#: NEUTRAL_PREFIXES) and what only prints.  Every option is in exactly one of the two groups
+#: (tests/test_reliability_campaign.py).
+SAMPLE_NEUTRAL_OPTIONS = (
+    "sample_phi",
+    "sample_seeds",
+    "sample_M",
+    "sample_output",
+    "phi",
+    "seed",
+    "L",
+    "config",
+    "frame",
+    "allow_overlaps",
+    "ewald_view",
+    "format",
+    "tune_presets",
+    "tune_repeats",
+    "tune_sweep",
+    "tune_step",
+    "psi0",
+    "steric_b",
+    "dt",
+    "t_end",
+    "steps",
+    "integrator",
+    "guess_order",
+    "output",
+    "frame_every",
+    "checkpoint_every",
+    "checkpoint_minutes",
+    "restart",
+    "progress_every",
+    "quiet",
+    "plots",
+)
+#: Prefixes of -rmb_* options that sample never reads.
+NEUTRAL_PREFIXES = ("campaign_",)
+#: Other PETSc options that only print or profile (never a row's value): names, and parts of names.
+NEUTRAL_PETSC_NAMES = ("help", "info", "options_left", "options_view", "malloc_debug", "malloc_dump")
+NEUTRAL_PETSC_PARTS = ("monitor", "view", "converged_reason", "log_", "memory_", "objects_dump")
+#: Key prefix of the files in a case record (``file:shape:<path>``: the file's SHA-256 digest).
+FILE_PREFIX = "file:"
+#: The lock that keeps a second sample process out of an output folder while one works in it.
+LOCK_NAME = ".sample.lock"
+_RMB_NAMES = {o.name.lower() for o in OPTIONS}  # PETSc option names ignore case
 
 
 def _sweep(c):
     try:
         phis = parse_phi_list(c.sample_phi, PHI_MAX)
     except ValueError as exc:
-        raise UserError(f"-rmb_sample_phi {c.sample_phi}: {exc}")
+        raise UserError(f"-rmb_sample_phi {c.sample_phi}: {exc}") from None
     try:
         seeds = se.parse_seeds(c.sample_seeds)
     except ValueError as exc:
-        raise UserError(f"-rmb_sample_seeds {c.sample_seeds}: {exc} (use a range first:last or a list a,b,c)")
+        raise UserError(f"-rmb_sample_seeds {c.sample_seeds}: {exc}") from None
     shapes, counts = parse_species(c.shapes, c.blob_radius, c.eta)
     if c.sample_M:
         try:
             Ms = se.parse_int_list(c.sample_M)
         except ValueError as exc:
-            raise UserError(f"-rmb_sample_M {c.sample_M}: {exc}")
+            raise UserError(f"-rmb_sample_M {c.sample_M}: {exc}") from None
         if any(M < len(counts) for M in Ms):
             raise UserError(
                 f"-rmb_sample_M {c.sample_M}: every M must be >= {len(counts)} (one body per species)"
@@ -47,8 +125,195 @@ def _sweep(c):
     return sorted(set(phis)), sorted(set(Ms)), seeds, shapes, counts
 
 
+def _canonical(raw):
+    """A PETSc option value for the case record: a finite number as a float, else the text."""
+    text = "" if raw is None else str(raw)
+    try:
+        v = parse_real(text)
+    except ValueError:
+        return text
+    return v if np.isfinite(v) else text
+
+
+def _neutral_petsc(name):
+    return name in NEUTRAL_PETSC_NAMES or any(part in name for part in NEUTRAL_PETSC_PARTS)
+
+
+def case_record(config, petsc_options, shapes=()):
+    """Every option and file that defines the rows of samples.csv, as a JSON-ready dict.
+
+    Parameters
+    ----------
+    config : pyrmb.options.Config
+        The -rmb_* values (each of ``SAMPLE_RESULT_OPTIONS``, given or default, is recorded).
+    petsc_options : dict
+        The PETSc options database (``PETSc.Options().getAll()``): every option outside -rmb_*
+        (the -mob_* solver options above all) is recorded by its value, except those that only
+        print (``NEUTRAL_PETSC_NAMES``, ``NEUTRAL_PETSC_PARTS``); the -rmb_ts_* options belong to
+        ``run`` and are left out.
+    shapes : sequence of pyrmb.shapes.Shape
+        The species: each vertex file is recorded by its SHA-256 digest
+        (:func:`pyrmb.inputs.run_inputs`), so a file edited under the same path is noticed.
+
+    Returns
+    -------
+    dict
+        ``{"rmb_eta": 1.0, "rmb_force": [0, 0, -1], "mob_ksp_rtol": 1e-08,
+        "file:shape:bodies/b.vertex": "<sha256>", ...}``.
+    """
+    case = {}
+    for name in SAMPLE_RESULT_OPTIONS:
+        v = getattr(config, name)
+        case["rmb_" + name] = list(v) if isinstance(v, tuple) else v
+    for key, raw in petsc_options.items():
+        k = key.lower()
+        if k.startswith("rmb_") and (k[4:] in _RMB_NAMES or k[4:].startswith(PETSC_SUBPREFIXES)):
+            continue
+        if not _neutral_petsc(k):
+            case[k] = _canonical(raw)
+    for key, digest in run_inputs(shapes).items():
+        case[FILE_PREFIX + key] = digest
+    return json.loads(json.dumps(case))  # as read back from the file
+
+
+def _shown(v):
+    if v is None:
+        return "(unset)"
+    if isinstance(v, list):
+        return ",".join(_shown(x) for x in v)
+    if isinstance(v, bool):
+        return str(v).lower()
+    return repr(v) if isinstance(v, float) else str(v)
+
+
+def case_differences(old, new):
+    """The options whose values differ between two case records, as text.
+
+    Parameters
+    ----------
+    old, new : dict
+        Case records (:func:`case_record`); an -rmb_* option missing from `old` (recorded by an
+        earlier pyrmb) counts as its default.
+
+    Returns
+    -------
+    list of str
+        ``"-rmb_eta 1.0 there, 2.0 here"``, one per option, sorted by name.
+    """
+    defaults = {
+        "rmb_" + o.name: (list(o.default) if isinstance(o.default, tuple) else o.default) for o in OPTIONS
+    }
+    out = []
+    for k in sorted(set(old) | set(new)):
+        a = old.get(k, defaults.get(k) if k.startswith("rmb_") else None)
+        b = new.get(k, defaults.get(k) if k.startswith("rmb_") else None)
+        if a == b:
+            continue
+        if k.startswith(FILE_PREFIX):
+            kind, _, name = k[len(FILE_PREFIX) :].partition(":")
+            a, b = (f"sha256 {v[:12]}..." if v else "not read" for v in (a, b))
+            out.append(f"the {kind} file {name}: {a} there, {b} here")
+        else:
+            out.append(f"-{k} {_shown(a)} there, {_shown(b)} here")
+    return out
+
+
+def _case_problem(out, f, header, case):
+    """Why the rows of samples.csv (SampleFile f) are not of these options, or None."""
+    if f.case is not None:
+        diff = case_differences(f.case, case)
+        if diff:
+            return (
+                f"-rmb_sample_output {out}: samples.csv holds another case ({'; '.join(diff)}); "
+                "choose another folder, or the options of its rows (nothing was changed)"
+            )
+        return None
+    if f.header is None:
+        if f.columns:
+            return (
+                f"-rmb_sample_output {out}: samples.csv has no header line, so the options of its "
+                "rows are unknown; choose another folder (nothing was changed)"
+            )
+        return None  # nothing but a cut first line: set aside, the file starts afresh
+    if f.header != header:
+        return (
+            f"-rmb_sample_output {out}: samples.csv holds another case ('{f.header}'); "
+            f"these options give '{header}'; choose another folder (nothing was changed)"
+        )
+    return None
+
+
+@contextlib.contextmanager
+def _folder_lock(out):
+    """Hold ``out/.sample.lock`` while the block runs (rank 0); UserError if another process does."""
+    fh = open(os.path.join(out, LOCK_NAME), "a+")
+    try:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise UserError(
+                f"-rmb_sample_output {out}: another sample process is working in this folder "
+                f"({LOCK_NAME} is locked); wait for it or stop it"
+            ) from None
+        yield
+    finally:
+        fh.close()
+
+
+def _open_samples(app, out, path, header, case, stack):
+    """Rank 0: the folder made and locked (on `stack`), samples.csv checked and repaired.
+
+    Returns
+    -------
+    problem : str or None
+        Why the sweep cannot go on in this folder (nothing was changed then).
+    rows : list of dict
+        The rows already in samples.csv.
+    """
+    try:
+        os.makedirs(out, exist_ok=True)
+        stack.enter_context(_folder_lock(out))
+        f = se.read_sample_file(path)
+        if f is None:
+            return None, []
+        problem = _case_problem(out, f, header, case)
+        if problem:
+            return problem, []
+        if f.case is None and f.header is not None and f.columns:
+            app.warn(
+                f"{path} was written by an earlier pyrmb without the record of every option of its "
+                "rows (only the header line); they are taken to be of these options"
+            )
+        aside = se.repair_samples(path, f)
+        if aside:
+            app.warn(
+                f"{path}: its last line was cut short ({len(f.tail)} bytes without a line end, an "
+                f"interrupted write); set aside in {aside}, that configuration is solved again"
+            )
+        return None, f.rows
+    except UserError as exc:
+        return str(exc), []
+    except (OSError, ValueError) as exc:
+        text = f"{exc.strerror} ({exc.filename})" if isinstance(exc, OSError) and exc.strerror else exc
+        return f"-rmb_sample_output {out}: {text}", []
+
+
 def main(app):
-    """Write samples.csv, summary.csv and extrapolation.csv of the static ensemble."""
+    """Write samples.csv, summary.csv and extrapolation.csv of the static ensemble.
+
+    SIGTERM or SIGINT: the configuration being solved is finished and written, then the tables
+    of the rows so far, and the command exits with status 4 (``EXIT_INTERRUPTED``, as ``run``);
+    the same command continues the sweep.  A second signal ends it at once.
+    """
+    signals = SignalGuard()
+    signals.on_start(None)  # a signal from here on stops the sweep between configurations
+    try:
+        return _main(app, signals)
+    finally:
+        signals.restore()
+
+
+def _main(app, signals):
     c = app.config
     if c.mobility != "periodic":
         raise UserError(
@@ -73,21 +338,28 @@ def main(app):
         f"ewald_xi {c.ewald_xi:g}, mc_sweeps {c.mc_sweeps}, force {','.join(f'{v:g}' for v in c.force)}, "
         f"torque {','.join(f'{v:g}' for v in c.torque)}"
     )
-    rows, problem = [], None
-    if app.rank == 0:
-        try:
-            os.makedirs(out, exist_ok=True)
-            old, rows = se.read_samples(path)
-            if old is not None and old != header:
-                problem = (
-                    f"-rmb_sample_output {out}: samples.csv holds another case ('{old}'); "
-                    f"these options give '{header}'; choose another folder (nothing was changed)"
-                )
-        except (OSError, ValueError) as exc:
-            problem = f"-rmb_sample_output {out}: {exc}"
-    problem, rows = app.comm.bcast((problem, rows))
-    if problem:
-        raise UserError(problem)
+    case = app.rank0(lambda: case_record(c, app.opts.getAll(), shapes))
+    with contextlib.ExitStack() as stack:
+        problem, rows = _open_samples(app, out, path, header, case, stack) if app.rank == 0 else (None, [])
+        problem, rows = app.comm.bcast((problem, rows))
+        if problem:
+            raise UserError(problem)
+        return _sweep_and_write(
+            app, sampler, signals, phis, Ms, seeds, shapes, rows, out, path, header, case, mix
+        )
+
+
+def _append(path, row, header, case):
+    try:
+        se.append_sample(path, row, header, case)
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{path}: {getattr(exc, 'strerror', None) or exc}; the row was not written") from None
+
+
+def _sweep_and_write(app, sampler, signals, phis, Ms, seeds, shapes, rows, out, path, header, case, mix):
+    """Solve the configurations not in `rows`, append each to samples.csv, write the tables."""
+    from mpi4py import MPI
+
     done = {(r["phi"], r["M"], r["seed"]) for r in rows}
     # seed-major order: an interrupted sweep has its first seeds at every (phi, M)
     todo = [(phi, M, s) for s in seeds for phi in phis for M in Ms if (phi, M, s) not in done]
@@ -98,14 +370,18 @@ def main(app):
     _log.info(
         f"# {'phi':>6s} {'M':>5s} {'seed':>5s} {'L':>8s} {'U/U0':>9s} {'U/U_St':>9s} {'its':>4s} {'s':>6s}  done  ETA"
     )
-    wall = 0.0
+    wall, stopped_at, received = 0.0, None, 0
     for k, (phi, M, s) in enumerate(todo, 1):
+        # a signal that reached any rank stops every rank before the same configuration
+        received = app.comm.allreduce(int(signals.received or 0), op=MPI.MAX)
+        if received:
+            stopped_at = k - 1
+            break
         try:
             r = sampler.sample(phi, M, s).as_dict()
         except PackingError as exc:
             raise UserError(f"-rmb_sample_phi {exc}") from None
-        if app.rank == 0:
-            se.append_sample(path, r, header)
+        app.rank0(lambda: _append(path, r, header, case), broadcast=False)
         rows.append(r)
         wall += r["seconds"]
         _log.info(
@@ -122,6 +398,16 @@ def main(app):
         se.write_table(os.path.join(out, "summary.csv"), se.SUMMARY_FIELDS, summary, header)
         se.write_table(os.path.join(out, "extrapolation.csv"), se.EXTRAPOLATION_FIELDS, extra, header)
     _print_tables(app, summary, extra, out)
+    if stopped_at is not None:
+        phi, M, s = todo[stopped_at]
+        _log.info(
+            f"pyrmb sample: interrupted by signal {received} after {stopped_at} of {len(todo)} "
+            f"configurations to solve (next: phi {phi:g}, M {M}, seed {s}); {len(rows)} of the sweep's "
+            f"{len(phis) * len(Ms) * len(seeds)} rows are in {path} and the tables; repeat the same "
+            "command to continue"
+        )
+        app.comm.Barrier()
+        raise SystemExit(EXIT_INTERRUPTED)
     return 0
 
 

@@ -7,15 +7,20 @@ symmetric).  A sweep is M trial moves of randomly chosen particles, tested again
 scales (the moves and overlap tests are the kernels of pyrmb.packing.kernels).
 """
 
+import logging
 import math
+import time
 
 import numpy as np
 
 from .. import quaternion
+from ..log import PROGRESS, SLOW_STAGE_SECONDS
 from .geometry import cell_grid, particle_arrays
 from .kernels import _any_overlap_cells, _build_cells, _critical_scale, _mc_moves
 
 __all__ = ["HardParticleMC", "TARGET_ACCEPTANCE"]
+
+_log = logging.getLogger(__name__)
 
 #: Acceptance ratio the step sizes are adapted toward.
 TARGET_ACCEPTANCE = 0.4
@@ -53,6 +58,8 @@ class HardParticleMC:
         self.R = np.ascontiguousarray(quaternion.rotation_matrix(self.theta))
         self.disp = np.zeros((len(self.species), 3))
         self.tally = np.zeros(4, dtype=np.int64)
+        self.swept = 0  # sweeps run, for the progress lines
+        self._line_at = time.time()
         self.set_box(q, L)
 
     @property
@@ -122,6 +129,10 @@ class HardParticleMC:
                 self.tally,
             )
             done += k
+            self.swept += k
+            if _log.isEnabledFor(PROGRESS) and time.time() - self._line_at >= SLOW_STAGE_SECONDS:
+                self._line_at = time.time()
+                _log.log(PROGRESS, f"# set-up: Monte Carlo: {self.swept} sweeps of {self.n} bodies done")
         return self.tally - before
 
     def adapt(self, n_sweeps, block=5, target=TARGET_ACCEPTANCE):

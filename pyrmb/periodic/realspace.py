@@ -29,6 +29,7 @@ the whole sum against an independent Beenakker-split Ewald sum.
 The pair lists that use these kernels are in ``pyrmb.periodic.pairlist``.
 """
 
+import functools
 import math
 
 import numpy as np
@@ -38,6 +39,8 @@ __all__ = ["rpy_FG", "screened_FG", "RealSpaceTable", "real_kernel_FG", "cutoff_
 
 _NTAB = 16384
 RC_FACTOR = 0.02  # |F|, |G| < RC_FACTOR tol mu0 beyond r_c
+#: Cut-off radii remembered by cutoff_radius (a choose_parameters call scans up to ~15 xi).
+CUTOFF_CACHE_SIZE = 256
 
 
 @njit(cache=True)
@@ -118,7 +121,14 @@ def cutoff_radius(xi, radii, tol, eta=1.0):
     """Smallest r beyond which |F|, |G| of the real kernel stay below RC_FACTOR tol mu0 (all pairs).
 
     mu0 is that of the largest blob (the smallest self-mobility), so the test is conservative.
+    Remembered per (xi, radii, tol, eta) (a scan of ~0.3 s; pyrmb.memory's estimate before the
+    set-up and the backend then choose the same parameters at the cost of one).
     """
+    return _cutoff_radius(float(xi), tuple(float(a) for a in radii), float(tol), float(eta))
+
+
+@functools.lru_cache(maxsize=CUTOFF_CACHE_SIZE)
+def _cutoff_radius(xi, radii, tol, eta):
     amax = max(radii)
     thr = RC_FACTOR * tol / (6.0 * math.pi * eta * amax)
     rmax = 2.0 * amax + 12.0 / xi

@@ -8,7 +8,8 @@ predicted milliseconds per step (docs/numerics.md#cost-model):
 with t_build a fresh real-space list, t_refresh an update that keeps it (the Verlet list) and
 t_product a product M F, each timed at the given configuration.  Products alone would favour a
 small xi, whose many real-space pairs make every update dearer (125 spheres at phi 0.1: 0.7 xi
-took 13 % less per product and 35 % more per step, README, Performance).
+took 13 % less per product and 35 % more per step,
+docs/performance.md#what-limits-the-iterations-and-the-ewald-split-checked-by-timing).
 """
 
 import time
@@ -22,10 +23,10 @@ from pyrmb.periodic.parameters import choose_parameters
 __all__ = ["PRODUCTS_PER_UPDATE", "UPDATES_PER_BUILD", "tune_xi"]
 
 #: Products of M per configuration update: the initial residual and three GMRES iterations of
-#: the warm-started solves of runs/*.opts (measured 2.9-4.0 products per solve, README, Performance).
+#: the warm-started solves of runs/*.opts (measured 2.9-4.0 products per solve, docs/performance.md).
 PRODUCTS_PER_UPDATE = 4
 #: Updates per fresh real-space list: the Verlet list (pairlist.SKIN_OVER_RC) was rebuilt every
-#: 12 steps of dt = 0.05 t_s for 125 cubes at phi 0.4 (README, Performance).
+#: 12 steps of dt = 0.05 t_s for 125 cubes at phi 0.4 (docs/performance.md).
 UPDATES_PER_BUILD = 10
 
 

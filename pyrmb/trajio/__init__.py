@@ -27,7 +27,7 @@ lives in :mod:`pyrmb.xdmf` and is re-exported here.
 
 from pyrmb.trajio.checkpoint import load_checkpoint, write_checkpoint
 from pyrmb.trajio.guard import PARTIAL, RUN_FILE_PREFIXES, run_files, set_aside
-from pyrmb.trajio.reader import RecordedShape, Trajectory, read_segments, read_trajectory
+from pyrmb.trajio.reader import RecordedShape, Trajectory, check_frames, read_segments, read_trajectory
 from pyrmb.trajio.spec import (
     CHECKPOINT_ATTRS,
     CHECKPOINT_DATASETS,
@@ -45,7 +45,7 @@ from pyrmb.trajio.spec import (
     XDMF_NAME,
     open_read,
 )
-from pyrmb.trajio.writer import TrajectoryWriter
+from pyrmb.trajio.writer import TrajectoryWriter, check_continuable
 from pyrmb.xdmf import XDMF_MAX_FRAMES, write_xdmf
 
 #: The lock-free read-only open under its former name, for pyrmb.xdmf.
@@ -75,6 +75,8 @@ __all__ = [
     "write_xdmf",
     "write_checkpoint",
     "load_checkpoint",
+    "check_frames",
+    "check_continuable",
     "run_files",
     "set_aside",
     "PARTIAL",

@@ -27,6 +27,7 @@ from pyrmb.trajio.spec import (
     CHECKPOINT_NAME,
     CHECKPOINT_OPTIONAL,
     CHECKPOINT_OPTIONAL_ATTRS,
+    CHECKPOINT_OPTIONAL_TEXT,
     CHECKPOINT_PREV_NAME,
     CHECKPOINT_TMP_NAME,
     FORMAT_VERSION,
@@ -143,6 +144,9 @@ def write_checkpoint(folder, state: dict) -> Path:
                 for k in CHECKPOINT_OPTIONAL_ATTRS:
                     if state.get(k) is not None:
                         f.attrs[k] = float(state[k])
+                for k in CHECKPOINT_OPTIONAL_TEXT:
+                    if state.get(k) is not None:
+                        f.attrs[k] = str(state[k])
                 for k, a in arrays.items():
                     f.create_dataset(k, data=a)
                 f.attrs["checksum"] = _checksum(arrays)
@@ -175,7 +179,7 @@ def _load_one(path: Path) -> dict:
             if k not in f.attrs:
                 raise UserError(f"{path}: checkpoint attribute {k!r} is missing")
             out[k] = decode(f.attrs[k])
-        for k in CHECKPOINT_OPTIONAL_ATTRS:
+        for k in CHECKPOINT_OPTIONAL_ATTRS + CHECKPOINT_OPTIONAL_TEXT:
             if k in f.attrs:
                 out[k] = decode(f.attrs[k])
         for k in CHECKPOINT_DATASETS:

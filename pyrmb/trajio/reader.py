@@ -27,7 +27,133 @@ from pyrmb.trajio.spec import (
     open_read,
 )
 
-__all__ = ["RecordedShape", "Trajectory", "read_trajectory", "read_segments", "check_trajectory_file"]
+__all__ = [
+    "RecordedShape",
+    "Trajectory",
+    "read_trajectory",
+    "read_segments",
+    "check_trajectory_file",
+    "check_frames",
+]
+
+#: The per-body frame datasets: a frame of one of them that holds only zeros was never written
+#: (HDF5 reads unwritten chunks as its fill value 0; bodies never all sit at the origin, a
+#: quaternion is never 0, and a body under a non-zero force never has U = 0 and Omega = 0 with
+#: all the others).
+BODY_FIELDS = ("q", "theta", "u", "omega")
+#: Largest deviation of |theta| from 1 in a written frame (docs/formats.md: unit quaternions,
+#: normalised in double precision before they are written).
+UNIT_QUATERNION_TOL = 1e-6
+#: Frames read at once by :func:`check_frames` (bounded memory on long runs).
+CHECK_BLOCK_FRAMES = 256
+
+
+def frame_defect(name: str, block: np.ndarray) -> tuple | None:
+    """The first frame of a block of ``/frames/<name>`` that cannot be a written frame.
+
+    Parameters
+    ----------
+    name : str
+        The frame dataset (a name of ``FRAME_FIELDS``).
+    block : ndarray, shape (k,) + trailing shape of the dataset
+        Consecutive frames of it.
+
+    Returns
+    -------
+    (int, str) or None
+        The index in the block and the defect (not finite, all zeros, not a unit quaternion,
+        a negative count or residual), or None when every frame can be a written one.
+    """
+    if block.shape[0] == 0:
+        return None
+    flat = block.reshape(block.shape[0], -1)
+    if flat.dtype.kind == "f":
+        bad = ~np.isfinite(flat).all(axis=1)
+        if bad.any():
+            return int(np.argmax(bad)), "holds a value that is not finite"
+    if name in BODY_FIELDS and flat.shape[1]:
+        zero = ~flat.any(axis=1)
+        if zero.any():
+            return int(np.argmax(zero)), "holds only zeros (it was never written)"
+    if name == "theta":
+        norm = np.linalg.norm(block, axis=-1)
+        bad = (np.abs(norm - 1.0) > UNIT_QUATERNION_TOL).any(axis=1)
+        if bad.any():
+            return int(np.argmax(bad)), "holds an orientation that is not a unit quaternion"
+    if name in ("iterations", "residual"):
+        bad = flat.min(axis=1) < 0
+        if bad.any():
+            return int(np.argmax(bad)), "holds a negative value"
+    return None
+
+
+def check_frames(path, stop: int | None = None) -> int:
+    """Check that frames ``0:stop`` of a trajectory are readable and were written.
+
+    Every frame dataset is read in blocks of ``CHECK_BLOCK_FRAMES``; each frame must be
+    readable, finite, not the fill value of a never-written chunk (:func:`frame_defect`), with
+    strictly increasing step numbers and times, and ``/segments`` must be readable.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``trajectory.h5`` or its run folder.
+    stop : int, optional
+        The number of leading frames that must be intact (a checkpoint's ``frames_written``);
+        None checks them all.
+
+    Returns
+    -------
+    int
+        The number of frames in the file (the shortest frame dataset).
+
+    Raises
+    ------
+    UserError
+        Fewer frames than ``stop``, or a frame or ``/segments`` that cannot be read or was not
+        written; the message names the dataset and the frame.
+    """
+    path = _trajectory_path(path)
+    check_trajectory_file(path)
+    where = "the file"
+    try:
+        with open_read(path) as f:
+            for name in FRAME_FIELDS:
+                if f"frames/{name}" not in f:
+                    raise UserError(f"{path}: dataset /frames/{name} is missing")
+            fr = f["frames"]
+            n = min(fr[k].shape[0] for k in FRAME_FIELDS)
+            stop = n if stop is None else int(stop)
+            if stop > n:
+                raise UserError(f"{path} has {n} frames, {stop} are needed (the checkpoint is newer)")
+            last = {}
+            for a in range(0, stop, CHECK_BLOCK_FRAMES):
+                b = min(stop, a + CHECK_BLOCK_FRAMES)
+                for name in FRAME_FIELDS:
+                    where = f"/frames/{name} of frames {a}-{b - 1}"
+                    block = fr[name][a:b]
+                    defect = frame_defect(name, block)
+                    if defect is not None:
+                        raise UserError(f"{path}: frame {a + defect[0]} of /frames/{name} {defect[1]}")
+                    if name in ("step", "time"):
+                        seq = np.concatenate([last.get(name, block[:0]), block])
+                        back = np.flatnonzero(np.diff(seq) <= 0)
+                        if back.size:
+                            k = a - len(last.get(name, ())) + int(back[0]) + 1
+                            raise UserError(
+                                f"{path}: frame {k} of /frames/{name} is not after frame {k - 1} "
+                                f"({seq[back[0] + 1]} after {seq[back[0]]}): it was never written"
+                            )
+                        last[name] = block[-1:]
+            if "segments" in f:
+                for name in SEGMENT_FIELDS:
+                    where = f"/segments/{name}"
+                    f["segments"][name][:]
+    except UserError:
+        raise
+    except (OSError, KeyError, ValueError, RuntimeError) as e:
+        raise UserError(f"{path}: {where} cannot be read ({e})") from None
+    return n
 
 
 def check_trajectory_file(path: Path) -> None:
@@ -182,9 +308,24 @@ class Trajectory:
         with open_read(self.path) as f:
             d = f["frames"][name]
             if step == 1:
-                return d[start:stop]
+                return self._checked(name, d[start:stop], np.arange(start, max(start, stop)))
             idx = np.arange(start, stop, step)
-            return d[idx] if idx.size else d[0:0]
+            return self._checked(name, d[idx] if idx.size else d[0:0], idx)
+
+    def _checked(self, name: str, block: np.ndarray, indices: np.ndarray) -> np.ndarray:
+        """``block`` (frames ``indices`` of ``name``), or UserError if one was never written."""
+        defect = frame_defect(name, block)
+        if defect is not None:
+            raise UserError(
+                f"{self.path}: frame {int(indices[defect[0]])} of /frames/{name} {defect[1]}; "
+                "the trajectory is damaged"
+                + (
+                    " (or its last frame is still being written)"
+                    if indices[defect[0]] == self.n_frames - 1
+                    else ""
+                )
+            )
+        return block
 
     def read_frames(self, name: str, indices) -> np.ndarray:
         """Read the frames with the given indices of ``/frames/<name>``.
@@ -202,7 +343,8 @@ class Trajectory:
         """
         indices = np.asarray(indices, dtype=np.int64)
         with open_read(self.path) as f:
-            return f["frames"][name][indices] if indices.size else f["frames"][name][0:0]
+            block = f["frames"][name][indices] if indices.size else f["frames"][name][0:0]
+        return self._checked(name, block, indices)
 
     @functools.cached_property
     def q(self) -> np.ndarray:
@@ -299,6 +441,16 @@ def read_trajectory(path) -> Trajectory:
             iterations=fr["iterations"][:n],
             residual=fr["residual"][:n],
         )
+    for name in ("step", "time", "iterations", "residual"):
+        values = getattr(traj, name)
+        defect = frame_defect(name, values)
+        if defect is None and name in ("step", "time"):
+            back = np.flatnonzero(np.diff(values) <= 0)
+            defect = (int(back[0]) + 1, "is not after the frame before it") if back.size else None
+        if defect is not None:
+            raise UserError(
+                f"{path}: frame {defect[0]} of /frames/{name} {defect[1]}; the trajectory is damaged"
+            )
     return traj
 
 

@@ -31,6 +31,7 @@ __all__ = [
     "CHECKPOINT_DATASETS",
     "CHECKPOINT_OPTIONAL",
     "CHECKPOINT_OPTIONAL_ATTRS",
+    "CHECKPOINT_OPTIONAL_TEXT",
     "attr_value",
     "decode",
     "open_read",
@@ -112,6 +113,9 @@ CHECKPOINT_OPTIONAL = ("lambda_guess", "U_guess", "guess_t", "guess_lambda", "gu
 CHECKPOINT_GUESS_HISTORY = ("guess_t", "guess_lambda", "guess_U")
 #: Root attributes a checkpoint may hold: dt_prev, the previous step of a multistep scheme.
 CHECKPOINT_OPTIONAL_ATTRS = ("dt_prev",)
+#: Text attributes a checkpoint may hold: inputs, the digests of the files the run read
+#: (JSON, pyrmb.inputs.run_inputs; absent in checkpoints written before it was recorded).
+CHECKPOINT_OPTIONAL_TEXT = ("inputs",)
 
 
 def attr_value(v):

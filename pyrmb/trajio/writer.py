@@ -16,7 +16,7 @@ import h5py
 import numpy as np
 
 from pyrmb.errors import UserError, writing
-from pyrmb.trajio.reader import check_trajectory_file
+from pyrmb.trajio.reader import check_frames, check_trajectory_file
 from pyrmb.trajio.spec import (
     FORMAT_VERSION,
     FRAME_CONVENTION,
@@ -31,7 +31,7 @@ from pyrmb.trajio.spec import (
 )
 from pyrmb.xdmf import write_xdmf
 
-__all__ = ["TrajectoryWriter"]
+__all__ = ["TrajectoryWriter", "check_continuable"]
 
 #: Target bytes of one chunk of a frame dataset (docs/formats.md: chunked along the frames).
 CHUNK_BYTES = 256 * 1024
@@ -79,6 +79,50 @@ def _extend_truncated(path: Path) -> None:
         if m and int(m.group(2)) > int(m.group(1)) == path.stat().st_size:
             with writing(path):
                 os.truncate(path, int(m.group(2)))
+
+
+def check_continuable(path, frames: int, step: int) -> None:
+    """Check that a restart from a checkpoint can append to a trajectory, changing nothing if not.
+
+    The checkpoint's ``frames_written`` leading frames must be intact (:func:`check_frames`:
+    readable, finite, written, in increasing steps) and the last of them no later than the
+    checkpoint's step.  A file that a full disk left shorter than its recorded end is extended
+    with zeros first (:func:`_extend_truncated`, what :meth:`TrajectoryWriter.reopen` does): if
+    the frames the restart keeps then do not hold up, it is cut back to its old length, so the
+    file is left byte for byte as it was.
+
+    Parameters
+    ----------
+    path : str or Path
+        The trajectory file.
+    frames : int
+        The frames the restart keeps (the checkpoint's ``frames_written``).
+    step : int
+        The checkpoint's step.
+
+    Raises
+    ------
+    UserError
+        The trajectory is missing, unreadable, shorter than ``frames``, or one of those frames
+        is damaged or after the checkpoint; the message names the frame.
+    """
+    path = Path(path)
+    size = path.stat().st_size if path.is_file() else None
+    _extend_truncated(path)
+    try:
+        check_frames(path, frames)
+        if frames > 0:
+            with open_read(path) as f:
+                last = int(f["frames/step"][frames - 1])
+            if last > step:
+                raise UserError(
+                    f"{path}: frame {frames - 1} is at step {last}, after the checkpoint's step {step}"
+                )
+    except BaseException:
+        if size is not None and path.stat().st_size != size:
+            with writing(path):
+                os.truncate(path, size)
+        raise
 
 
 class TrajectoryWriter:
