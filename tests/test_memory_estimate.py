@@ -45,15 +45,30 @@ def config(**options):
     return read_config({f"rmb_{k}": str(v) for k, v in options.items()})
 
 
+#: Runs argv[1:] and prints the peak RSS of that child in kB.  Linux keeps a process's peak RSS
+#: across exec, and a child forked from this (large) test process starts with its peak: run
+#: through a small interpreter, the command's peak is its own.
+PEAK_OF_CHILD = (
+    "import resource, subprocess, sys; "
+    "status = subprocess.call(sys.argv[1:]); "
+    "print('peak-kB', resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss); "
+    "sys.exit(status)"
+)
+
+
 def peak_rss_bytes(cmd, env=None):
     """Run cmd to its end; (exit status, stdout + stderr, its peak RSS in bytes)."""
-    proc = subprocess.Popen(
-        cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    proc = subprocess.run(
+        [sys.executable, "-c", PEAK_OF_CHILD, *cmd],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
     )
-    text = proc.stdout.read()
-    _, status, usage = os.wait4(proc.pid, 0)
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    return proc.returncode, text, usage.ru_maxrss * 1024.0
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("peak-kB ")]
+    assert lines, proc.stdout
+    return proc.returncode, proc.stdout, int(lines[-1].split()[1]) * 1024.0
 
 
 def test_estimate_within_the_stated_factor_of_a_real_run(tmp_path):
