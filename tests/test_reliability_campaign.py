@@ -1,4 +1,4 @@
-"""Reliability of ``campaign`` and ``sample`` (issue 25, items 4, 5, 9 and 12).
+"""Reliability of ``campaign`` and ``sample`` (docs/reliability.md#campaigns-static-samples-and-number-lists).
 
 - One rule for option words and number lists (pyrmb.value_lists): a word is an option name by
   PETSc's own rule, checked against PETSc itself; seeds, volume fractions, body numbers and

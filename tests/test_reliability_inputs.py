@@ -1,4 +1,4 @@
-"""Bad input files and output paths (issue 25, items 6-9 and 12): one clean line, nothing left behind.
+"""Bad input files and output paths (docs/reliability.md#input-files-and-output-folders): one clean line, nothing left behind.
 
 - a vertex file holds exactly the blobs its header counts, no two at one position;
 - an options file that is not text, or holds a line PETSc cannot read, is refused before PETSc

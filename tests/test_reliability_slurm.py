@@ -78,7 +78,7 @@ def one_error_line(capsys):
 
 
 # ---------------------------------------------------------------------------------------------
-# issue 25 item 9: a script path that cannot be made; item 10: a signal lead beyond the job
+# docs/reliability.md#slurm-scripts: a script path that cannot be made; a signal lead beyond the job
 
 
 @pytest.mark.parametrize(
