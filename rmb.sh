@@ -15,10 +15,14 @@ cd "$here"
 
 DEBIAN_PACKAGES="python3-petsc4py python3-petsc4py-real python3-mpi4py python3-h5py-mpi python3-numpy
  python3-scipy python3-pytest python3-venv python3-pip openmpi-bin python3-mpi4py-fft python3-numba
- python3-matplotlib python3-hypothesis"
+ python3-matplotlib python3-hypothesis python3-pytest-xdist"
 PETSC_PY=/usr/lib/petscdir/petsc3.18/x86_64-linux-gnu-real/lib/python3/dist-packages
 VENV="$here/.venv"
 RUFF_VERSION=0.17.7
+# pytest-xdist workers of ./rmb.sh test, one per core of the 2-core machines; each test file runs in one
+# worker, its tests in their order (--dist loadfile); `./rmb.sh test -n 0` runs the suite in one process
+# (docs/performance.md#the-test-suites)
+TEST_WORKERS=2
 
 setup_debian() {
     local missing=""
@@ -182,7 +186,7 @@ cmd="${1:-}"; [ $# -gt 0 ] && shift
 case "$cmd" in
     setup) setup ;;
     main)  setup; exec python -m pyrmb main "$@" ;;
-    test)  setup; ruff check --quiet . && ruff format --check --quiet . && python -m pytest -q -m "not slow and not slurm" "$@"; ;;
+    test)  setup; ruff check --quiet . && ruff format --check --quiet . && python -m pytest -q -m "not slow and not slurm" -n "$TEST_WORKERS" --dist loadfile "$@"; ;;
     slow)  setup; DEBIAN_PACKAGES="paraview xvfb" setup_debian; exec python -m pytest -q -m "slow and not slurm" "$@" ;;
     slurm) setup; slurm_tests "$@" ;;
     bench) setup; exec python -m pyrmb bench all "$@" ;;

@@ -25,7 +25,7 @@ import logging
 import os
 import sys
 
-from .log import configure
+from pyrmb.log import configure
 
 PETSC_COMMANDS = ("main", "solve", "twospheres", "bench", "help", "run", "init", "tune", "sample")
 PLAIN_COMMANDS = ("analyze", "plot", "campaign")
@@ -53,12 +53,12 @@ def main(argv=None):
         _log.info(__doc__)
         return 0 if len(argv) >= 2 else 2
     command, rest = argv[1], argv[2:]
-    if command == "campaign":  # never through pyrmb.commands: no PETSc/MPI here
-        from .campaign import cli
+    if command == "campaign":  # never through pyrmb.cli.commands: no PETSc/MPI here
+        from pyrmb.cli.campaign import cli
 
         return cli.main(rest)
     if command in PLAIN_COMMANDS:
-        from .commands import plain
+        from pyrmb.cli.commands import plain
 
         return plain.main(command, rest)
     if command not in PETSC_COMMANDS:
@@ -69,7 +69,7 @@ def main(argv=None):
     if command == "help" or "-help" in rest or "-h" in rest:
         return _help(argv[0], rest)
     os.environ.update(thread_counts(os.environ))  # before numba, numpy and its BLAS are loaded
-    from .options import options_file_problem
+    from pyrmb.option_text import options_file_problem
 
     problem = options_file_problem(rest, os.environ.get("PETSC_OPTIONS", ""))
     if problem:
@@ -78,15 +78,15 @@ def main(argv=None):
     if command == "main":
         # the demo run definition (runs/demo.opts) first: PETSc reads -options_file where it
         # stands, so every option after it on the command line wins
-        from .presets import run_definition
+        from pyrmb.solve.presets import run_definition
 
         rest = ["-options_file", run_definition("demo")] + rest
     import petsc4py
 
     petsc4py.init([argv[0]] + rest)  # before the first 'from petsc4py import PETSc'
-    from .app import run_command
+    from pyrmb.cli.app import run_command
 
-    return run_command(command, rest, __doc__)
+    return run_command(command, rest)
 
 
 def _help(argv0, rest):
@@ -104,12 +104,12 @@ def _help(argv0, rest):
     int
         The exit status, 0.
     """
-    from .options import help_table
+    from pyrmb.options import help_table
 
     _log.info(__doc__)
     _log.info(help_table())
     _log.info(
-        "\nPETSc's own options (-mob_* for the mobility KSP/PC, -rmb_ts_* for the TS): "
+        "\nPETSc's own options (-mob_* for the mobility KSP/PC, -dyn_ts_* for the TS): "
         "add 'petsc' (-help petsc) for PETSc's generic help after this text."
     )
     words = rest[rest.index("-help") + 1 :] if "-help" in rest else []

@@ -16,25 +16,38 @@ viscosity eta and the force per body |F| (1 by default) set the code's time unit
 options are recorded in its files as the equivalent ``-rmb_*`` options, so that
 ``python -m pyrmb run ... -rmb_restart`` can continue a run made here (docs/formats.md).
 The PETSc objects (the TS, the mobility KSP/PC) still read their prefixed options
-(``-rmb_ts_*``, ``-mob_*``) if any are set, after the defaults set in code.
+(``-dyn_ts_*``, ``-mob_*``) if any are set, after the defaults set in code.
+
+The run-folder functions (``open_run``, ``run_folder_observers``, ``trajectory_record``) are
+those of ``python -m pyrmb run`` too: the command line only reads its options into them.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import logging
 import math
 import os
 
 import numpy as np
 
-from . import __version__
-from .errors import UserError
-from .options import format_options, read_config
+from pyrmb import __version__
+from pyrmb.errors import UserError, on_rank0
+from pyrmb.option_text import format_options
+from pyrmb.options import read_config
 
-__all__ = ["System", "Simulation", "Trajectory", "Every"]
+__all__ = [
+    "System",
+    "Simulation",
+    "Trajectory",
+    "Scheduled",
+    "open_run",
+    "run_folder_observers",
+    "trajectory_record",
+]
 
-#: Relative tolerance of a cadence that must be a whole number of steps.
-CADENCE_RTOL = 1e-9
+_log = logging.getLogger(__name__)
 
 
 def _text(value) -> str:
@@ -102,7 +115,7 @@ class System:
     ):
         from mpi4py import MPI
 
-        from .system import System as _System
+        from pyrmb.dynamics.system import System as _System
 
         if not species:
             raise ValueError("System: species is empty (give {shape: count})")
@@ -191,7 +204,7 @@ def trajectory_record(system, config, refs, options, dt, ts_type, n_ranks, input
 
     Parameters
     ----------
-    system : pyrmb.system.System
+    system : pyrmb.dynamics.system.System
         The bodies at the start (shapes, species, box, case).
     config : pyrmb.options.Config
         The run's options.
@@ -206,14 +219,14 @@ def trajectory_record(system, config, refs, options, dt, ts_type, n_ranks, input
     n_ranks : int
         The ranks of the run.
     inputs : str
-        JSON of the digests of the files the run read (pyrmb.inputs.run_inputs).
+        JSON of the digests of the files the run read (pyrmb.io.inputs.run_inputs).
 
     Returns
     -------
     attrs : dict
-        Root attributes (``trajio.TrajectoryWriter``).
+        Root attributes (``rmbio.TrajectoryWriter``).
     shapes : list of dict
-        One record per species (``trajio.TrajectoryWriter``).
+        One record per species (``rmbio.TrajectoryWriter``).
     """
     attrs = dict(
         code_version=__version__,
@@ -243,6 +256,156 @@ def trajectory_record(system, config, refs, options, dt, ts_type, n_ranks, input
     return attrs, shapes
 
 
+def _rank0(comm, fn):
+    """fn() on rank 0, its result broadcast; its UserError raised on every rank."""
+    result, problem = on_rank0(comm, fn, UserError)
+    if problem:
+        raise UserError(problem)
+    return comm.bcast(result[0] if result else None)
+
+
+def open_run(comm, config, given):
+    """The start of a run in the folder ``config.output``: fresh, or continuing its checkpoint.
+
+    The folder is prepared (``run_folder.prepare_output``: made writable, a run without a
+    loadable checkpoint set aside); for a restart (``config.restart``) the checkpoint is
+    loaded and checked against the options: the same case, no changed physics, the same input
+    files; the integrator and window it ran with are kept unless given.
+
+    Parameters
+    ----------
+    comm : mpi4py communicator
+        The run's ranks.
+    config : pyrmb.options.Config
+        The run's options.
+    given : dict
+        {name: value} of the options given (the PETSc options database).
+
+    Returns
+    -------
+    system : pyrmb.dynamics.system.System
+        The bodies at the start (the checkpoint's state and species for a restart), with a
+        ``report`` line.
+    restart : dict or None
+        The loaded checkpoint (``rmbio.load_checkpoint``) of a restart.
+    changed : dict
+        {flag: [old, new]} of the numerics options a restart changes.
+    config : pyrmb.options.Config
+        The options, with what a restart keeps from its checkpoint.
+    """
+    from pyrmb.dynamics.simulation import TS_PREFIX, ts_options
+    from pyrmb.dynamics.system import System as _System
+    from pyrmb.io import run_folder
+    from pyrmb.io.inputs import changed_inputs, run_inputs
+
+    restart = _rank0(comm, lambda: run_folder.prepare_output(config.output, config.restart))
+    if restart is not None and restart.get("note"):
+        _log.warning(restart.pop("note"))
+        restart = None
+    kept = {} if restart is None else run_folder.kept_numerics(restart, given, config)
+    if kept:
+        config = dataclasses.replace(config, **kept)
+    system = _System.from_config(comm, config)
+    changed = {}
+    if restart is None:
+        return system, None, changed, config
+    if restart["case"] != system.case:
+        raise UserError(
+            f"-rmb_restart: the checkpoint in {config.output} is of case '{restart['case']}', "
+            f"these options give '{system.case}' (shapes, body count, L and mobility must match)"
+        )
+    options = run_folder.run_options(given, config, ts_options(config.integrator))
+    changed = run_folder.check_restart_options(restart, options, TS_PREFIX)
+    edited = _rank0(
+        comm, lambda: changed_inputs(restart.get("inputs"), run_inputs(system.shapes, config.config))
+    )
+    if edited:
+        raise UserError(
+            f"-rmb_restart: the run in {config.output} was defined by other files: "
+            + "; ".join(edited)
+            + " (start a new run to change them)"
+        )
+    system = system.with_state(restart["q"], restart["theta"], restart["species"])
+    report = f"restart from {restart['path']} at step {restart['step']}"
+    if changed:
+        report += "; changed: " + ", ".join(f"{k} {a} -> {b}" for k, (a, b) in changed.items())
+    if kept:
+        report += "; kept from the checkpoint (not given): " + ", ".join(
+            f"-rmb_{k} {v}" for k, v in kept.items()
+        )
+    system.report = report
+    return system, restart, changed, config
+
+
+def run_folder_observers(
+    sim, system, config, refs, options, *, folder, frames, checkpoints, restart=None, changed=None
+):
+    """The checkpoint and frame observers of a run folder (docs/formats.md).
+
+    One record for ``python -m pyrmb run`` and for :class:`Trajectory`: the root attributes
+    and species of ``trajectory.h5`` (``trajectory_record``), the checkpoints that continue it.
+
+    Parameters
+    ----------
+    sim : pyrmb.dynamics.simulation.Simulation
+        The run (its TS set up: the scheme is recorded).
+    system : pyrmb.dynamics.system.System
+        The bodies at the start.
+    config : pyrmb.options.Config
+        The run's options.
+    refs : list of (float, float)
+        (U0, U_St) per species, code units (``System.reference_speeds``).
+    options : str
+        The run's options string (recorded).
+    folder : str
+        The run folder (prepared: ``run_folder.prepare_output``).
+    frames : Cadence
+        When a frame is written.
+    checkpoints : dict
+        Keywords of the checkpoint cadence: ``every`` (steps or None), ``minutes``,
+        ``time_every`` (simulation units or None).
+    restart, changed : dict or None
+        The checkpoint of a restart and the numerics options it changes (``open_run``).
+
+    Returns
+    -------
+    list of Observer
+        [Checkpointer, FrameWriter], sharing one WriteGuard.
+    """
+    from pyrmb import io as rmbio
+    from pyrmb.dynamics.observers import Checkpointer, FrameWriter, WriteGuard
+    from pyrmb.io.inputs import run_inputs
+
+    comm = system.comm
+    inputs = _rank0(comm, lambda: json.dumps(run_inputs(system.shapes, config.config), sort_keys=True))
+    attrs, shapes = trajectory_record(system, config, refs, options, sim.dt, sim.ts_type, comm.size, inputs)
+    guard = WriteGuard(comm, last_checkpoint=restart["step"] if restart else None)
+    resume = None
+    if restart is not None:
+        resume = dict(
+            frames=restart["frames_written"], step=restart["step"], time=restart["time"], changed=changed
+        )
+    path = os.path.join(folder, rmbio.TRAJECTORY_NAME)
+    species = system.conf.species
+    return [
+        Checkpointer(
+            folder,
+            guard,
+            checkpoints.get("every"),
+            checkpoints.get("minutes", math.inf),
+            restart is None,
+            options,
+            system.case,
+            system.L,
+            config.seed,
+            species,
+            inputs=inputs,
+            time_every=checkpoints.get("time_every"),
+        ),
+        FrameWriter(path, attrs, shapes, species, frames, guard, options, resume),
+    ]
+
+
 class Trajectory:
     """Observer that writes a run folder: ``trajectory.h5`` frames and checkpoints.
 
@@ -261,71 +424,56 @@ class Trajectory:
         self.folder = os.fspath(folder)
         self.checkpoint_every = checkpoint_every
 
-    def observers(self, sim, core, frame_steps: int) -> list:
-        """The run's frame and checkpoint observers (pyrmb.observers), bound to a started run."""
-        from . import trajio
-        from .inputs import run_inputs
-        from .observers import Checkpointer, FrameWriter, WriteGuard
+    def observers(self, sim, core, every: float) -> list:
+        """The run's checkpoint and frame observers, bound to a started run.
+
+        Parameters
+        ----------
+        sim : Simulation
+            The API's run (its system and options).
+        core : pyrmb.dynamics.simulation.Simulation
+            The run's time stepping.
+        every : float
+            The frame cadence, in t_s.
+        """
+        from pyrmb.dynamics.cadence import Cadence
+        from pyrmb.io import run_folder
 
         system = sim.system
-        s = system._system
-        if trajio.run_files(self.folder):
-            raise UserError(f"{self.folder} holds a run already; choose another folder")
-        os.makedirs(self.folder, exist_ok=True)
+        note = _rank0(system.comm, lambda: run_folder.prepare_output(self.folder, False))
+        if note is not None:  # the files of a run without a loadable checkpoint, set aside
+            _log.warning(note["note"])
         options = format_options({**system.options, **sim.options})
-        c = system.config
-        inputs = json.dumps(run_inputs(s.shapes, c.config), sort_keys=True)
-        attrs, shapes = trajectory_record(
-            s, c, system.reference_speeds(), options, core.dt, core.ts_type, system.comm.size, inputs
-        )
-        guard = WriteGuard(system.comm)
-        frames = FrameWriter(
-            os.path.join(self.folder, trajio.TRAJECTORY_NAME),
-            attrs,
-            shapes,
-            s.species,
-            frame_steps,
-            guard,
+        t_s = system.t_s
+        checkpoint_every = 10 * every if self.checkpoint_every is None else self.checkpoint_every
+        return run_folder_observers(
+            core,
+            system._system,
+            system.config,
+            system.reference_speeds(),
             options,
+            folder=self.folder,
+            frames=Cadence(time=every * t_s),
+            checkpoints=dict(time_every=checkpoint_every * t_s),
         )
-        every = 10 * frame_steps if self.checkpoint_every is None else sim.steps_of(self.checkpoint_every)
-        checkpoints = Checkpointer(
-            self.folder,
-            guard,
-            frames,
-            every,
-            math.inf,
-            True,
-            options,
-            s.case,
-            s.L,
-            c.seed,
-            s.species,
-            inputs=attrs["inputs"],
-        )
-        return [checkpoints, frames]
 
 
-class Every:
-    """An observer called at every ``steps``-th step only (the cadence of :meth:`Simulation.observe`).
+class Scheduled:
+    """An observer with the cadence that :meth:`Simulation.observe` gave it.
 
     Parameters
     ----------
-    observer : pyrmb.observers.Observer
-        Its ``on_start``, ``on_finish`` and ``after_loop`` are passed on as they are.
-    steps : int
-        ``on_step`` is passed on at the step numbers divisible by it.
+    observer : pyrmb.dynamics.observers.Observer
+        Its hooks are passed on as they are.
+    cadence : pyrmb.dynamics.cadence.Cadence
+        When its ``on_step`` is called.
     """
 
-    def __init__(self, observer, steps: int):
-        self.observer, self.steps = observer, int(steps)
+    def __init__(self, observer, cadence):
+        self.observer, self.cadence = observer, cadence
 
     def __getattr__(self, name):
         return getattr(self.observer, name)
-
-    def on_step(self, sim, step, t, y):
-        if step % self.steps == 0:
-            self.observer.on_step(sim, step, t, y)
 
 
 class Simulation:
@@ -347,7 +495,7 @@ class Simulation:
     def __init__(
         self, system: System, *, dt: float, integrator: str = "rk2a", guess_order: int | None = None
     ):
-        from .options import Config
+        from pyrmb.options import Config
 
         if not dt > 0:
             raise ValueError(f"Simulation: dt = {dt} t_s must be > 0")
@@ -363,25 +511,22 @@ class Simulation:
         self.step = 0
         self.time = 0.0
 
-    def steps_of(self, every: float) -> int:
-        """A cadence of ``every`` t_s as a whole number of steps (ValueError if it is not)."""
-        k = every / self.dt
-        n = int(round(k))
-        if n < 1 or abs(k - n) > CADENCE_RTOL * k:
-            raise ValueError(f"a cadence of {every} t_s is not a whole number of steps of dt = {self.dt} t_s")
-        return n
-
     def observe(self, observer, *, every: float) -> None:
-        """Add an observer, called every ``every`` t_s (a whole number of steps).
+        """Add an observer, called every ``every`` t_s.
+
+        A cadence in t_s is a time: the observer is called at t = 0, every, 2 every, ...; a
+        step that would pass one of these times is shortened to end on it (docs/usage.md#python).
 
         Parameters
         ----------
-        observer : Trajectory or pyrmb.observers.Observer
-            A run-folder writer, or any observer (its ``on_step`` is called every step).
+        observer : Trajectory or pyrmb.dynamics.observers.Observer
+            A run-folder writer, or any observer.
         every : float
-            Its cadence, in units of t_s.
+            Its cadence, in units of t_s (> 0).
         """
-        self._observed.append((observer, self.steps_of(every)))
+        if not every > 0:
+            raise ValueError(f"Simulation.observe: every = {every} t_s must be > 0")
+        self._observed.append((observer, float(every)))
 
     def run(self, *, t_end: float) -> "Simulation":
         """Run from the system's configuration to ``t_end`` (in t_s).
@@ -391,8 +536,9 @@ class Simulation:
         Simulation
             self, with ``step`` and ``time`` (in t_s) of the end state.
         """
-        from .dynamics import Sedimentation
-        from .simulation import Simulation as _Core
+        from pyrmb.dynamics.cadence import Cadence
+        from pyrmb.dynamics.sedimentation import Sedimentation
+        from pyrmb.dynamics.simulation import Simulation as _Core
 
         system = self.system
         s, c = system._system, system.config
@@ -406,11 +552,11 @@ class Simulation:
             sed, s.conf.q, s.conf.theta, self.dt * t_s, t_end=t_end * t_s, integrator=self.integrator
         )
         try:
-            for observer, steps in self._observed:
+            for observer, every in self._observed:
                 if isinstance(observer, Trajectory):
-                    core.add(*observer.observers(self, core, steps))
+                    core.add(*observer.observers(self, core, every))
                 else:
-                    core.add(Every(observer, steps))
+                    core.add(Scheduled(observer, Cadence(time=every * t_s)))
             core.run()
             if core.failed is not None:
                 raise UserError(str(core.failed.error))

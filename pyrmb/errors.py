@@ -24,9 +24,9 @@ class WriteError(UserError):
     """
 
     #: Set once a write failed: HDF5 then fails again on every flush of the open file, down to
-    #: the clean-up of its handles, and those echoes are not reported (see pyrmb.app).
+    #: the clean-up of its handles, and those echoes are not reported (see pyrmb.cli.app).
     happened = False
-    #: Set once HDF5 failed to write: closing that file can then crash HDF5 (see pyrmb.app).
+    #: Set once HDF5 failed to write: closing that file can then crash HDF5 (see pyrmb.cli.app).
     hdf5 = False
     #: (path, reason) of a write failure that HDF5 reported from a destructor (h5py cannot raise
     #: it there); the writer checks it after each write (take_pending).

@@ -1,7 +1,7 @@
 """The rank-aware logger of pyrmb: messages on rank 0, warnings and errors on stderr.
 
 Library modules log through ``logging.getLogger(__name__)`` (a child of the ``pyrmb``
-logger); the entry points (``pyrmb.__main__``, ``pyrmb.app.run_command``, the ``campaign``,
+logger); the entry points (``pyrmb.__main__``, ``pyrmb.cli.app.run_command``, the ``campaign``,
 ``analyze`` and ``plot`` commands) call :func:`configure` once at start-up.
 
 - ``INFO`` (and ``DEBUG``) records go to stdout as the plain message (``%(message)s``): a
@@ -23,7 +23,7 @@ import logging
 import os
 import sys
 
-__all__ = ["ALL_RANKS", "LOGGER_NAME", "PROGRESS", "configure", "launcher_rank", "get_logger"]
+__all__ = ["ALL_RANKS", "LOGGER_NAME", "PROGRESS", "configure", "launcher_rank"]
 
 #: Name of the package's logger; every module's ``logging.getLogger(__name__)`` is a child.
 LOGGER_NAME = "pyrmb"
@@ -53,21 +53,6 @@ def launcher_rank():
         if os.environ.get(name):
             return int(os.environ[name])
     return 0
-
-
-def get_logger(name=LOGGER_NAME):
-    """The logger ``name`` (a module's ``__name__``; default the package's logger).
-
-    Parameters
-    ----------
-    name : str
-        Dotted logger name under ``pyrmb``.
-
-    Returns
-    -------
-    logging.Logger
-    """
-    return logging.getLogger(name)
 
 
 class _CurrentStream(logging.StreamHandler):

@@ -23,8 +23,8 @@ import os
 
 import numpy as np
 
-from .errors import UserError
-from .log import LARGE_BODIES, LOGGER_NAME, PROGRESS
+from pyrmb.errors import UserError
+from pyrmb.log import LARGE_BODIES, LOGGER_NAME, PROGRESS
 
 __all__ = [
     "estimate_items",
@@ -163,14 +163,14 @@ def _bodies(config):
     """(shapes, counts, L) of the run's options, without the Monte Carlo.
 
     The counts of -rmb_shapes (or of the -rmb_config file) and the box side of -rmb_L or
-    -rmb_phi (initial.initial_configuration and case.box_side choose it the same way).
+    -rmb_phi (initial.initial_configuration and initial.box_side choose it the same way).
     """
-    from .case import box_side
-    from .packing import box_side as packing_box_side
-    from .shapes import parse_species
+    from pyrmb.dynamics.initial import box_side
+    from pyrmb.bodies.packing import box_side as packing_box_side
+    from pyrmb.bodies.shapes import parse_species
 
     if config.config:
-        from .configuration import read_configuration
+        from pyrmb.bodies.configuration import read_configuration
 
         conf = read_configuration(config.config, config.blob_radius, config.eta, config.frame)
         counts = np.bincount(conf.species, minlength=len(conf.shapes))
@@ -216,7 +216,9 @@ def run_estimate(config, ranks=1):
     grid = support = 0
     r_c = n_pairs = 0.0
     if config.mobility == "periodic" and L > 0:
-        from .periodic.parameters import choose_parameters  # not for free space: its modules cost memory
+        from pyrmb.mobility.periodic.parameters import (
+            choose_parameters,
+        )  # not for free space: its modules cost memory
 
         p = choose_parameters(
             L,

@@ -1,36 +1,113 @@
-"""Every -rmb_* option, declared once, read once into a frozen Config.
+"""Every -rmb_* option, declared once, its value parsing, and the frozen Config it is read into.
 
 The PETSc options database is the single source: options files (``-options_file``), the
 command line and the environment (``PETSC_OPTIONS``) are layered by PETSc itself.  Solver knobs
-live under PETSc's own prefixes: ``-mob_`` (mobility KSP/PC) and ``-rmb_ts_`` (time stepper).
+live under PETSc's own prefixes: ``-mob_`` (mobility KSP/PC) and the time stepper's
+(``pyrmb.dynamics.simulation.TS_PREFIX``).
 
-Unknown ``-rmb_*`` names (other than ``-rmb_ts_*``, which belong to the PETSc TS) and values out
-of range raise UserError naming the option.  The kinds of value and their parsing are
-:mod:`pyrmb.option_values`, the options as text (the run's options string, the -options_file
-checks) :mod:`pyrmb.option_text`; their names are re-exported here.
+:class:`Option` is one row of the table :data:`OPTIONS`; :func:`parse_value` turns the string
+PETSc holds into the value of the option's kind; :func:`read_config` reads every -rmb_* value
+into a frozen :class:`Config`.  Unknown ``-rmb_*`` names and values out of range raise
+UserError naming the option, with the spelling hint of :func:`suggestion`.  The options as
+text (the run's options string, options files, option words and number lists) are
+:mod:`pyrmb.option_text`.
 """
 
 from dataclasses import dataclass
+import difflib
+import math
 
-from .errors import UserError
-from .guess import GUESS_ORDER, MAX_ORDER
-from .option_text import format_options, options_file_problem, parse_options_string
-from .option_values import Option, parse_value, suggestion
-from .packing import PHI_MAX  # the volume fractions the Monte Carlo makes: (0, PHI_MAX]
+from pyrmb.errors import UserError
+from pyrmb.solve.guess import GUESS_ORDER, MAX_ORDER
+from pyrmb.bodies.packing import PHI_MAX  # the volume fractions the Monte Carlo makes: (0, PHI_MAX]
 
 __all__ = [
     "OPTIONS",
+    "Option",
     "Config",
+    "parse_value",
+    "suggestion",
     "read_config",
     "help_table",
-    "Option",
     "PHYSICS_OPTIONS",
-    "suggestion",
-    "options_file_problem",
-    "format_options",
-    "parse_options_string",
     "restart_changes",
 ]
+
+
+@dataclass(frozen=True)
+class Option:
+    """One declared -rmb_* option: name, kind, default, help text, choices and range check."""
+
+    name: str  # without the leading '-rmb_'
+    kind: str  # 'int' | 'real' | 'bool' | 'str' | 'choice' | 'vec3'
+    default: object
+    help: str
+    choices: tuple = ()
+    check: object = None  # callable(value) -> error string or None
+
+
+def parse_value(opt, raw):
+    """The value of option `opt` from its string `raw`.
+
+    Parameters
+    ----------
+    opt : Option
+    raw : str
+        The value string as PETSc holds it ('' for a flag given without a value).
+
+    Returns
+    -------
+    bool, int, float, str or tuple of 3 float
+        By ``opt.kind``: 'bool', 'int', 'real' (finite), 'str', 'choice' (one of
+        ``opt.choices``), 'vec3' (x,y,z, finite).
+
+    Raises
+    ------
+    UserError
+        A string that is not a value of the kind, naming the flag.
+    """
+    flag = "-rmb_" + opt.name
+    if opt.kind == "bool":
+        v = raw.strip().lower()
+        if v in ("", "1", "true", "yes", "on"):
+            return True
+        if v in ("0", "false", "no", "off"):
+            return False
+        raise UserError(f"{flag} {raw}: not a boolean (use true/false)")
+    if opt.kind == "int":
+        try:
+            return int(raw)
+        except ValueError:
+            raise UserError(f"{flag} {raw}: not an integer")
+    if opt.kind == "real":
+        try:
+            v = float(raw)
+        except ValueError:
+            raise UserError(f"{flag} {raw}: not a number")
+        if not math.isfinite(v):
+            raise UserError(f"{flag} {raw}: not a finite number")
+        return v
+    if opt.kind == "vec3":
+        try:
+            v = tuple(float(x) for x in raw.replace(" ", "").split(","))
+        except ValueError:
+            v = ()
+        if len(v) != 3:
+            raise UserError(f"{flag} {raw}: expected three numbers x,y,z")
+        if not all(math.isfinite(x) for x in v):
+            raise UserError(f"{flag} {raw}: not three finite numbers")
+        return v
+    if opt.kind == "choice":
+        if raw not in opt.choices:
+            raise UserError(f"{flag} {raw}: allowed values are {', '.join(opt.choices)}")
+        return raw
+    return raw
+
+
+def suggestion(name, candidates):
+    """' (did you mean -X?)' for the closest of `candidates` (names without '-'), or ''."""
+    close = difflib.get_close_matches(name, list(candidates), n=1, cutoff=0.75)
+    return f" (did you mean -{close[0]}?)" if close else ""
 
 
 def _positive(v):
@@ -41,9 +118,9 @@ def _nonneg(v):
     return None if v >= 0 else "must be >= 0"
 
 
-#: Largest -rmb_ewald_tol: the range of pyrmb.periodic.parameters.TOL_MAX, whose check the
+#: Largest -rmb_ewald_tol: the range of pyrmb.mobility.periodic.parameters.TOL_MAX, whose check the
 #: library makes; the option table checks the value up front without importing the periodic
-#: package (which needs MPI; campaign reads the table without it).  tests/test_system.py checks
+#: package (which needs MPI; campaign reads the table without it).  tests/dynamics/test_system.py checks
 #: that the two agree.
 EWALD_TOL_MAX = 0.1
 
@@ -115,7 +192,7 @@ OPTIONS = [
         choices=("table", "json", "csv"),
     ),
     # --- mobility solver: preconditioner reuse
-    # (not -rmb_pc_*: names under -rmb_pc_ belong to the PETSc PC of the TS prefix rmb_)
+    # (the TS had the prefix rmb_ before dyn_: its -rmb_ts_* names are refused, RENAMED_SUBPREFIXES)
     Option(
         "reuse_pc_tol",
         "real",
@@ -173,7 +250,7 @@ OPTIONS = [
         "choice",
         "rk2a",
         "time stepper: rk2a (PETSc rk 2a, Heun: two solves per step) or ab2 (Adams-Bashforth 2, "
-        "one solve per step; docs/numerics.md#time-stepping); -rmb_ts_* options override it",
+        "one solve per step; docs/numerics.md#time-stepping); -dyn_ts_* options override it",
         choices=("rk2a", "ab2"),
     ),
     Option(
@@ -284,9 +361,9 @@ OPTIONS = [
     ),
 ]
 _BY_NAME = {o.name: o for o in OPTIONS}
-#: Prefixes under -rmb_ that belong to PETSc objects: the TS uses the options prefix rmb_
-#: (the explicit schemes have no SNES/KSP, so -rmb_snes_*, -rmb_ksp_*, -rmb_pc_* are errors).
-PETSC_SUBPREFIXES = ("ts_",)
+#: Names under -rmb_ of the TS before it had its own prefix (dyn_, dynamics.simulation.TS_PREFIX;
+#: docs/usage.md#options): refused, naming the replacement.  No PETSc object reads -rmb_* names.
+RENAMED_SUBPREFIXES = {"ts_": "dyn_ts_"}
 
 
 Config = dataclass(frozen=True)(
@@ -309,8 +386,9 @@ def read_config(all_options):
         if not key.startswith("rmb_"):
             continue
         name = key[4:]
-        if name.startswith(PETSC_SUBPREFIXES):
-            continue
+        for sub, new in RENAMED_SUBPREFIXES.items():
+            if name.startswith(sub):
+                raise UserError(f"-{key}: the TS options are -{new}* now: give -{new}{name[len(sub) :]}")
         opt = _BY_NAME.get(name)
         if opt is None:
             hint = suggestion(key, ["rmb_" + n for n in _BY_NAME])
@@ -327,13 +405,13 @@ def read_config(all_options):
 def help_table():
     """The table printed by -help."""
     lines = [
-        "pyrmb options (all are PETSc options; also -mob_* for the mobility KSP/PC and -rmb_ts_* for the TS):"
+        "pyrmb options (all are PETSc options; also -mob_* for the mobility KSP/PC and -dyn_ts_* for the TS):"
     ]
     for o in OPTIONS:
         d = ",".join(str(x) for x in o.default) if o.kind == "vec3" else o.default
         extra = f" [{'|'.join(o.choices)}]" if o.choices else ""
         lines.append(f"  -rmb_{o.name:<20s} {o.kind:<6s} default {str(d)!r:<16s} {o.help}{extra}")
-    from .preconditioners import help_lines
+    from pyrmb.solve.preconditioners import help_lines
 
     return "\n".join(lines + help_lines())
 

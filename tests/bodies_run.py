@@ -7,9 +7,9 @@ cube125), for the pictures' tests (matplotlib snapshots and ParaView).
 import numpy as np
 
 from pyrmb.analysis.synthetic import synthetic_attrs
-from pyrmb.quaternion import random_unit
-from pyrmb.shapes import load_shape
-from pyrmb.trajio import TRAJECTORY_NAME, TrajectoryWriter
+from pyrmb.bodies.quaternion import random_unit
+from pyrmb.bodies.shapes import load_shape
+from pyrmb.io import TRAJECTORY_NAME, TrajectoryWriter
 
 
 def shape_records(names):

@@ -5,10 +5,12 @@ import shutil
 import subprocess
 import sys
 
+import h5py
 import numpy as np
 
-from pyrmb.quaternion import rotation_matrix
-from pyrmb.rpy import rpy_matrix
+from conftest import child_env
+from pyrmb.bodies.quaternion import rotation_matrix
+from pyrmb.mobility.rpy import rpy_matrix
 
 
 def dense_saddle_velocities(shapes, species, q, theta, F, eta=1.0):
@@ -41,7 +43,7 @@ def fused_coefficients(tb, r2, si, sj):
 
     ``pairlist_kernels.pair_coefficients`` with the tables of the RealSpaceTable tb (eta = 1).
     """
-    from pyrmb.periodic.pairlist_kernels import pair_coefficients
+    from pyrmb.mobility.periodic.pairlist_kernels import pair_coefficients
 
     return pair_coefficients(
         r2, si, sj, tb.radii, tb.F, tb.G, tb.inv_dr, 1.0, tb.PF, tb.PD, tb.inv_dr_fused, tb.k_fused
@@ -58,9 +60,9 @@ def six_bodies_problem(pc, mobility, L, rtol, prefix, extra=None):
     from petsc4py import PETSc
 
     from pyrmb.options import read_config
-    from pyrmb.quaternion import random_unit
-    from pyrmb.shapes import load_shape
-    from pyrmb.system import make_problem
+    from pyrmb.bodies.quaternion import random_unit
+    from pyrmb.bodies.shapes import load_shape
+    from pyrmb.dynamics.system import make_problem
 
     shapes = [load_shape("sphere42"), load_shape("cube125")]
     species = np.array([0, 1, 0, 1, 1, 0])
@@ -74,7 +76,7 @@ def six_bodies_problem(pc, mobility, L, rtol, prefix, extra=None):
     values = {
         f"{prefix}ksp_rtol": str(rtol),
         f"{prefix}pc_type": "python",
-        f"{prefix}pc_python_type": f"pyrmb.preconditioners.{pc}",
+        f"{prefix}pc_python_type": f"pyrmb.solve.preconditioners.{pc}",
     }
     values.update(extra or {})
     opts = PETSc.Options()
@@ -88,9 +90,9 @@ def six_bodies_problem(pc, mobility, L, rtol, prefix, extra=None):
 
 def mixed_cluster_file(folder, counts, phi, seed):
     """A random cluster of counts = [n sphere42, n cube125] at phi written as text into folder."""
-    from pyrmb.clusters import random_cluster
-    from pyrmb.configuration import Configuration, write_text_configuration
-    from pyrmb.shapes import load_shape
+    from pyrmb.bodies.clusters import random_cluster
+    from pyrmb.bodies.configuration import Configuration, write_text_configuration
+    from pyrmb.bodies.shapes import load_shape
 
     shapes = [load_shape("sphere42"), load_shape("cube125")]
     q, theta, species = random_cluster(shapes, counts, phi=phi, seed=seed)
@@ -105,8 +107,41 @@ MPIRUN = shutil.which("mpirun")
 
 def mpirun_script(script, n, out, timeout=300):
     """Run ``python SCRIPT OUT`` under ``mpirun -n N`` (one numba thread per rank) and load OUT.npy."""
-    env = dict(os.environ, NUMBA_NUM_THREADS="1", OMPI_MCA_rmaps_base_oversubscribe="1")
+    env = child_env(NUMBA_NUM_THREADS="1", OMPI_MCA_rmaps_base_oversubscribe="1")
     cmd = [MPIRUN, "-n", str(n), sys.executable, str(script), str(out)]
     res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
     assert res.returncode == 0, res.stdout + res.stderr
     return np.load(out)
+
+
+#: The run of tests/cli/test_run.py and its restart checks: a small periodic case: 8 spheres at phi = 0.1, loose Ewald tolerance, 12 rk2a steps.
+BASE = [
+    "run",
+    "-rmb_shapes",
+    "sphere42:8",
+    "-rmb_phi",
+    "0.1",
+    "-rmb_seed",
+    "3",
+    "-rmb_mobility",
+    "periodic",
+    "-rmb_ewald_tol",
+    "1e-4",
+    "-rmb_dt",
+    "0.2",
+    "-rmb_quiet",
+    "-mob_ksp_rtol",
+    "1e-8",
+]
+
+
+def frames(folder):
+    with h5py.File(os.path.join(folder, "trajectory.h5"), "r") as f:
+        return {k: f["frames"][k][()] for k in ("step", "time", "q", "theta", "u", "omega")}
+
+
+def assert_same_frames(a, b, rtol):
+    assert np.array_equal(a["step"], b["step"])
+    for k in ("time", "q", "theta", "u", "omega"):
+        scale = np.abs(a[k]).max()
+        assert np.abs(a[k] - b[k]).max() <= rtol * scale, k

@@ -1,10 +1,10 @@
-"""pvpython side of tests/test_paraview.py (runs inside ParaView's Python, not pytest's).
+"""pvpython side of tests/io/test_paraview.py (runs inside ParaView's Python, not pytest's).
 
 pvpython tests/paraview_checks.py dump RUN_DIR OUT.json
     open RUN_DIR/trajectory.xdmf with the reader ParaView picks for it and write, per time
     step, the points and the point arrays it delivers
 pvpython tests/paraview_checks.py top RUN_DIR OUT.png W H SCALE
-    the body glyphs of docs/usage.md#paraview (pyrmb/paraview_scene.py: show_bodies) seen from +z with a
+    the body glyphs of docs/usage.md#paraview (pyrmb/io/paraview_scene.py: show_bodies) seen from +z with a
     parallel projection of half-height SCALE centred on the box, nothing else drawn
 """
 

@@ -1,10 +1,10 @@
 """Analysis of pyrmb trajectories: the observables of the paper, ensembles and figures.
 
-Reads only HDF5 files (``pyrmb.trajio``) with numpy; never imports the solver or petsc4py, so it
+Reads only HDF5 files (``pyrmb.io``) with numpy; never imports the solver or petsc4py, so it
 runs anywhere h5py and matplotlib are installed (``python -m pyrmb analyze``/``plot``).
 
 Modules: ``observables`` (numerics on arrays; re-exports ``averaging``, ``pair_statistics`` and
-``settling_laws``), ``ensemble`` (runs of one case, the analysis of a case, phi sweeps),
+``settling_laws``), ``ensemble`` (the runs of one case), ``case_analysis`` (the analysis of a case, phi sweeps),
 ``plots`` (one function per figure of the paper; ``figure_style``, ``panels``,
 ``mixture_figures``, ``validation_figures`` and ``overview`` draw them), ``snapshot`` (pictures
 of the bodies), ``paper_figures`` (every figure of the paper at once, ``plot --paper``),
@@ -13,15 +13,8 @@ of the bodies), ``paper_figures`` (every figure of the paper at once, ``plot --p
 tests and benchmarks).
 """
 
-from pyrmb.analysis.ensemble import (
-    CaseResult,
-    Ensemble,
-    analyze_ensemble,
-    analyze_folders,
-    group_by_case,
-    load_ensemble,
-    sweep_table,
-)
+from pyrmb.analysis.case_analysis import CaseResult, analyze_ensemble, analyze_folders, sweep_table
+from pyrmb.analysis.ensemble import Ensemble, group_by_case, load_ensemble
 
 __all__ = [
     "summary",

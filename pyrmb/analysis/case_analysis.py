@@ -1,24 +1,28 @@
-"""The analysis of one case: an ensemble of runs (seeds) turned into a :class:`CaseResult`.
+"""The analysis of cases: an ensemble of runs (seeds) turned into a :class:`CaseResult`, and sweeps.
 
 The ensembles themselves (finding runs, grouping them by case, campaign folders) are in
-:mod:`pyrmb.analysis.ensemble`, which re-exports these names.
+:mod:`pyrmb.analysis.ensemble`; :func:`analyze_folders` analyses every case of some folders,
+:func:`sweep_table` and :func:`richardson_zaki_rows` the phi sweeps of the results.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import re
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from pyrmb.analysis import observables as obs
+from pyrmb.analysis.ensemble import (
+    PHI_DIGITS,
+    Ensemble,
+    campaign_ensembles,
+    group_by_case,
+    is_campaign,
+    pool_ensembles,
+)
 from pyrmb.errors import UserError
 
-if TYPE_CHECKING:  # only an annotation: ensemble imports this module
-    from pyrmb.analysis.ensemble import Ensemble
-
-__all__ = ["CaseResult", "analyze_ensemble"]
+__all__ = ["CaseResult", "analyze_ensemble", "analyze_folders", "sweep_table", "richardson_zaki_rows"]
 
 
 @dataclasses.dataclass
@@ -249,3 +253,115 @@ def analyze_ensemble(
         species=tuple(trajs[0].species_names[i] for i in np.unique(trajs[0].species)),
         pairs=tuple(pairs),
     )
+
+
+def analyze_folders(
+    paths, include_unfinished: bool = False, notes: list | None = None, **kw
+) -> list[CaseResult]:
+    """Analyse every case of the given paths.
+
+    Campaign folders (:func:`is_campaign`) give one result per campaign case and phi, labelled
+    ``<composition> (<case>)``: the runs of a campaign case at one phi in several campaign
+    folders are pooled (:func:`pool_ensembles`).  Other paths are grouped by their ``case``
+    attribute.
+
+    Parameters
+    ----------
+    paths : iterable of str or os.PathLike
+    include_unfinished : bool
+        Campaign folders: also the runs that are not done but have a trajectory.
+    notes : list, optional
+        The summary line of each campaign is appended to it.
+    **kw
+        Keywords of :func:`analyze_ensemble`.
+
+    Returns
+    -------
+    list of CaseResult
+    """
+    results, plain = [], []
+    pooled: dict[tuple, list] = {}  # (campaign case, phi) -> its ensembles, one per folder
+    for p in paths:
+        if not is_campaign(p):
+            plain.append(p)
+            continue
+        ens, note = campaign_ensembles(p, include_unfinished)
+        if notes is not None:
+            notes.append(note)
+        for name, e in ens:
+            pooled.setdefault((name, round(e.phi, PHI_DIGITS)), []).append(e)
+    for (name, _), es in pooled.items():
+        r = analyze_ensemble(pool_ensembles(name, es), **kw)
+        results.append(dataclasses.replace(r, family=f"{r.family} ({name})", case=f"{name}: {r.case}"))
+    if plain:
+        results += [analyze_ensemble(e, **kw) for e in group_by_case(plain)]
+    return sorted(results, key=lambda r: (r.family, r.phi, r.L))
+
+
+def sweep_table(results: list, group: str = "all") -> dict:
+    """The phi sweeps of one group, per family.
+
+    For each family (periodic runs only) with results of `group` the arrays are sorted by phi,
+    and the Richardson-Zaki exponent (fitted to U_sed/U0 against phi) is included with its error.
+
+    Parameters
+    ----------
+    results : list of CaseResult
+    group : str
+        A group name ('all' or a species).
+
+    Returns
+    -------
+    dict
+        {family: dict of arrays (phi, U_sed, U_sed_se, ..., n_RZ, n_RZ_se)}.
+    """
+    fam: dict[str, list] = {}
+    for r in results:
+        if group in r.groups and r.L > 0:  # free-space runs are not part of a sweep
+            fam.setdefault(r.family, []).append(r)
+    out = {}
+    for f, rs in fam.items():
+        rs = sorted(rs, key=lambda r: r.phi)
+        gi = [r.groups.index(group) for r in rs]
+        d = {"phi": np.array([r.phi for r in rs]), "n_runs": np.array([r.n_runs for r in rs])}
+        for k in obs.STAT_NAMES:
+            d[k] = np.array([r.stats[k][g] for r, g in zip(rs, gi)])
+            d[k + "_se"] = np.array([r.stats_se[k][g] for r, g in zip(rs, gi)])
+        err = d["U_sed_se"] if np.all(np.isfinite(d["U_sed_se"]) & (d["U_sed_se"] > 0)) else None
+        if np.any((d["phi"] > 0) & (d["phi"] < 1) & (d["U_sed"] > 0)):
+            d["n_RZ"], d["n_RZ_se"] = obs.fit_richardson_zaki(d["phi"], d["U_sed"], err)
+        else:  # free space (phi = 0) or no settling: nothing to fit
+            d["n_RZ"], d["n_RZ_se"] = float("nan"), float("nan")
+        out[f] = d
+    return out
+
+
+def richardson_zaki_rows(results) -> list[tuple]:
+    """The Richardson-Zaki exponent of every phi sweep, U_sed/U0 = (1 - phi)^n.
+
+    Per shape (family) and per species.
+
+    Parameters
+    ----------
+    results : list of CaseResult
+
+    Returns
+    -------
+    list of tuple
+        (family, group, n, n_se, number of phi, phi_min, phi_max).
+    """
+    rows = []
+    for g in sorted({g for r in results for g in r.groups}, key=lambda g: (g != "all", g)):
+        for fam, d in sweep_table(results, g).items():
+            rows.append(
+                (
+                    fam,
+                    g,
+                    d["n_RZ"],
+                    d["n_RZ_se"],
+                    int(d["phi"].size),
+                    float(d["phi"].min()),
+                    float(d["phi"].max()),
+                )
+            )
+    return rows

@@ -97,7 +97,7 @@ def _check_options(a):
 
 def _run_analysis(a):
     """Analyse the runs (options checked by :func:`_check_options`); the campaign notes are logged."""
-    from pyrmb.analysis.ensemble import analyze_folders
+    from pyrmb.analysis.case_analysis import analyze_folders
 
     notes = []
     results = analyze_folders(

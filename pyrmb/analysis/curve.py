@@ -1,6 +1,6 @@
 """The paper's curves as one table: one row per (shape, phi), ``analyze --curve FILE``.
 
-Every row is one analysed case (:class:`pyrmb.analysis.ensemble.CaseResult`, as ``analyze``
+Every row is one analysed case (:class:`pyrmb.analysis.case_analysis.CaseResult`, as ``analyze``
 prints it and writes it to summary.csv): the same seeds, transient, means and standard errors
 over the seeds, nothing recomputed.  ``shape`` is the body model of a monodisperse case
 (``sphere42``, ``cube125``), ``mixture`` for the whole suspension of a case with several
@@ -59,7 +59,7 @@ def curve_shape(r, g: int) -> str:
 
     Parameters
     ----------
-    r : pyrmb.analysis.ensemble.CaseResult
+    r : pyrmb.analysis.case_analysis.CaseResult
     g : int
         Index into ``r.groups`` (0: the whole suspension).
 
@@ -85,7 +85,7 @@ def curve_rows(results) -> list[dict]:
 
     Parameters
     ----------
-    results : list of pyrmb.analysis.ensemble.CaseResult
+    results : list of pyrmb.analysis.case_analysis.CaseResult
         The analysed cases; free-space cases (L = 0) are not part of a curve over phi.
 
     Returns

@@ -1,10 +1,9 @@
-"""Ensembles of runs (seeds) of one physical case, and the analysis of a case.
+"""Ensembles of runs (seeds) of one physical case: finding, grouping and pooling runs.
 
 A run folder holds ``trajectory.h5``.  Runs of one case share the root attribute ``case``
 (shapes, counts, phi and L); mixing cases in one ensemble is an error naming the attribute that
 differs.  :func:`group_by_case` sorts many folders into ensembles for phi sweeps;
-:func:`pyrmb.analysis.case_analysis.analyze_ensemble` (re-exported here) turns one ensemble into
-a :class:`CaseResult`.
+:mod:`pyrmb.analysis.case_analysis` analyses them.
 """
 
 from __future__ import annotations
@@ -16,24 +15,17 @@ from pathlib import Path
 import numpy as np
 
 from pyrmb.errors import UserError
-from pyrmb.trajio import TRAJECTORY_NAME, Trajectory, read_trajectory
-from pyrmb.analysis import observables as obs
-from pyrmb.analysis.case_analysis import CaseResult, analyze_ensemble
+from pyrmb.io import TRAJECTORY_NAME, RecordedTrajectory, read_trajectory
 
 __all__ = [
     "Ensemble",
-    "CaseResult",
     "find_runs",
     "load_ensemble",
     "group_by_case",
     "check_same_case",
-    "analyze_ensemble",
-    "analyze_folders",
-    "sweep_table",
     "is_campaign",
     "campaign_ensembles",
     "pool_ensembles",
-    "richardson_zaki_rows",
     "COMPARED_ATTRS",
 ]
 
@@ -89,20 +81,20 @@ def find_runs(paths) -> list[Path]:
     return out
 
 
-def _species_counts(traj: Trajectory) -> tuple:
+def _species_counts(traj: RecordedTrajectory) -> tuple:
     """((species name, body count), ...) of a trajectory."""
     counts = np.bincount(traj.species, minlength=len(traj.shapes))
     return tuple(zip(traj.species_names, counts.tolist()))
 
 
-def family_of(traj: Trajectory) -> str:
+def family_of(traj: RecordedTrajectory) -> str:
     """Composition label without phi: ``sphere42:125`` or ``sphere42:75+cube125:75``.
 
     A phi sweep is a family; the domain-size study compares families.
 
     Parameters
     ----------
-    traj : pyrmb.trajio.Trajectory
+    traj : pyrmb.io.RecordedTrajectory
 
     Returns
     -------
@@ -125,7 +117,7 @@ def check_same_case(trajs) -> None:
 
     Parameters
     ----------
-    trajs : sequence of pyrmb.trajio.Trajectory
+    trajs : sequence of pyrmb.io.RecordedTrajectory
 
     Raises
     ------
@@ -154,13 +146,13 @@ class Ensemble:
 
     Parameters
     ----------
-    runs : tuple of pyrmb.trajio.Trajectory
+    runs : tuple of pyrmb.io.RecordedTrajectory
     """
 
     runs: tuple
 
     @property
-    def first(self) -> Trajectory:
+    def first(self) -> RecordedTrajectory:
         """The first run."""
         return self.runs[0]
 
@@ -228,7 +220,7 @@ def group_by_case(paths) -> list[Ensemble]:
 
 def is_campaign(path) -> bool:
     """Whether a path is a campaign folder: it holds ``campaign.json`` (python -m pyrmb campaign)."""
-    from pyrmb.campaign.state import STATE_NAME
+    from pyrmb.cli.campaign.state import STATE_NAME
 
     return (Path(path) / STATE_NAME).is_file()
 
@@ -252,7 +244,7 @@ def campaign_ensembles(folder, include_unfinished: bool = False) -> tuple[list, 
     summary : str
         One line on the runs used.
     """
-    from pyrmb.campaign.state import counts, load_state
+    from pyrmb.cli.campaign.state import counts, load_state
 
     st = load_state(folder)
     groups: dict[tuple, list] = {}
@@ -319,115 +311,3 @@ def pool_ensembles(name: str, ensembles) -> Ensemble:
             )
         first[int(seed)] = t.path
     return Ensemble(runs)
-
-
-def analyze_folders(
-    paths, include_unfinished: bool = False, notes: list | None = None, **kw
-) -> list[CaseResult]:
-    """Analyse every case of the given paths.
-
-    Campaign folders (:func:`is_campaign`) give one result per campaign case and phi, labelled
-    ``<composition> (<case>)``: the runs of a campaign case at one phi in several campaign
-    folders are pooled (:func:`pool_ensembles`).  Other paths are grouped by their ``case``
-    attribute.
-
-    Parameters
-    ----------
-    paths : iterable of str or os.PathLike
-    include_unfinished : bool
-        Campaign folders: also the runs that are not done but have a trajectory.
-    notes : list, optional
-        The summary line of each campaign is appended to it.
-    **kw
-        Keywords of :func:`analyze_ensemble`.
-
-    Returns
-    -------
-    list of CaseResult
-    """
-    results, plain = [], []
-    pooled: dict[tuple, list] = {}  # (campaign case, phi) -> its ensembles, one per folder
-    for p in paths:
-        if not is_campaign(p):
-            plain.append(p)
-            continue
-        ens, note = campaign_ensembles(p, include_unfinished)
-        if notes is not None:
-            notes.append(note)
-        for name, e in ens:
-            pooled.setdefault((name, round(e.phi, PHI_DIGITS)), []).append(e)
-    for (name, _), es in pooled.items():
-        r = analyze_ensemble(pool_ensembles(name, es), **kw)
-        results.append(dataclasses.replace(r, family=f"{r.family} ({name})", case=f"{name}: {r.case}"))
-    if plain:
-        results += [analyze_ensemble(e, **kw) for e in group_by_case(plain)]
-    return sorted(results, key=lambda r: (r.family, r.phi, r.L))
-
-
-def sweep_table(results: list, group: str = "all") -> dict:
-    """The phi sweeps of one group, per family.
-
-    For each family (periodic runs only) with results of `group` the arrays are sorted by phi,
-    and the Richardson-Zaki exponent (fitted to U_sed/U0 against phi) is included with its error.
-
-    Parameters
-    ----------
-    results : list of CaseResult
-    group : str
-        A group name ('all' or a species).
-
-    Returns
-    -------
-    dict
-        {family: dict of arrays (phi, U_sed, U_sed_se, ..., n_RZ, n_RZ_se)}.
-    """
-    fam: dict[str, list] = {}
-    for r in results:
-        if group in r.groups and r.L > 0:  # free-space runs are not part of a sweep
-            fam.setdefault(r.family, []).append(r)
-    out = {}
-    for f, rs in fam.items():
-        rs = sorted(rs, key=lambda r: r.phi)
-        gi = [r.groups.index(group) for r in rs]
-        d = {"phi": np.array([r.phi for r in rs]), "n_runs": np.array([r.n_runs for r in rs])}
-        for k in obs.STAT_NAMES:
-            d[k] = np.array([r.stats[k][g] for r, g in zip(rs, gi)])
-            d[k + "_se"] = np.array([r.stats_se[k][g] for r, g in zip(rs, gi)])
-        err = d["U_sed_se"] if np.all(np.isfinite(d["U_sed_se"]) & (d["U_sed_se"] > 0)) else None
-        if np.any((d["phi"] > 0) & (d["phi"] < 1) & (d["U_sed"] > 0)):
-            d["n_RZ"], d["n_RZ_se"] = obs.fit_richardson_zaki(d["phi"], d["U_sed"], err)
-        else:  # free space (phi = 0) or no settling: nothing to fit
-            d["n_RZ"], d["n_RZ_se"] = float("nan"), float("nan")
-        out[f] = d
-    return out
-
-
-def richardson_zaki_rows(results) -> list[tuple]:
-    """The Richardson-Zaki exponent of every phi sweep, U_sed/U0 = (1 - phi)^n.
-
-    Per shape (family) and per species.
-
-    Parameters
-    ----------
-    results : list of CaseResult
-
-    Returns
-    -------
-    list of tuple
-        (family, group, n, n_se, number of phi, phi_min, phi_max).
-    """
-    rows = []
-    for g in sorted({g for r in results for g in r.groups}, key=lambda g: (g != "all", g)):
-        for fam, d in sweep_table(results, g).items():
-            rows.append(
-                (
-                    fam,
-                    g,
-                    d["n_RZ"],
-                    d["n_RZ_se"],
-                    int(d["phi"].size),
-                    float(d["phi"].min()),
-                    float(d["phi"].max()),
-                )
-            )
-    return rows

@@ -188,7 +188,7 @@ def families(results) -> dict:
 
     Parameters
     ----------
-    results : list of pyrmb.analysis.ensemble.CaseResult
+    results : list of pyrmb.analysis.case_analysis.CaseResult
 
     Returns
     -------
@@ -206,7 +206,7 @@ def case_label(r) -> str:
 
     Parameters
     ----------
-    r : pyrmb.analysis.ensemble.CaseResult
+    r : pyrmb.analysis.case_analysis.CaseResult
 
     Returns
     -------

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pyrmb.analysis.ensemble import sweep_table
+from pyrmb.analysis.case_analysis import sweep_table
 from pyrmb.analysis.figure_style import (
     X_PHI,
     Y_GR,
@@ -157,7 +157,7 @@ def mixture_figures(results):
 
     Parameters
     ----------
-    results : list of pyrmb.analysis.ensemble.CaseResult
+    results : list of pyrmb.analysis.case_analysis.CaseResult
         The cases; mixtures (more than one species, periodic box) are drawn, monodisperse
         periodic cases of their species are drawn beside them for comparison (the paper's
         insets).

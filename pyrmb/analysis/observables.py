@@ -211,7 +211,7 @@ def frame_moments(traj, groups=None, mask=None, block=BLOCK_FRAMES) -> FrameMome
 
     Parameters
     ----------
-    traj : pyrmb.trajio.Trajectory
+    traj : pyrmb.io.RecordedTrajectory
         The run.
     groups : list of str, optional
         Group names (with ``mask``); None: :func:`group_masks` of the run.
@@ -340,7 +340,7 @@ def velocity_histogram(traj, i0: int, mask, u_sed, edges, block=BLOCK_FRAMES, i1
 
     Parameters
     ----------
-    traj : pyrmb.trajio.Trajectory
+    traj : pyrmb.io.RecordedTrajectory
         The run.
     i0 : int
         First frame.

@@ -7,7 +7,7 @@
 from __future__ import annotations
 
 from pyrmb.analysis import observables as obs
-from pyrmb.analysis.ensemble import sweep_table
+from pyrmb.analysis.case_analysis import sweep_table
 from pyrmb.analysis.figure_style import PANEL, Y_USED, case_label, families, legend, panel_label, plt
 from pyrmb.analysis.panels import nuz_axes, pdf_axes, rdf_axes, sigma_axes, used_phi_axes
 
@@ -36,7 +36,7 @@ def overview_figure(results):
 
     Parameters
     ----------
-    results : list of pyrmb.analysis.ensemble.CaseResult
+    results : list of pyrmb.analysis.case_analysis.CaseResult
         The analysed cases (at least one).
 
     Returns

@@ -63,7 +63,7 @@ def used_t_axes(ax, r, rows, max_points) -> None:
     Parameters
     ----------
     ax : matplotlib.axes.Axes
-    r : pyrmb.analysis.ensemble.CaseResult
+    r : pyrmb.analysis.case_analysis.CaseResult
         The case.
     rows : list
         Receives (case, group, t/t_s, U_sed/U0, stderr) per drawn frame.
@@ -113,7 +113,7 @@ def used_phi_axes(ax, sw, rows, paper=False) -> None:
     ----------
     ax : matplotlib.axes.Axes
     sw : dict
-        family -> sweep table (:func:`pyrmb.analysis.ensemble.sweep_table`): arrays over phi of
+        family -> sweep table (:func:`pyrmb.analysis.case_analysis.sweep_table`): arrays over phi of
         ``phi``, ``U_sed``, ``U_sed_se`` and the fitted ``n_RZ``, ``n_RZ_se``.
     rows : list
         Receives (family, phi, U_sed/U0, stderr, n_RZ, n_RZ_stderr, richardson_zaki, batchelor,

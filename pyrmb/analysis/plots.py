@@ -1,6 +1,6 @@
 """One function per figure of the paper's results section (matplotlib Agg, PNG + PDF + CSV).
 
-Every function takes a list of :class:`pyrmb.analysis.ensemble.CaseResult` and an output folder,
+Every function takes a list of :class:`pyrmb.analysis.case_analysis.CaseResult` and an output folder,
 writes ``<stem>.png``, ``<stem>.pdf`` and ``<stem>.csv`` (the plotted numbers) and returns the
 paths.  A figure that has nothing to show for the given runs (no periodic box for g(r), no
 mixture for the bidisperse figures) raises :class:`NotApplicable`.
@@ -37,7 +37,7 @@ Every figure is written through this module's ``save``.
 
 from __future__ import annotations
 
-from pyrmb.analysis.ensemble import sweep_table
+from pyrmb.analysis.case_analysis import sweep_table
 from pyrmb.analysis.figure_style import FIG_DPI, STYLE, NotApplicable, families, grid, panel_label, plt, save
 from pyrmb.analysis.mixture_figures import mixture_figures
 from pyrmb.analysis.overview import overview_figure

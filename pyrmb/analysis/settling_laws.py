@@ -1,7 +1,7 @@
 """Hindered settling laws and the guides drawn beside the phi sweeps.
 
 The formulas and their sources are in docs/numerics.md#settling-laws and
-docs/validation.md#hindered-settling (``tests/test_analysis.py::test_settling_laws`` asserts
+docs/validation.md#hindered-settling (``tests/analysis/test_analysis.py::test_settling_laws`` asserts
 them).  Plain numpy; no trajectory access.
 """
 

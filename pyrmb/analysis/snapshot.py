@@ -1,6 +1,6 @@
 """``plot --figure snapshot``: a picture of the suspension at chosen frames (matplotlib, no PETSc).
 
-Each body is drawn as its surface (:mod:`pyrmb.surfaces`: cubes as cubes, spheres as 80-face
+Each body is drawn as its surface (:mod:`pyrmb.bodies.surfaces`: cubes as cubes, spheres as 80-face
 polyhedra), turned by its quaternion, r = q + R(theta) r_ref, and coloured by its vertical
 velocity u_z / U0 on a diverging scale centred on 0 (blue: settling, red: moving up).  The
 projection is orthographic and the faces of all bodies are painted back to front (painter's
@@ -19,9 +19,9 @@ import numpy as np
 
 from pyrmb.analysis.plots import NotApplicable, panel_label, plt, save
 from pyrmb.errors import UserError
-from pyrmb.quaternion import rotation_matrix
-from pyrmb.surfaces import body_surface
-from pyrmb.trajio import read_trajectory
+from pyrmb.bodies.quaternion import rotation_matrix
+from pyrmb.bodies.surfaces import body_surface
+from pyrmb.io import read_trajectory
 
 __all__ = ["View", "VIEWS", "view_basis", "project_bodies", "draw_bodies", "plot_snapshots", "frame_indices"]
 
@@ -91,7 +91,7 @@ def project_bodies(q, theta, species, surfaces, view: View):
     theta : ndarray, shape (M, 4)
         Unit quaternions.
     species : ndarray of int, shape (M,)
-    surfaces : sequence of pyrmb.surfaces.Surface
+    surfaces : sequence of pyrmb.bodies.surfaces.Surface
         One per species.
     view : View
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pyrmb.trajio import TRAJECTORY_NAME, TrajectoryWriter
+from pyrmb.io import TRAJECTORY_NAME, TrajectoryWriter
 
 __all__ = ["toy_shape", "synthetic_attrs", "write_synthetic_run", "lattice_positions"]
 

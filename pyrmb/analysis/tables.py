@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pyrmb.analysis.ensemble import richardson_zaki_rows, sweep_table
+from pyrmb.analysis.case_analysis import richardson_zaki_rows, sweep_table
 from pyrmb.analysis.observables import STAT_NAMES
 
 __all__ = ["format_table", "write_tables", "write_csv"]
@@ -33,7 +33,7 @@ def format_table(results) -> str:
 
     Parameters
     ----------
-    results : list of pyrmb.analysis.ensemble.CaseResult
+    results : list of pyrmb.analysis.case_analysis.CaseResult
 
     Returns
     -------
@@ -123,7 +123,7 @@ def write_tables(results, out_dir) -> list[Path]:
 
     Parameters
     ----------
-    results : list of pyrmb.analysis.ensemble.CaseResult
+    results : list of pyrmb.analysis.case_analysis.CaseResult
     out_dir : str or os.PathLike
         Created if missing.
 

@@ -15,7 +15,7 @@ import sys
 
 import h5py
 
-from pyrmb.configuration import read_configuration, write_text_configuration
+from pyrmb.bodies.configuration import read_configuration, write_text_configuration
 
 HERE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "states")
 

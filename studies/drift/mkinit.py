@@ -1,7 +1,7 @@
 """Initial state for the drift study.
 
 Initial state for the drift study: 125 sphere42 in the box of phi = 0.1 (R = 1), packed by the
-Monte Carlo of pyrmb.packing as hard spheres of contact radius R_EFF (1.1348 = Rg + a, the
+Monte Carlo of pyrmb.bodies.packing as hard spheres of contact radius R_EFF (1.1348 = Rg + a, the
 blob extent of the steric model).
 
     python studies/drift/mkinit.py R_EFF SEED OUT.txt
@@ -11,9 +11,9 @@ import sys
 
 import numpy as np
 
-from pyrmb.configuration import Configuration, write_text_configuration
-from pyrmb.packing import HardShape, equilibrium_configuration
-from pyrmb.shapes import parse_species
+from pyrmb.bodies.configuration import Configuration, write_text_configuration
+from pyrmb.bodies.packing import HardShape, equilibrium_configuration
+from pyrmb.bodies.shapes import parse_species
 
 M, PHI = 125, 0.1
 

@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 
-from pyrmb.static_ensemble import low_mode_oseen_sum
+from pyrmb.experiments.static_ensemble import low_mode_oseen_sum
 
 M, PHI = 125, 0.1
 HERE = os.path.dirname(os.path.abspath(__file__))

@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from contact import pair_distances
-from pyrmb.static_ensemble import low_mode_oseen_sum
+from pyrmb.experiments.static_ensemble import low_mode_oseen_sum
 
 N2_MAX = 12  # box modes k = 2 pi n / L with 0 < |n|^2 <= N2_MAX in U_k
 CLOSE = (2.0, 2.3)  # centre distances (units of R) counted as close pairs
@@ -38,7 +38,7 @@ def load(path):
 def long_wave(q, L, eta, U0, n2_max):
     """U_k/U0 of the long-wave modes per frame.
 
-    U_k/U0 per frame for a unit force per body (scale by the force); q (T, M, 3).  pyrmb.static_ensemble's
+    U_k/U0 per frame for a unit force per body (scale by the force); q (T, M, 3).  pyrmb.experiments.static_ensemble's
     low_mode_oseen_sum is in units of U_St = 1/(6 pi eta R) (R = 1).
     """
     U_St = 1.0 / (6 * np.pi * eta)

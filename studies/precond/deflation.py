@@ -26,12 +26,12 @@ Environment variables:
 - DEFLATION_FAR=1 (with DEFLATION_NEAR > 0): add the periodic far field of each column's
   force moments up to degree PROXY_DEGREE (1 or 2), carried by proxy points at PROXY_H times
   the largest blob offset.  The shipped form (columns without U part, proxies turning with the
-  body) is pyrmb.preconditioners.MultipoleDeflationPC (solvers/body_multipoles.opts).
+  body) is pyrmb.solve.preconditioners.MultipoleDeflationPC (solvers/body_multipoles.opts).
 - DEFLATION_ADDITIVE=1: the additive coarse correction y = Z E^-1 Z^T r + P^-1 r instead.
 - PAIR_DISTANCE, MU_LO, MU_HI: add the modes of every pair of bodies closer than PAIR_DISTANCE
   with eigenvalue outside [MU_LO, MU_HI] (the generalised eigenproblem of the pair, dense).
   PAIR_NO_U=1 leaves out their U part.  The shipped form of the pair modes, without the U part
-  and with the symmetric threshold, is pyrmb.preconditioners.PairDeflationPC
+  and with the symmetric threshold, is pyrmb.solve.preconditioners.PairDeflationPC
   (solvers/body_pairs.opts).
 
 Results: docs/numerics.md#coarse-spaces-of-force-free-body-modes.
@@ -44,8 +44,8 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 
-from pyrmb.multipole_deflation import moment_matrix, polynomial_fields, proxy_offsets
-from pyrmb.preconditioners import _ProblemPC
+from pyrmb.solve.multipole_deflation import moment_matrix, polynomial_fields, proxy_offsets
+from pyrmb.solve.preconditioners import _ProblemPC
 
 DEFLATION_MODES = os.environ.get("DEFLATION_MODES", "strain")
 #: Singular values of a body's mode block below this fraction of its largest are dropped.
@@ -81,7 +81,7 @@ def mode_fields(d, which):
 
 def _null_of_KT(r, q):
     """Orthonormal basis (3n, 3n - 6) of the blob forces on one body with no net force or torque."""
-    from pyrmb.shapes import body_kinematics
+    from pyrmb.bodies.shapes import body_kinematics
 
     Kb = body_kinematics(r - q)
     Uk, _, _ = np.linalg.svd(Kb, full_matrices=True)
@@ -136,7 +136,7 @@ class DeflationPC(_ProblemPC):
         c = N K^T M_p^-1 M2 w per body (the eigenvector of P^-1 A of the pair).
         """
         from pairpc import centre_geometry
-        from pyrmb.rpy import rpy_matrix
+        from pyrmb.mobility.rpy import rpy_matrix
 
         lay, eta = p.layout, p.backend.eta
         n3 = 3 * lay.n_local_blobs
@@ -246,8 +246,8 @@ class DeflationPC(_ProblemPC):
     def _near_AZ(self, p):
         """A Z with M replaced by its free-space blocks between bodies closer than DEFLATION_NEAR."""
         from pairpc import centre_geometry
-        from pyrmb.rpy import rpy_block, rpy_matrix
-        from pyrmb.shapes import body_kinematics
+        from pyrmb.mobility.rpy import rpy_block, rpy_matrix
+        from pyrmb.bodies.shapes import body_kinematics
 
         lay, eta = p.layout, p.backend.eta
         n3 = 3 * lay.n_local_blobs
@@ -294,8 +294,8 @@ class DeflationPC(_ProblemPC):
         conditionally convergent: truncating it is what the near coupling misses), and near pairs
         and each body gain the low-moment part of their periodic images.
         """
-        from pyrmb.periodic.body_mobility import BodyEwald
-        from pyrmb.rpy import rpy_block
+        from pyrmb.mobility.periodic.body_mobility import BodyEwald
+        from pyrmb.mobility.rpy import rpy_block
 
         lay, eta = p.layout, p.backend.eta
         starts = lay.body_blob_offsets

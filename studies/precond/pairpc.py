@@ -17,9 +17,9 @@ import os
 import numpy as np
 import scipy.linalg
 
-from pyrmb.preconditioners import _ProblemPC
-from pyrmb.rpy import rpy_matrix
-from pyrmb.shapes import body_kinematics
+from pyrmb.solve.preconditioners import _ProblemPC
+from pyrmb.mobility.rpy import rpy_matrix
+from pyrmb.bodies.shapes import body_kinematics
 
 PAIR_DISTANCE = float(os.environ.get("PAIR_DISTANCE", "2.4"))
 

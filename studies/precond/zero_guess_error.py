@@ -17,8 +17,8 @@ petsc4py.init(sys.argv)
 import numpy as np  # noqa: E402
 from mpi4py import MPI  # noqa: E402
 
-from pyrmb.app import App  # noqa: E402
-from pyrmb.system import System  # noqa: E402
+from pyrmb.cli.app import App  # noqa: E402
+from pyrmb.dynamics.system import System  # noqa: E402
 
 #: Tolerance of the reference solve.
 REFERENCE_RTOL = 1e-12
