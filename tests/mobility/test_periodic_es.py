@@ -76,6 +76,7 @@ def test_es_transform_against_adaptive_quadrature(tol):
                 epsabs=0.0,
                 epsrel=1e-13,
                 limit=400,
+                points=(0.5, 0.9, 0.99),  # unsplit, w = 6, beta = 12 stopped at 4.5e-12 (roundoff)
             )[0]
             for t in y
         ]
@@ -129,8 +130,9 @@ def mpi_products(comm):
     """The products M f of fixed clouds with the ES window (distributed, replicated; odd, even w)."""
     out = []
     for layout, tol, N, L in (
-        ("distributed", 1e-3, 300, 5.0),
-        ("replicated", 1e-3, 300, 5.0),
+        # w = 6 (even; the recipe aimed at the tolerance takes the odd w = 5 at 1e-3)
+        ("distributed", 1e-4, 300, 5.0),
+        ("replicated", 1e-4, 300, 5.0),
         ("distributed", 1e-6, 300, 5.0),
     ):
         x, f, a = cloud(N, L, [0.2435531, 0.1746], 7)

@@ -40,9 +40,11 @@ from numpy.polynomial.legendre import leggauss
 __all__ = ["es_fourier", "es_candidates", "es_weights", "es_deconvolution", "ES_RECIPE"]
 
 #: Calibrated against the classical Ewald reference (tests/mobility/ewald_reference.py,
-#: tests/mobility/test_periodic_es.py; docs/numerics.md#es-window).
+#: tests/mobility/test_periodic_es.py) and the tight product (tests/mobility/test_ewald_tolerance.py): with
+#: alias_tol 0.3 (0.1 before the recipe aimed at the tolerance) and the budgets of parameters.RECIPE the error of M F is
+#: 0.09-0.41 eps (docs/numerics.md#parameters-from-one-tolerance).
 ES_RECIPE = {
-    "alias_tol": 0.1,  # max_kappa E <= alias_tol * eps
+    "alias_tol": 0.3,  # max_kappa E <= alias_tol * eps
     "u_max": 1.6,  # largest upsampling considered for the smallest support
     "extra_w": 2,  # candidates: the smallest support and the next extra_w
     "beta_over_w": tuple(np.round(np.arange(1.5, 2.51, 0.1), 2)),

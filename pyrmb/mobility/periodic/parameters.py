@@ -1,21 +1,23 @@
 """Spectral Ewald parameters from one tolerance (docs/numerics.md#parameters-from-one-tolerance).
 
-Given the relative tolerance eps of M F:
+Given the relative tolerance eps of M F, each error source gets a budget, a fraction of eps
+(``RECIPE``; ``es_window.ES_RECIPE`` for the ES window), aimed at about half of eps: the measured
+error of M F is 0.09-0.55 eps (docs/numerics.md#parameters-from-one-tolerance):
 
-- s from Hs(2 xi s) = (1 + s^2) exp(-s^2) = eps/10 (above sqrt(ln 1/eps); measured: with
-  Hs(k_c) = eps one small blob alone errs by 1.4 eps at 1e-9); the grid resolves k_c = 2 xi s.
+- s from Hs(2 xi s) = (1 + s^2) exp(-s^2) = eps/10 (above sqrt(ln 1/eps)); the grid resolves
+  k_c = 2 xi s.
 - Grid: M_g = the smallest 2^a 3^b 5^c with M_g >= k_c L/pi + 2 (the Nyquist planes are zeroed,
   so the largest wavenumber kept on each axis, (M_g/2 - 1) 2 pi/L, is at least k_c).
-- Gaussian: truncation at m standard deviations with erfc(m/sqrt 2) = eps; width
-  sigma = 1.1 h sqrt(2 ln(10/eps))/(2 pi), 10% wider than the narrowest Gaussian whose aliasing
-  error exp(-2 pi^2 sigma^2/h^2) is eps/10 (the margin was measured: it lowers the error of M F
-  about 5-fold); support P = 2 ceil(m sigma/h) + 1 nodes (7, 11, 17 for 1e-3, 1e-6, 1e-9);
+- Gaussian: truncation at m standard deviations with erfc(m/sqrt 2) = 1.5 eps; width
+  sigma = 1.1 h sqrt(2 ln(1/(0.3 eps)))/(2 pi), 10% wider than the narrowest Gaussian whose
+  aliasing error exp(-2 pi^2 sigma^2/h^2) is 0.3 eps (the 10 % lowers the error of M F about
+  5-fold); support P = 2 ceil(m sigma/h) + 1 nodes (7, 9, 11, 15 for 1e-3, 1e-4, 1e-6, 1e-8);
   eta_g = 4 xi^2 sigma^2 (about 0.45-0.6, always < 1).
 - ES window (``window="es"``, ``es_window``): support P = w nodes and shape beta from the aliasing
-  bound of ``es_window.es_candidates`` <= eps/10, on the grid M_g = next_smooth(u k_c L/pi + 2) with
-  the upsampling u >= 1 of that bound; among the smallest support and the next two, the one of
-  lowest predicted cost (w = 5-7 at 1e-3, 6-8 at 1e-4, 8-10 at 1e-6, 10-12 at 1e-9).
-- r_c: the smallest r beyond which the real kernel |F|, |G| < 0.02 eps mu0 (scanned, see
+  bound of ``es_window.es_candidates`` <= 0.3 eps, on the grid M_g = next_smooth(u k_c L/pi + 2)
+  with the upsampling u >= 1 of that bound; among the smallest support and the next two, the one
+  of lowest predicted cost (w = 5 at 1e-3, 6 at 1e-4, 8 at 1e-6, 10 at 1e-8 for 125 bodies).
+- r_c: the smallest r beyond which the real kernel |F|, |G| < 0.02 (1.5 eps) mu0 (scanned, see
   ``realspace.cutoff_radius``; the naive s/xi underestimates because the tail is shifted by ~2a).
 - xi: given (-rmb_ewald_xi; r_c >= L/2 is then an error), else
   max(1.15 rho^(1/3), (s + 1)/(0.45 L)) (rho the blob number density), raised further if needed
@@ -169,9 +171,18 @@ def predicted_cost_ms(n, M, P, n_pairs, n_species, nranks=1):
     return c
 
 
-# Calibrated against the classical Ewald reference (tests/mobility/ewald_reference.py): with these values
-# the relative error of M F on random overlapping clouds is 0.03-0.2 tol at 1e-3, 1e-6, 1e-9.
-RECIPE = {"sigma_factor": 1.1, "m_tol": 1.0, "alias_tol": 0.1, "k_tol": 0.1}
+#: The budgets of the error sources, as fractions of the tolerance eps: wave cut-off
+#: Hs(k_c) = k_tol eps; Gaussian truncation erfc(m/sqrt 2) = m_tol eps and aliasing
+#: exp(-2 pi^2 sigma0^2/h^2) = alias_tol eps with sigma = sigma_factor sigma0; real-space cut-off
+#: at the kernel level realspace.RC_FACTOR rc_tol eps mu0.  Before the recipe aimed at the tolerance, m_tol, alias_tol and
+#: rc_tol were 1, 0.1 and 1 and the measured error of M F was 0.05-0.2 eps; with these it is
+#: 0.09-0.55 eps over the relaxed states of studies/bench/states (sphere42 and cube125 at phi 0.1
+#: and 0.4), both windows, random forces and gravity, eps 1e-3 to 1e-8
+#: (docs/numerics.md#parameters-from-one-tolerance, tests/mobility/test_ewald_tolerance.py).  Every budget
+#: 5x the old one gave up to 1.6 eps with the Gaussian (its support P drops by 2 nodes) and
+#: 1.07 eps with ES (gravity, spheres at phi 0.4: the real-space truncation adds up coherently);
+#: k_tol 0.3 gave 0.76 eps with the Gaussian (spheres at phi 0.1, 1e-8: M 60 -> 54).
+RECIPE = {"sigma_factor": 1.1, "m_tol": 1.5, "alias_tol": 0.3, "k_tol": 0.1, "rc_tol": 1.5}
 
 
 def _kcut_s(tol):
@@ -231,7 +242,7 @@ class ToleranceError(UserError, ValueError):
     """An Ewald tolerance outside (0, TOL_MAX], carried as ``tol``.
 
     A ValueError of the value; also a UserError whose text names -rmb_ewald_tol, as the other
-    errors of this package name their option (tests/test_periodic_errors.py).
+    errors of this package name their option (tests/mobility/test_periodic_errors.py).
     """
 
     def __init__(self, tol):
@@ -280,7 +291,7 @@ def choose_parameters(
     rho = n_blobs / L**3
 
     def build(x):
-        rc = cutoff_radius(x, radii, tol, eta)
+        rc = cutoff_radius(x, radii, RECIPE["rc_tol"] * tol, eta)
         best = None
         for M, P, m, sigma, eta_g, beta, u in _grids_for(x, tol, L, window):
             p = EwaldParameters(L, radii, eta, tol, x, xi is not None, M, P, m, sigma, eta_g, rc, n_blobs)
