@@ -33,7 +33,7 @@ import os
 import numpy as np
 
 from pyrmb import __version__
-from pyrmb.errors import UserError, on_rank0
+from pyrmb.errors import UserError, rank0_call
 from pyrmb.option_text import format_options
 from pyrmb.options import read_config
 
@@ -256,14 +256,6 @@ def trajectory_record(system, config, refs, options, dt, ts_type, n_ranks, input
     return attrs, shapes
 
 
-def _rank0(comm, fn):
-    """fn() on rank 0, its result broadcast; its UserError raised on every rank."""
-    result, problem = on_rank0(comm, fn, UserError)
-    if problem:
-        raise UserError(problem)
-    return comm.bcast(result[0] if result else None)
-
-
 def open_run(comm, config, given):
     """The start of a run in the folder ``config.output``: fresh, or continuing its checkpoint.
 
@@ -293,12 +285,12 @@ def open_run(comm, config, given):
     config : pyrmb.options.Config
         The options, with what a restart keeps from its checkpoint.
     """
-    from pyrmb.dynamics.simulation import TS_PREFIX, ts_options
+    from pyrmb.dynamics.simulation import ts_options
     from pyrmb.dynamics.system import System as _System
     from pyrmb.io import run_folder
     from pyrmb.io.inputs import changed_inputs, run_inputs
 
-    restart = _rank0(comm, lambda: run_folder.prepare_output(config.output, config.restart))
+    restart = rank0_call(comm, lambda: run_folder.prepare_output(config.output, config.restart))
     if restart is not None and restart.get("note"):
         _log.warning(restart.pop("note"))
         restart = None
@@ -315,8 +307,8 @@ def open_run(comm, config, given):
             f"these options give '{system.case}' (shapes, body count, L and mobility must match)"
         )
     options = run_folder.run_options(given, config, ts_options(config.integrator))
-    changed = run_folder.check_restart_options(restart, options, TS_PREFIX)
-    edited = _rank0(
+    changed = run_folder.check_restart_options(restart, options)
+    edited = rank0_call(
         comm, lambda: changed_inputs(restart.get("inputs"), run_inputs(system.shapes, config.config))
     )
     if edited:
@@ -377,7 +369,7 @@ def run_folder_observers(
     from pyrmb.io.inputs import run_inputs
 
     comm = system.comm
-    inputs = _rank0(comm, lambda: json.dumps(run_inputs(system.shapes, config.config), sort_keys=True))
+    inputs = rank0_call(comm, lambda: json.dumps(run_inputs(system.shapes, config.config), sort_keys=True))
     attrs, shapes = trajectory_record(system, config, refs, options, sim.dt, sim.ts_type, comm.size, inputs)
     guard = WriteGuard(comm, last_checkpoint=restart["step"] if restart else None)
     resume = None
@@ -440,7 +432,7 @@ class Trajectory:
         from pyrmb.io import run_folder
 
         system = sim.system
-        note = _rank0(system.comm, lambda: run_folder.prepare_output(self.folder, False))
+        note = rank0_call(system.comm, lambda: run_folder.prepare_output(self.folder, False))
         if note is not None:  # the files of a run without a loadable checkpoint, set aside
             _log.warning(note["note"])
         options = format_options({**system.options, **sim.options})

@@ -139,6 +139,34 @@ def on_rank0(comm, fn, errors):
     return result, comm.bcast(problem)
 
 
+def rank0_call(comm, fn, broadcast=True):
+    """fn() on rank 0; a UserError it raises is raised on every rank (collective).
+
+    Parameters
+    ----------
+    comm : mpi4py communicator
+    fn : callable
+        Called without arguments on rank 0 only.
+    broadcast : bool
+        Broadcast fn's result to every rank (else the other ranks get None).
+
+    Returns
+    -------
+    object
+        fn's result (on rank 0 only unless `broadcast`).
+
+    Raises
+    ------
+    UserError
+        On every rank, if fn raised one on rank 0: a clean exit 2 everywhere.
+    """
+    result, problem = on_rank0(comm, fn, UserError)
+    if problem:
+        raise UserError(problem)
+    result = result[0] if result else None
+    return comm.bcast(result) if broadcast else result
+
+
 #: Characters a text input file may not hold: C0 controls but tab, line feed and carriage return,
 #: DEL and the C1 controls (NUL ends a C string in PETSc, the others split or hide words).
 _CONTROL = re.compile("[\x00-\x08\x0b-\x0c\x0e-\x1f\x7f-\x9f]")

@@ -18,7 +18,7 @@ import warnings
 
 from petsc4py import PETSc
 
-from pyrmb.errors import UserError, WriteError, on_rank0
+from pyrmb.errors import UserError, WriteError, rank0_call
 from pyrmb.log import ALL_RANKS, configure
 from pyrmb.options import OPTIONS, read_config, suggestion
 
@@ -298,11 +298,7 @@ class App:
         UserError
             On every rank, if fn raised one on rank 0 (a failed write, say): a clean exit 2 everywhere.
         """
-        result, problem = on_rank0(self.comm, fn, UserError)
-        if problem:
-            raise UserError(problem)
-        result = result[0] if result else None
-        return self.comm.bcast(result) if broadcast else result
+        return rank0_call(self.comm, fn, broadcast)
 
     def warn_unused(self, final=True):
         """Warn once per option that nothing used (PETSc's -options_left list).

@@ -27,7 +27,7 @@ from petsc4py import PETSc
 
 from pyrmb import io as rmbio
 from pyrmb.dynamics.cadence import Cadence
-from pyrmb.errors import UserError, WriteError, on_rank0, writing
+from pyrmb.errors import WriteError, on_rank0, rank0_call, writing
 
 _log = logging.getLogger(__name__)
 
@@ -183,10 +183,7 @@ class WriteGuard:
         fn() on rank 0, its result there (None elsewhere); a UserError it raises (a file
         that cannot be created) is raised on every rank.
         """
-        result, problem = on_rank0(self.comm, fn, UserError)
-        if problem:
-            raise UserError(problem)
-        return result[0] if result else None
+        return rank0_call(self.comm, fn, broadcast=False)
 
 
 class FrameWriter(Observer):

@@ -22,11 +22,10 @@ import warnings
 from pyrmb import io as rmbio
 from pyrmb.errors import UserError, WriteError, writing
 from pyrmb.option_text import parse_options_string
-from pyrmb.options import restart_changes
+from pyrmb.options import RENAMED_SUBPREFIXES, restart_changes
 
 __all__ = [
     "KEPT_NUMERICS",
-    "LEGACY_TS_PREFIX",
     "current_names",
     "kept_numerics",
     "run_options",
@@ -36,29 +35,32 @@ __all__ = [
     "prepare_output",
 ]
 
-#: The TS options prefix of the checkpoints written before the TS had its own prefix
-#: (dynamics.simulation.TS_PREFIX): their ``options`` record -rmb_ts_* names.
-LEGACY_TS_PREFIX = "rmb_ts_"
 
+def current_names(options):
+    """Options recorded by a run folder, each under its name of today.
 
-def current_names(options, ts_prefix):
-    """Options recorded by a run folder, the TS's under their current names.
+    The TS's options of checkpoints written before the TS had its own prefix
+    (dynamics.simulation.TS_PREFIX) are recorded as ``rmb_ts_*``: renamed by the one table of
+    renamed names, ``options.RENAMED_SUBPREFIXES``, that also refuses them as given options.
 
     Parameters
     ----------
     options : dict
         {name: value} of a recorded options string (names without '-').
-    ts_prefix : str
-        The TS's options prefix now (``dynamics.simulation.TS_PREFIX``).
 
     Returns
     -------
     dict
-        The same options, each ``rmb_ts_X`` renamed ``<ts_prefix>ts_X``.
+        The same options, each ``rmb_<old>X`` of the table renamed ``<new>X``.
     """
-    return {
-        (ts_prefix + k[len("rmb_") :] if k.startswith(LEGACY_TS_PREFIX) else k): v for k, v in options.items()
-    }
+    out = {}
+    for k, v in options.items():
+        for old, new in RENAMED_SUBPREFIXES.items():
+            if k.startswith("rmb_" + old):
+                k = new + k[len("rmb_" + old) :]
+                break
+        out[k] = v
+    return out
 
 
 #: Numerics a restart keeps from its checkpoint unless the options give them, with the value
@@ -227,7 +229,7 @@ def prepare_output(out, restart):
     )
 
 
-def check_restart_options(restart, options, ts_prefix):
+def check_restart_options(restart, options):
     """The numerics options a restart changes.
 
     {flag: [old, new]} of the numerics options a restart changes; UserError naming every
@@ -235,7 +237,7 @@ def check_restart_options(restart, options, ts_prefix):
     compared under their current names (``current_names``: a checkpoint of the ``rmb_`` TS
     prefix continues as it is).
     """
-    old = current_names(parse_options_string(restart["options"]), ts_prefix)
+    old = current_names(parse_options_string(restart["options"]))
     physics, numerics = restart_changes(old, options)
     if physics:
         raise UserError(

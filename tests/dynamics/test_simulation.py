@@ -278,7 +278,7 @@ def test_ts_prefix_is_its_own_and_old_names_refused(bodies):
 
 
 def test_checkpoint_of_the_old_ts_names_restarts_unchanged():
-    from pyrmb.dynamics.simulation import TS_PREFIX, ts_options
+    from pyrmb.dynamics.simulation import ts_options
     from pyrmb.io.run_folder import check_restart_options, run_options
     from pyrmb.option_text import format_options
 
@@ -286,8 +286,8 @@ def test_checkpoint_of_the_old_ts_names_restarts_unchanged():
     now = run_options({"rmb_integrator": "ab2"}, config, ts_options("ab2"))
     old = format_options(now).replace("-dyn_ts_", "-rmb_ts_")
     assert "-rmb_ts_type python" in old
-    assert check_restart_options({"options": old, "path": "x/checkpoint.h5"}, now, TS_PREFIX) == {}
+    assert check_restart_options({"options": old, "path": "x/checkpoint.h5"}, now) == {}
     changed = dict(now, dyn_ts_adapt_type="basic")
-    assert check_restart_options({"options": old, "path": "x/checkpoint.h5"}, changed, TS_PREFIX) == {
+    assert check_restart_options({"options": old, "path": "x/checkpoint.h5"}, changed) == {
         "-dyn_ts_adapt_type": ["none", "basic"]
     }
