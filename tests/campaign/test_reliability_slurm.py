@@ -3,8 +3,8 @@
 Paths and limits are checked first; the script's MPI and requeue lines; -rmb_campaign_submit.
 
 The script is run by bash with fake ``srun``/``scontrol``/``sbatch``/``squeue`` that record their
-arguments; the real cluster is tests/slurm (``./rmb.sh slurm``).  Issue 25 items 9 (the SLURM
-script path) and 10 (a signal lead longer than the job).
+arguments; the real cluster is tests/slurm (``./rmb.sh slurm``).  The script's path and a signal
+lead longer than the job: docs/reliability.md#slurm-scripts.
 """
 
 import json
